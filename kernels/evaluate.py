@@ -1,0 +1,271 @@
+"""The terrain-matching kernel: one thread per vehicle runs SPEC §1-§9 (see kernels/tables.py).
+
+Vehicle fields are struct-of-arrays; a field of length 1 is shared by the whole fleet and read
+as ``field[i % field.shape[0]]``. Thread ``t`` handles vehicle ``order[t]`` (a Morton order of
+the centres, so neighbouring threads cast neighbouring rays) and writes that vehicle's slot,
+so results come back in input order.
+"""
+
+import warp as wp
+
+from .features import (
+    KIND_RIDGE,
+    REGION_TOP,
+    FeatureParams,
+    crater_inside,
+    governing_feature,
+    ridge_face_angle,
+    ridge_region,
+)
+from .ground import Ground, make_ground, ray_height
+from .tables import (
+    BRANCH_CRATER_ALL_IN,
+    BRANCH_CRATER_IN_0,
+    BRANCH_CRATER_IN_1,
+    BRANCH_CRATER_IN_2_OTHER,
+    BRANCH_CRATER_IN_2_SAME_TRACK,
+    BRANCH_CRATER_IN_3,
+    BRANCH_NORMAL,
+    BRANCH_RIDGE_A,
+    BRANCH_RIDGE_B,
+    BRANCH_RIDGE_C,
+    BRANCH_RIDGE_TOP_ALONG,
+    BRANCH_RIDGE_TOP_FLAT,
+    STATUS_BELLY_STRIKE,
+    STATUS_NO_GROUND,
+    STATUS_OK,
+    STATUS_TOO_STEEP,
+    Footprint,
+    TableState,
+    crater_all_inside,
+    crater_one_inside,
+    crater_three_inside,
+    crater_two_other,
+    crater_two_same_track,
+    ridge_case,
+    ridge_edge_case,
+    ridge_side_case,
+    settle,
+    within_45,
+)
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def broadcast(field: wp.array(dtype=float), i: int) -> float:
+    """A per-vehicle field, or one value for the whole fleet (length 1)."""
+    return field[i % field.shape[0]]
+
+
+@wp.func
+def ridge_table(
+    ground: Ground, fp: Footprint, st: TableState, f: FeatureParams, heading_deg: float
+):
+    """SPEC §5: the ridge table for a vehicle whose centre is on ridge ``f``. Returns (state, branch)."""
+    region = wp.vec4i(
+        ridge_region(f, fp.px[0], fp.pz[0]),
+        ridge_region(f, fp.px[1], fp.pz[1]),
+        ridge_region(f, fp.px[2], fp.pz[2]),
+        ridge_region(f, fp.px[3], fp.pz[3]),
+    )
+    cx = 0.25 * (fp.px[0] + fp.px[1] + fp.px[2] + fp.px[3])
+    cz = 0.25 * (fp.pz[0] + fp.pz[1] + fp.pz[2] + fp.pz[3])
+    face = ridge_region(f, cx, cz)
+    out = st
+    if face == REGION_TOP:
+        # Top face: along the ridge (within 45° of face 3 or 4): rays + settle [gap];
+        # otherwise all four at the top height.
+        if within_45(ridge_face_angle(f, 3), heading_deg) or within_45(
+            ridge_face_angle(f, 4), heading_deg
+        ):
+            return settle(fp, out), BRANCH_RIDGE_TOP_ALONG
+        out.h = wp.vec4(f.top_height)
+        return out, BRANCH_RIDGE_TOP_FLAT
+    branch = ridge_case(ridge_face_angle(f, face), heading_deg)
+    if branch == BRANCH_RIDGE_A:  # right track {1, 3} uphill
+        return ridge_side_case(ground, fp, out, region, face, 1, 3, 0, 2), branch
+    if branch == BRANCH_RIDGE_B:  # left track {0, 2} uphill
+        return ridge_side_case(ground, fp, out, region, face, 0, 2, 1, 3), branch
+    if branch == BRANCH_RIDGE_C:  # front {0, 1} uphill
+        return ridge_edge_case(ground, fp, out, region, 0, 1, 2, 3, 0, 1), branch
+    # case d: rear {2, 3} uphill
+    return ridge_edge_case(ground, fp, out, region, 2, 3, 0, 1, 1, 0), branch
+
+
+@wp.func
+def crater_table(ground: Ground, fp: Footprint, st: TableState, f: FeatureParams):
+    """SPEC §6: the crater table for a vehicle whose centre is inside crater ``f``. Returns (state, branch)."""
+    inside_count = 0
+    inside_mask = 0
+    for k in range(4):
+        if crater_inside(f, fp.px[k], fp.pz[k]):
+            inside_count += 1
+            inside_mask = inside_mask | (1 << k)
+    # lowest-id outside corners o < q (when there are any)
+    o = -1
+    q = -1
+    for k in range(4):
+        if (inside_mask & (1 << k)) == 0:
+            if o < 0:
+                o = k
+            elif q < 0:
+                q = k
+    if inside_count == 4:  # §6.2
+        return crater_all_inside(ground, fp, st), BRANCH_CRATER_ALL_IN
+    if inside_count == 0:  # §6.3 |I| = 0 [gap]: normal terrain
+        return settle(fp, st), BRANCH_CRATER_IN_0
+    if inside_count == 1:
+        v = 0
+        for k in range(4):
+            if (inside_mask & (1 << k)) != 0:
+                v = k
+        return crater_one_inside(ground, fp, st, v), BRANCH_CRATER_IN_1
+    if inside_count == 2:
+        if inside_mask == 5 or inside_mask == 10:  # {0, 2} or {1, 3}: one track
+            return crater_two_same_track(ground, fp, st, o), BRANCH_CRATER_IN_2_SAME_TRACK
+        return crater_two_other(ground, fp, st, o, q), BRANCH_CRATER_IN_2_OTHER
+    return crater_three_inside(ground, fp, st, o), BRANCH_CRATER_IN_3
+
+
+@wp.func
+def hull_strikes(ground: Ground, fp: Footprint, h: wp.vec4, grid: int) -> bool:
+    """SPEC §9 hull check: does the ground rise more than the clearance above the contact plane
+    anywhere on a ``grid`` x ``grid`` lattice under the hull (parameters i/(grid+1))?"""
+    for i in range(1, grid + 1):
+        a = float(i) / float(grid + 1)  # rear (0) -> front (1)
+        for j in range(1, grid + 1):
+            b = float(j) / float(grid + 1)  # left (0) -> right (1)
+            # bilinear in the corners: 0 (a=1, b=0), 1 (1, 1), 2 (0, 0), 3 (0, 1)
+            w0 = a * (1.0 - b)
+            w1 = a * b
+            w2 = (1.0 - a) * (1.0 - b)
+            w3 = (1.0 - a) * b
+            x = w0 * fp.px[0] + w1 * fp.px[1] + w2 * fp.px[2] + w3 * fp.px[3]
+            z = w0 * fp.pz[0] + w1 * fp.pz[1] + w2 * fp.pz[2] + w3 * fp.pz[3]
+            plane = w0 * h[0] + w1 * h[1] + w2 * h[2] + w3 * h[3]
+            g = ray_height(ground, x, z)
+            if not wp.isnan(g):
+                if g - plane > fp.clearance:
+                    return True
+    return False
+
+
+@wp.func
+def pitch_roll(h: wp.vec4, length: float, width: float) -> wp.vec2:
+    """SPEC §8: pitch (nose up +) and roll (left side up +) [rad]."""
+    pitch = wp.atan2(0.5 * ((h[0] + h[1]) - (h[2] + h[3])), length)
+    roll = wp.atan2(0.5 * ((h[0] + h[2]) - (h[1] + h[3])), width)
+    return wp.vec2(pitch, roll)
+
+
+@wp.kernel
+def evaluate_kernel(
+    # Terrain:
+    mesh: wp.uint64,
+    top: float,
+    depth: float,
+    features: wp.array(dtype=FeatureParams),
+    feature_bvh: wp.uint64,
+    # Options:
+    tol: float,
+    samples: int,
+    hull_grid: int,  # 0: hull check off
+    # Fleet (length V, or 1 = shared):
+    cx: wp.array(dtype=float),
+    cz: wp.array(dtype=float),
+    heading_deg: wp.array(dtype=float),
+    length: wp.array(dtype=float),
+    width: wp.array(dtype=float),
+    clearance: wp.array(dtype=float),
+    max_pitch: wp.array(dtype=float),  # [rad]; inf = off
+    max_roll: wp.array(dtype=float),  # [rad]; inf = off
+    previous: wp.array(dtype=wp.vec4),  # (V,) previous heights, or empty
+    order: wp.array(dtype=int),  # processing order, or empty for identity
+    # Out (length V):
+    heights_out: wp.array(dtype=wp.vec4),
+    y_out: wp.array(dtype=float),
+    pitch_out: wp.array(dtype=float),
+    roll_out: wp.array(dtype=float),
+    status_out: wp.array(dtype=int),
+    branch_out: wp.array(dtype=int),
+    flags_out: wp.array(dtype=int),
+    feature_out: wp.array(dtype=int),
+    rays_out: wp.array(dtype=int),
+):
+    t = wp.tid()
+    i = t
+    if order.shape[0] > 0:
+        i = order[t]
+    ground = make_ground(mesh, top, depth, tol, samples)
+
+    # SPEC §1: corners from centre, heading, length and width.
+    c = wp.vec2(broadcast(cx, i), broadcast(cz, i))
+    heading = broadcast(heading_deg, i)
+    psi = wp.radians(heading)
+    fwd = wp.vec2(wp.cos(psi), wp.sin(psi))
+    right = wp.vec2(-fwd[1], fwd[0])
+    half_l = 0.5 * broadcast(length, i)
+    half_w = 0.5 * broadcast(width, i)
+    p0 = c + half_l * fwd - half_w * right
+    p1 = c + half_l * fwd + half_w * right
+    p2 = c - half_l * fwd - half_w * right
+    p3 = c - half_l * fwd + half_w * right
+    fp = Footprint()
+    fp.px = wp.vec4(p0[0], p1[0], p2[0], p3[0])
+    fp.pz = wp.vec4(p0[1], p1[1], p2[1], p3[1])
+    fp.clearance = broadcast(clearance, i)
+
+    # SPEC §7: the governing feature (first in scene order holding the centre).
+    feature = governing_feature(features, feature_bvh, c[0], c[1])
+
+    # SPEC §2: the four corner rays; a miss is NO_GROUND before any table runs.
+    fp.g = wp.vec4(
+        ray_height(ground, p0[0], p0[1]),
+        ray_height(ground, p1[0], p1[1]),
+        ray_height(ground, p2[0], p2[1]),
+        ray_height(ground, p3[0], p3[1]),
+    )
+    st = TableState()
+    st.h = fp.g
+    st.status = STATUS_OK
+    st.flags = 0
+    st.rays = 4
+    branch = BRANCH_NORMAL
+    if wp.isnan(fp.g[0]) or wp.isnan(fp.g[1]) or wp.isnan(fp.g[2]) or wp.isnan(fp.g[3]):
+        st.status = STATUS_NO_GROUND
+    elif feature < 0:  # SPEC §4 normal terrain
+        st = settle(fp, st)
+    elif features[feature].kind == KIND_RIDGE:  # SPEC §5
+        st, branch = ridge_table(ground, fp, st, features[feature], heading)
+    else:  # SPEC §6
+        st, branch = crater_table(ground, fp, st, features[feature])
+
+    # SPEC §9 extensions, tested only on positions the table found legal.
+    if st.status == STATUS_OK and hull_grid > 0:
+        st.rays = st.rays + hull_grid * hull_grid
+        if hull_strikes(ground, fp, st.h, hull_grid):
+            st.status = STATUS_BELLY_STRIKE
+    angles = pitch_roll(st.h, 2.0 * half_l, 2.0 * half_w)
+    if st.status == STATUS_OK:
+        if wp.abs(angles[0]) > broadcast(max_pitch, i) or wp.abs(angles[1]) > broadcast(
+            max_roll, i
+        ):
+            st.status = STATUS_TOO_STEEP
+
+    # SPEC §8: an illegal position reports the previous pose, or NaN without one.
+    h = st.h
+    if st.status != STATUS_OK:
+        h = wp.vec4(wp.nan)
+        if previous.shape[0] > 0:
+            h = previous[i]
+        angles = pitch_roll(h, 2.0 * half_l, 2.0 * half_w)
+    heights_out[i] = h
+    y_out[i] = 0.25 * (h[0] + h[1] + h[2] + h[3])
+    pitch_out[i] = angles[0]
+    roll_out[i] = angles[1]
+    status_out[i] = st.status
+    branch_out[i] = branch
+    flags_out[i] = st.flags
+    feature_out[i] = feature
+    rays_out[i] = st.rays

@@ -1,0 +1,111 @@
+"""Feature footprints in kernels: ridge regions (SPEC §5), crater discs (SPEC §6), lookup (§7)."""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+KIND_RIDGE = wp.constant(0)
+KIND_CRATER = wp.constant(1)
+REGION_OUTSIDE = wp.constant(-1)
+REGION_TOP = wp.constant(0)
+
+
+@wp.struct
+class FeatureParams:
+    """One ridge or crater, as the tables read it (host: ``device_scene.feature_table``).
+
+    Attributes:
+        kind: ``KIND_RIDGE`` or ``KIND_CRATER``.
+        cx, cz: centre [m].
+        cos_yaw, sin_yaw: ridge long-axis direction (x') in the (x, z) plane.
+        yaw_deg: ridge yaw ψr [deg], for the sector tests.
+        half_top_length, half_top_width: Lt/2, Wt/2 [m].
+        side_run, end_run: Rs, Re [m].
+        top_height: y_base + H [m].
+        radius: crater radius Rc [m].
+    """
+
+    kind: int
+    cx: float
+    cz: float
+    cos_yaw: float
+    sin_yaw: float
+    yaw_deg: float
+    half_top_length: float
+    half_top_width: float
+    side_run: float
+    end_run: float
+    top_height: float
+    radius: float
+
+
+@wp.func
+def ridge_region(f: FeatureParams, x: float, z: float) -> int:
+    """SPEC §5 region of point (x, z): -1 outside, 0 top, 1 side +z', 2 side -z', 3 end +x', 4 end -x'."""
+    dx = x - f.cx
+    dz = z - f.cz
+    xl = dx * f.cos_yaw + dz * f.sin_yaw
+    zl = -dx * f.sin_yaw + dz * f.cos_yaw
+    u = (wp.abs(xl) - f.half_top_length) / f.end_run
+    v = (wp.abs(zl) - f.half_top_width) / f.side_run
+    if u > 1.0 or v > 1.0:
+        return REGION_OUTSIDE
+    if u <= 0.0 and v <= 0.0:
+        return REGION_TOP
+    if v >= u:  # v > 0 here
+        if zl > 0.0:
+            return 1
+        return 2
+    if xl > 0.0:  # u > v, u > 0
+        return 3
+    return 4
+
+
+@wp.func
+def ridge_face_angle(f: FeatureParams, region: int) -> float:
+    """Outward horizontal normal angle a [deg] of ridge face ``region`` (1..4), SPEC §5 table."""
+    if region == 1:
+        return f.yaw_deg + 90.0
+    if region == 2:
+        return f.yaw_deg + 270.0
+    if region == 3:
+        return f.yaw_deg
+    return f.yaw_deg + 180.0
+
+
+@wp.func
+def crater_inside(f: FeatureParams, x: float, z: float) -> bool:
+    """SPEC §6: a point is inside when its planar distance to the centre is < Rc."""
+    dx = x - f.cx
+    dz = z - f.cz
+    return dx * dx + dz * dz < f.radius * f.radius
+
+
+@wp.func
+def feature_contains(f: FeatureParams, x: float, z: float) -> bool:
+    """SPEC §7 footprint test: ridge regions 0-4, crater open disc."""
+    if f.kind == KIND_RIDGE:
+        return ridge_region(f, x, z) != REGION_OUTSIDE
+    return crater_inside(f, x, z)
+
+
+@wp.func
+def governing_feature(
+    features: wp.array(dtype=FeatureParams), feature_bvh: wp.uint64, x: float, z: float
+) -> int:
+    """SPEC §7: index of the first feature (scene order) whose footprint holds (x, z), or -1.
+
+    Candidates come from a BVH over the footprints' bounding boxes (y in [-1, 1]), so the cost
+    does not grow with the number of features in the scene.
+    """
+    best = -1
+    if features.shape[0] == 0:
+        return best
+    p = wp.vec3(x, 0.0, z)
+    query = wp.bvh_query_aabb(feature_bvh, p, p)
+    candidate = 0
+    while wp.bvh_query_next(query, candidate):
+        if best < 0 or candidate < best:
+            if feature_contains(features[candidate], x, z):
+                best = candidate
+    return best

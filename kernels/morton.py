@@ -1,0 +1,45 @@
+"""Spatial ordering: 2D Morton codes, so neighbouring threads cast rays at neighbouring points."""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+MORTON_BITS = 15  # bits per axis; codes fit a non-negative int32 (radix sort keys)
+
+
+@wp.func
+def spread_bits(v: int) -> int:
+    """Insert a zero bit between each of the low 15 bits of ``v``."""
+    x = v & 0x7FFF
+    x = (x | (x << 8)) & 0x00FF00FF
+    x = (x | (x << 4)) & 0x0F0F0F0F
+    x = (x | (x << 2)) & 0x33333333
+    x = (x | (x << 1)) & 0x55555555
+    return x
+
+
+@wp.func
+def morton_code(x: float, z: float, x0: float, z0: float, inv_cell: float) -> int:
+    fx = wp.clamp((x - x0) * inv_cell, 0.0, 32767.0)
+    fz = wp.clamp((z - z0) * inv_cell, 0.0, 32767.0)
+    if wp.isnan(fx) or wp.isnan(fz):
+        return 0
+    return spread_bits(int(fx)) | (spread_bits(int(fz)) << 1)
+
+
+@wp.kernel
+def morton_keys_kernel(
+    # In:
+    x: wp.array(dtype=float),
+    z: wp.array(dtype=float),
+    x0: float,
+    z0: float,
+    inv_cell: float,
+    # Out (length >= 2 * n for radix_sort_pairs):
+    keys_out: wp.array(dtype=int),
+    order_out: wp.array(dtype=int),
+):
+    """Morton key of point ``i`` (grid cell ``1/inv_cell`` m from ``(x0, z0)``) and identity order."""
+    i = wp.tid()
+    keys_out[i] = morton_code(x[i], z[i], x0, z0, inv_cell)
+    order_out[i] = i

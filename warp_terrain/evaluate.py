@@ -1,0 +1,337 @@
+"""Terrain matching for a whole fleet in one call: ``evaluate(scene, fleet) -> Result``."""
+
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import warp as wp
+
+from .device_scene import DeviceScene, device_scene, resolve_device
+from .fleet import Fleet
+from .kernels.evaluate import evaluate_kernel
+from .ordering import SORT_MIN_COUNT, morton_order
+from .result import Result
+from .scene import Scene
+
+FLEET_FIELDS = ("cx", "cz", "heading_deg", "length", "width", "clearance")
+OUTPUT_FIELDS = ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature", "rays")
+
+#: Vehicles per launch. Bounds device memory (about 80 bytes a vehicle in flight).
+DEFAULT_CHUNK = {"cpu": 1 << 20, "cuda": 1 << 24}
+
+
+@dataclass
+class DeviceResult:
+    """Device output arrays of one launch, each of length n (see :class:`Result`)."""
+
+    heights: wp.array  # vec4
+    y: wp.array
+    pitch: wp.array
+    roll: wp.array
+    status: wp.array
+    branch: wp.array
+    flags: wp.array
+    feature: wp.array
+    rays: wp.array
+
+    @classmethod
+    def allocate(cls, n: int, device) -> DeviceResult:
+        return cls(
+            heights=wp.empty(n, dtype=wp.vec4, device=device),
+            **{k: wp.empty(n, dtype=float, device=device) for k in ("y", "pitch", "roll")},
+            **{
+                k: wp.empty(n, dtype=int, device=device)
+                for k in ("status", "branch", "flags", "feature", "rays")
+            },
+        )
+
+    def view(self, start: int, stop: int) -> DeviceResult:
+        return DeviceResult(**{k: getattr(self, k)[start:stop] for k in OUTPUT_FIELDS})
+
+
+class Evaluator:
+    """Launches the tables for batches of vehicles on one device; buffers are reused.
+
+    Args:
+        scene: the terrain.
+        device: Warp device; ``None`` = CUDA if present, else CPU.
+        samples: K obstruction samples per corner pair (SPEC §3).
+        tol: height tolerance [m] (SPEC §2).
+        hull_check: SPEC §9 hull check on a ``hull_grid`` x ``hull_grid`` lattice.
+        sort: process vehicles in Morton order of their centres (``None``: for large batches).
+        bvh: terrain BVH constructor (see :func:`warp_terrain.device_scene.device_scene`).
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        *,
+        device: str | None = None,
+        samples: int = 16,
+        tol: float = 1e-4,
+        hull_check: bool = False,
+        hull_grid: int = 4,
+        sort: bool | None = None,
+        bvh: str | None = None,
+    ) -> None:
+        if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
+            raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
+        if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 0):
+            raise ValueError(f"tol must be a finite number >= 0 m, got {tol!r}")
+        if hull_check and (not isinstance(hull_grid, int) or hull_grid < 1):
+            raise ValueError(f"hull_grid must be an integer >= 1, got {hull_grid!r}")
+        self.scene = scene
+        self.device = resolve_device(device)
+        self.samples = int(samples)
+        self.tol = float(tol)
+        self.hull_grid = int(hull_grid) if hull_check else 0
+        self.sort = sort
+        self.ds: DeviceScene = device_scene(scene, self.device, bvh)
+        self._empty_vec4 = wp.empty(0, dtype=wp.vec4, device=self.device)
+        self._empty_int = wp.empty(0, dtype=int, device=self.device)
+
+    def launch(
+        self,
+        fleet: dict[str, wp.array],
+        out: DeviceResult,
+        previous: wp.array | None = None,
+        scratch: tuple[wp.array, wp.array] | None = None,
+    ) -> DeviceResult:
+        """Evaluate n vehicles already on the device; no host copies.
+
+        Args:
+            fleet: ``FLEET_FIELDS`` plus ``max_pitch``/``max_roll`` [rad] as float32 arrays of
+                length n or 1.
+            out: output arrays of length n.
+            previous: optional (n,) vec4 previous heights.
+            scratch: optional Morton-sort buffers (see :func:`morton_order`).
+        """
+        n = out.y.shape[0]
+        if n == 0:
+            return out
+        use_sort = (n >= SORT_MIN_COUNT) if self.sort is None else self.sort
+        order = self._empty_int
+        if use_sort and n > 1 and fleet["cx"].shape[0] == n and fleet["cz"].shape[0] == n:
+            order = morton_order(fleet["cx"], fleet["cz"], self.scene.bounds, scratch)
+        ds = self.ds
+        wp.launch(
+            evaluate_kernel,
+            dim=n,
+            inputs=[
+                ds.mesh.id,
+                ds.top,
+                ds.depth,
+                ds.features,
+                wp.uint64(ds.feature_bvh_id),
+                self.tol,
+                self.samples,
+                self.hull_grid,
+                *(fleet[k] for k in FLEET_FIELDS),
+                fleet["max_pitch"],
+                fleet["max_roll"],
+                self._empty_vec4 if previous is None else previous,
+                order,
+            ],
+            outputs=[getattr(out, k) for k in OUTPUT_FIELDS],
+            device=self.device,
+        )
+        return out
+
+    def evaluate(
+        self,
+        fleet: Fleet | dict | Any,
+        *,
+        previous: Result | np.ndarray | None = None,
+        chunk_size: int | None = None,
+        workers: int | None = None,
+    ) -> Result:
+        """Host-array entry point: see :func:`evaluate`."""
+        fleet = Fleet.from_any(fleet)
+        n = len(fleet)
+        prev = _previous_heights(previous, n)
+        result = Result.empty(n)
+        dev = self.device
+        chunk = int(chunk_size or DEFAULT_CHUNK["cuda" if dev.is_cuda else "cpu"])
+        if chunk < 1:
+            raise ValueError(f"chunk_size must be >= 1, got {chunk_size!r}")
+        if dev.is_cuda:
+            self._run_cuda(fleet, prev, result, chunk)
+        else:
+            n_workers = _cpu_workers(workers)
+            # Shards: at most one per worker and chunk; every vehicle is computed on its own,
+            # so the split never changes a result (bit for bit).
+            bounds = _shard_bounds(n, chunk, n_workers)
+            if n_workers > 1 and len(bounds) > 1:
+                self._warm_up()
+                with ThreadPoolExecutor(n_workers) as pool:
+                    list(pool.map(lambda b: self._run_cpu(fleet, prev, result, *b), bounds))
+            else:
+                for b in bounds:
+                    self._run_cpu(fleet, prev, result, *b)
+        return result
+
+    # -- host <-> device -----------------------------------------------------------------------
+
+    def _fleet_arrays(self, fleet: Fleet, start: int, stop: int, device) -> dict[str, wp.array]:
+        cols = {k: fleet.field(k, start, stop) for k in FLEET_FIELDS}
+        cols["max_pitch"] = np.radians(fleet.field("max_pitch_deg", start, stop)).astype(np.float32)
+        cols["max_roll"] = np.radians(fleet.field("max_roll_deg", start, stop)).astype(np.float32)
+        return {
+            k: wp.array(np.ascontiguousarray(v), dtype=float, device=device)
+            for k, v in cols.items()
+        }
+
+    def _run_cpu(self, fleet: Fleet, prev, result: Result, start: int, stop: int) -> None:
+        """CPU: kernels read the fleet and write the result's numpy memory directly (no copies)."""
+        dev = self.device
+        arrays = self._fleet_arrays(fleet, start, stop, dev)
+        out = _wrap_result(result, start, stop, dev)
+        p = None if prev is None else wp.array(prev[start:stop], dtype=wp.vec4, device=dev)
+        self.launch(arrays, out, p)
+
+    def _run_cuda(self, fleet: Fleet, prev, result: Result, chunk: int) -> None:
+        n = len(fleet)
+        dev = self.device
+        size = min(chunk, n)
+        buf = DeviceResult.allocate(size, dev)
+        scratch = (
+            wp.empty(2 * size, dtype=int, device=dev),
+            wp.empty(2 * size, dtype=int, device=dev),
+        )
+        for start in range(0, n, chunk):
+            stop = min(start + chunk, n)
+            arrays = self._fleet_arrays(fleet, start, stop, dev)
+            p = None if prev is None else wp.array(prev[start:stop], dtype=wp.vec4, device=dev)
+            out = buf.view(0, stop - start)
+            self.launch(arrays, out, p, scratch)
+            host = _wrap_result(result, start, stop, "cpu")
+            for k in OUTPUT_FIELDS:
+                wp.copy(getattr(host, k), getattr(out, k))
+        wp.synchronize_device(dev)
+
+    def _warm_up(self) -> None:
+        """Load the kernel module once before threads launch it concurrently."""
+        wp.load_module(evaluate_kernel.module, device=self.device)
+        from .kernels import morton
+
+        wp.load_module(morton, device=self.device)
+
+
+def evaluate(
+    scene: Scene,
+    fleet: Fleet | dict | Any,
+    *,
+    device: str | None = None,
+    samples: int = 16,
+    tol: float = 1e-4,
+    previous: Result | np.ndarray | None = None,
+    hull_check: bool = False,
+    hull_grid: int = 4,
+    max_pitch_deg: float | None = None,
+    max_roll_deg: float | None = None,
+    sort: bool | None = None,
+    chunk_size: int | None = None,
+    workers: int | None = None,
+    bvh: str | None = None,
+) -> Result:
+    """Fit every vehicle of ``fleet`` to the terrain (SPEC §1-§9), all in parallel.
+
+    Args:
+        scene: the terrain and its features.
+        fleet: a :class:`Fleet`, a dict of columns or a DataFrame with ``cx, cz, heading_deg,
+            length, width, clearance`` (optional ``max_pitch_deg, max_roll_deg``); a scalar or
+            length-1 column is shared by all vehicles.
+        device: ``"cpu"``, ``"cuda:N"`` or ``None`` (CUDA if present, else CPU).
+        samples: K obstruction samples per corner pair. tol: height tolerance [m].
+        previous: an earlier :class:`Result` or (V, 4) heights; illegal vehicles report it.
+        hull_check: SPEC §9 hull-strike check on a ``hull_grid`` x ``hull_grid`` lattice.
+        max_pitch_deg, max_roll_deg: fleet-wide limits [deg] (SPEC §9), unless the fleet has
+            its own columns.
+        sort: Morton-order processing (``None``: automatic). Results are in input order.
+        chunk_size: vehicles per launch (bounds memory; default 1M on CPU, 16M on CUDA).
+        workers: CPU threads (default: all cores; 1 = one thread). Results never depend on it.
+        bvh: terrain BVH constructor.
+
+    Returns:
+        :class:`Result` with numpy arrays in the fleet's order.
+    """
+    fleet = Fleet.from_any(fleet)
+    if max_pitch_deg is not None or max_roll_deg is not None:
+        cols = {k: getattr(fleet, k) for k in FLEET_FIELDS}
+        cols["max_pitch_deg"] = fleet.max_pitch_deg if max_pitch_deg is None else max_pitch_deg
+        cols["max_roll_deg"] = fleet.max_roll_deg if max_roll_deg is None else max_roll_deg
+        fleet = Fleet(**cols)
+    ev = _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh)
+    return ev.evaluate(fleet, previous=previous, chunk_size=chunk_size, workers=workers)
+
+
+def _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh) -> Evaluator:
+    key = (
+        "evaluator",
+        resolve_device(device).alias,
+        samples,
+        tol,
+        hull_check,
+        hull_grid,
+        sort,
+        bvh,
+    )
+    ev = scene._device_cache.get(key)
+    if ev is None:
+        ev = Evaluator(
+            scene,
+            device=device,
+            samples=samples,
+            tol=tol,
+            hull_check=hull_check,
+            hull_grid=hull_grid,
+            sort=sort,
+            bvh=bvh,
+        )
+        scene._device_cache[key] = ev
+    return ev
+
+
+def _wrap_result(result: Result, start: int, stop: int, device) -> DeviceResult:
+    """Zero-copy CPU ``wp.array`` views of ``result``'s rows [start, stop)."""
+
+    def wrap(a, dtype):
+        return wp.array(a[start:stop], dtype=dtype, device=device, copy=False)
+
+    return DeviceResult(
+        heights=wrap(result.heights, wp.vec4),
+        **{k: wrap(getattr(result, k), float) for k in ("y", "pitch", "roll")},
+        **{
+            k: wrap(getattr(result, k), int)
+            for k in ("status", "branch", "flags", "feature", "rays")
+        },
+    )
+
+
+def _previous_heights(previous, n: int) -> np.ndarray | None:
+    if previous is None:
+        return None
+    h = previous.heights if isinstance(previous, Result) else np.asarray(previous)
+    if h.shape != (n, 4):
+        raise ValueError(f"previous must be a Result or ({n}, 4) heights, got shape {h.shape}")
+    return np.ascontiguousarray(h, np.float32)
+
+
+def _cpu_workers(workers: int | None) -> int:
+    if workers is None:
+        return os.cpu_count() or 1
+    if not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    return int(workers)
+
+
+def _shard_bounds(n: int, chunk: int, workers: int) -> list[tuple[int, int]]:
+    """[start, stop) ranges: at least ``workers`` shards (when n allows), none over ``chunk``."""
+    pieces = max(math.ceil(n / chunk), min(workers, math.ceil(n / 4096)), 1)
+    edges = np.linspace(0, n, pieces + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]

@@ -1,0 +1,134 @@
+"""A fleet of vehicle configurations as a struct of arrays (SPEC §1)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+REQUIRED = ("cx", "cz", "heading_deg", "length", "width", "clearance")
+OPTIONAL = ("max_pitch_deg", "max_roll_deg")
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """V tank configurations; each field is float32, shape (V,) or (1,) (shared by all).
+
+    Attributes:
+        cx, cz: hull footprint centre [m].
+        heading_deg: heading ψ [deg], from +X toward +Z.
+        length: hull length along the heading [m], > 0.
+        width: hull width [m], > 0.
+        clearance: belly height above the track contact plane [m], >= 0.
+        max_pitch_deg, max_roll_deg: trafficability limits [deg] (SPEC §9); inf = off.
+    """
+
+    cx: np.ndarray
+    cz: np.ndarray
+    heading_deg: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+    clearance: np.ndarray
+    max_pitch_deg: np.ndarray
+    max_roll_deg: np.ndarray
+
+    def __init__(
+        self,
+        cx: Any,
+        cz: Any,
+        heading_deg: Any,
+        length: Any,
+        width: Any,
+        clearance: Any,
+        max_pitch_deg: Any = math.inf,
+        max_roll_deg: Any = math.inf,
+    ) -> None:
+        values = dict(
+            cx=cx,
+            cz=cz,
+            heading_deg=heading_deg,
+            length=length,
+            width=width,
+            clearance=clearance,
+            max_pitch_deg=math.inf if max_pitch_deg is None else max_pitch_deg,
+            max_roll_deg=math.inf if max_roll_deg is None else max_roll_deg,
+        )
+        arrays = {name: _field(name, v) for name, v in values.items()}
+        sizes = {name: len(a) for name, a in arrays.items() if len(a) != 1}
+        if len(set(sizes.values())) > 1:
+            raise ValueError(
+                "fleet fields have mismatched lengths "
+                + ", ".join(f"{k}={n}" for k, n in sizes.items())
+                + " (each must have the fleet's length or length 1)"
+            )
+        for name in ("length", "width"):
+            _check(name, arrays[name], arrays[name] > 0, "must be > 0 m")
+        _check("clearance", arrays["clearance"], arrays["clearance"] >= 0, "must be >= 0 m")
+        for name in OPTIONAL:
+            _check(name, arrays[name], arrays[name] > 0, "must be > 0 deg (inf = off)")
+        for name, a in arrays.items():
+            object.__setattr__(self, name, a)
+
+    def __len__(self) -> int:
+        return max(len(getattr(self, f.name)) for f in fields(self))
+
+    @classmethod
+    def from_any(cls, fleet: Any) -> Fleet:
+        """A Fleet from a Fleet, a mapping of columns, or a pandas DataFrame."""
+        if isinstance(fleet, Fleet):
+            return fleet
+        if hasattr(fleet, "columns") and hasattr(fleet, "to_numpy"):  # DataFrame
+            fleet = {c: fleet[c].to_numpy() for c in fleet.columns}
+        if not isinstance(fleet, Mapping):
+            raise TypeError(
+                f"fleet must be a Fleet, a dict of columns or a DataFrame, got {type(fleet).__name__}"
+            )
+        missing = [k for k in REQUIRED if k not in fleet]
+        if missing:
+            raise ValueError(f"fleet is missing column(s) {missing}; required: {list(REQUIRED)}")
+        unknown = sorted(set(fleet) - set(REQUIRED) - set(OPTIONAL))
+        if unknown:
+            raise ValueError(
+                f"fleet has unknown column(s) {unknown}; allowed: {REQUIRED + OPTIONAL}"
+            )
+        return cls(**{k: fleet[k] for k in REQUIRED + OPTIONAL if k in fleet})
+
+    def field(self, name: str, start: int, stop: int) -> np.ndarray:
+        """Vehicles [start, stop) of field ``name``, or the shared length-1 value."""
+        a = getattr(self, name)
+        return a if len(a) == 1 else a[start:stop]
+
+    def to_dict(self) -> dict[str, np.ndarray]:
+        """Columns broadcast to the fleet's length."""
+        n = len(self)
+        return {f.name: np.broadcast_to(getattr(self, f.name), (n,)) for f in fields(self)}
+
+
+def _field(name: str, value: Any) -> np.ndarray:
+    a = np.asarray(value)
+    if a.ndim == 0:
+        a = a.reshape(1)
+    if a.ndim != 1:
+        raise ValueError(f"fleet field {name!r} must be a scalar or 1-D, got shape {a.shape}")
+    if a.dtype == object or not (
+        np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)
+    ):
+        raise TypeError(f"fleet field {name!r} must be numeric, got dtype {a.dtype}")
+    if len(a) == 0:
+        raise ValueError(f"fleet field {name!r} is empty")
+    a = np.ascontiguousarray(a, np.float32)
+    finite_ok = np.isfinite(a) | (np.isposinf(a) if name in OPTIONAL else False)
+    _check(name, a, finite_ok, "must be finite (no NaN or inf)")
+    return a
+
+
+def _check(name: str, a: np.ndarray, ok: np.ndarray, what: str) -> None:
+    if not np.all(ok):
+        bad = np.flatnonzero(~ok)
+        raise ValueError(
+            f"fleet field {name!r} {what}: {len(bad)} bad value(s), first vehicle {int(bad[0])} "
+            f"= {a[bad[0]]!r}"
+        )

@@ -1,0 +1,45 @@
+"""Morton ordering of query points / vehicle centres on the device (no host round trip)."""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .kernels.morton import morton_keys_kernel
+
+#: Below this many queries the sort costs more than the coherence it buys (benchmarks/).
+SORT_MIN_COUNT = 8192
+
+
+def morton_order(
+    x: wp.array,
+    z: wp.array,
+    bounds: tuple[tuple[float, float], tuple[float, float]],
+    scratch: tuple[wp.array, wp.array] | None = None,
+) -> wp.array:
+    """Device ``int32`` permutation visiting points (x[i], z[i]) in Morton order.
+
+    Args:
+        x, z: (n,) float32 arrays on one device.
+        bounds: ``((xmin, zmin), (xmax, zmax))`` the codes are quantised over [m].
+        scratch: optional preallocated ``(keys, order)`` int32 arrays of length >= 2n.
+
+    Returns:
+        (n,) int32 view of the sorted order.
+    """
+    n = x.shape[0]
+    dev = x.device
+    (x0, z0), (x1, z1) = bounds
+    extent = max(x1 - x0, z1 - z0, 1e-6)
+    inv_cell = 32767.0 / extent
+    if scratch is None or scratch[0].shape[0] < 2 * n:
+        scratch = (wp.empty(2 * n, dtype=int, device=dev), wp.empty(2 * n, dtype=int, device=dev))
+    keys, order = scratch
+    wp.launch(
+        morton_keys_kernel,
+        dim=n,
+        inputs=[x, z, float(x0), float(z0), float(inv_cell)],
+        outputs=[keys, order],
+        device=dev,
+    )
+    wp.utils.radix_sort_pairs(keys, order, n)
+    return order[:n]
