@@ -96,15 +96,15 @@ def ridge_table(
 @wp.func
 def crater_table(ground: Ground, fp: Footprint, st: TableState, f: FeatureParams):
     """SPEC §6: the crater table for a vehicle whose centre is inside crater ``f``. Returns (state, branch)."""
-    inside_count = 0
-    inside_mask = 0
+    inside_count = int(0)
+    inside_mask = int(0)
     for k in range(4):
         if crater_inside(f, fp.px[k], fp.pz[k]):
             inside_count += 1
             inside_mask = inside_mask | (1 << k)
     # lowest-id outside corners o < q (when there are any)
-    o = -1
-    q = -1
+    o = int(-1)
+    q = int(-1)
     for k in range(4):
         if (inside_mask & (1 << k)) == 0:
             if o < 0:
@@ -116,7 +116,7 @@ def crater_table(ground: Ground, fp: Footprint, st: TableState, f: FeatureParams
     if inside_count == 0:  # §6.3 |I| = 0 [gap]: normal terrain
         return settle(fp, st), BRANCH_CRATER_IN_0
     if inside_count == 1:
-        v = 0
+        v = int(0)
         for k in range(4):
             if (inside_mask & (1 << k)) != 0:
                 v = k
@@ -159,6 +159,77 @@ def pitch_roll(h: wp.vec4, length: float, width: float) -> wp.vec2:
     return wp.vec2(pitch, roll)
 
 
+@wp.func
+def match_vehicle(
+    ground: Ground,
+    features: wp.array(dtype=FeatureParams),
+    feature_bvh: wp.uint64,
+    hull_grid: int,
+    c: wp.vec2,
+    heading: float,
+    length: float,
+    width: float,
+    clearance: float,
+    max_pitch: float,
+    max_roll: float,
+):
+    """SPEC §1-§9 for one vehicle (centre ``c`` [m], heading [deg], sizes [m], limits [rad]).
+
+    Returns ``(state, branch, feature, angles)`` with ``angles = (pitch, roll)`` [rad] of the
+    table's heights; the caller applies SPEC §8's previous-pose rule.
+    """
+    # SPEC §1: corners from centre, heading, length and width.
+    psi = wp.radians(heading)
+    fwd = wp.vec2(wp.cos(psi), wp.sin(psi))
+    right = wp.vec2(-fwd[1], fwd[0])
+    half_l = 0.5 * length
+    half_w = 0.5 * width
+    p0 = c + half_l * fwd - half_w * right
+    p1 = c + half_l * fwd + half_w * right
+    p2 = c - half_l * fwd - half_w * right
+    p3 = c - half_l * fwd + half_w * right
+    fp = Footprint()
+    fp.px = wp.vec4(p0[0], p1[0], p2[0], p3[0])
+    fp.pz = wp.vec4(p0[1], p1[1], p2[1], p3[1])
+    fp.clearance = clearance
+
+    # SPEC §7: the governing feature (first in scene order holding the centre).
+    feature = governing_feature(features, feature_bvh, c[0], c[1])
+
+    # SPEC §2: the four corner rays; a miss is NO_GROUND before any table runs.
+    fp.g = wp.vec4(
+        ray_height(ground, p0[0], p0[1]),
+        ray_height(ground, p1[0], p1[1]),
+        ray_height(ground, p2[0], p2[1]),
+        ray_height(ground, p3[0], p3[1]),
+    )
+    st = TableState()
+    st.h = fp.g
+    st.status = STATUS_OK
+    st.flags = 0
+    st.rays = 4
+    branch = BRANCH_NORMAL
+    if wp.isnan(fp.g[0]) or wp.isnan(fp.g[1]) or wp.isnan(fp.g[2]) or wp.isnan(fp.g[3]):
+        st.status = STATUS_NO_GROUND
+    elif feature < 0:  # SPEC §4 normal terrain
+        st = settle(fp, st)
+    elif features[feature].kind == KIND_RIDGE:  # SPEC §5
+        st, branch = ridge_table(ground, fp, st, features[feature], heading)
+    else:  # SPEC §6
+        st, branch = crater_table(ground, fp, st, features[feature])
+
+    # SPEC §9 extensions, tested only on positions the table found legal.
+    if st.status == STATUS_OK and hull_grid > 0:
+        st.rays = st.rays + hull_grid * hull_grid
+        if hull_strikes(ground, fp, st.h, hull_grid):
+            st.status = STATUS_BELLY_STRIKE
+    angles = pitch_roll(st.h, length, width)
+    if st.status == STATUS_OK:
+        if wp.abs(angles[0]) > max_pitch or wp.abs(angles[1]) > max_roll:
+            st.status = STATUS_TOO_STEEP
+    return st, branch, feature, angles
+
+
 @wp.kernel
 def evaluate_kernel(
     # Terrain:
@@ -198,60 +269,21 @@ def evaluate_kernel(
     if order.shape[0] > 0:
         i = order[t]
     ground = make_ground(mesh, top, depth, tol, samples)
-
-    # SPEC §1: corners from centre, heading, length and width.
-    c = wp.vec2(broadcast(cx, i), broadcast(cz, i))
-    heading = broadcast(heading_deg, i)
-    psi = wp.radians(heading)
-    fwd = wp.vec2(wp.cos(psi), wp.sin(psi))
-    right = wp.vec2(-fwd[1], fwd[0])
-    half_l = 0.5 * broadcast(length, i)
-    half_w = 0.5 * broadcast(width, i)
-    p0 = c + half_l * fwd - half_w * right
-    p1 = c + half_l * fwd + half_w * right
-    p2 = c - half_l * fwd - half_w * right
-    p3 = c - half_l * fwd + half_w * right
-    fp = Footprint()
-    fp.px = wp.vec4(p0[0], p1[0], p2[0], p3[0])
-    fp.pz = wp.vec4(p0[1], p1[1], p2[1], p3[1])
-    fp.clearance = broadcast(clearance, i)
-
-    # SPEC §7: the governing feature (first in scene order holding the centre).
-    feature = governing_feature(features, feature_bvh, c[0], c[1])
-
-    # SPEC §2: the four corner rays; a miss is NO_GROUND before any table runs.
-    fp.g = wp.vec4(
-        ray_height(ground, p0[0], p0[1]),
-        ray_height(ground, p1[0], p1[1]),
-        ray_height(ground, p2[0], p2[1]),
-        ray_height(ground, p3[0], p3[1]),
+    length_i = broadcast(length, i)
+    width_i = broadcast(width, i)
+    st, branch, feature, angles = match_vehicle(
+        ground,
+        features,
+        feature_bvh,
+        hull_grid,
+        wp.vec2(broadcast(cx, i), broadcast(cz, i)),
+        broadcast(heading_deg, i),
+        length_i,
+        width_i,
+        broadcast(clearance, i),
+        broadcast(max_pitch, i),
+        broadcast(max_roll, i),
     )
-    st = TableState()
-    st.h = fp.g
-    st.status = STATUS_OK
-    st.flags = 0
-    st.rays = 4
-    branch = BRANCH_NORMAL
-    if wp.isnan(fp.g[0]) or wp.isnan(fp.g[1]) or wp.isnan(fp.g[2]) or wp.isnan(fp.g[3]):
-        st.status = STATUS_NO_GROUND
-    elif feature < 0:  # SPEC §4 normal terrain
-        st = settle(fp, st)
-    elif features[feature].kind == KIND_RIDGE:  # SPEC §5
-        st, branch = ridge_table(ground, fp, st, features[feature], heading)
-    else:  # SPEC §6
-        st, branch = crater_table(ground, fp, st, features[feature])
-
-    # SPEC §9 extensions, tested only on positions the table found legal.
-    if st.status == STATUS_OK and hull_grid > 0:
-        st.rays = st.rays + hull_grid * hull_grid
-        if hull_strikes(ground, fp, st.h, hull_grid):
-            st.status = STATUS_BELLY_STRIKE
-    angles = pitch_roll(st.h, 2.0 * half_l, 2.0 * half_w)
-    if st.status == STATUS_OK:
-        if wp.abs(angles[0]) > broadcast(max_pitch, i) or wp.abs(angles[1]) > broadcast(
-            max_roll, i
-        ):
-            st.status = STATUS_TOO_STEEP
 
     # SPEC §8: an illegal position reports the previous pose, or NaN without one.
     h = st.h
@@ -259,7 +291,7 @@ def evaluate_kernel(
         h = wp.vec4(wp.nan)
         if previous.shape[0] > 0:
             h = previous[i]
-        angles = pitch_roll(h, 2.0 * half_l, 2.0 * half_w)
+        angles = pitch_roll(h, length_i, width_i)
     heights_out[i] = h
     y_out[i] = 0.25 * (h[0] + h[1] + h[2] + h[3])
     pitch_out[i] = angles[0]

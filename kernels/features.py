@@ -98,12 +98,12 @@ def governing_feature(
     Candidates come from a BVH over the footprints' bounding boxes (y in [-1, 1]), so the cost
     does not grow with the number of features in the scene.
     """
-    best = -1
+    best = int(-1)
     if features.shape[0] == 0:
         return best
     p = wp.vec3(x, 0.0, z)
     query = wp.bvh_query_aabb(feature_bvh, p, p)
-    candidate = 0
+    candidate = int(0)
     while wp.bvh_query_next(query, candidate):
         if best < 0 or candidate < best:
             if feature_contains(features[candidate], x, z):

@@ -299,7 +299,7 @@ def crater_all_inside(ground: Ground, fp: Footprint, st: TableState) -> TableSta
     """SPEC §6.2: all four corners inside the rim."""
     g = fp.g
     # a. T = the corner with the highest ground (tie: lowest id); keep the three lower points.
-    t = 0
+    t = int(0)
     for k in range(1, 4):
         if g[k] > g[t]:
             t = k

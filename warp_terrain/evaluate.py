@@ -334,4 +334,4 @@ def _shard_bounds(n: int, chunk: int, workers: int) -> list[tuple[int, int]]:
     """[start, stop) ranges: at least ``workers`` shards (when n allows), none over ``chunk``."""
     pieces = max(math.ceil(n / chunk), min(workers, math.ceil(n / 4096)), 1)
     edges = np.linspace(0, n, pieces + 1).round().astype(int)
-    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
