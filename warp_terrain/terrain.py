@@ -1,0 +1,523 @@
+"""Pure-numpy terrain builders: heightfield grids, crater refinement, ridge frusta, a numpy ray.
+
+Everything here works on plain arrays (float64 inside, float32 ``(N, 3)`` vertices and int32
+``(M, 3)`` faces at the boundary) and knows nothing about ``Scene``; ``Scene.from_heightmap``
+and ``Scene.from_mesh`` call these.
+
+Heightfield convention: ``heights[iz, ix]`` is the ground at ``x = origin[0] + ix*cell``,
+``z = origin[1] + iz*cell`` (rows run along +Z, columns along +X). Every grid cell is split
+along its diagonal from ``(ix, iz)`` to ``(ix+1, iz+1)``; :func:`grid_height` evaluates exactly
+that piecewise-linear surface, which is what "the base terrain's height" means for a
+heightfield scene (SPEC §5 ``y_base``, SPEC §6 ``y_ground``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from .features import Crater, Ridge
+
+#: Default fine cells per crater radius in the refined patches (fine cell <= Rc / 16).
+DEFAULT_CRATER_CELLS = 16
+
+
+# ----------------------------------------------------------------------------- heightfields
+
+
+def check_heights(heights: np.ndarray, name: str = "heights") -> np.ndarray:
+    """Validate a heightfield: 2-D, real numeric, at least 2x2, finite. Returns float64."""
+    h = np.asarray(heights)
+    if h.dtype == object or not (
+        np.issubdtype(h.dtype, np.floating) or np.issubdtype(h.dtype, np.integer)
+    ):
+        raise TypeError(f"{name} must be a real numeric array, got dtype {h.dtype}")
+    if h.dtype == np.bool_:
+        raise TypeError(f"{name} must be a real numeric array, got dtype bool")
+    if h.ndim != 2:
+        raise ValueError(f"{name} must be 2-D (nz, nx), got shape {h.shape}")
+    if h.shape[0] < 2 or h.shape[1] < 2:
+        raise ValueError(f"{name} needs at least 2x2 samples, got shape {h.shape}")
+    h = np.asarray(h, np.float64)
+    if not np.isfinite(h).all():
+        raise ValueError(f"{name} contain NaN or inf")
+    return h
+
+
+def check_positive(name: str, value: object) -> float:
+    """A finite number > 0 (not bool), else TypeError/ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if v <= 0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    return v
+
+
+def check_pair(name: str, value: object) -> tuple[float, float]:
+    """A pair of finite numbers ``(x, z)``."""
+    if not isinstance(value, (tuple, list, np.ndarray)) or len(value) != 2:
+        raise TypeError(f"{name} must be a pair [x, z] of numbers, got {value!r}")
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise TypeError(f"{name} must be a pair [x, z] of numbers, got {value!r}")
+        if not math.isfinite(float(v)):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+        out.append(float(v))
+    return out[0], out[1]
+
+
+def grid_vertices(heights: np.ndarray, cell: float, origin: tuple[float, float]) -> np.ndarray:
+    """(nz*nx, 3) float64 vertices of a heightfield, row-major over ``(iz, ix)``."""
+    nz, nx = heights.shape
+    xs = origin[0] + cell * np.arange(nx, dtype=np.float64)
+    zs = origin[1] + cell * np.arange(nz, dtype=np.float64)
+    v = np.empty((nz, nx, 3), np.float64)
+    v[..., 0] = xs[None, :]
+    v[..., 1] = heights
+    v[..., 2] = zs[:, None]
+    return v.reshape(-1, 3)
+
+
+def grid_faces(nz: int, nx: int, keep: np.ndarray | None = None, offset: int = 0) -> np.ndarray:
+    """(2*cells, 3) int64 up-facing triangles of an ``nz x nx`` vertex grid.
+
+    ``keep``: optional (nz-1, nx-1) bool mask of the cells to triangulate.
+    Cell ``(iz, ix)`` gives ``(a, c, d)`` and ``(a, d, b)`` with ``a=(ix,iz)``, ``b=(ix+1,iz)``,
+    ``c=(ix,iz+1)``, ``d=(ix+1,iz+1)``: split along the a-d diagonal.
+    """
+    iz, ix = np.meshgrid(np.arange(nz - 1), np.arange(nx - 1), indexing="ij")
+    if keep is not None:
+        iz, ix = iz[keep], ix[keep]
+    a = (iz * nx + ix).ravel() + offset
+    b, c = a + 1, a + nx
+    d = c + 1
+    t1 = np.stack([a, c, d], axis=1)
+    t2 = np.stack([a, d, b], axis=1)
+    return np.stack([t1, t2], axis=1).reshape(-1, 3)
+
+
+def grid_height(
+    heights: np.ndarray, cell: float, origin: tuple[float, float], x: np.ndarray, z: np.ndarray
+) -> np.ndarray:
+    """The triangulated heightfield's height at ``(x, z)`` (float64; NaN outside the grid)."""
+    x = np.asarray(x, np.float64)
+    z = np.asarray(z, np.float64)
+    nz, nx = heights.shape
+    gx = (x - origin[0]) / cell
+    gz = (z - origin[1]) / cell
+    inside = (gx >= 0) & (gx <= nx - 1) & (gz >= 0) & (gz <= nz - 1)
+    ix = np.clip(np.floor(np.where(inside, gx, 0)).astype(np.int64), 0, nx - 2)
+    iz = np.clip(np.floor(np.where(inside, gz, 0)).astype(np.int64), 0, nz - 2)
+    fx, fz = gx - ix, gz - iz
+    h00, h10 = heights[iz, ix], heights[iz, ix + 1]
+    h01, h11 = heights[iz + 1, ix], heights[iz + 1, ix + 1]
+    upper = h00 + fz * (h01 - h00) + fx * (h11 - h01)  # triangle a, c, d (fz >= fx)
+    lower = h00 + fx * (h10 - h00) + fz * (h11 - h10)  # triangle a, d, b (fx > fz)
+    return np.where(inside, np.where(fz >= fx, upper, lower), np.nan)
+
+
+def flat_heights(nz: int, nx: int, height: float = 0.0) -> np.ndarray:
+    """A constant heightfield."""
+    return np.full((nz, nx), float(height), np.float64)
+
+
+def noise_heights(
+    nz: int,
+    nx: int,
+    cell: float,
+    origin: tuple[float, float],
+    *,
+    amplitude: float,
+    wavelength: float,
+    seed: int,
+    height: float = 0.0,
+) -> np.ndarray:
+    """Deterministic rolling ground: a seeded sum of plane waves, ``|h - height| <= amplitude``.
+
+    Three octaves (wavelength, /2, /4; weights 1, 1/2, 1/4) of four waves each, with random
+    directions, phases and wavelengths jittered by x[0.8, 1.25]. Only numpy's ``default_rng(seed)``
+    is used, so the result is the same on every machine.
+    """
+    rng = np.random.default_rng(int(seed))
+    xs = origin[0] + cell * np.arange(nx, dtype=np.float64)
+    zs = origin[1] + cell * np.arange(nz, dtype=np.float64)
+    h = np.zeros((nz, nx), np.float64)
+    total = 0.0
+    for octave in range(3):
+        weight = 0.5**octave
+        for _ in range(4):
+            theta = rng.uniform(0, 2 * np.pi)
+            lam = wavelength / 2**octave * rng.uniform(0.8, 1.25)
+            phase = rng.uniform(0, 2 * np.pi)
+            k = 2 * np.pi / lam
+            # sin(a + b) separably: an outer product instead of a full (nz, nx) argument.
+            ax = k * np.cos(theta) * xs
+            az = k * np.sin(theta) * zs + phase
+            h += weight * (np.outer(np.cos(az), np.sin(ax)) + np.outer(np.sin(az), np.cos(ax)))
+            total += weight
+    return height + amplitude * h / total
+
+
+# ----------------------------------------------------------------------------- ridges
+
+
+def frustum_mesh(ridge: Ridge, y_base: float) -> tuple[np.ndarray, np.ndarray]:
+    """A closed frustum for a ridge (SPEC §5): top, four planar faces, bottom at ``y_base``.
+
+    Returns ``(vertices (8, 3) float64, faces (K, 3) int64)``; triangles of zero area (a top of
+    zero length or width) are dropped. Faces 1-4 are exactly SPEC's regions 1-4.
+    """
+    lt, wt = ridge.top_length / 2, ridge.top_width / 2
+    lb, wb = lt + ridge.end_run, wt + ridge.side_run
+    yaw = math.radians(ridge.yaw_deg)
+    c, s = math.cos(yaw), math.sin(yaw)
+    # local (x', z') corners, counter-clockwise seen from above: (-,-), (+,-), (+,+), (-,+)
+    signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], np.float64)
+    top = signs * [lt, wt]
+    bot = signs * [lb, wb]
+    loc = np.concatenate([top, bot])  # 0..3 top, 4..7 bottom
+    # x = cx + x' cos - z' sin ; z = cz + x' sin + z' cos  (inverse of SPEC's local frame)
+    v = np.empty((8, 3), np.float64)
+    v[:, 0] = ridge.cx + loc[:, 0] * c - loc[:, 1] * s
+    v[:, 2] = ridge.cz + loc[:, 0] * s + loc[:, 1] * c
+    v[:4, 1] = y_base + ridge.height
+    v[4:, 1] = y_base
+    quads = [
+        (0, 3, 2, 1),  # top (up)
+        (3, 7, 6, 2),  # face 1, +z'
+        (1, 5, 4, 0),  # face 2, -z'
+        (2, 6, 5, 1),  # face 3, +x'
+        (0, 4, 7, 3),  # face 4, -x'
+        (4, 5, 6, 7),  # bottom (down)
+    ]
+    tris = []
+    for a, b, cc, d in quads:
+        tris += [(a, b, cc), (a, cc, d)]
+    f = np.array(tris, np.int64)
+    area = np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    return v, f[area > 1e-12]
+
+
+# ----------------------------------------------------------------------------- craters
+
+
+def crater_offsets(craters: Sequence[Crater], x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Sum of the craters' SPEC §6 offsets at ``(x, z)`` (float64)."""
+    out = np.zeros(np.shape(x), np.float64)
+    for cr in craters:
+        out += cr.offset(x, z)
+    return out
+
+
+def fine_cell(craters: Sequence[Crater], cell: float, crater_cells: int) -> float:
+    """Target fine cell [m] for a patch: <= Rc / crater_cells and <= 2 wr / crater_cells."""
+    sizes = [cell] + [cr.radius / crater_cells for cr in craters]
+    sizes += [2 * cr.rim_width / crater_cells for cr in craters if cr.rim_height > 0]
+    return min(sizes)
+
+
+def _crater_patches(
+    craters: Sequence[Crater], cell: float, origin: tuple[float, float], nz: int, nx: int
+) -> list[tuple[int, int, int, int, list[Crater]]]:
+    """Rectangles of coarse cells ``(ix0, iz0, ix1, iz1, craters)`` to refine, merged so that no
+    two share a cell (touching along an edge is fine: both interpolate that edge linearly)."""
+    rects = []
+    for cr in craters:
+        r = cr.radius + cr.rim_width + cell
+        ix0 = max(int(math.floor((cr.cx - r - origin[0]) / cell)), 0)
+        iz0 = max(int(math.floor((cr.cz - r - origin[1]) / cell)), 0)
+        ix1 = min(int(math.ceil((cr.cx + r - origin[0]) / cell)), nx - 1)
+        iz1 = min(int(math.ceil((cr.cz + r - origin[1]) / cell)), nz - 1)
+        rects.append([ix0, iz0, ix1, iz1, [cr]])
+    merged = True
+    while merged:  # a few rectangles; merge any two that overlap in area
+        merged = False
+        for i in range(len(rects)):
+            for j in range(i + 1, len(rects)):
+                a, b = rects[i], rects[j]
+                if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+                    rects[i] = [
+                        min(a[0], b[0]),
+                        min(a[1], b[1]),
+                        max(a[2], b[2]),
+                        max(a[3], b[3]),
+                        a[4] + b[4],
+                    ]
+                    del rects[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return [tuple(r) for r in rects]
+
+
+def _patch_mesh(
+    heights: np.ndarray,
+    cell: float,
+    origin: tuple[float, float],
+    rect: tuple[int, int, int, int, list[Crater]],
+    all_craters: Sequence[Crater],
+    crater_cells: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fine grid over one patch; boundary vertices on the coarse edges, linearly interpolated."""
+    ix0, iz0, ix1, iz1, crs = rect
+    nz_c, nx_c = heights.shape
+    fine = fine_cell(crs, cell, crater_cells)
+    n = max(1, int(math.ceil(cell / fine - 1e-9)))  # fine cells per coarse cell
+    nx_f, nz_f = n * (ix1 - ix0) + 1, n * (iz1 - iz0) + 1
+    xs = origin[0] + cell * (ix0 + np.arange(nx_f) / n)
+    zs = origin[1] + cell * (iz0 + np.arange(nz_f) / n)
+    xs[::n] = origin[0] + cell * np.arange(ix0, ix1 + 1)  # bit-equal to the coarse vertices
+    zs[::n] = origin[1] + cell * np.arange(iz0, iz1 + 1)
+    X, Z = np.meshgrid(xs, zs)
+    base = grid_height(heights, cell, origin, X, Z)
+    # craters that reach this patch (a neighbour's rim may, though its centre lies elsewhere)
+    near = [
+        cr
+        for cr in all_craters
+        if cr.cx + cr.radius + cr.rim_width >= xs[0]
+        and cr.cx - cr.radius - cr.rim_width <= xs[-1]
+        and cr.cz + cr.radius + cr.rim_width >= zs[0]
+        and cr.cz - cr.radius - cr.rim_width <= zs[-1]
+    ]
+    Y = base + crater_offsets(near, X, Z)
+    # Patch boundary on interior coarse edges: the coarse surface (linear along each edge),
+    # which is `base` there; edges on the terrain's outer boundary keep the exact value.
+    if ix0 > 0:
+        Y[:, 0] = base[:, 0]
+    if ix1 < nx_c - 1:
+        Y[:, -1] = base[:, -1]
+    if iz0 > 0:
+        Y[0, :] = base[0, :]
+    if iz1 < nz_c - 1:
+        Y[-1, :] = base[-1, :]
+    v = np.stack([X, Y, Z], axis=-1).reshape(-1, 3)
+    return v, grid_faces(nz_f, nx_f)
+
+
+# ----------------------------------------------------------------------------- scene arrays
+
+
+def check_inside(features: Sequence[Ridge | Crater], bounds, tol: float = 1e-9) -> None:
+    """ValueError unless every feature's footprint lies inside ``bounds`` ((x0, z0), (x1, z1))."""
+    (x0, z0), (x1, z1) = bounds
+    for i, f in enumerate(features):
+        a = f.footprint_aabb()
+        if a[0] < x0 - tol or a[1] < z0 - tol or a[2] > x1 + tol or a[3] > z1 + tol:
+            raise ValueError(
+                f"features[{i}] ({f.kind} at cx={f.cx:g}, cz={f.cz:g}): footprint "
+                f"x [{a[0]:g}, {a[2]:g}] z [{a[1]:g}, {a[3]:g}] is not inside the terrain "
+                f"bounds x [{x0:g}, {x1:g}] z [{z0:g}, {z1:g}]"
+            )
+
+
+def resolve_ridges(features, ground) -> list:
+    """Features with every ridge's ``y_base=None`` replaced by ``ground(cx, cz)``."""
+    out = []
+    for f in features:
+        if isinstance(f, Ridge) and f.y_base is None:
+            y = float(np.asarray(ground(np.array([f.cx]), np.array([f.cz])))[0])
+            if not math.isfinite(y):
+                raise ValueError(f"ridge at ({f.cx:g}, {f.cz:g}): no base terrain at its centre")
+            f = dataclasses.replace(f, y_base=y)
+        out.append(f)
+    return out
+
+
+def append_ridges(vertices: np.ndarray, faces: np.ndarray, features) -> tuple:
+    """Append a frustum per ridge (``y_base`` must be resolved) to a float64 mesh."""
+    vs, fs, n = [vertices], [faces], len(vertices)
+    for f in features:
+        if isinstance(f, Ridge):
+            v, t = frustum_mesh(f, f.y_base)
+            vs.append(v)
+            fs.append(t + n)
+            n += len(v)
+    return np.concatenate(vs), np.concatenate(fs)
+
+
+def heightfield_arrays(
+    heights: np.ndarray,
+    cell: float,
+    origin: tuple[float, float],
+    features: Sequence[Ridge | Crater],
+    *,
+    crater_cells: int = DEFAULT_CRATER_CELLS,
+) -> tuple[np.ndarray, np.ndarray, list]:
+    """Build the mesh of a heightfield scene: ground, refined crater patches, ridge frusta.
+
+    Returns ``(vertices (N, 3) float64, faces (M, 3) int64, features)`` with ridge ``y_base``
+    resolved. Craters are carved into fine patches that replace the coarse cells of a square
+    (crater + rim + one cell); ridges are appended as closed frusta.
+    """
+    nz, nx = heights.shape
+    bounds = (
+        (origin[0], origin[1]),
+        (origin[0] + cell * (nx - 1), origin[1] + cell * (nz - 1)),
+    )
+    check_inside(features, bounds)
+    features = resolve_ridges(features, lambda x, z: grid_height(heights, cell, origin, x, z))
+    craters = [f for f in features if isinstance(f, Crater)]
+    rects = _crater_patches(craters, cell, origin, nz, nx)
+    keep = np.ones((nz - 1, nx - 1), bool)
+    for ix0, iz0, ix1, iz1, _ in rects:
+        keep[iz0:iz1, ix0:ix1] = False
+    vs = [grid_vertices(heights, cell, origin)]
+    fs = [grid_faces(nz, nx, keep)]
+    n = len(vs[0])
+    for rect in rects:
+        v, f = _patch_mesh(heights, cell, origin, rect, craters, crater_cells)
+        vs.append(v)
+        fs.append(f + n)
+        n += len(v)
+    v, f = append_ridges(np.concatenate(vs), np.concatenate(fs), features)
+    return v, f, features
+
+
+# ----------------------------------------------------------------------------- numpy ray
+
+
+def raycast_down(
+    vertices: np.ndarray, faces: np.ndarray, x: np.ndarray, z: np.ndarray, *, chunk: int = 1 << 21
+) -> np.ndarray:
+    """Float64 vertical ray (SPEC §2) in numpy: the highest surface at each ``(x, z)``, NaN on a miss.
+
+    Triangles are bucketed on a uniform xz grid; a point tests the triangles of its bucket with
+    closed (edge-inclusive, 1e-9 relative slack) barycentric tests, so shared edges never leak.
+    Degenerate (zero xz-area) triangles are ignored (a vertical wall is never "the ground").
+    """
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    x = np.asarray(x, np.float64)
+    z = np.asarray(z, np.float64)
+    shape = np.broadcast_shapes(x.shape, z.shape)
+    x, z = np.broadcast_to(x, shape).ravel(), np.broadcast_to(z, shape).ravel()
+    out = np.full(x.shape, -np.inf)
+    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    det = (p1[:, 0] - p0[:, 0]) * (p2[:, 2] - p0[:, 2]) - (p2[:, 0] - p0[:, 0]) * (
+        p1[:, 2] - p0[:, 2]
+    )
+    ok = np.abs(det) > 1e-14
+    p0, p1, p2, det = p0[ok], p1[ok], p2[ok], det[ok]
+    if len(det) == 0 or len(x) == 0:
+        return np.full(shape, np.nan)
+    lo = np.minimum(np.minimum(p0, p1), p2)[:, [0, 2]]
+    hi = np.maximum(np.maximum(p0, p1), p2)[:, [0, 2]]
+    ext = hi - lo
+    bin_size = max(float(np.median(np.maximum(ext[:, 0], ext[:, 1]))) * 2.0, 1e-6)
+    g0 = lo.min(axis=0)
+    nb = np.maximum(((hi.max(axis=0) - g0) / bin_size).astype(np.int64) + 1, 1)
+    b_lo = np.clip(((lo - g0) / bin_size).astype(np.int64), 0, nb - 1)
+    b_hi = np.clip(((hi - g0) / bin_size).astype(np.int64), 0, nb - 1)
+    # expand each triangle into the buckets its bbox covers
+    cnt = (b_hi[:, 0] - b_lo[:, 0] + 1) * (b_hi[:, 1] - b_lo[:, 1] + 1)
+    tri = np.repeat(np.arange(len(cnt)), cnt)
+    k = np.arange(len(tri)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    w = (b_hi[:, 0] - b_lo[:, 0] + 1)[tri]
+    bx = b_lo[tri, 0] + k % w
+    bz = b_lo[tri, 1] + k // w
+    key = bz * nb[0] + bx
+    order = np.argsort(key, kind="stable")
+    tri_sorted = tri[order]
+    starts = np.searchsorted(key[order], np.arange(nb[0] * nb[1] + 1))
+    eps = 1e-9
+    for s in range(0, len(x), max(1, chunk // 8)):
+        qx, qz = x[s : s + chunk // 8], z[s : s + chunk // 8]
+        qbx = np.floor((qx - g0[0]) / bin_size).astype(np.int64)
+        qbz = np.floor((qz - g0[1]) / bin_size).astype(np.int64)
+        valid = (qbx >= 0) & (qbx < nb[0]) & (qbz >= 0) & (qbz < nb[1])
+        qkey = np.where(valid, qbz * nb[0] + qbx, 0)
+        a, b = starts[qkey], starts[qkey + 1]
+        c = np.where(valid, b - a, 0)
+        q = np.repeat(np.arange(len(qx)), c)
+        t = tri_sorted[np.repeat(a, c) + np.arange(len(q)) - np.repeat(np.cumsum(c) - c, c)]
+        px, pz = qx[q], qz[q]
+        P0, P1, P2, D = p0[t], p1[t], p2[t], det[t]
+        l1 = ((px - P0[:, 0]) * (P2[:, 2] - P0[:, 2]) - (P2[:, 0] - P0[:, 0]) * (pz - P0[:, 2])) / D
+        l2 = ((P1[:, 0] - P0[:, 0]) * (pz - P0[:, 2]) - (px - P0[:, 0]) * (P1[:, 2] - P0[:, 2])) / D
+        hit = (l1 >= -eps) & (l2 >= -eps) & (l1 + l2 <= 1 + eps)
+        y = P0[:, 1] + l1 * (P1[:, 1] - P0[:, 1]) + l2 * (P2[:, 1] - P0[:, 1])
+        seg = out[s : s + chunk // 8]
+        np.maximum.at(seg, q[hit], y[hit])
+    out[~np.isfinite(out)] = np.nan
+    return out.reshape(shape)
+
+
+# ----------------------------------------------------------------------------- scattering
+
+
+def scatter_features(
+    bounds: tuple[tuple[float, float], tuple[float, float]],
+    n_ridges: int,
+    n_craters: int,
+    *,
+    seed: int = 0,
+    margin: float = 10.0,
+    gap: float = 5.0,
+    yaws: Sequence[float] = (0, 15, 30, 45, 60, 90, 120, 135, 150),
+    max_tries: int = 100_000,
+) -> list[Ridge | Crater]:
+    """Deterministically place non-overlapping ridges then craters inside ``bounds``.
+
+    Footprints (their bounding circles, rims included, plus ``gap``) never overlap and stay
+    ``margin`` inside the bounds. Ridges: top 10-40 x 2-5 m, height 0.8-2.5 m, runs 2-8 m,
+    yaws from ``yaws``, ``y_base=None``. Craters: radius 2-7 m, depth 0.15-0.35 Rc, every second
+    one with a rim (0.1-0.4 m high, 0.8-2 m wide). Used to write ``scenes/proving_ground.toml``.
+    """
+    rng = np.random.default_rng(seed)
+    (x0, z0), (x1, z1) = bounds
+    placed: list[tuple[float, float, float]] = []  # (x, z, radius)
+    out: list[Ridge | Crater] = []
+
+    def fits(x: float, z: float, r: float) -> bool:
+        if x - r < x0 + margin or x + r > x1 - margin or z - r < z0 + margin or z + r > z1 - margin:
+            return False
+        return all(math.hypot(x - px, z - pz) > r + pr + gap for px, pz, pr in placed)
+
+    def r3(v: float) -> float:
+        return round(float(v), 3)
+
+    tries = 0
+    while len(out) < n_ridges + n_craters:
+        tries += 1
+        if tries > max_tries:
+            raise ValueError(f"scatter_features: could not place {n_ridges + n_craters} features")
+        x, z = rng.uniform(x0, x1), rng.uniform(z0, z1)
+        if len(out) < n_ridges:
+            i = len(out)
+            f = Ridge(
+                cx=r3(x),
+                cz=r3(z),
+                yaw_deg=float(yaws[i % len(yaws)]),
+                top_length=r3(rng.uniform(10, 40)),
+                top_width=r3(rng.uniform(2, 5)),
+                height=r3(rng.uniform(0.8, 2.5)),
+                side_run=r3(rng.uniform(2, 5)),
+                end_run=r3(rng.uniform(3, 8)),
+            )
+            hx, hz = f.half_extents()
+            r = math.hypot(hx, hz)
+        else:
+            i = len(out) - n_ridges
+            rc = rng.uniform(2, 7)
+            rim = i % 2 == 1
+            f = Crater(
+                cx=r3(x),
+                cz=r3(z),
+                radius=r3(rc),
+                depth=r3(rc * rng.uniform(0.15, 0.35)),
+                rim_height=r3(rng.uniform(0.1, 0.4)) if rim else 0.0,
+                rim_width=r3(rng.uniform(0.8, 2.0)) if rim else 0.0,
+            )
+            r = f.radius + f.rim_width
+        if fits(f.cx, f.cz, r):
+            placed.append((f.cx, f.cz, r))
+            out.append(f)
+    return out
