@@ -1,0 +1,316 @@
+"""evaluate() against the worked examples and the independent float64 oracle (SPEC §1-§9)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+import warp as wp
+from spec_oracle import RayOracle, evaluate_oracle
+
+import warp_terrain as wt
+from warp_terrain.features import feature_from_dict
+
+EXAMPLES = Path(__file__).parent / "data" / "examples"
+EXAMPLE_SCENES = ["flat_ridge", "flat_crater", "rolling_crater_rim", "tilted_ridge_crater"]
+FLEET_KEYS = ("cx", "cz", "heading_deg", "length", "width", "clearance")
+
+
+def load_example(name: str):
+    mesh = np.load(EXAMPLES / f"{name}.npz")
+    spec = json.loads((EXAMPLES / f"{name}.json").read_text())
+    features = [feature_from_dict(f) for f in spec["features"]]
+    scene = wt.Scene.from_arrays(mesh["vertices"], mesh["faces"], features, name=name)
+    return scene, spec
+
+
+@pytest.mark.parametrize("name", EXAMPLE_SCENES)
+def test_worked_examples(name, device):
+    """Every case of ../shared/examples: codes exact, pose to 1e-3 m / 1e-4 rad."""
+    scene, spec = load_example(name)
+    cases = spec["cases"]
+    fleet = {k: [c["vehicle"][k] for c in cases] for k in FLEET_KEYS}
+    r = wt.evaluate(scene, fleet, device=device, samples=spec["samples"], tol=spec["tol"])
+    for i, case in enumerate(cases):
+        e = case["expect"]
+        got = (wt.Status(r.status[i]).name, wt.Branch(r.branch[i]).name, r.feature[i], r.flags[i])
+        assert got == (e["status"], e["branch"], e["feature"], e["flags"]), f"case {i}"
+        heights = np.array([np.nan if h is None else h for h in e["heights"]])
+        np.testing.assert_allclose(r.heights[i], heights, atol=1e-3, err_msg=f"case {i}")
+        for key, atol in (("y", 1e-3), ("pitch", 1e-4), ("roll", 1e-4)):
+            exp = np.nan if e[key] is None else e[key]
+            np.testing.assert_allclose(getattr(r, key)[i], exp, atol=atol, err_msg=f"case {i}")
+
+
+def random_fleet(scene: wt.Scene, n: int, seed: int) -> dict[str, np.ndarray]:
+    """Vehicles concentrated around the features (3/4) plus anywhere on the terrain (1/4)."""
+    rng = np.random.default_rng(seed)
+    (x0, z0), (x1, z1) = scene.bounds
+    cx = rng.uniform(x0, x1, n)
+    cz = rng.uniform(z0, z1, n)
+    near = rng.random(n) < 0.75
+    if scene.features:
+        pick = rng.integers(0, len(scene.features), n)
+        for k, f in enumerate(scene.features):
+            sel = near & (pick == k)
+            fx0, fz0, fx1, fz1 = f.footprint_aabb()
+            pad = 3.0
+            cx[sel] = rng.uniform(fx0 - pad, fx1 + pad, sel.sum())
+            cz[sel] = rng.uniform(fz0 - pad, fz1 + pad, sel.sum())
+    return {
+        "cx": cx,
+        "cz": cz,
+        "heading_deg": rng.uniform(0, 360, n),
+        "length": rng.uniform(4.0, 9.0, n),
+        "width": rng.uniform(2.5, 3.6, n),
+        "clearance": rng.uniform(0.15, 0.6, n),
+    }
+
+
+def oracle_features(scene: wt.Scene) -> list[dict]:
+    return [{"kind": f.kind, **asdict(f)} for f in scene.features]
+
+
+def compare_with_oracle(scene, fleet, device, *, n_min_branches=1, **options):
+    """Status/branch agree on >= 99.9% of vehicles away from thresholds; heights to 1e-3 m."""
+    oracle = evaluate_oracle(
+        scene.vertices.astype(np.float64),
+        scene.faces,
+        oracle_features(scene),
+        fleet,
+        ray=RayOracle(scene.vertices.astype(np.float64), scene.faces),
+        **options,
+    )
+    r = wt.evaluate(scene, fleet, device=device, **options)
+    # SPEC §11: decisions closer than float32 noise may go either way; set those aside.
+    clear = (oracle["margin_other"] >= 1e-3) & (oracle["margin_tol"] >= 5e-5)
+    assert clear.mean() > 0.8, f"only {clear.mean():.1%} of vehicles are clear of thresholds"
+    same = (r.status == oracle["status"]) & (r.branch == oracle["branch"])
+    same &= (r.feature == oracle["feature"]) & (r.flags == oracle["flags"])
+    agree = same[clear].mean()
+    bad = np.flatnonzero(clear & ~same)[:5]
+    assert agree >= 0.999, f"agreement {agree:.4%}; first disagreements at {bad}"
+    both = clear & same
+    np.testing.assert_allclose(r.heights[both], oracle["heights"][both], atol=1e-3)
+    np.testing.assert_allclose(r.pitch[both], oracle["pitch"][both], atol=1e-4)
+    np.testing.assert_allclose(r.roll[both], oracle["roll"][both], atol=1e-4)
+    assert len(np.unique(r.branch[clear])) >= n_min_branches
+    return r, oracle, clear
+
+
+@pytest.mark.parametrize("name", EXAMPLE_SCENES)
+def test_random_fleets_match_oracle(name, device):
+    scene, spec = load_example(name)
+    fleet = random_fleet(scene, 1500, seed=hash(name) % 1000)
+    r, oracle, _ = compare_with_oracle(scene, fleet, device, n_min_branches=3)
+    # the oracle counts the same rays as the kernel
+    np.testing.assert_array_equal(r.rays, oracle["rays"])
+
+
+@pytest.mark.parametrize("name", ["ridge_and_crater", "flat_ridge", "flat_crater"])
+def test_bundled_scenes_match_oracle(name, device):
+    scene = wt.Scene.load(name)
+    compare_with_oracle(scene, random_fleet(scene, 1200, seed=7), device, n_min_branches=3)
+
+
+def test_extensions_match_oracle(device):
+    """SPEC §9: hull check and pitch/roll limits, on the same random vehicles."""
+    scene, _ = load_example("tilted_ridge_crater")
+    fleet = random_fleet(scene, 1200, seed=3)
+    fleet["max_pitch_deg"] = np.full(1200, 8.0)
+    fleet["max_roll_deg"] = np.full(1200, 10.0)
+    r, oracle, clear = compare_with_oracle(scene, fleet, device, hull_check=True, hull_grid=3)
+    assert (r.status[clear] == wt.Status.TOO_STEEP).any()
+    assert (r.status[clear] == wt.Status.BELLY_STRIKE).any()
+
+
+def test_previous_pose_matches_oracle(device):
+    scene, _ = load_example("flat_ridge")
+    fleet = random_fleet(scene, 800, seed=5)
+    previous = np.random.default_rng(1).uniform(0, 1, (800, 4))
+    r, oracle, clear = compare_with_oracle(scene, fleet, device, previous=previous)
+    illegal = r.status != wt.Status.OK
+    assert illegal.any()
+    np.testing.assert_allclose(r.heights[illegal], previous[illegal].astype(np.float32))
+
+
+def test_invariants(device):
+    """Rectangle condition when flags == 0; settle-based branches never sink below ground."""
+    scene = wt.Scene.load("ridge_and_crater")
+    fleet = random_fleet(scene, 3000, seed=11)
+    r = wt.evaluate(scene, fleet, device=device)
+    ok = (r.status == wt.Status.OK) & (r.flags == 0)
+    h = r.heights.astype(np.float64)
+    np.testing.assert_allclose((h[ok, 0] + h[ok, 3]) - (h[ok, 1] + h[ok, 2]), 0.0, atol=1e-4)
+    settled = ok & np.isin(
+        r.branch, [wt.Branch.NORMAL, wt.Branch.CRATER_IN_0, wt.Branch.RIDGE_TOP_ALONG]
+    )
+    from warp_terrain.rays import ray_heights
+
+    corners = corner_points(fleet)
+    ground = ray_heights(scene, corners.reshape(-1, 2), device=device).reshape(-1, 4)
+    assert (h[settled] >= ground[settled] - 1e-4 - 1e-5).all()
+    np.testing.assert_allclose(r.y, h.mean(axis=1), atol=1e-5)
+
+
+def corner_points(fleet) -> np.ndarray:
+    psi = np.radians(fleet["heading_deg"])
+    f = np.stack([np.cos(psi), np.sin(psi)], 1)
+    s = np.stack([-np.sin(psi), np.cos(psi)], 1)
+    c = np.stack([fleet["cx"], fleet["cz"]], 1)
+    hl, hw = fleet["length"][:, None] / 2, fleet["width"][:, None] / 2
+    return np.stack(
+        [c + hl * f - hw * s, c + hl * f + hw * s, c - hl * f - hw * s, c - hl * f + hw * s], 1
+    )
+
+
+@pytest.mark.parametrize("slope", [(0.0, 0.0), (0.1, -0.05)])
+def test_planes_give_exact_slope(device, slope):
+    """A level plane gives zero pitch and roll; a tilted plane its exact slope (SPEC §8)."""
+    gx, gz = slope
+    xs = np.linspace(-50, 50, 21)
+    X, Z = np.meshgrid(xs, xs)
+    verts = np.stack([X.ravel(), gx * X.ravel() + gz * Z.ravel(), Z.ravel()], 1)
+    idx = np.arange(21 * 21).reshape(21, 21)
+    a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
+    faces = np.concatenate([np.stack([a, b, c], -1), np.stack([b, d, c], -1)]).reshape(-1, 3)
+    scene = wt.Scene.from_arrays(verts, faces)
+    rng = np.random.default_rng(0)
+    n = 200
+    heading = rng.uniform(0, 360, n)
+    fleet = dict(
+        cx=rng.uniform(-30, 30, n),
+        cz=rng.uniform(-30, 30, n),
+        heading_deg=heading,
+        length=6.0,
+        width=3.0,
+        clearance=0.4,
+    )
+    r = wt.evaluate(scene, fleet, device=device)
+    psi = np.radians(heading)
+    fwd, right = np.stack([np.cos(psi), np.sin(psi)]), np.stack([-np.sin(psi), np.cos(psi)])
+    grad = np.array([gx, gz])[:, None]
+    exp_pitch = np.arctan((grad * fwd).sum(0))  # rise over run along the heading
+    exp_roll = np.arctan(-(grad * right).sum(0))  # left side up positive
+    assert (r.status == wt.Status.OK).all() and (r.branch == wt.Branch.NORMAL).all()
+    np.testing.assert_allclose(r.pitch, exp_pitch, atol=2e-5)
+    np.testing.assert_allclose(r.roll, exp_roll, atol=2e-5)
+
+
+def test_split_and_order_never_change_results():
+    """workers, chunk_size and Morton sorting change the schedule, never a result (bit for bit)."""
+    scene = wt.Scene.load("ridge_and_crater")
+    fleet = random_fleet(scene, 20000, seed=2)
+    base = wt.evaluate(scene, fleet, device="cpu", workers=1, sort=False)
+    for kw in (dict(workers=2), dict(workers=2, chunk_size=3001), dict(sort=True, workers=1)):
+        other = wt.evaluate(scene, fleet, device="cpu", **kw)
+        for field in ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature"):
+            np.testing.assert_array_equal(
+                getattr(other, field), getattr(base, field), err_msg=str(kw)
+            )
+
+
+def test_cpu_and_cuda_agree(cuda_available):
+    if not cuda_available:
+        pytest.skip("no CUDA device")
+    scene = wt.Scene.load("ridge_and_crater")
+    fleet = random_fleet(scene, 20000, seed=4)
+    a = wt.evaluate(scene, fleet, device="cpu")
+    b = wt.evaluate(scene, fleet, device="cuda:0")
+    same = (a.status == b.status) & (a.branch == b.branch)
+    assert same.mean() > 0.999
+    np.testing.assert_allclose(a.heights[same], b.heights[same], atol=1e-3)
+
+
+def test_broadcast_fields_equal_full_columns(device):
+    scene = wt.Scene.load("flat_ridge")
+    fleet = random_fleet(scene, 500, seed=9)
+    shared = dict(fleet, length=6.5, width=np.array([3.2]), clearance=0.45)
+    full = dict(
+        fleet, length=np.full(500, 6.5), width=np.full(500, 3.2), clearance=np.full(500, 0.45)
+    )
+    a, b = wt.evaluate(scene, shared, device=device), wt.evaluate(scene, full, device=device)
+    np.testing.assert_array_equal(a.heights, b.heights)
+
+
+def test_device_array_path_matches_host(device):
+    """Evaluator.launch on device arrays (no host copies) gives the host path's answers."""
+    from warp_terrain.evaluate import DeviceResult
+
+    scene = wt.Scene.load("ridge_and_crater")
+    fleet = random_fleet(scene, 3000, seed=8)
+    host = wt.evaluate(scene, fleet, device=device)
+    ev = wt.Evaluator(scene, device=device)
+    arrays = {k: wp.array(np.asarray(fleet[k], np.float32), device=device) for k in FLEET_KEYS}
+    arrays["max_pitch"] = wp.array([np.inf], dtype=float, device=device)
+    arrays["max_roll"] = wp.array([np.inf], dtype=float, device=device)
+    out = ev.launch(arrays, DeviceResult.allocate(3000, device))
+    np.testing.assert_array_equal(out.heights.numpy(), host.heights)
+    np.testing.assert_array_equal(out.status.numpy(), host.status)
+
+
+def test_result_table(tmp_path):
+    scene = wt.Scene.load("flat_crater")
+    fleet = wt.Fleet(**random_fleet(scene, 50, seed=1))
+    r = wt.evaluate(scene, fleet, device="cpu")
+    df = r.to_pandas(fleet)
+    assert len(df) == 50 and {"cx", "h0", "status", "branch", "pitch"} <= set(df.columns)
+    path = r.to_parquet(tmp_path / "r.parquet", fleet)
+    import pandas as pd
+
+    back = pd.read_parquet(path)
+    np.testing.assert_array_equal(back["h3"].to_numpy(), r.heights[:, 3])
+    assert list(back["status"].astype(str)) == [wt.Status(s).name for s in r.status]
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(heading_deg=np.nan), "heading_deg"),
+        (dict(cx=np.inf), "cx"),
+        (dict(length=0.0), "length"),
+        (dict(width=-1.0), "width"),
+        (dict(clearance=-0.1), "clearance"),
+        (dict(cz=np.zeros(3)), "mismatched"),
+        (dict(heading_deg="north"), "heading_deg"),
+    ],
+)
+def test_bad_fleets_name_the_field(change, match):
+    scene = wt.Scene.load("flat_crater")
+    fleet = dict(random_fleet(scene, 5, seed=0), **change)
+    with pytest.raises((ValueError, TypeError), match=match):
+        wt.evaluate(scene, fleet, device="cpu")
+
+
+def test_bad_options():
+    scene = wt.Scene.load("flat_crater")
+    fleet = random_fleet(scene, 5, seed=0)
+    with pytest.raises(ValueError, match="samples"):
+        wt.evaluate(scene, fleet, device="cpu", samples=0)
+    with pytest.raises(ValueError, match="tol"):
+        wt.evaluate(scene, fleet, device="cpu", tol=float("nan"))
+    with pytest.raises(ValueError, match="previous"):
+        wt.evaluate(scene, fleet, device="cpu", previous=np.zeros((4, 4)))
+    with pytest.raises(ValueError, match="missing"):
+        wt.evaluate(scene, {"cx": [0.0]}, device="cpu")
+    with pytest.raises(ValueError, match="device"):
+        wt.evaluate(scene, fleet, device="tpu:7")
+
+
+def test_off_terrain_is_no_ground_not_an_error(device):
+    scene = wt.Scene.load("flat_crater")
+    (x0, z0), (x1, z1) = scene.bounds
+    fleet = dict(
+        cx=[x1 + 100.0, x1 - 1.0],
+        cz=[0.0, 0.0],
+        heading_deg=0.0,
+        length=6.0,
+        width=3.0,
+        clearance=0.4,
+    )
+    r = wt.evaluate(scene, fleet, device=device)
+    assert list(r.status) == [wt.Status.NO_GROUND, wt.Status.NO_GROUND]
+    assert np.isnan(r.heights).all() and np.isnan(r.pitch).all()
