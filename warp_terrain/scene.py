@@ -181,10 +181,14 @@ class Scene:
         ext = os.path.splitext(os.fspath(path))[1].lower().lstrip(".")
         if not ext:
             raise ValueError(f"export path {os.fspath(path)!r} needs an extension (obj, ply, ...)")
-        try:
-            mesh.export(os.fspath(path), file_type=ext)
-        except (ValueError, NotImplementedError, KeyError) as e:
-            raise ValueError(f"cannot export to {ext!r}: {e}") from None
+        from trimesh.exchange.export import _mesh_exporters
+
+        if ext not in _mesh_exporters:
+            raise ValueError(
+                f"export: unsupported mesh format {ext!r}; trimesh writes "
+                f"{', '.join(sorted(_mesh_exporters))}"
+            )
+        mesh.export(os.fspath(path), file_type=ext)
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()

@@ -384,70 +384,103 @@ def heightfield_arrays(
 # ----------------------------------------------------------------------------- numpy ray
 
 
-def raycast_down(
-    vertices: np.ndarray, faces: np.ndarray, x: np.ndarray, z: np.ndarray, *, chunk: int = 1 << 21
-) -> np.ndarray:
-    """Float64 vertical ray (SPEC §2) in numpy: the highest surface at each ``(x, z)``, NaN on a miss.
+class DownRays:
+    """Float64 vertical rays (SPEC §2) in numpy against a fixed mesh; build once, query often.
 
-    Triangles are bucketed on a uniform xz grid; a point tests the triangles of its bucket with
-    closed (edge-inclusive, 1e-9 relative slack) barycentric tests, so shared edges never leak.
-    Degenerate (zero xz-area) triangles are ignored (a vertical wall is never "the ground").
+    Triangles are grouped by size (powers of two of their xz extent) and each group is
+    bucketed on its own sparse xz grid (bucket = the group's size), so fine crater patches
+    and large ridge faces both cost a few tests per point. Tests are closed barycentric tests
+    (edge-inclusive, 1e-9 slack) so shared edges never leak; triangles of zero xz area
+    (vertical walls) are ignored. Independent of Warp: the oracle for the scene builder's tests.
+
+    Parameters
+    ----------
+    vertices : (N, 3) float
+    faces : (M, 3) int
     """
-    v = np.asarray(vertices, np.float64)
-    f = np.asarray(faces, np.int64).reshape(-1, 3)
-    x = np.asarray(x, np.float64)
-    z = np.asarray(z, np.float64)
-    shape = np.broadcast_shapes(x.shape, z.shape)
-    x, z = np.broadcast_to(x, shape).ravel(), np.broadcast_to(z, shape).ravel()
-    out = np.full(x.shape, -np.inf)
-    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    det = (p1[:, 0] - p0[:, 0]) * (p2[:, 2] - p0[:, 2]) - (p2[:, 0] - p0[:, 0]) * (
-        p1[:, 2] - p0[:, 2]
-    )
-    ok = np.abs(det) > 1e-14
-    p0, p1, p2, det = p0[ok], p1[ok], p2[ok], det[ok]
-    if len(det) == 0 or len(x) == 0:
-        return np.full(shape, np.nan)
-    lo = np.minimum(np.minimum(p0, p1), p2)[:, [0, 2]]
-    hi = np.maximum(np.maximum(p0, p1), p2)[:, [0, 2]]
-    ext = hi - lo
-    bin_size = max(float(np.median(np.maximum(ext[:, 0], ext[:, 1]))) * 2.0, 1e-6)
-    g0 = lo.min(axis=0)
-    nb = np.maximum(((hi.max(axis=0) - g0) / bin_size).astype(np.int64) + 1, 1)
-    b_lo = np.clip(((lo - g0) / bin_size).astype(np.int64), 0, nb - 1)
-    b_hi = np.clip(((hi - g0) / bin_size).astype(np.int64), 0, nb - 1)
-    # expand each triangle into the buckets its bbox covers
-    cnt = (b_hi[:, 0] - b_lo[:, 0] + 1) * (b_hi[:, 1] - b_lo[:, 1] + 1)
-    tri = np.repeat(np.arange(len(cnt)), cnt)
-    k = np.arange(len(tri)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    w = (b_hi[:, 0] - b_lo[:, 0] + 1)[tri]
-    bx = b_lo[tri, 0] + k % w
-    bz = b_lo[tri, 1] + k // w
-    key = bz * nb[0] + bx
-    order = np.argsort(key, kind="stable")
-    tri_sorted = tri[order]
-    starts = np.searchsorted(key[order], np.arange(nb[0] * nb[1] + 1))
-    eps = 1e-9
-    for s in range(0, len(x), max(1, chunk // 8)):
-        qx, qz = x[s : s + chunk // 8], z[s : s + chunk // 8]
-        qbx = np.floor((qx - g0[0]) / bin_size).astype(np.int64)
-        qbz = np.floor((qz - g0[1]) / bin_size).astype(np.int64)
-        valid = (qbx >= 0) & (qbx < nb[0]) & (qbz >= 0) & (qbz < nb[1])
-        qkey = np.where(valid, qbz * nb[0] + qbx, 0)
-        a, b = starts[qkey], starts[qkey + 1]
-        c = np.where(valid, b - a, 0)
-        q = np.repeat(np.arange(len(qx)), c)
-        t = tri_sorted[np.repeat(a, c) + np.arange(len(q)) - np.repeat(np.cumsum(c) - c, c)]
-        px, pz = qx[q], qz[q]
-        P0, P1, P2, D = p0[t], p1[t], p2[t], det[t]
-        l1 = ((px - P0[:, 0]) * (P2[:, 2] - P0[:, 2]) - (P2[:, 0] - P0[:, 0]) * (pz - P0[:, 2])) / D
-        l2 = ((P1[:, 0] - P0[:, 0]) * (pz - P0[:, 2]) - (px - P0[:, 0]) * (P1[:, 2] - P0[:, 2])) / D
-        hit = (l1 >= -eps) & (l2 >= -eps) & (l1 + l2 <= 1 + eps)
-        y = P0[:, 1] + l1 * (P1[:, 1] - P0[:, 1]) + l2 * (P2[:, 1] - P0[:, 1])
-        seg = out[s : s + chunk // 8]
-        np.maximum.at(seg, q[hit], y[hit])
-    out[~np.isfinite(out)] = np.nan
-    return out.reshape(shape)
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+        v = np.asarray(vertices, np.float64)
+        f = np.asarray(faces, np.int64).reshape(-1, 3)
+        p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+        det = (p1[:, 0] - p0[:, 0]) * (p2[:, 2] - p0[:, 2]) - (p2[:, 0] - p0[:, 0]) * (
+            p1[:, 2] - p0[:, 2]
+        )
+        ok = np.abs(det) > 1e-14
+        # per triangle: x0, z0, y0, dx1, dz1, dy1, dx2, dz2, dy2, det
+        self._tri = np.stack(
+            [
+                p0[ok, 0], p0[ok, 2], p0[ok, 1],
+                p1[ok, 0] - p0[ok, 0], p1[ok, 2] - p0[ok, 2], p1[ok, 1] - p0[ok, 1],
+                p2[ok, 0] - p0[ok, 0], p2[ok, 2] - p0[ok, 2], p2[ok, 1] - p0[ok, 1],
+                det[ok],
+            ],
+            axis=1,
+        )  # fmt: skip
+        self._levels = []
+        if not ok.any():
+            return
+        lo = np.minimum(np.minimum(p0, p1), p2)[ok][:, [0, 2]]
+        hi = np.maximum(np.maximum(p0, p1), p2)[ok][:, [0, 2]]
+        self._g0 = lo.min(axis=0)
+        ext = np.maximum((hi - lo).max(axis=1), 1e-6)
+        level = np.ceil(np.log2(ext)).astype(np.int64)
+        for lev in np.unique(level):
+            idx = np.nonzero(level == lev)[0]
+            size = 2.0 ** float(lev)
+            b_lo = np.floor((lo[idx] - self._g0) / size).astype(np.int64)
+            b_hi = np.floor((hi[idx] - self._g0) / size).astype(np.int64)
+            w = b_hi[:, 0] - b_lo[:, 0] + 1
+            cnt = w * (b_hi[:, 1] - b_lo[:, 1] + 1)
+            rep = np.repeat(np.arange(len(idx)), cnt)
+            k = np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            key = _key(b_lo[rep, 0] + k % w[rep], b_lo[rep, 1] + k // w[rep])
+            order = np.argsort(key, kind="stable")
+            keys, starts = np.unique(key[order], return_index=True)
+            starts = np.append(starts, len(order))
+            self._levels.append((size, keys, starts, idx[rep[order]]))
+
+    def heights(self, x: np.ndarray, z: np.ndarray, *, chunk: int = 1 << 18) -> np.ndarray:
+        """The highest surface at each ``(x, z)`` [m] (broadcast shape), NaN on a miss."""
+        x = np.asarray(x, np.float64)
+        z = np.asarray(z, np.float64)
+        shape = np.broadcast_shapes(x.shape, z.shape)
+        x, z = np.broadcast_to(x, shape).ravel(), np.broadcast_to(z, shape).ravel()
+        out = np.full(x.shape, -np.inf)
+        eps = 1e-9
+        for s in range(0, len(x), chunk):
+            qx, qz, seg = x[s : s + chunk], z[s : s + chunk], out[s : s + chunk]
+            for size, keys, starts, tris in self._levels:
+                qkey = _key(
+                    np.floor((qx - self._g0[0]) / size).astype(np.int64),
+                    np.floor((qz - self._g0[1]) / size).astype(np.int64),
+                )
+                pos = np.minimum(np.searchsorted(keys, qkey), len(keys) - 1)
+                found = keys[pos] == qkey
+                a = starts[pos]
+                c = np.where(found, starts[pos + 1] - a, 0)
+                q = np.repeat(np.arange(len(qx)), c)
+                t = self._tri[
+                    tris[np.repeat(a, c) + np.arange(len(q)) - np.repeat(np.cumsum(c) - c, c)]
+                ]
+                px, pz = qx[q] - t[:, 0], qz[q] - t[:, 1]
+                l1 = (px * t[:, 7] - t[:, 6] * pz) / t[:, 9]
+                l2 = (t[:, 3] * pz - px * t[:, 4]) / t[:, 9]
+                hit = (l1 >= -eps) & (l2 >= -eps) & (l1 + l2 <= 1 + eps)
+                y = t[:, 2] + l1 * t[:, 5] + l2 * t[:, 8]
+                np.maximum.at(seg, q[hit], y[hit])
+        out[~np.isfinite(out)] = np.nan
+        return out.reshape(shape)
+
+
+def _key(bx: np.ndarray, bz: np.ndarray) -> np.ndarray:
+    """One int64 per bucket (bx, bz may be negative for queries outside the mesh)."""
+    return (bz + (1 << 30)) * (1 << 31) + (bx + (1 << 30))
+
+
+def raycast_down(vertices: np.ndarray, faces: np.ndarray, x: np.ndarray, z: np.ndarray):
+    """One-shot :class:`DownRays`: the highest surface at each ``(x, z)``, NaN on a miss."""
+    return DownRays(vertices, faces).heights(x, z)
 
 
 # ----------------------------------------------------------------------------- scattering

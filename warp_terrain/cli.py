@@ -1,0 +1,155 @@
+"""Command line: ``warp-terrain scene list | show | export`` (typer app; more commands join ``app``).
+
+Examples::
+
+    warp-terrain scene list
+    warp-terrain scene show proving_ground --png proving_ground.png
+    warp-terrain scene export ridge_and_crater ridge_and_crater.obj
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+app = typer.Typer(
+    help="GPU-parallel batch terrain matching for tracked vehicles.", no_args_is_help=True
+)
+scene_app = typer.Typer(
+    help="Scenes: list the bundled ones, show or export one.", no_args_is_help=True
+)
+app.add_typer(scene_app, name="scene")
+
+console = Console()
+
+
+@app.callback()
+def main() -> None:
+    """warp_terrain command line."""
+
+
+def load_or_exit(name_or_path: str):
+    """``Scene.load`` with bad input reported as a one-line error and exit code 2."""
+    from .scene import Scene
+
+    try:
+        return Scene.load(name_or_path)
+    except (FileNotFoundError, ValueError, TypeError) as e:
+        console.print(f"[red]error:[/red] {e}", highlight=False, soft_wrap=True)
+        raise typer.Exit(2) from None
+
+
+def _fmt(v: object) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def summary_tables(
+    scene, build_s: float | None = None, max_features: int | None = None
+) -> tuple[Table, Table]:
+    """Rich tables: the scene summary and its features in governing order."""
+    (x0, z0), (x1, z1) = scene.bounds
+    t = Table(title=f"scene {scene.name}", show_header=False)
+    t.add_column("", style="bold")
+    t.add_column("")
+    t.add_row("vertices", f"{len(scene.vertices):,}")
+    t.add_row("triangles", f"{len(scene.faces):,}")
+    t.add_row("bounds x \\[m]", f"[{x0:g}, {x1:g}]")
+    t.add_row("bounds z \\[m]", f"[{z0:g}, {z1:g}]")
+    t.add_row("height y \\[m]", f"[{scene.vertices[:, 1].min():g}, {scene.vertices[:, 1].max():g}]")
+    t.add_row("ray top \\[m]", f"{scene.top:g}")
+    if scene.terrain is not None:
+        t.add_row("terrain", str(scene.terrain.get("kind")))
+    n_r = sum(f.kind == "ridge" for f in scene.features)
+    t.add_row(
+        "features", f"{len(scene.features)} ({n_r} ridges, {len(scene.features) - n_r} craters)"
+    )
+    if build_s is not None:
+        t.add_row("build \\[s]", f"{build_s:.2f}")
+    ft = Table(title="features (governing order)")
+    for col in ("#", "kind", "cx", "cz", "size", "height / depth", "yaw / rim"):
+        ft.add_column(col, justify="right" if col not in ("kind", "size") else "left")
+    shown = scene.features if max_features is None else scene.features[:max_features]
+    if len(shown) < len(scene.features):
+        ft.caption = f"... and {len(scene.features) - len(shown)} more"
+    for i, f in enumerate(shown):
+        if f.kind == "ridge":
+            size = f"top {f.top_length:g}x{f.top_width:g}, runs {f.side_run:g}/{f.end_run:g}"
+            hd = (
+                f"H {f.height:g} (base {f.y_base:.3f})"
+                if f.y_base is not None
+                else f"H {f.height:g}"
+            )
+            extra = f"{f.yaw_deg:g} deg"
+        else:
+            size = f"Rc {f.radius:g}"
+            hd = f"D {f.depth:g}"
+            extra = f"{f.rim_height:g} x {f.rim_width:g}" if f.rim_height > 0 else "-"
+        ft.add_row(str(i), f.kind, _fmt(float(f.cx)), _fmt(float(f.cz)), size, hd, extra)
+    return t, ft
+
+
+@scene_app.command("list")
+def list_scenes() -> None:
+    """List the bundled scenes."""
+    from .scene_file import bundled_scenes, parse_toml, resolve
+
+    t = Table(title="bundled scenes")
+    t.add_column("name", style="bold")
+    t.add_column("description")
+    for name in bundled_scenes():
+        doc = parse_toml(resolve(name).read_text(encoding="utf-8"), name)
+        t.add_row(name, str(doc.get("description", "")))
+    console.print(t)
+
+
+@scene_app.command("show")
+def show(
+    name_or_path: Annotated[str, typer.Argument(help="bundled scene name or TOML scene file")],
+    png: Annotated[
+        Optional[Path],  # noqa: UP045 (typer needs Optional on 3.10)
+        typer.Option("--png", help="write a shaded top view here"),
+    ] = None,
+    resolution: Annotated[
+        int, typer.Option(help="samples along the longer side of the picture")
+    ] = 800,
+    max_features: Annotated[int, typer.Option(help="rows of the feature table to print")] = 40,
+) -> None:
+    """Print a scene's summary (triangles, bounds, features); optionally draw it to a PNG."""
+    t0 = time.perf_counter()
+    scene = load_or_exit(name_or_path)
+    build_s = time.perf_counter() - t0
+    summary, features = summary_tables(scene, build_s, max_features)
+    console.print(summary)
+    if scene.features:
+        console.print(features)
+    if png is not None:
+        from .plot import scene_png
+
+        scene_png(scene, png, resolution=resolution)
+        console.print(f"wrote {png}")
+
+
+@scene_app.command("export")
+def export(
+    name_or_path: Annotated[str, typer.Argument(help="bundled scene name or TOML scene file")],
+    out: Annotated[
+        Path, typer.Argument(help="output mesh; format by extension (obj, ply, stl, glb)")
+    ],
+) -> None:
+    """Write a scene's mesh in any format trimesh writes (Y up)."""
+    scene = load_or_exit(name_or_path)
+    try:
+        scene.export(out)
+    except ValueError as e:
+        console.print(f"[red]error:[/red] {e}", highlight=False, soft_wrap=True)
+        raise typer.Exit(2) from None
+    console.print(f"wrote {out} ({len(scene.faces):,} triangles)")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    app()

@@ -1,0 +1,179 @@
+"""Pictures of scenes: a shaded top view of the terrain with the features outlined.
+
+The drawing functions take a matplotlib ``Axes`` so later pictures (sweeps, trajectories) can
+draw the terrain underneath their own layers::
+
+    fig, ax = plt.subplots()
+    draw_terrain(ax, scene)          # shaded heights, axes in metres
+    draw_features(ax, scene.features)
+    ax.plot(route_x, route_z)
+
+matplotlib is imported only inside the functions; files are drawn with the Agg canvas.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+
+import numpy as np
+
+from .features import Crater, Ridge
+from .terrain import DownRays
+
+
+def sample_heights(
+    scene, *, resolution: int = 800, bounds=None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Heights on a regular grid by numpy vertical rays (highest surface, NaN off the mesh).
+
+    Returns ``(xs (nx,), zs (nz,), H (nz, nx))``; the longer side of ``bounds`` (default: the
+    scene's) gets ``resolution`` samples, pixel centres.
+    """
+    if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)):
+        raise TypeError(f"resolution must be an integer, got {resolution!r}")
+    if resolution < 2:
+        raise ValueError(f"resolution must be >= 2, got {resolution!r}")
+    (x0, z0), (x1, z1) = bounds if bounds is not None else scene.bounds
+    step = max(x1 - x0, z1 - z0) / resolution
+    nx, nz = max(2, round((x1 - x0) / step)), max(2, round((z1 - z0) / step))
+    xs = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
+    zs = z0 + (np.arange(nz) + 0.5) * (z1 - z0) / nz
+    H = DownRays(scene.vertices, scene.faces).heights(xs[None, :], zs[:, None])
+    return xs, zs, H
+
+
+def hillshade(
+    H: np.ndarray, dx: float, dz: float, *, azimuth_deg: float = 135.0, altitude_deg: float = 45.0
+) -> np.ndarray:
+    """Lambertian shade in [0, 1] of a height grid ``H[iz, ix]`` (spacings ``dx``, ``dz`` [m]).
+
+    The light comes from the planar angle ``azimuth_deg`` (SPEC §1 θ: 0 = from +X, 90 = from +Z;
+    the default 135 is the picture's upper left with z up) at ``altitude_deg`` above the ground.
+    """
+    Hf = np.where(np.isnan(H), np.nanmean(H) if np.isfinite(H).any() else 0.0, H)
+    gz, gx = np.gradient(Hf, dz, dx)
+    n = np.stack([-gx, np.ones_like(gx), -gz])
+    n /= np.linalg.norm(n, axis=0)
+    az, alt = math.radians(azimuth_deg), math.radians(altitude_deg)
+    light = np.array([math.cos(alt) * math.cos(az), math.sin(alt), math.cos(alt) * math.sin(az)])
+    return np.clip(np.tensordot(light, n, axes=1), 0.0, 1.0)
+
+
+def draw_terrain(
+    ax,
+    scene,
+    *,
+    resolution: int = 800,
+    bounds=None,
+    cmap: str = "terrain",
+    exaggeration: float = 3.0,
+    colorbar: bool = True,
+):
+    """Draw the scene's shaded heights on ``ax`` (x right, z up, metres). Returns the image.
+
+    Colour is height (``cmap``), darkened by a hillshade of the surface with heights scaled by
+    ``exaggeration``; off-mesh samples are left blank.
+    """
+    import matplotlib
+    import matplotlib.cm as cm
+    from matplotlib.colors import Normalize
+
+    xs, zs, H = sample_heights(scene, resolution=resolution, bounds=bounds)
+    dx, dz = xs[1] - xs[0], zs[1] - zs[0]
+    shade = hillshade(H * exaggeration, dx, dz)
+    finite = np.isfinite(H)
+    lo, hi = (np.nanmin(H), np.nanmax(H)) if finite.any() else (0.0, 1.0)
+    norm = Normalize(lo, hi if hi > lo else lo + 1.0)
+    rgba = matplotlib.colormaps[cmap](norm(np.where(finite, H, lo)))
+    rgba[..., :3] *= (0.35 + 0.65 * shade)[..., None]
+    rgba[..., 3] = finite
+    extent = (xs[0] - dx / 2, xs[-1] + dx / 2, zs[0] - dz / 2, zs[-1] + dz / 2)
+    im = ax.imshow(rgba, origin="lower", extent=extent, interpolation="nearest")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m]")
+    ax.set_aspect("equal")
+    if colorbar:
+        sm = cm.ScalarMappable(norm=norm, cmap=cmap)
+        ax.figure.colorbar(sm, ax=ax, label="height y [m]", shrink=0.8)
+    return im
+
+
+def ridge_outlines(ridge: Ridge) -> tuple[np.ndarray, np.ndarray]:
+    """``(footprint (4, 2), top (4, 2))`` corners in (x, z) [m], counter-clockwise."""
+    yaw = math.radians(ridge.yaw_deg)
+    c, s = math.cos(yaw), math.sin(yaw)
+    signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], np.float64)
+
+    def corners(hx: float, hz: float) -> np.ndarray:
+        loc = signs * [hx, hz]
+        return np.stack(
+            [ridge.cx + loc[:, 0] * c - loc[:, 1] * s, ridge.cz + loc[:, 0] * s + loc[:, 1] * c],
+            axis=1,
+        )
+
+    hx, hz = ridge.half_extents()
+    return corners(hx, hz), corners(ridge.top_length / 2, ridge.top_width / 2)
+
+
+def draw_features(
+    ax, features: Sequence[Ridge | Crater], *, labels: bool = True, color: str = "k"
+) -> None:
+    """Outline ridges (footprint and top rectangles) and craters (Rc circle, rim dashed) on
+    ``ax``, labelled by their index in governing order."""
+    import matplotlib.patheffects as pe
+    from matplotlib.patches import Circle, Polygon
+
+    for i, f in enumerate(features):
+        if isinstance(f, Ridge):
+            foot, top = ridge_outlines(f)
+            ax.add_patch(Polygon(foot, closed=True, fill=False, ec=color, lw=0.8))
+            ax.add_patch(Polygon(top, closed=True, fill=False, ec=color, lw=0.5, ls="--"))
+        else:
+            ax.add_patch(Circle((f.cx, f.cz), f.radius, fill=False, ec=color, lw=0.8))
+            if f.rim_height > 0:
+                r = f.radius + f.rim_width
+                ax.add_patch(Circle((f.cx, f.cz), r, fill=False, ec=color, lw=0.5, ls="--"))
+        if labels:
+            ax.annotate(
+                str(i),
+                (f.cx, f.cz),
+                fontsize=6,
+                ha="center",
+                va="center",
+                color=color,
+                path_effects=[pe.withStroke(linewidth=1.5, foreground="white")],
+            )
+
+
+def scene_png(
+    scene,
+    path: str | os.PathLike,
+    *,
+    resolution: int = 800,
+    bounds=None,
+    labels: bool = True,
+    title: str | None = None,
+    dpi: int = 150,
+    figsize: tuple[float, float] = (8.0, 7.0),
+) -> None:
+    """Write a shaded top view of ``scene`` with its features outlined and numbered to ``path``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, dpi=dpi)
+    FigureCanvasAgg(fig)  # the Agg backend, without touching pyplot's global state
+    ax = fig.add_subplot()
+    draw_terrain(ax, scene, resolution=resolution, bounds=bounds)
+    draw_features(ax, scene.features, labels=labels)
+    (x0, z0), (x1, z1) = bounds if bounds is not None else scene.bounds
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(z0, z1)
+    ax.set_title(
+        title
+        if title is not None
+        else f"{scene.name}: {len(scene.faces):,} triangles, {len(scene.features)} features"
+    )
+    fig.tight_layout()
+    fig.savefig(os.fspath(path))
