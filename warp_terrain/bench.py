@@ -1,0 +1,222 @@
+"""Throughput measurements: rays/s of the vertical-ray path and vehicles/s of the tables.
+
+Every figure is the median of ``repeats`` synchronised runs after a warm-up; kernel compile
+(module load) and BVH build are timed apart. Used by ``warp-terrain bench`` and benchmarks/.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from .device_scene import device_scene, resolve_device
+from .evaluate import FLEET_FIELDS, DeviceResult, Evaluator
+from .kernels.rays import ray_heights_kernel
+from .ordering import morton_order
+from .rays import ray_heights_device
+from .scene import Scene
+
+
+@dataclass
+class Row:
+    """One benchmark line: ``count`` items (rays or vehicles) per run of ``name``."""
+
+    name: str
+    device: str
+    count: int
+    median_s: float
+    unit: str  # "rays" or "vehicles"
+    note: str = ""
+
+    @property
+    def rate(self) -> float:
+        return self.count / self.median_s
+
+    def as_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "device": self.device,
+            "count": self.count,
+            "median_ms": 1e3 * self.median_s,
+            f"{self.unit}_per_s": self.rate,
+            "note": self.note,
+        }
+
+
+def timed(fn: Callable[[], object], device, repeats: int) -> float:
+    """Median wall time [s] of ``fn`` over ``repeats`` runs, synchronising the device."""
+    fn()  # warm-up
+    wp.synchronize_device(device)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        wp.synchronize_device(device)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def random_points(scene: Scene, n: int, seed: int = 0) -> np.ndarray:
+    """(n, 2) float32 uniform random points inside the scene's bounds."""
+    rng = np.random.default_rng(seed)
+    (x0, z0), (x1, z1) = scene.bounds
+    return np.stack([rng.uniform(x0, x1, n), rng.uniform(z0, z1, n)], 1).astype(np.float32)
+
+
+def random_fleet(scene: Scene, n: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """n random tanks (6-7 m x 3-3.5 m, 0.4-0.5 m clearance) anywhere on the terrain."""
+    rng = np.random.default_rng(seed)
+    xz = random_points(scene, n, seed)
+    return {
+        "cx": xz[:, 0],
+        "cz": xz[:, 1],
+        "heading_deg": rng.uniform(0, 360, n).astype(np.float32),
+        "length": rng.uniform(6.0, 7.0, n).astype(np.float32),
+        "width": rng.uniform(3.0, 3.5, n).astype(np.float32),
+        "clearance": rng.uniform(0.4, 0.5, n).astype(np.float32),
+    }
+
+
+def setup_times(scene: Scene, device, bvh: str | None = None) -> dict[str, float]:
+    """BVH build [s] and kernel module load/compile [s] (first use on this device)."""
+    dev = resolve_device(device)
+    ds = device_scene(scene, dev, bvh)
+    from .kernels import evaluate as k_eval
+    from .kernels import morton as k_morton
+    from .kernels import rays as k_rays
+
+    out = {"bvh_build_s": ds.build_seconds}
+    for name, module in (("rays", k_rays), ("morton", k_morton), ("evaluate", k_eval)):
+        start = time.perf_counter()
+        wp.load_module(module, device=dev)
+        out[f"load_{name}_s"] = time.perf_counter() - start
+    return out
+
+
+def bench_rays(
+    scene: Scene, n: int, device=None, repeats: int = 5, bvh: str | None = None
+) -> list[Row]:
+    """rays/s of ``ray_heights_device`` (sort inside) vs a bare kernel on random and sorted input."""
+    dev = resolve_device(device)
+    ds = device_scene(scene, dev, bvh)
+    pts = wp.array(random_points(scene, n), dtype=float, device=dev)
+    out = wp.empty(n, dtype=float, device=dev)
+    empty = wp.empty(0, dtype=int, device=dev)
+    x, z = pts[:, 0], pts[:, 1]
+    order = morton_order(x, z, scene.bounds).numpy()
+    sorted_pts = wp.array(pts.numpy()[order], dtype=float, device=dev)
+
+    def bare(p):
+        wp.launch(
+            ray_heights_kernel,
+            dim=n,
+            inputs=[ds.mesh.id, ds.top, ds.depth, p[:, 0], p[:, 1], empty],
+            outputs=[out],
+            device=dev,
+        )
+
+    label = bvh or "sah"
+    rows = [
+        Row(
+            "ray_heights (Morton sort inside)",
+            dev.alias,
+            n,
+            timed(
+                lambda: ray_heights_device(scene, pts, out=out, sort=True, bvh=bvh), dev, repeats
+            ),
+            "rays",
+            f"bvh={label}",
+        ),
+        Row(
+            "bare mesh_query_ray, random order",
+            dev.alias,
+            n,
+            timed(lambda: bare(pts), dev, repeats),
+            "rays",
+            f"bvh={label}",
+        ),
+        Row(
+            "bare mesh_query_ray, pre-sorted input",
+            dev.alias,
+            n,
+            timed(lambda: bare(sorted_pts), dev, repeats),
+            "rays",
+            f"bvh={label}",
+        ),
+    ]
+    return rows
+
+
+def bench_evaluate(
+    scene: Scene,
+    n: int,
+    device=None,
+    repeats: int = 5,
+    samples: int = 16,
+    workers: int | None = None,
+) -> tuple[list[Row], float]:
+    """vehicles/s of the tables on n random vehicles; returns (rows, mean rays per vehicle).
+
+    Rows: the device-array path (``Evaluator.launch``, Morton sort inside), the host path
+    ``evaluate()`` (uploads, chunks, CPU threads), and a bare ray kernel casting the same
+    number of rays at the same vehicles' corners, the bound the tables can approach.
+    """
+    dev = resolve_device(device)
+    fleet = random_fleet(scene, n)
+    ev = Evaluator(scene, device=dev, samples=samples, sort=True)
+    arrays = {k: wp.array(fleet[k], dtype=float, device=dev) for k in FLEET_FIELDS}
+    arrays["max_pitch"] = wp.array([np.inf], dtype=float, device=dev)
+    arrays["max_roll"] = wp.array([np.inf], dtype=float, device=dev)
+    out = DeviceResult.allocate(n, dev)
+    scratch = (wp.empty(2 * n, dtype=int, device=dev), wp.empty(2 * n, dtype=int, device=dev))
+    t_launch = timed(lambda: ev.launch(arrays, out, scratch=scratch), dev, repeats)
+    rays_per_vehicle = float(out.rays.numpy().mean())
+
+    rows = [Row("evaluate, device arrays", dev.alias, n, t_launch, "vehicles", f"K={samples}")]
+    t_host = timed(lambda: ev.evaluate(fleet, workers=workers), dev, repeats)
+    note = "incl. host<->device copies" if dev.is_cuda else f"workers={workers or 'all cores'}"
+    rows.append(Row("evaluate(), host arrays", dev.alias, n, t_host, "vehicles", note))
+
+    # Bare bound: each vehicle's own ray count, cast at its corners (corner j % 4
+    # for a vehicle's j-th ray), in the vehicles' Morton order.
+    counts = out.rays.numpy()  # exactly the tables' per-vehicle ray counts
+    vehicle_order = morton_order(arrays["cx"], arrays["cz"], scene.bounds).numpy()
+    owner = np.repeat(vehicle_order, counts[vehicle_order])
+    corner_id = np.arange(len(owner)) % 4
+    psi = np.radians(fleet["heading_deg"][owner])
+    along = np.where(corner_id < 2, 0.5, -0.5) * fleet["length"][owner]
+    across = np.where(corner_id % 2 == 0, -0.5, 0.5) * fleet["width"][owner]
+    x = fleet["cx"][owner] + along * np.cos(psi) - across * np.sin(psi)
+    z = fleet["cz"][owner] + along * np.sin(psi) + across * np.cos(psi)
+    xz_sorted = wp.array(np.stack([x, z], 1).astype(np.float32), dtype=float, device=dev)
+    total = len(owner)
+    ds = device_scene(scene, dev)
+    ray_out = wp.empty(total, dtype=float, device=dev)
+    empty = wp.empty(0, dtype=int, device=dev)
+
+    def bare():
+        wp.launch(
+            ray_heights_kernel,
+            dim=total,
+            inputs=[ds.mesh.id, ds.top, ds.depth, xz_sorted[:, 0], xz_sorted[:, 1], empty],
+            outputs=[ray_out],
+            device=dev,
+        )
+
+    t_bare = timed(bare, dev, repeats)
+    rows.append(
+        Row(
+            "bare rays, same count, sorted",
+            dev.alias,
+            n,
+            t_bare,
+            "vehicles",
+            f"{total / n:.2f} rays/vehicle (tables: {rays_per_vehicle:.2f})",
+        )
+    )
+    return rows, rays_per_vehicle
