@@ -7,6 +7,7 @@ from .fleet import Fleet
 from .rays import ray_heights, ray_heights_device
 from .result import Result
 from .scene import Scene
+from .sweep import Routes, SweepResult, Trajectory, sweep
 
 __version__ = "0.1.0"
 
@@ -18,10 +19,14 @@ __all__ = [
     "Fleet",
     "Result",
     "Ridge",
+    "Routes",
     "Scene",
     "Status",
+    "SweepResult",
+    "Trajectory",
     "__version__",
     "evaluate",
     "ray_heights",
     "ray_heights_device",
+    "sweep",
 ]

@@ -1,0 +1,328 @@
+"""Monte-Carlo route stepping (SPEC §10): one thread per route, a chunk of steps per launch.
+
+Each thread runs steps ``[step_begin[0], min(step_begin[0] + chunk, steps))`` of its route,
+reading and writing the route's :class:`RouteState` (so the host can launch chunk after chunk,
+or replay one CUDA graph of ``sweep_kernel`` + ``advance_kernel``). Every step evaluates the
+proposed pose with :func:`match_vehicle`, the same function ``evaluate`` runs.
+
+Randomness is counter-based: step ``k`` of the route with id ``r`` draws from
+``wp.rand_init(int(wp.rand_init(seed, r)), k)``, a state made fresh from (seed, route id, step)
+and never carried between steps or launches. A route's result therefore does not depend on the
+other routes in the launch, on the route or step chunking, on CPU threads, or on the machine.
+
+One step (SPEC §10; the choices marked [gap] are this module's):
+
+1. Aim: with waypoints left, ψ_try = direction to the current waypoint; else ψ_try = ψ. After a
+   blocked step that turned (block_turn > 0) the turned heading is tried as it is (no aiming),
+   so a blocked route side-steps before steering back [gap].
+2. Noise: ψ_try += heading_noise · N(0, 1) (seeded).
+3. Propose c' = c + v·dt·(cos ψ_try, sin ψ_try) and evaluate it with heading ψ_try.
+4. Legal (status OK): accept c, ψ = c', ψ_try and the new pose; distance += v·dt; waypoints
+   within ``waypoint_radius`` of c are passed; passing the last one reaches the goal and the
+   route stops.
+5. Illegal: the previous state is kept whole: centre, pose and the heading *before* this
+   step's noise [gap]; the step counts as blocked. With block_turn > 0 the heading then turns
+   by U(-block_turn, block_turn) (seeded) before the next try.
+"""
+
+import warp as wp
+
+from .evaluate import match_vehicle
+from .features import FeatureParams
+from .ground import make_ground
+from .tables import STATUS_OK, angle_mod360
+
+wp.set_module_options({"enable_backward": False})
+
+#: Values recorded per trajectory point, in this order (the last axis of ``traj_out``).
+TRAJ_CX = wp.constant(0)
+TRAJ_CZ = wp.constant(1)
+TRAJ_Y = wp.constant(2)
+TRAJ_PITCH = wp.constant(3)
+TRAJ_ROLL = wp.constant(4)
+TRAJ_VALUES = 5
+
+
+@wp.struct
+class RouteParams:
+    """One route's constants (host: ``warp_terrain.sweep.Routes``, broadcast per route).
+
+    Attributes:
+        route_id: the route's id; seeds its random stream.
+        speed: v [m/s]. length, width, clearance: hull sizes [m].
+        max_pitch, max_roll: SPEC §9 limits [rad]; inf = off.
+        heading_noise: std of the per-step heading change [deg].
+        block_turn: half range of the turn after a blocked step [deg]; 0 = no turn.
+        waypoint_radius: a waypoint is passed within this distance [m].
+        waypoint_count: waypoints of this route (0: noise steering only).
+    """
+
+    route_id: int
+    speed: float
+    length: float
+    width: float
+    clearance: float
+    max_pitch: float
+    max_roll: float
+    heading_noise: float
+    block_turn: float
+    waypoint_radius: float
+    waypoint_count: int
+
+
+@wp.struct
+class RouteState:
+    """A route's state between launches (and its per-route results at the end).
+
+    Attributes:
+        cx, cz: centre [m]. heading: ψ [deg] in [0, 360).
+        y, pitch, roll: pose of the last accepted position [m, rad, rad] (NaN before any).
+        status: ``Status`` of the last try (the start pose before the first step).
+        waypoint: index of the current waypoint. done: 1 once the last waypoint is passed.
+        turned: 1 when the last try was blocked and the heading turned.
+        distance: path length of accepted steps [m]. blocked: blocked steps.
+        steps_taken: steps tried (fewer than ``steps`` once done).
+        max_pitch, max_roll: max |pitch|, |roll| over accepted poses (and a legal start) [rad].
+    """
+
+    cx: float
+    cz: float
+    heading: float
+    y: float
+    pitch: float
+    roll: float
+    status: int
+    waypoint: int
+    done: int
+    turned: int
+    distance: float
+    blocked: int
+    steps_taken: int
+    max_pitch: float
+    max_roll: float
+
+
+@wp.func
+def pass_waypoints(
+    waypoints: wp.array2d(dtype=wp.vec2), row: int, count: int, radius: float, c: wp.vec2, k: int
+) -> int:
+    """Index of the first waypoint from ``k`` on that is farther than ``radius`` from ``c``."""
+    j = int(k)
+    while j < count:
+        if wp.length(waypoints[row, j] - c) > radius:
+            return j
+        j = j + 1
+    return j
+
+
+@wp.kernel
+def init_kernel(
+    # Terrain:
+    mesh: wp.uint64,
+    top: float,
+    depth: float,
+    features: wp.array(dtype=FeatureParams),
+    feature_bvh: wp.uint64,
+    tol: float,
+    samples: int,
+    hull_grid: int,
+    # Routes (length n):
+    params: wp.array(dtype=RouteParams),
+    start: wp.array(dtype=wp.vec3),  # (cx, cz, heading_deg)
+    waypoints: wp.array2d(dtype=wp.vec2),  # (n or 1, W)
+    # Out:
+    state_out: wp.array(dtype=RouteState),
+):
+    """Evaluate each route's start pose and pass the waypoints it already sits on."""
+    i = wp.tid()
+    p = params[i]
+    s0 = start[i]
+    ground = make_ground(mesh, top, depth, tol, samples)
+    c = wp.vec2(s0[0], s0[1])
+    heading = angle_mod360(s0[2])
+    st, branch, feature, angles = match_vehicle(
+        ground,
+        features,
+        feature_bvh,
+        hull_grid,
+        c,
+        heading,
+        p.length,
+        p.width,
+        p.clearance,
+        p.max_pitch,
+        p.max_roll,
+    )
+    s = RouteState()
+    s.cx = c[0]
+    s.cz = c[1]
+    s.heading = heading
+    s.status = st.status
+    s.y = wp.nan
+    s.pitch = wp.nan
+    s.roll = wp.nan
+    s.max_pitch = 0.0
+    s.max_roll = 0.0
+    if st.status == STATUS_OK:
+        s.y = 0.25 * (st.h[0] + st.h[1] + st.h[2] + st.h[3])
+        s.pitch = angles[0]
+        s.roll = angles[1]
+        s.max_pitch = wp.abs(angles[0])
+        s.max_roll = wp.abs(angles[1])
+    s.waypoint = 0
+    s.done = 0
+    if p.waypoint_count > 0:
+        s.waypoint = pass_waypoints(
+            waypoints, i % waypoints.shape[0], p.waypoint_count, p.waypoint_radius, c, 0
+        )
+        if s.waypoint >= p.waypoint_count:
+            s.done = 1
+    s.turned = 0
+    s.distance = 0.0
+    s.blocked = 0
+    s.steps_taken = 0
+    state_out[i] = s
+
+
+@wp.kernel
+def sweep_kernel(
+    # Terrain:
+    mesh: wp.uint64,
+    top: float,
+    depth: float,
+    features: wp.array(dtype=FeatureParams),
+    feature_bvh: wp.uint64,
+    tol: float,
+    samples: int,
+    hull_grid: int,  # 0: hull check off
+    # Sweep:
+    seed: int,
+    steps: int,  # total steps of the sweep
+    chunk: int,  # steps per launch
+    dt: float,  # [s]
+    step_begin: wp.array(dtype=int),  # [0]: first step of this launch
+    record_every: int,  # 0: no trajectory
+    # Routes (length n):
+    params: wp.array(dtype=RouteParams),
+    waypoints: wp.array2d(dtype=wp.vec2),  # (n or 1, W)
+    # State in/out (length n):
+    state: wp.array(dtype=RouteState),
+    # Out:
+    traj_out: wp.array3d(dtype=float),  # (n, steps // record_every, TRAJ_VALUES), or empty
+    traj_blocked_out: wp.array2d(dtype=wp.uint8),  # (n, steps // record_every), or empty
+):
+    i = wp.tid()
+    p = params[i]
+    s = state[i]
+    ground = make_ground(mesh, top, depth, tol, samples)
+    wp_row = i % waypoints.shape[0]
+    route_key = int(wp.rand_init(seed, p.route_id))
+    step_len = p.speed * dt
+
+    # Loop-carried state, declared as dynamic variables.
+    cx = float(s.cx)
+    cz = float(s.cz)
+    heading = float(s.heading)
+    y = float(s.y)
+    pitch = float(s.pitch)
+    roll = float(s.roll)
+    status = int(s.status)
+    waypoint = int(s.waypoint)
+    done = int(s.done)
+    turned = int(s.turned)
+    distance = float(s.distance)
+    blocked = int(s.blocked)
+    steps_taken = int(s.steps_taken)
+    max_pitch = float(s.max_pitch)
+    max_roll = float(s.max_roll)
+
+    k0 = step_begin[0]
+    k1 = wp.min(k0 + chunk, steps)
+    for k in range(k0, k1):
+        was_blocked = int(0)
+        if done == 0:
+            rng = wp.rand_init(route_key, k)  # fresh per (seed, route, step)
+            noise = wp.randn(rng)
+            turn = wp.randf(rng, -1.0, 1.0)
+            # 1. aim
+            psi = float(heading)
+            if turned == 0 and waypoint < p.waypoint_count:
+                d = waypoints[wp_row, waypoint] - wp.vec2(cx, cz)
+                psi = wp.degrees(wp.atan2(d[1], d[0]))
+            # 2. noise
+            psi = angle_mod360(psi + p.heading_noise * noise)
+            # 3. propose and evaluate
+            rad = wp.radians(psi)
+            c_new = wp.vec2(cx + step_len * wp.cos(rad), cz + step_len * wp.sin(rad))
+            st, branch, feature, angles = match_vehicle(
+                ground,
+                features,
+                feature_bvh,
+                hull_grid,
+                c_new,
+                psi,
+                p.length,
+                p.width,
+                p.clearance,
+                p.max_pitch,
+                p.max_roll,
+            )
+            steps_taken = steps_taken + 1
+            status = st.status
+            if st.status == STATUS_OK:
+                # 4. accept
+                cx = c_new[0]
+                cz = c_new[1]
+                heading = psi
+                y = 0.25 * (st.h[0] + st.h[1] + st.h[2] + st.h[3])
+                pitch = angles[0]
+                roll = angles[1]
+                max_pitch = wp.max(max_pitch, wp.abs(pitch))
+                max_roll = wp.max(max_roll, wp.abs(roll))
+                distance = distance + step_len
+                turned = 0
+                if p.waypoint_count > 0:
+                    waypoint = pass_waypoints(
+                        waypoints, wp_row, p.waypoint_count, p.waypoint_radius, c_new, waypoint
+                    )
+                    if waypoint >= p.waypoint_count:
+                        done = 1
+            else:
+                # 5. blocked: keep the previous state, optionally turn before the next try
+                blocked = blocked + 1
+                was_blocked = 1
+                if p.block_turn > 0.0:
+                    heading = angle_mod360(heading + p.block_turn * turn)
+                    turned = 1
+        if record_every > 0:
+            if (k + 1) % record_every == 0:
+                r = (k + 1) / record_every - 1
+                traj_out[i, r, TRAJ_CX] = cx
+                traj_out[i, r, TRAJ_CZ] = cz
+                traj_out[i, r, TRAJ_Y] = y
+                traj_out[i, r, TRAJ_PITCH] = pitch
+                traj_out[i, r, TRAJ_ROLL] = roll
+                traj_blocked_out[i, r] = wp.uint8(was_blocked)
+
+    s.cx = cx
+    s.cz = cz
+    s.heading = heading
+    s.y = y
+    s.pitch = pitch
+    s.roll = roll
+    s.status = status
+    s.waypoint = waypoint
+    s.done = done
+    s.turned = turned
+    s.distance = distance
+    s.blocked = blocked
+    s.steps_taken = steps_taken
+    s.max_pitch = max_pitch
+    s.max_roll = max_roll
+    state[i] = s
+
+
+@wp.kernel
+def advance_kernel(step_begin: wp.array(dtype=int), chunk: int):
+    """``step_begin[0] += chunk`` on the device, so one captured graph replays every chunk."""
+    step_begin[0] = step_begin[0] + chunk

@@ -1,0 +1,813 @@
+"""Monte-Carlo route sweeps (SPEC §10): many seeded routes stepped across the terrain at once.
+
+``sweep(scene, routes, steps=..., dt=...) -> SweepResult``. One Warp thread per route loops over
+a chunk of steps inside the kernel (``kernels/sweep.py``; the step rule is documented there);
+the host launches chunk after chunk (a CUDA graph replayed on GPUs) and updates a progress bar
+between them. Randomness comes from (seed, route id, step) alone, so a route's result is the
+same bit for bit alone or in a batch, in any route or step chunking, with any number of CPU
+threads, and on any machine with the same device kind.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import warp as wp
+
+from .device_scene import device_scene, resolve_device
+from .enums import Status
+from .evaluate import _cpu_workers
+from .kernels.sweep import (
+    TRAJ_VALUES,
+    RouteParams,
+    RouteState,
+    advance_kernel,
+    init_kernel,
+    sweep_kernel,
+)
+from .scene import Scene
+
+#: Float fields of :class:`Routes`, each (R,) or (1,) float32.
+ROUTE_FIELDS = (
+    "cx",
+    "cz",
+    "heading_deg",
+    "speed",
+    "length",
+    "width",
+    "clearance",
+    "max_pitch_deg",
+    "max_roll_deg",
+    "heading_noise_deg",
+    "block_turn_deg",
+    "waypoint_radius",
+)
+
+#: Default routes per launch (bounds device memory: about 120 bytes a route + trajectory).
+DEFAULT_CHUNK_ROUTES = {"cpu": 1 << 18, "cuda": 1 << 22}
+#: Default steps per launch: the progress bar moves between launches.
+DEFAULT_CHUNK_STEPS = 50
+#: Trajectory memory limit [bytes] unless ``max_record_bytes`` says otherwise.
+DEFAULT_MAX_RECORD_BYTES = 2 << 30
+#: Bytes per recorded trajectory point: cx, cz, y, pitch, roll float32 + blocked uint8.
+RECORD_BYTES = 4 * TRAJ_VALUES + 1
+MAX_ROUTE_ID = 2**31 - 1
+
+
+@dataclass(frozen=True)
+class Routes:
+    """R routes as a struct of arrays; a field of length 1 is shared by all routes.
+
+    Attributes:
+        cx, cz: start centre [m].
+        heading_deg: start heading ψ [deg], from +X toward +Z.
+        speed: v [m/s], >= 0; each step moves v·dt.
+        length, width: hull sizes [m], > 0. clearance: belly height [m], >= 0.
+        max_pitch_deg, max_roll_deg: SPEC §9 limits [deg]; inf = off.
+        heading_noise_deg: std of the seeded heading change of every step [deg], >= 0.
+        block_turn_deg: after a blocked step turn by U(-b, b) [deg], 0 <= b <= 180; 0 = no turn.
+        waypoint_radius: a waypoint counts as passed within this distance [m], > 0.
+        waypoints: (R or 1, W, 2) float32 waypoint (x, z) [m], or ``None``.
+        waypoint_count: (R,) or (1,) int32 waypoints used per route (<= W; 0 = none).
+        route_id: (R,) int64 ids seeding each route's random stream (default 0..R-1). Slices
+            (``routes[a:b]``) keep them, so a slice run elsewhere gives the same results.
+    """
+
+    cx: np.ndarray
+    cz: np.ndarray
+    heading_deg: np.ndarray
+    speed: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+    clearance: np.ndarray
+    max_pitch_deg: np.ndarray
+    max_roll_deg: np.ndarray
+    heading_noise_deg: np.ndarray
+    block_turn_deg: np.ndarray
+    waypoint_radius: np.ndarray
+    waypoints: np.ndarray | None
+    waypoint_count: np.ndarray
+    route_id: np.ndarray
+
+    def __init__(
+        self,
+        cx: Any,
+        cz: Any,
+        heading_deg: Any = 0.0,
+        speed: Any = 5.0,
+        length: Any = 7.0,
+        width: Any = 3.5,
+        clearance: Any = 0.45,
+        *,
+        max_pitch_deg: Any = math.inf,
+        max_roll_deg: Any = math.inf,
+        heading_noise_deg: Any = 0.0,
+        block_turn_deg: Any = 0.0,
+        waypoints: Any = None,
+        waypoint_count: Any = None,
+        waypoint_radius: Any = 5.0,
+        route_id: Any = None,
+    ) -> None:
+        values = dict(
+            cx=cx,
+            cz=cz,
+            heading_deg=heading_deg,
+            speed=speed,
+            length=length,
+            width=width,
+            clearance=clearance,
+            max_pitch_deg=math.inf if max_pitch_deg is None else max_pitch_deg,
+            max_roll_deg=math.inf if max_roll_deg is None else max_roll_deg,
+            heading_noise_deg=heading_noise_deg,
+            block_turn_deg=block_turn_deg,
+            waypoint_radius=waypoint_radius,
+        )
+        arrays = {k: _float_field(k, v) for k, v in values.items()}
+        sizes = {k: len(a) for k, a in arrays.items() if len(a) != 1}
+        wps = None
+        if waypoints is not None:
+            wps = np.asarray(waypoints)
+            if wps.ndim == 2 and wps.shape[1] == 2:
+                wps = wps[None]
+            if wps.ndim != 3 or wps.shape[2] != 2 or wps.shape[1] == 0:
+                raise ValueError(
+                    f"waypoints must have shape (R, W, 2) or (W, 2) with W >= 1, got {wps.shape}"
+                )
+            if not np.issubdtype(wps.dtype, np.number):
+                raise TypeError(f"waypoints must be numeric, got dtype {wps.dtype}")
+            wps = np.ascontiguousarray(wps, np.float32)
+            if not np.isfinite(wps).all():
+                raise ValueError("waypoints contain NaN or inf")
+            if len(wps) != 1:
+                sizes["waypoints"] = len(wps)
+        n_wp = 0 if wps is None else wps.shape[1]
+        if waypoint_count is None:
+            count = np.array([n_wp], np.int32)
+        else:
+            count = _int_field("waypoint_count", waypoint_count)
+            if wps is None and np.any(count != 0):
+                raise ValueError("waypoint_count > 0 needs waypoints")
+            _check(
+                "waypoint_count", count, (count >= 0) & (count <= n_wp), f"must be in [0, {n_wp}]"
+            )
+            count = count.astype(np.int32)
+            if len(count) != 1:
+                sizes["waypoint_count"] = len(count)
+        if route_id is not None:
+            rid = _int_field("route_id", route_id)
+            _check(
+                "route_id",
+                rid,
+                (rid >= 0) & (rid <= MAX_ROUTE_ID),
+                f"must be in [0, {MAX_ROUTE_ID}]",
+            )
+            sizes["route_id"] = len(rid)
+        if len(set(sizes.values())) > 1:
+            raise ValueError(
+                "route fields have mismatched lengths "
+                + ", ".join(f"{k}={n}" for k, n in sizes.items())
+                + " (each must have the number of routes or length 1)"
+            )
+        n = max(sizes.values(), default=1)
+        if route_id is None:
+            if n > MAX_ROUTE_ID + 1:
+                raise ValueError(f"at most {MAX_ROUTE_ID + 1} routes, got {n}")
+            rid = np.arange(n, dtype=np.int64)
+        for name in ("speed", "clearance", "heading_noise_deg"):
+            _check(name, arrays[name], arrays[name] >= 0, "must be >= 0")
+        for name in ("length", "width", "waypoint_radius"):
+            _check(name, arrays[name], arrays[name] > 0, "must be > 0 m")
+        for name in ("max_pitch_deg", "max_roll_deg"):
+            _check(name, arrays[name], arrays[name] > 0, "must be > 0 deg (inf = off)")
+        b = arrays["block_turn_deg"]
+        _check("block_turn_deg", b, (b >= 0) & (b <= 180), "must be in [0, 180] deg")
+        for k, a in arrays.items():
+            object.__setattr__(self, k, a)
+        object.__setattr__(self, "waypoints", wps)
+        object.__setattr__(self, "waypoint_count", count)
+        object.__setattr__(self, "route_id", rid.astype(np.int64))
+
+    def __len__(self) -> int:
+        return len(self.route_id)
+
+    def __getitem__(self, index: Any) -> Routes:
+        """The routes selected by a slice, an index array or a mask; ids are kept."""
+        n = len(self)
+        sel = np.arange(n)[index]
+        sel = np.atleast_1d(sel)
+
+        def pick(a: np.ndarray | None) -> np.ndarray | None:
+            if a is None or len(a) == 1:
+                return a
+            return a[sel]
+
+        return Routes(
+            **{k: pick(getattr(self, k)) for k in ROUTE_FIELDS},
+            waypoints=pick(self.waypoints),
+            waypoint_count=pick(self.waypoint_count),
+            route_id=self.route_id[sel],
+        )
+
+    @classmethod
+    def random(
+        cls,
+        scene: Scene,
+        n: int,
+        seed: int = 0,
+        *,
+        margin: float = 20.0,
+        speed: float = 5.0,
+        length: float = 7.0,
+        width: float = 3.5,
+        clearance: float = 0.45,
+        heading_noise_deg: float = 2.0,
+        block_turn_deg: float = 45.0,
+        max_pitch_deg: float = math.inf,
+        max_roll_deg: float = math.inf,
+    ) -> Routes:
+        """``n`` routes with starts uniform in the scene bounds shrunk by ``margin`` [m] and
+        headings uniform in [0, 360), drawn with ``numpy.random.default_rng(seed)``."""
+        n = _count("n", n)
+        if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 0):
+            raise ValueError(f"margin must be a finite number >= 0 m, got {margin!r}")
+        (x0, z0), (x1, z1) = scene.bounds
+        if x1 - x0 <= 2 * margin or z1 - z0 <= 2 * margin:
+            raise ValueError(
+                f"margin={margin} m leaves no room in the scene bounds "
+                f"x [{x0:g}, {x1:g}] z [{z0:g}, {z1:g}] m"
+            )
+        rng = np.random.default_rng(_seed_value(seed))
+        return cls(
+            cx=rng.uniform(x0 + margin, x1 - margin, n),
+            cz=rng.uniform(z0 + margin, z1 - margin, n),
+            heading_deg=rng.uniform(0.0, 360.0, n),
+            speed=speed,
+            length=length,
+            width=width,
+            clearance=clearance,
+            max_pitch_deg=max_pitch_deg,
+            max_roll_deg=max_roll_deg,
+            heading_noise_deg=heading_noise_deg,
+            block_turn_deg=block_turn_deg,
+        )
+
+    def field(self, name: str) -> np.ndarray:
+        """Field ``name`` broadcast to (R,)."""
+        return np.broadcast_to(getattr(self, name), (len(self),))
+
+
+@dataclass
+class Trajectory:
+    """Poses recorded after steps ``record_every, 2·record_every, ...`` (T points a route).
+
+    Attributes:
+        record_every: steps between points. step: (T,) int step count at each point.
+        cx, cz, y: (R, T) float32 centre [m] and its height (NaN before any legal pose).
+        pitch, roll: (R, T) float32 [rad].
+        blocked: (R, T) bool, the step just recorded was blocked.
+    """
+
+    record_every: int
+    step: np.ndarray
+    cx: np.ndarray
+    cz: np.ndarray
+    y: np.ndarray
+    pitch: np.ndarray
+    roll: np.ndarray
+    blocked: np.ndarray
+
+
+#: Per-route columns of :class:`SweepResult`, in table order.
+RESULT_COLUMNS = (
+    "route_id",
+    "start_cx",
+    "start_cz",
+    "start_heading_deg",
+    "distance",
+    "blocked_steps",
+    "steps_taken",
+    "max_abs_pitch",
+    "max_abs_roll",
+    "final_cx",
+    "final_cz",
+    "final_heading_deg",
+    "final_y",
+    "final_pitch",
+    "final_roll",
+    "last_status",
+    "reached_goal",
+)
+
+
+@dataclass
+class SweepResult:
+    """Per-route outcomes of :func:`sweep`, in the routes' order.
+
+    Attributes:
+        route_id: (R,) int64. start_cx, start_cz, start_heading_deg: (R,) float32 start pose.
+        distance: (R,) float32 path length of accepted steps [m].
+        blocked_steps: (R,) int32 illegal proposals. steps_taken: (R,) int32 steps tried
+            (< steps for routes that reached their goal).
+        max_abs_pitch, max_abs_roll: (R,) float32 over accepted poses and a legal start [rad].
+        final_cx, final_cz, final_heading_deg: (R,) float32 final state [m, m, deg].
+        final_y, final_pitch, final_roll: (R,) float32 pose of the last accepted position
+            [m, rad, rad]; NaN if the route never stood legally.
+        last_status: (R,) int32 :class:`Status` of the last try (the start, with no step).
+        reached_goal: (R,) bool, the last waypoint was passed.
+        trajectory: :class:`Trajectory` or ``None``.
+        steps, dt, seed, device: the sweep's settings. seconds: wall time of the stepping [s].
+    """
+
+    route_id: np.ndarray
+    start_cx: np.ndarray
+    start_cz: np.ndarray
+    start_heading_deg: np.ndarray
+    distance: np.ndarray
+    blocked_steps: np.ndarray
+    steps_taken: np.ndarray
+    max_abs_pitch: np.ndarray
+    max_abs_roll: np.ndarray
+    final_cx: np.ndarray
+    final_cz: np.ndarray
+    final_heading_deg: np.ndarray
+    final_y: np.ndarray
+    final_pitch: np.ndarray
+    final_roll: np.ndarray
+    last_status: np.ndarray
+    reached_goal: np.ndarray
+    trajectory: Trajectory | None = None
+    steps: int = 0
+    dt: float = 0.0
+    seed: int = 0
+    device: str = ""
+    seconds: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.route_id)
+
+    @property
+    def route_steps(self) -> int:
+        """Steps tried over all routes."""
+        return int(self.steps_taken.sum(dtype=np.int64))
+
+    @property
+    def blocked_fraction(self) -> float:
+        """Blocked steps / steps tried (0 with none tried)."""
+        total = self.route_steps
+        return float(self.blocked_steps.sum(dtype=np.int64)) / total if total else 0.0
+
+    def to_pandas(self):
+        """One row per route (columns ``RESULT_COLUMNS``; ``last_status`` as its name)."""
+        import pandas as pd
+
+        cols = {k: getattr(self, k) for k in RESULT_COLUMNS}
+        names = {int(s): s.name for s in Status}
+        cols["last_status"] = pd.Categorical(
+            [names.get(int(s), str(int(s))) for s in self.last_status],
+            categories=[s.name for s in Status],
+        )
+        return pd.DataFrame(cols)
+
+    def to_parquet(self, path: str | Path) -> None:
+        """Write :meth:`to_pandas` to a Parquet file (settings in the file's metadata)."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pandas(self.to_pandas(), preserve_index=False)
+        meta = dict(table.schema.metadata or {})
+        meta.update(
+            {
+                b"warp_terrain.steps": str(self.steps).encode(),
+                b"warp_terrain.dt": repr(self.dt).encode(),
+                b"warp_terrain.seed": str(self.seed).encode(),
+            }
+        )
+        pq.write_table(table.replace_schema_metadata(meta), str(path))
+
+    def summary(self) -> dict[str, float]:
+        """Headline numbers: routes, route-steps, rate, blocked %, pitch/roll percentiles [deg]."""
+        out: dict[str, float] = {
+            "routes": len(self),
+            "route_steps": self.route_steps,
+            "seconds": self.seconds,
+            "route_steps_per_s": self.route_steps / self.seconds if self.seconds > 0 else math.nan,
+            "blocked_pct": 100.0 * self.blocked_fraction,
+            "reached_goal_pct": 100.0 * float(np.mean(self.reached_goal)) if len(self) else 0.0,
+            "mean_distance_m": float(np.mean(self.distance)) if len(self) else 0.0,
+        }
+        for name, a in (("max_pitch", self.max_abs_pitch), ("max_roll", self.max_abs_roll)):
+            deg = np.degrees(a.astype(np.float64))
+            for q in (50, 90, 99, 100):
+                out[f"{name}_p{q}_deg"] = float(np.percentile(deg, q)) if len(deg) else math.nan
+        return out
+
+
+def sweep(
+    scene: Scene,
+    routes: Routes,
+    *,
+    steps: int,
+    dt: float,
+    device: str | None = None,
+    seed: int = 0,
+    record_every: int = 0,
+    workers: int | None = None,
+    chunk_steps: int = DEFAULT_CHUNK_STEPS,
+    chunk_routes: int | None = None,
+    samples: int = 16,
+    tol: float = 1e-4,
+    hull_check: bool = False,
+    hull_grid: int = 4,
+    max_record_bytes: int = DEFAULT_MAX_RECORD_BYTES,
+    progress: bool | Callable[[int], Any] = False,
+) -> SweepResult:
+    """Step every route ``steps`` times (SPEC §10), all routes in parallel.
+
+    Args:
+        scene: the terrain.
+        routes: :class:`Routes` (starts, vehicles, steering).
+        steps: steps per route, >= 0. dt: step duration [s], > 0.
+        device: ``"cpu"``, ``"cuda:N"`` or ``None`` (CUDA if present, else CPU).
+        seed: the sweep's seed (any int; taken mod 2**32). With the route ids it fixes every
+            random draw.
+        record_every: record the pose every this many steps (0: no trajectory).
+        workers: CPU threads (default all cores). Never changes a result.
+        chunk_steps: steps per launch (the progress bar moves between launches).
+        chunk_routes: routes per launch (bounds device memory).
+        samples, tol, hull_check, hull_grid: as for :func:`warp_terrain.evaluate`.
+        max_record_bytes: trajectory memory limit, checked before anything runs.
+        progress: ``True`` for a tqdm bar, or a callable given the route-steps done so far
+            after every launch.
+
+    Returns:
+        :class:`SweepResult` with numpy arrays in the routes' order.
+    """
+    if not isinstance(routes, Routes):
+        raise TypeError(f"routes must be a warp_terrain.Routes, got {type(routes).__name__}")
+    steps = _count("steps", steps)
+    if not (isinstance(dt, (int, float, np.floating)) and not isinstance(dt, bool)):
+        raise TypeError(f"dt must be a number of seconds, got {dt!r}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a finite number > 0 s, got {dt!r}")
+    seed_i32 = _seed_i32(seed)
+    record_every = _count("record_every", record_every)
+    if record_every > steps:
+        raise ValueError(
+            f"record_every={record_every} is more than steps={steps}: nothing to record"
+        )
+    chunk_steps = _count("chunk_steps", chunk_steps, minimum=1)
+    if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
+        raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
+    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 0):
+        raise ValueError(f"tol must be a finite number >= 0 m, got {tol!r}")
+    if hull_check and (not isinstance(hull_grid, int) or hull_grid < 1):
+        raise ValueError(f"hull_grid must be an integer >= 1, got {hull_grid!r}")
+    dev = resolve_device(device)
+    n = len(routes)
+    chunk = _count(
+        "chunk_routes",
+        chunk_routes or DEFAULT_CHUNK_ROUTES["cuda" if dev.is_cuda else "cpu"],
+        minimum=1,
+    )
+    n_rec = steps // record_every if record_every else 0
+    need = n * n_rec * RECORD_BYTES
+    if record_every and need > max_record_bytes:
+        raise ValueError(
+            f"record_every={record_every} records {n_rec} points for each of {n} routes: "
+            f"{need:,} bytes ({need / 2**30:.2f} GiB) needed, more than max_record_bytes="
+            f"{max_record_bytes:,}; record less often (larger record_every), sweep fewer routes, "
+            "or raise max_record_bytes"
+        )
+    n_workers = 1 if dev.is_cuda else _cpu_workers(workers)
+
+    host = _HostRoutes(routes, n_rec)
+    plan = _Plan(
+        scene=scene,
+        device=dev,
+        steps=steps,
+        dt=float(dt),
+        seed=seed_i32,
+        record_every=record_every,
+        n_rec=n_rec,
+        chunk_steps=chunk_steps,
+        samples=int(samples),
+        tol=float(tol),
+        hull_grid=int(hull_grid) if hull_check else 0,
+    )
+    device_scene(scene, dev)  # build the scene's BVHs before threads or capture
+    for kernel in (init_kernel, sweep_kernel, advance_kernel):
+        wp.load_module(kernel.module, device=dev)
+
+    bounds = _shard_bounds(n, chunk, n_workers)
+    bar, report = _progress(progress, n * steps)
+    start_time = time.perf_counter()
+    try:
+        if n_workers > 1 and len(bounds) > 1:
+            groups = [bounds[w::n_workers] for w in range(n_workers)]
+            groups = [g for g in groups if g]
+            with ThreadPoolExecutor(len(groups)) as pool:
+                list(pool.map(lambda g: _Runner(plan, host, g).run(report), groups))
+        elif bounds:
+            _Runner(plan, host, bounds).run(report)
+        wp.synchronize_device(dev)
+    finally:
+        if bar is not None:
+            bar.close()
+    seconds = time.perf_counter() - start_time
+    return host.result(routes, plan, seed, dev.alias, seconds)
+
+
+# -- implementation ----------------------------------------------------------------------------
+
+
+@dataclass
+class _Plan:
+    scene: Scene
+    device: Any
+    steps: int
+    dt: float
+    seed: int
+    record_every: int
+    n_rec: int
+    chunk_steps: int
+    samples: int
+    tol: float
+    hull_grid: int
+
+
+class _HostRoutes:
+    """Kernel inputs broadcast to R routes, and host result buffers the runners fill."""
+
+    def __init__(self, routes: Routes, n_rec: int) -> None:
+        n = len(routes)
+        params = np.zeros(n, dtype=RouteParams.numpy_dtype())
+        params["route_id"] = routes.route_id.astype(np.int32)
+        for k, name in (
+            ("speed", "speed"),
+            ("length", "length"),
+            ("width", "width"),
+            ("clearance", "clearance"),
+            ("heading_noise", "heading_noise_deg"),
+            ("block_turn", "block_turn_deg"),
+            ("waypoint_radius", "waypoint_radius"),
+        ):
+            params[k] = routes.field(name)
+        params["max_pitch"] = np.radians(routes.field("max_pitch_deg"))
+        params["max_roll"] = np.radians(routes.field("max_roll_deg"))
+        params["waypoint_count"] = routes.field("waypoint_count")
+        self.params = params
+        self.start = np.ascontiguousarray(
+            np.stack([routes.field(k) for k in ("cx", "cz", "heading_deg")], axis=1), np.float32
+        )
+        self.waypoints = (
+            np.zeros((1, 1, 2), np.float32) if routes.waypoints is None else routes.waypoints
+        )
+        self.state = np.zeros(n, dtype=RouteState.numpy_dtype())
+        self.traj = np.zeros((n, n_rec, TRAJ_VALUES), np.float32)
+        self.traj_blocked = np.zeros((n, n_rec), np.uint8)
+
+    def result(self, routes: Routes, plan: _Plan, seed: int, device: str, seconds: float):
+        s = self.state
+        traj = None
+        if plan.record_every:
+            t = self.traj
+            traj = Trajectory(
+                record_every=plan.record_every,
+                step=plan.record_every * np.arange(1, plan.n_rec + 1),
+                cx=np.ascontiguousarray(t[:, :, 0]),
+                cz=np.ascontiguousarray(t[:, :, 1]),
+                y=np.ascontiguousarray(t[:, :, 2]),
+                pitch=np.ascontiguousarray(t[:, :, 3]),
+                roll=np.ascontiguousarray(t[:, :, 4]),
+                blocked=self.traj_blocked.astype(bool),
+            )
+        f32 = np.float32
+        return SweepResult(
+            route_id=routes.route_id.copy(),
+            start_cx=self.start[:, 0].copy(),
+            start_cz=self.start[:, 1].copy(),
+            start_heading_deg=self.start[:, 2].copy(),
+            distance=s["distance"].astype(f32),
+            blocked_steps=s["blocked"].astype(np.int32),
+            steps_taken=s["steps_taken"].astype(np.int32),
+            max_abs_pitch=s["max_pitch"].astype(f32),
+            max_abs_roll=s["max_roll"].astype(f32),
+            final_cx=s["cx"].astype(f32),
+            final_cz=s["cz"].astype(f32),
+            final_heading_deg=s["heading"].astype(f32),
+            final_y=s["y"].astype(f32),
+            final_pitch=s["pitch"].astype(f32),
+            final_roll=s["roll"].astype(f32),
+            last_status=s["status"].astype(np.int32),
+            reached_goal=s["done"].astype(bool),
+            trajectory=traj,
+            steps=plan.steps,
+            dt=plan.dt,
+            seed=int(seed),
+            device=device,
+            seconds=seconds,
+        )
+
+
+class _Runner:
+    """Device buffers for one worker; runs its route shards one after another.
+
+    Buffers are allocated once at the largest shard's size and reused, so a CUDA graph
+    captured for one shard size replays for every shard of that size.
+    """
+
+    def __init__(self, plan: _Plan, host: _HostRoutes, bounds: list[tuple[int, int]]) -> None:
+        self.plan = plan
+        self.host = host
+        self.bounds = bounds
+        dev = plan.device
+        cap = max(b - a for a, b in bounds)
+        self.params = wp.empty(cap, dtype=RouteParams, device=dev)
+        self.start = wp.empty(cap, dtype=wp.vec3, device=dev)
+        self.state = wp.empty(cap, dtype=RouteState, device=dev)
+        self.traj = wp.empty((cap, plan.n_rec, TRAJ_VALUES), dtype=float, device=dev)
+        self.traj_blocked = wp.empty((cap, plan.n_rec), dtype=wp.uint8, device=dev)
+        self.step_begin = wp.zeros(1, dtype=int, device=dev)
+        # Waypoints shared by all routes (one row) are uploaded once; per-route rows per shard.
+        self.per_route_waypoints = len(host.waypoints) > 1
+        if self.per_route_waypoints:
+            self.waypoints = wp.empty((cap, host.waypoints.shape[1]), dtype=wp.vec2, device=dev)
+        else:
+            self.waypoints = wp.array(host.waypoints, dtype=wp.vec2, device=dev)
+        self.graphs: dict[int, Any] = {}
+        self.ds = device_scene(plan.scene, dev)
+
+    def run(self, report: Callable[[int], None]) -> None:
+        for start, stop in self.bounds:
+            self._run_shard(start, stop, report)
+
+    def _run_shard(self, start: int, stop: int, report: Callable[[int], None]) -> None:
+        plan, host, dev, m = self.plan, self.host, self.plan.device, stop - start
+        wp.copy(self.params[:m], wp.array(host.params[start:stop], dtype=RouteParams, device="cpu"))
+        wp.copy(self.start[:m], wp.array(host.start[start:stop], dtype=wp.vec3, device="cpu"))
+        wps = self.waypoints
+        if self.per_route_waypoints:
+            wps = self.waypoints[:m]
+            wp.copy(wps, wp.array(host.waypoints[start:stop], dtype=wp.vec2, device="cpu"))
+        ds = self.ds
+        terrain = [
+            ds.mesh.id,
+            ds.top,
+            ds.depth,
+            ds.features,
+            wp.uint64(ds.feature_bvh_id),
+            plan.tol,
+            plan.samples,
+            plan.hull_grid,
+        ]
+        wp.launch(
+            init_kernel,
+            dim=m,
+            inputs=[*terrain, self.params[:m], self.start[:m], wps],
+            outputs=[self.state[:m]],
+            device=dev,
+        )
+        self.step_begin.zero_()
+
+        def launch_chunk() -> None:
+            wp.launch(
+                sweep_kernel,
+                dim=m,
+                inputs=[
+                    *terrain,
+                    plan.seed,
+                    plan.steps,
+                    plan.chunk_steps,
+                    plan.dt,
+                    self.step_begin,
+                    plan.record_every,
+                    self.params[:m],
+                    wps,
+                    self.state[:m],
+                ],
+                outputs=[self.traj[:m], self.traj_blocked[:m]],
+                device=dev,
+            )
+            wp.launch(advance_kernel, dim=1, inputs=[self.step_begin, plan.chunk_steps], device=dev)
+
+        graph = None
+        if dev.is_cuda:
+            graph = self.graphs.get(m)
+            if graph is None:
+                with wp.ScopedCapture(device=dev) as capture:
+                    launch_chunk()
+                graph = self.graphs[m] = capture.graph
+        for k0 in range(0, plan.steps, plan.chunk_steps):
+            if graph is not None:
+                wp.capture_launch(graph)
+            else:
+                launch_chunk()
+            if dev.is_cuda:
+                wp.synchronize_device(dev)
+            report(m * (min(k0 + plan.chunk_steps, plan.steps) - k0))
+        host.state[start:stop] = self.state[:m].numpy()
+        if plan.n_rec:
+            host.traj[start:stop] = self.traj[:m].numpy()
+            host.traj_blocked[start:stop] = self.traj_blocked[:m].numpy()
+
+
+def _progress(progress, total: int):
+    """(tqdm bar or None, thread-safe report(n) callback)."""
+    lock = threading.Lock()
+    done = [0]
+    bar = None
+    callback = None
+    if progress is True:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=total, unit="route-step", unit_scale=True, desc="sweep")
+    elif callable(progress):
+        callback = progress
+    elif progress not in (False, None):
+        raise TypeError(f"progress must be a bool or a callable, got {progress!r}")
+
+    def report(k: int) -> None:
+        with lock:
+            done[0] += k
+            if bar is not None:
+                bar.update(k)
+            if callback is not None:
+                callback(done[0])
+
+    return bar, report
+
+
+def _shard_bounds(n: int, chunk: int, workers: int) -> list[tuple[int, int]]:
+    """[start, stop) route ranges: at least ``workers`` (when n allows), none over ``chunk``."""
+    if n == 0:
+        return []
+    pieces = max(math.ceil(n / chunk), min(workers, n))
+    edges = np.linspace(0, n, pieces + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+def _count(name: str, value: Any, minimum: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _seed_value(seed: Any) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an integer, got {seed!r}")
+    return int(seed) % 2**32
+
+
+def _seed_i32(seed: Any) -> int:
+    """``seed mod 2**32`` as the int32 with the same bits (Warp's ``int``)."""
+    s = _seed_value(seed)
+    return s - 2**32 if s >= 2**31 else s
+
+
+def _float_field(name: str, value: Any) -> np.ndarray:
+    a = np.asarray(value)
+    if a.ndim == 0:
+        a = a.reshape(1)
+    if a.ndim != 1:
+        raise ValueError(f"route field {name!r} must be a scalar or 1-D, got shape {a.shape}")
+    if a.dtype == object or not (
+        np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)
+    ):
+        raise TypeError(f"route field {name!r} must be numeric, got dtype {a.dtype}")
+    if len(a) == 0:
+        raise ValueError(f"route field {name!r} is empty")
+    a = np.ascontiguousarray(a, np.float32)
+    inf_ok = name in ("max_pitch_deg", "max_roll_deg")
+    _check(name, a, np.isfinite(a) | (np.isposinf(a) if inf_ok else False), "must be finite")
+    return a
+
+
+def _int_field(name: str, value: Any) -> np.ndarray:
+    a = np.asarray(value)
+    if a.ndim == 0:
+        a = a.reshape(1)
+    if a.ndim != 1 or len(a) == 0:
+        raise ValueError(f"route field {name!r} must be a scalar or non-empty 1-D, got {a.shape}")
+    if not np.issubdtype(a.dtype, np.integer):
+        raise TypeError(f"route field {name!r} must be integers, got dtype {a.dtype}")
+    return a.astype(np.int64)
+
+
+def _check(name: str, a: np.ndarray, ok: np.ndarray, what: str) -> None:
+    if not np.all(ok):
+        bad = np.flatnonzero(~np.asarray(ok))
+        raise ValueError(
+            f"route field {name!r} {what}: {len(bad)} bad value(s), first route {int(bad[0])} "
+            f"= {a[bad[0]]!r}"
+        )
