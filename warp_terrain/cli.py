@@ -17,6 +17,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from .sweep_cli import sweep_command
+
 app = typer.Typer(
     help="GPU-parallel batch terrain matching for tracked vehicles.", no_args_is_help=True
 )
@@ -24,6 +26,7 @@ scene_app = typer.Typer(
     help="Scenes: list the bundled ones, show or export one.", no_args_is_help=True
 )
 app.add_typer(scene_app, name="scene")
+app.command("sweep")(sweep_command)
 
 console = Console()
 

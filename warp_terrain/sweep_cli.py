@@ -1,0 +1,139 @@
+"""``warp-terrain sweep``: a Monte-Carlo route sweep (SPEC §10) with a table, Parquet and PNG.
+
+Registered on the main app in ``warp_terrain/cli.py``. Example::
+
+    warp-terrain sweep                                  # 10,000 routes x 500 steps, proving_ground
+    warp-terrain sweep --scene flat_crater --routes 500 --steps 200 --out /tmp/sweep
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+console = Console()
+
+
+def sweep_command(
+    routes: Annotated[
+        int, typer.Option(help="number of routes (random starts and headings)")
+    ] = 10_000,
+    steps: Annotated[int, typer.Option(help="steps per route")] = 500,
+    scene: Annotated[
+        str, typer.Option(help="bundled scene name or TOML scene file")
+    ] = "proving_ground",
+    device: Annotated[
+        Optional[str],  # noqa: UP045 (typer needs Optional on 3.10)
+        typer.Option(help="Warp device: cpu, cuda:0, ... (default: CUDA if present, else cpu)"),
+    ] = None,
+    seed: Annotated[int, typer.Option(help="seed of starts and of every route's steering")] = 0,
+    dt: Annotated[float, typer.Option(help="step duration [s]")] = 0.2,
+    speed: Annotated[float, typer.Option(help="vehicle speed [m/s]")] = 5.0,
+    heading_noise: Annotated[float, typer.Option(help="heading noise std per step [deg]")] = 2.0,
+    block_turn: Annotated[
+        float, typer.Option(help="after a blocked step turn by up to +-this [deg]")
+    ] = 45.0,
+    clearance: Annotated[float, typer.Option(help="belly clearance [m]")] = 0.45,
+    max_pitch: Annotated[
+        Optional[float],  # noqa: UP045
+        typer.Option(help="pitch limit [deg] (SPEC §9; default off)"),
+    ] = None,
+    max_roll: Annotated[
+        Optional[float],  # noqa: UP045
+        typer.Option(help="roll limit [deg] (SPEC §9; default off)"),
+    ] = None,
+    record_every: Annotated[
+        int, typer.Option(help="record the trajectory every this many steps (0: none)")
+    ] = 10,
+    workers: Annotated[
+        Optional[int],  # noqa: UP045
+        typer.Option(help="CPU threads (default: all cores)"),
+    ] = None,
+    chunk_steps: Annotated[int, typer.Option(help="steps per kernel launch")] = 50,
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("results"),
+    png: Annotated[bool, typer.Option(help="draw sweep.png")] = True,
+    progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
+) -> None:
+    """Sweep random routes across a scene; write OUT/sweep.parquet and OUT/sweep.png."""
+    from .cli import load_or_exit
+    from .sweep import Routes, sweep
+
+    def fail(msg: str) -> None:
+        console.print(f"[red]error:[/red] {msg}", highlight=False, soft_wrap=True)
+        raise typer.Exit(2)
+
+    if routes < 1:
+        fail(f"--routes must be >= 1, got {routes}")
+    if steps < 1:
+        fail(f"--steps must be >= 1, got {steps}")
+    if record_every < 0:
+        fail(f"--record-every must be >= 0, got {record_every}")
+    if out.exists() and not out.is_dir():
+        fail(f"--out {out} exists and is not a folder")
+    t0 = time.perf_counter()
+    sc = load_or_exit(scene)
+    load_s = time.perf_counter() - t0
+    try:
+        rt = Routes.random(
+            sc,
+            routes,
+            seed=seed,
+            speed=speed,
+            clearance=clearance,
+            heading_noise_deg=heading_noise,
+            block_turn_deg=block_turn,
+            max_pitch_deg=max_pitch,
+            max_roll_deg=max_roll,
+        )
+        t1 = time.perf_counter()
+        result = sweep(
+            sc,
+            rt,
+            steps=steps,
+            dt=dt,
+            device=device,
+            seed=seed,
+            record_every=min(record_every, steps),
+            workers=workers,
+            chunk_steps=chunk_steps,
+            progress=progress,
+        )
+        total_s = time.perf_counter() - t1
+    except (ValueError, TypeError) as e:
+        fail(str(e))
+    out.mkdir(parents=True, exist_ok=True)
+    parquet = out / "sweep.parquet"
+    result.to_parquet(parquet)
+    t2 = time.perf_counter()
+    if png:
+        from .sweep_plot import sweep_png
+
+        sweep_png(sc, result, out / "sweep.png")
+    plot_s = time.perf_counter() - t2
+
+    s = result.summary()
+    t = Table(title=f"sweep on {sc.name} ({result.device})", show_header=False)
+    t.add_column("", style="bold")
+    t.add_column("", justify="right")
+    t.add_row("routes", f"{s['routes']:,}")
+    t.add_row("route-steps", f"{s['route_steps']:,}")
+    t.add_row("stepping \\[s]", f"{result.seconds:.2f}")
+    t.add_row("route-steps/s", f"{s['route_steps_per_s']:,.0f}")
+    t.add_row("blocked", f"{s['blocked_pct']:.2f} %")
+    t.add_row("mean distance \\[m]", f"{s['mean_distance_m']:.1f}")
+    for name in ("max_pitch", "max_roll"):
+        t.add_row(
+            f"max |{name[4:]}| p50/p90/p99/max \\[deg]",
+            " / ".join(f"{s[f'{name}_p{q}_deg']:.2f}" for q in (50, 90, 99, 100)),
+        )
+    t.add_row(
+        "time: load / sweep+compile / picture \\[s]",
+        f"{load_s:.1f} / {total_s:.1f} / {plot_s:.1f}",
+    )
+    console.print(t)
+    console.print(f"wrote {parquet}" + (f" and {out / 'sweep.png'}" if png else ""))
