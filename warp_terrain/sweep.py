@@ -475,7 +475,9 @@ def sweep(
     n = len(routes)
     chunk = _count(
         "chunk_routes",
-        chunk_routes or DEFAULT_CHUNK_ROUTES["cuda" if dev.is_cuda else "cpu"],
+        DEFAULT_CHUNK_ROUTES["cuda" if dev.is_cuda else "cpu"]
+        if chunk_routes is None
+        else chunk_routes,
         minimum=1,
     )
     n_rec = steps // record_every if record_every else 0
@@ -634,8 +636,9 @@ class _Runner:
         self.params = wp.empty(cap, dtype=RouteParams, device=dev)
         self.start = wp.empty(cap, dtype=wp.vec3, device=dev)
         self.state = wp.empty(cap, dtype=RouteState, device=dev)
-        self.traj = wp.empty((cap, plan.n_rec, TRAJ_VALUES), dtype=float, device=dev)
-        self.traj_blocked = wp.empty((cap, plan.n_rec), dtype=wp.uint8, device=dev)
+        rec = cap if plan.n_rec else 0
+        self.traj = wp.empty((rec, plan.n_rec, TRAJ_VALUES), dtype=float, device=dev)
+        self.traj_blocked = wp.empty((rec, plan.n_rec), dtype=wp.uint8, device=dev)
         self.step_begin = wp.zeros(1, dtype=int, device=dev)
         # Waypoints shared by all routes (one row) are uploaded once; per-route rows per shard.
         self.per_route_waypoints = len(host.waypoints) > 1
@@ -678,6 +681,10 @@ class _Runner:
         )
         self.step_begin.zero_()
 
+        traj, traj_blocked = self.traj, self.traj_blocked  # empty without recording
+        if plan.n_rec:
+            traj, traj_blocked = self.traj[:m], self.traj_blocked[:m]
+
         def launch_chunk() -> None:
             wp.launch(
                 sweep_kernel,
@@ -694,7 +701,7 @@ class _Runner:
                     wps,
                     self.state[:m],
                 ],
-                outputs=[self.traj[:m], self.traj_blocked[:m]],
+                outputs=[traj, traj_blocked],
                 device=dev,
             )
             wp.launch(advance_kernel, dim=1, inputs=[self.step_begin, plan.chunk_steps], device=dev)
