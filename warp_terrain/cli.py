@@ -17,6 +17,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from .evaluate_cli import bench_command, evaluate_command
 from .sweep_cli import sweep_command
 
 app = typer.Typer(
@@ -27,6 +28,8 @@ scene_app = typer.Typer(
 )
 app.add_typer(scene_app, name="scene")
 app.command("sweep")(sweep_command)
+app.command("evaluate")(evaluate_command)
+app.command("bench")(bench_command)
 
 console = Console()
 
@@ -34,6 +37,9 @@ console = Console()
 @app.callback()
 def main() -> None:
     """warp_terrain command line."""
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING  # no init banner or module-load lines
 
 
 def load_or_exit(name_or_path: str):

@@ -1,0 +1,148 @@
+"""``warp-terrain evaluate`` and ``warp-terrain bench`` (registered on the app in cli.py)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+console = Console()
+
+
+def _fail(message: str) -> None:
+    console.print(f"[red]error:[/red] {message}", highlight=False, soft_wrap=True)
+    raise typer.Exit(2)
+
+
+def _read_fleet(path: Path):
+    import pandas as pd
+
+    if not path.exists():
+        _fail(f"fleet file {str(path)!r} does not exist")
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        return pd.read_csv(path)
+    if suffix in (".parquet", ".pq"):
+        return pd.read_parquet(path)
+    _fail(f"fleet file must be .csv or .parquet, got {path.name!r}")
+
+
+def evaluate_command(
+    scene: Annotated[str, typer.Argument(help="Bundled scene name or scene TOML path.")],
+    fleet: Annotated[
+        Path | None,
+        typer.Argument(
+            help="Fleet table (.csv or .parquet) with cx, cz, heading_deg, length, "
+            "width, clearance [, max_pitch_deg, max_roll_deg]."
+        ),
+    ] = None,
+    random: Annotated[int | None, typer.Option(help="Evaluate N random vehicles instead.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the random fleet.")] = 0,
+    device: Annotated[str | None, typer.Option(help="cpu, cuda or cuda:N (default: best).")] = None,
+    samples: Annotated[int, typer.Option(help="Obstruction samples K per corner pair.")] = 16,
+    tol: Annotated[float, typer.Option(help="Height tolerance [m].")] = 1e-4,
+    hull_check: Annotated[bool, typer.Option(help="SPEC §9 hull-strike check.")] = False,
+    workers: Annotated[int | None, typer.Option(help="CPU threads (default: all cores).")] = None,
+    output: Annotated[
+        Path, typer.Option("--output", "-o", help="Result table (.parquet or .csv).")
+    ] = Path("results/evaluate.parquet"),
+) -> None:
+    """Fit every vehicle of a fleet to a scene; write one row per vehicle."""
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING  # no init banner or module-load lines
+    import warp_terrain as wt
+    from warp_terrain.bench import random_fleet
+
+    from .cli import load_or_exit
+
+    if (fleet is None) == (random is None):
+        _fail("give either a FLEET file or --random N (not both)")
+    if random is not None and random < 1:
+        _fail(f"--random must be >= 1, got {random}")
+    if output.suffix.lower() not in (".parquet", ".csv"):
+        _fail(f"--output must end in .parquet or .csv, got {output.name!r}")
+    sc = load_or_exit(scene)
+    try:
+        table = random_fleet(sc, random, seed) if random is not None else _read_fleet(fleet)
+        fl = wt.Fleet.from_any(table)
+        start = time.perf_counter()
+        result = wt.evaluate(
+            sc, fl, device=device, samples=samples, tol=tol, hull_check=hull_check, workers=workers
+        )
+        seconds = time.perf_counter() - start
+    except (ValueError, TypeError) as e:
+        _fail(str(e))
+    if output.suffix.lower() == ".csv":
+        result.to_csv(output, fl)
+    else:
+        result.to_parquet(output, fl)
+    counts = result.counts()
+    t = Table(
+        title=f"{len(result):,} vehicles on {sc.name} in {seconds:.2f} s (first call "
+        "includes kernel load and BVH build)"
+    )
+    t.add_column("status")
+    t.add_column("vehicles", justify="right")
+    for name, n in counts["status"].items():
+        t.add_row(name, f"{n:,}")
+    b = Table(title="branches")
+    b.add_column("branch")
+    b.add_column("vehicles", justify="right")
+    for name, n in counts["branch"].items():
+        if n:
+            b.add_row(name, f"{n:,}")
+    console.print(t, b)
+    console.print(f"wrote {output}")
+
+
+def bench_command(
+    device: Annotated[str | None, typer.Option(help="cpu, cuda or cuda:N (default: best).")] = None,
+    scene: Annotated[str, typer.Option(help="Scene to cast against.")] = "proving_ground",
+    rays: Annotated[int, typer.Option(help="Random vertical rays per run.")] = 2_000_000,
+    vehicles: Annotated[int, typer.Option(help="Random vehicles per run.")] = 500_000,
+    repeats: Annotated[int, typer.Option(help="Timed repeats (median reported).")] = 5,
+    workers: Annotated[int | None, typer.Option(help="CPU threads for evaluate().")] = None,
+) -> None:
+    """Measure rays/s and vehicles/s on this machine (median of repeats, after warm-up)."""
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING  # no init banner or module-load lines
+    from . import bench
+    from .cli import load_or_exit
+    from .device_scene import resolve_device
+
+    for name, v in (("rays", rays), ("vehicles", vehicles), ("repeats", repeats)):
+        if v < 1:
+            _fail(f"--{name} must be >= 1, got {v}")
+    try:
+        dev = resolve_device(device)
+    except ValueError as e:
+        _fail(str(e))
+    sc = load_or_exit(scene)
+    setup = bench.setup_times(sc, dev)
+    rows = bench.bench_rays(sc, rays, dev, repeats)
+    eval_rows, per_vehicle = bench.bench_evaluate(sc, vehicles, dev, repeats, workers=workers)
+    t = Table(
+        title=f"warp_terrain bench on {dev.alias} ({dev.name}), {sc.name}: "
+        f"{len(sc.faces):,} triangles"
+    )
+    for col in ("what", "count", "median [ms]", "rate"):
+        t.add_column(col, justify="left" if col == "what" else "right")
+    for r in rows + eval_rows:
+        t.add_row(
+            f"{r.name} {r.note}",
+            f"{r.count:,}",
+            f"{1e3 * r.median_s:.1f}",
+            f"{r.rate / 1e6:,.2f} M {r.unit}/s",
+        )
+    console.print(t)
+    console.print(
+        f"{per_vehicle:.2f} rays per vehicle; BVH build {setup['bvh_build_s']:.2f} s; kernel "
+        f"load {sum(v for k, v in setup.items() if k.startswith('load_')):.2f} s (compile when "
+        "not cached)"
+    )
