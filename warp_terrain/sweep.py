@@ -432,6 +432,13 @@ def sweep(
 ) -> SweepResult:
     """Step every route ``steps`` times (SPEC §10), all routes in parallel.
 
+    Each step aims at the current waypoint (if any), adds the seeded heading noise, proposes
+    ``c + v·dt·(cos ψ, sin ψ)`` and evaluates it like :func:`warp_terrain.evaluate`. A legal
+    proposal is accepted; an illegal one keeps the previous centre, pose *and heading (before
+    this step's noise)*, counts a blocked step and, with ``block_turn_deg``, turns the heading
+    by a seeded U(-b, b) that the next try uses as is (no re-aiming). Passing the last waypoint
+    stops the route. Full rule: ``warp_terrain/kernels/sweep.py``.
+
     Args:
         scene: the terrain.
         routes: :class:`Routes` (starts, vehicles, steering).
