@@ -1,0 +1,25 @@
+"""The README's Python examples run as written, and its two set-up commands stay in sync."""
+
+import re
+from pathlib import Path
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def python_blocks() -> list[str]:
+    return re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+
+
+def test_readme_python_examples_run():
+    blocks = python_blocks()
+    assert blocks, "README has no python example"
+    for code in blocks:
+        exec(compile(code, "README.md", "exec"), {})
+
+
+def test_readme_names_the_ci_test_command():
+    text = README.read_text()
+    assert 'pip install ".[test]" && python -m pytest -q' in text
+    ci = (README.parent / ".ci" / "run").read_text()
+    assert 'pip install -q ".[test]"' in ci and "python -m pytest -q" in ci
+    assert "pip install . && warp-terrain sweep" in text
