@@ -1,8 +1,8 @@
 """warp_terrain: GPU-parallel batch terrain matching for tracked vehicles on NVIDIA Warp."""
 
 from .enums import Branch, Flags, Status
-from .features import Crater, Ridge
 from .evaluate import Evaluator, evaluate
+from .features import Crater, Ridge
 from .fleet import Fleet
 from .rays import ray_heights, ray_heights_device
 from .result import Result
