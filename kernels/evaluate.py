@@ -160,6 +160,90 @@ def pitch_roll(h: wp.vec4, length: float, width: float) -> wp.vec2:
 
 
 @wp.func
+def vehicle_footprint(
+    ground: Ground, c: wp.vec2, heading: float, length: float, width: float, clearance: float
+) -> Footprint:
+    """SPEC §1 corners of the hull footprint and SPEC §2 the four corner rays (NaN: a miss)."""
+    psi = wp.radians(heading)
+    fwd = wp.vec2(wp.cos(psi), wp.sin(psi))
+    right = wp.vec2(-fwd[1], fwd[0])
+    half_l = 0.5 * length
+    half_w = 0.5 * width
+    p0 = c + half_l * fwd - half_w * right
+    p1 = c + half_l * fwd + half_w * right
+    p2 = c - half_l * fwd - half_w * right
+    p3 = c - half_l * fwd + half_w * right
+    fp = Footprint()
+    fp.px = wp.vec4(p0[0], p1[0], p2[0], p3[0])
+    fp.pz = wp.vec4(p0[1], p1[1], p2[1], p3[1])
+    fp.clearance = clearance
+    fp.g = wp.vec4(
+        ray_height(ground, p0[0], p0[1]),
+        ray_height(ground, p1[0], p1[1]),
+        ray_height(ground, p2[0], p2[1]),
+        ray_height(ground, p3[0], p3[1]),
+    )
+    return fp
+
+
+@wp.func
+def missed_ground(fp: Footprint) -> bool:
+    """SPEC §2: a corner ray missed the terrain."""
+    return wp.isnan(fp.g[0]) or wp.isnan(fp.g[1]) or wp.isnan(fp.g[2]) or wp.isnan(fp.g[3])
+
+
+@wp.func
+def start_state() -> TableState:
+    st = TableState()
+    st.h = wp.vec4(0.0)
+    st.status = STATUS_OK
+    st.flags = 0
+    st.rays = 4  # the corner rays
+    return st
+
+
+@wp.func
+def special_table(
+    ground: Ground,
+    features: wp.array(dtype=FeatureParams),
+    fp: Footprint,
+    feature: int,
+    heading: float,
+):
+    """SPEC §5 or §6 for a vehicle governed by ``feature`` (>= 0). Returns (state, branch)."""
+    if features[feature].kind == KIND_RIDGE:
+        return ridge_table(ground, fp, start_state(), features[feature], heading)
+    return crater_table(ground, fp, start_state(), features[feature])
+
+
+@wp.func
+def legality_extensions(
+    ground: Ground,
+    fp: Footprint,
+    st: TableState,
+    hull_grid: int,
+    length: float,
+    width: float,
+    max_pitch: float,
+    max_roll: float,
+):
+    """SPEC §9 on a position the table found legal: hull check, then the pitch/roll limits.
+
+    Returns (state, angles) with ``angles = (pitch, roll)`` [rad] of the state's heights.
+    """
+    out = st
+    if out.status == STATUS_OK and hull_grid > 0:
+        out.rays = out.rays + hull_grid * hull_grid
+        if hull_strikes(ground, fp, out.h, hull_grid):
+            out.status = STATUS_BELLY_STRIKE
+    angles = pitch_roll(out.h, length, width)
+    if out.status == STATUS_OK:
+        if wp.abs(angles[0]) > max_pitch or wp.abs(angles[1]) > max_roll:
+            out.status = STATUS_TOO_STEEP
+    return out, angles
+
+
+@wp.func
 def match_vehicle(
     ground: Ground,
     features: wp.array(dtype=FeatureParams),
@@ -178,56 +262,59 @@ def match_vehicle(
     Returns ``(state, branch, feature, angles)`` with ``angles = (pitch, roll)`` [rad] of the
     table's heights; the caller applies SPEC §8's previous-pose rule.
     """
-    # SPEC §1: corners from centre, heading, length and width.
-    psi = wp.radians(heading)
-    fwd = wp.vec2(wp.cos(psi), wp.sin(psi))
-    right = wp.vec2(-fwd[1], fwd[0])
-    half_l = 0.5 * length
-    half_w = 0.5 * width
-    p0 = c + half_l * fwd - half_w * right
-    p1 = c + half_l * fwd + half_w * right
-    p2 = c - half_l * fwd - half_w * right
-    p3 = c - half_l * fwd + half_w * right
-    fp = Footprint()
-    fp.px = wp.vec4(p0[0], p1[0], p2[0], p3[0])
-    fp.pz = wp.vec4(p0[1], p1[1], p2[1], p3[1])
-    fp.clearance = clearance
-
-    # SPEC §7: the governing feature (first in scene order holding the centre).
-    feature = governing_feature(features, feature_bvh, c[0], c[1])
-
-    # SPEC §2: the four corner rays; a miss is NO_GROUND before any table runs.
-    fp.g = wp.vec4(
-        ray_height(ground, p0[0], p0[1]),
-        ray_height(ground, p1[0], p1[1]),
-        ray_height(ground, p2[0], p2[1]),
-        ray_height(ground, p3[0], p3[1]),
-    )
-    st = TableState()
-    st.h = fp.g
-    st.status = STATUS_OK
-    st.flags = 0
-    st.rays = 4
+    fp = vehicle_footprint(ground, c, heading, length, width, clearance)  # §1, §2
+    feature = governing_feature(features, feature_bvh, c[0], c[1])  # §7
+    st = start_state()
     branch = BRANCH_NORMAL
-    if wp.isnan(fp.g[0]) or wp.isnan(fp.g[1]) or wp.isnan(fp.g[2]) or wp.isnan(fp.g[3]):
+    if missed_ground(fp):  # §2: NO_GROUND before any table runs
         st.status = STATUS_NO_GROUND
-    elif feature < 0:  # SPEC §4 normal terrain
+    elif feature < 0:  # §4 normal terrain
         st = settle(fp, st)
-    elif features[feature].kind == KIND_RIDGE:  # SPEC §5
-        st, branch = ridge_table(ground, fp, st, features[feature], heading)
-    else:  # SPEC §6
-        st, branch = crater_table(ground, fp, st, features[feature])
-
-    # SPEC §9 extensions, tested only on positions the table found legal.
-    if st.status == STATUS_OK and hull_grid > 0:
-        st.rays = st.rays + hull_grid * hull_grid
-        if hull_strikes(ground, fp, st.h, hull_grid):
-            st.status = STATUS_BELLY_STRIKE
-    angles = pitch_roll(st.h, length, width)
-    if st.status == STATUS_OK:
-        if wp.abs(angles[0]) > max_pitch or wp.abs(angles[1]) > max_roll:
-            st.status = STATUS_TOO_STEEP
+    else:  # §5, §6
+        st, branch = special_table(ground, features, fp, feature, heading)
+    st, angles = legality_extensions(
+        ground, fp, st, hull_grid, length, width, max_pitch, max_roll
+    )  # §9
     return st, branch, feature, angles
+
+
+@wp.func
+def store_result(
+    i: int,
+    st: TableState,
+    branch: int,
+    feature: int,
+    angles: wp.vec2,
+    length: float,
+    width: float,
+    previous: wp.array(dtype=wp.vec4),
+    heights_out: wp.array(dtype=wp.vec4),
+    y_out: wp.array(dtype=float),
+    pitch_out: wp.array(dtype=float),
+    roll_out: wp.array(dtype=float),
+    status_out: wp.array(dtype=int),
+    branch_out: wp.array(dtype=int),
+    flags_out: wp.array(dtype=int),
+    feature_out: wp.array(dtype=int),
+    rays_out: wp.array(dtype=int),
+):
+    """SPEC §8 outputs of vehicle i; an illegal position reports the previous pose, or NaN."""
+    h = st.h
+    pose_angles = angles
+    if st.status != STATUS_OK:
+        h = wp.vec4(wp.nan)
+        if previous.shape[0] > 0:
+            h = previous[i]
+        pose_angles = pitch_roll(h, length, width)
+    heights_out[i] = h
+    y_out[i] = 0.25 * (h[0] + h[1] + h[2] + h[3])
+    pitch_out[i] = pose_angles[0]
+    roll_out[i] = pose_angles[1]
+    status_out[i] = st.status
+    branch_out[i] = branch
+    flags_out[i] = st.flags
+    feature_out[i] = feature
+    rays_out[i] = st.rays
 
 
 @wp.kernel
@@ -263,11 +350,100 @@ def evaluate_kernel(
     flags_out: wp.array(dtype=int),
     feature_out: wp.array(dtype=int),
     rays_out: wp.array(dtype=int),
+    # Two-pass mode (pending_out non-empty): special-terrain vehicles are only queued here
+    pending_count_out: wp.array(dtype=int),
+    pending_out: wp.array(dtype=int),
 ):
+    """SPEC §1-§9 for every vehicle, one thread each (thread t handles vehicle ``order[t]``).
+
+    Single pass (``pending_out`` empty): every table runs here. Two passes: this launch
+    finishes ordinary-ground and off-terrain vehicles — most of a fleet — and queues those a
+    ridge or crater governs for :func:`evaluate_pending_kernel`, so the light common path is
+    not slowed by the registers of the special tables.
+    """
     t = wp.tid()
     i = t
     if order.shape[0] > 0:
         i = order[t]
+    ground = make_ground(mesh, top, depth, tol, samples)
+    length_i = broadcast(length, i)
+    width_i = broadcast(width, i)
+    c = wp.vec2(broadcast(cx, i), broadcast(cz, i))
+    heading = broadcast(heading_deg, i)
+    fp = vehicle_footprint(ground, c, heading, length_i, width_i, broadcast(clearance, i))
+    feature = governing_feature(features, feature_bvh, c[0], c[1])  # §7
+    st = start_state()
+    branch = BRANCH_NORMAL
+    if missed_ground(fp):  # §2
+        st.status = STATUS_NO_GROUND
+    elif feature < 0:  # §4
+        st = settle(fp, st)
+    elif pending_out.shape[0] > 0:  # §5/§6 in the second pass
+        pending_out[wp.atomic_add(pending_count_out, 0, 1)] = i
+        return
+    else:  # §5, §6
+        st, branch = special_table(ground, features, fp, feature, heading)
+    st, angles = legality_extensions(
+        ground,
+        fp,
+        st,
+        hull_grid,
+        length_i,
+        width_i,
+        broadcast(max_pitch, i),
+        broadcast(max_roll, i),
+    )
+    store_result(
+        i, st, branch, feature, angles, length_i, width_i, previous,
+        heights_out, y_out, pitch_out, roll_out, status_out, branch_out, flags_out,
+        feature_out, rays_out,
+    )  # fmt: skip
+
+
+@wp.kernel
+def evaluate_pending_kernel(
+    # Terrain:
+    mesh: wp.uint64,
+    top: float,
+    depth: float,
+    features: wp.array(dtype=FeatureParams),
+    feature_bvh: wp.uint64,
+    # Options:
+    tol: float,
+    samples: int,
+    hull_grid: int,
+    # Fleet (length V, or 1 = shared):
+    cx: wp.array(dtype=float),
+    cz: wp.array(dtype=float),
+    heading_deg: wp.array(dtype=float),
+    length: wp.array(dtype=float),
+    width: wp.array(dtype=float),
+    clearance: wp.array(dtype=float),
+    max_pitch: wp.array(dtype=float),
+    max_roll: wp.array(dtype=float),
+    previous: wp.array(dtype=wp.vec4),
+    # Queue written by evaluate_kernel:
+    pending_count: wp.array(dtype=int),
+    pending: wp.array(dtype=int),
+    # Out (length V):
+    heights_out: wp.array(dtype=wp.vec4),
+    y_out: wp.array(dtype=float),
+    pitch_out: wp.array(dtype=float),
+    roll_out: wp.array(dtype=float),
+    status_out: wp.array(dtype=int),
+    branch_out: wp.array(dtype=int),
+    flags_out: wp.array(dtype=int),
+    feature_out: wp.array(dtype=int),
+    rays_out: wp.array(dtype=int),
+):
+    """Second pass: the full SPEC §1-§9 for the queued special-terrain vehicles.
+
+    Launched over the fleet's size; threads past the queue's length return at once.
+    """
+    t = wp.tid()
+    if t >= pending_count[0]:
+        return
+    i = pending[t]
     ground = make_ground(mesh, top, depth, tol, samples)
     length_i = broadcast(length, i)
     width_i = broadcast(width, i)
@@ -284,20 +460,8 @@ def evaluate_kernel(
         broadcast(max_pitch, i),
         broadcast(max_roll, i),
     )
-
-    # SPEC §8: an illegal position reports the previous pose, or NaN without one.
-    h = st.h
-    if st.status != STATUS_OK:
-        h = wp.vec4(wp.nan)
-        if previous.shape[0] > 0:
-            h = previous[i]
-        angles = pitch_roll(h, length_i, width_i)
-    heights_out[i] = h
-    y_out[i] = 0.25 * (h[0] + h[1] + h[2] + h[3])
-    pitch_out[i] = angles[0]
-    roll_out[i] = angles[1]
-    status_out[i] = st.status
-    branch_out[i] = branch
-    flags_out[i] = st.flags
-    feature_out[i] = feature
-    rays_out[i] = st.rays
+    store_result(
+        i, st, branch, feature, angles, length_i, width_i, previous,
+        heights_out, y_out, pitch_out, roll_out, status_out, branch_out, flags_out,
+        feature_out, rays_out,
+    )  # fmt: skip

@@ -1,5 +1,15 @@
 """warp_terrain: GPU-parallel batch terrain matching for tracked vehicles on NVIDIA Warp."""
 
+from pathlib import Path as _Path
+
+# An installed wheel holds kernels/ and scenes/ inside this package. In a source checkout they
+# sit beside it (the design card's layout), so let the package find them there too; then code
+# run from the checkout's root (``python -m pytest``) imports the same modules as the wheel.
+if not (_Path(__file__).parent / "kernels").is_dir():
+    _root = _Path(__file__).resolve().parent.parent
+    if (_root / "kernels" / "evaluate.py").is_file():
+        __path__.append(str(_root))
+
 from .enums import Branch, Flags, Status
 from .evaluate import Evaluator, evaluate
 from .features import Crater, Ridge

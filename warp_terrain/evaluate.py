@@ -13,7 +13,7 @@ import warp as wp
 
 from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import Fleet
-from .kernels.evaluate import evaluate_kernel
+from .kernels.evaluate import evaluate_kernel, evaluate_pending_kernel
 from .ordering import SORT_MIN_COUNT, morton_order
 from .result import Result
 from .scene import Scene
@@ -54,6 +54,35 @@ class DeviceResult:
         return DeviceResult(**{k: getattr(self, k)[start:stop] for k in OUTPUT_FIELDS})
 
 
+@dataclass
+class Scratch:
+    """Per-launch working arrays for up to ``capacity`` vehicles; reuse across launches.
+
+    Attributes:
+        keys, order: Morton sort buffers, int32 (2 * capacity,).
+        pending_count: int32 (1,), length of the second-pass queue.
+        pending: int32 (capacity,), vehicles queued for the special-terrain tables.
+    """
+
+    keys: wp.array
+    order: wp.array
+    pending_count: wp.array
+    pending: wp.array
+
+    @classmethod
+    def allocate(cls, capacity: int, device) -> Scratch:
+        return cls(
+            keys=wp.empty(2 * capacity, dtype=int, device=device),
+            order=wp.empty(2 * capacity, dtype=int, device=device),
+            pending_count=wp.zeros(1, dtype=int, device=device),
+            pending=wp.empty(capacity, dtype=int, device=device),
+        )
+
+    @property
+    def capacity(self) -> int:
+        return self.pending.shape[0]
+
+
 class Evaluator:
     """Launches the tables for batches of vehicles on one device; buffers are reused.
 
@@ -65,6 +94,8 @@ class Evaluator:
         hull_check: SPEC §9 hull check on a ``hull_grid`` x ``hull_grid`` lattice.
         sort: process vehicles in Morton order of their centres (``None``: for large batches).
         bvh: terrain BVH constructor (see :func:`warp_terrain.device_scene.device_scene`).
+        two_pass: finish ordinary-ground vehicles in a light first kernel and run the ridge
+            and crater tables in a second one (faster on GPUs; same results bit for bit).
     """
 
     def __init__(
@@ -78,6 +109,7 @@ class Evaluator:
         hull_grid: int = 4,
         sort: bool | None = None,
         bvh: str | None = None,
+        two_pass: bool = True,
     ) -> None:
         if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
             raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
@@ -91,6 +123,7 @@ class Evaluator:
         self.tol = float(tol)
         self.hull_grid = int(hull_grid) if hull_check else 0
         self.sort = sort
+        self.two_pass = bool(two_pass)
         self.ds: DeviceScene = device_scene(scene, self.device, bvh)
         self._empty_vec4 = wp.empty(0, dtype=wp.vec4, device=self.device)
         self._empty_int = wp.empty(0, dtype=int, device=self.device)
@@ -100,7 +133,7 @@ class Evaluator:
         fleet: dict[str, wp.array],
         out: DeviceResult,
         previous: wp.array | None = None,
-        scratch: tuple[wp.array, wp.array] | None = None,
+        scratch: Scratch | None = None,
     ) -> DeviceResult:
         """Evaluate n vehicles already on the device; no host copies.
 
@@ -109,37 +142,46 @@ class Evaluator:
                 length n or 1.
             out: output arrays of length n.
             previous: optional (n,) vec4 previous heights.
-            scratch: optional Morton-sort buffers (see :func:`morton_order`).
+            scratch: working arrays for >= n vehicles (allocated here when not given); one per
+                concurrent caller.
         """
         n = out.y.shape[0]
         if n == 0:
             return out
+        if scratch is None or scratch.capacity < n:
+            scratch = Scratch.allocate(n, self.device)
         use_sort = (n >= SORT_MIN_COUNT) if self.sort is None else self.sort
         order = self._empty_int
         if use_sort and n > 1 and fleet["cx"].shape[0] == n and fleet["cz"].shape[0] == n:
-            order = morton_order(fleet["cx"], fleet["cz"], self.scene.bounds, scratch)
+            order = morton_order(
+                fleet["cx"], fleet["cz"], self.scene.bounds, (scratch.keys, scratch.order)
+            )
         ds = self.ds
+        terrain = [ds.mesh.id, ds.top, ds.depth, ds.features, wp.uint64(ds.feature_bvh_id)]
+        options = [self.tol, self.samples, self.hull_grid]
+        vehicles = [*(fleet[k] for k in FLEET_FIELDS), fleet["max_pitch"], fleet["max_roll"]]
+        prev = self._empty_vec4 if previous is None else previous
+        outputs = [getattr(out, k) for k in OUTPUT_FIELDS]
+        if self.two_pass:
+            scratch.pending_count.zero_()
+            queue = [scratch.pending_count, scratch.pending]
+        else:
+            queue = [self._empty_int, self._empty_int]
         wp.launch(
             evaluate_kernel,
             dim=n,
-            inputs=[
-                ds.mesh.id,
-                ds.top,
-                ds.depth,
-                ds.features,
-                wp.uint64(ds.feature_bvh_id),
-                self.tol,
-                self.samples,
-                self.hull_grid,
-                *(fleet[k] for k in FLEET_FIELDS),
-                fleet["max_pitch"],
-                fleet["max_roll"],
-                self._empty_vec4 if previous is None else previous,
-                order,
-            ],
-            outputs=[getattr(out, k) for k in OUTPUT_FIELDS],
+            inputs=[*terrain, *options, *vehicles, prev, order],
+            outputs=[*outputs, *queue],
             device=self.device,
         )
+        if self.two_pass:
+            wp.launch(
+                evaluate_pending_kernel,
+                dim=n,
+                inputs=[*terrain, *options, *vehicles, prev, *queue],
+                outputs=outputs,
+                device=self.device,
+            )
         return out
 
     def evaluate(
@@ -238,6 +280,7 @@ def evaluate(
     chunk_size: int | None = None,
     workers: int | None = None,
     bvh: str | None = None,
+    two_pass: bool = True,
 ) -> Result:
     """Fit every vehicle of ``fleet`` to the terrain (SPEC §1-§9), all in parallel.
 
@@ -256,6 +299,7 @@ def evaluate(
         chunk_size: vehicles per launch (bounds memory; default 1M on CPU, 16M on CUDA).
         workers: CPU threads (default: all cores; 1 = one thread). Results never depend on it.
         bvh: terrain BVH constructor.
+        two_pass: see :class:`Evaluator` (results never depend on it).
 
     Returns:
         :class:`Result` with numpy arrays in the fleet's order.
@@ -266,11 +310,13 @@ def evaluate(
         cols["max_pitch_deg"] = fleet.max_pitch_deg if max_pitch_deg is None else max_pitch_deg
         cols["max_roll_deg"] = fleet.max_roll_deg if max_roll_deg is None else max_roll_deg
         fleet = Fleet(**cols)
-    ev = _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh)
+    ev = _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh, two_pass)
     return ev.evaluate(fleet, previous=previous, chunk_size=chunk_size, workers=workers)
 
 
-def _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh) -> Evaluator:
+def _cached_evaluator(
+    scene, device, samples, tol, hull_check, hull_grid, sort, bvh, two_pass
+) -> Evaluator:
     key = (
         "evaluator",
         resolve_device(device).alias,
@@ -280,6 +326,7 @@ def _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, 
         hull_grid,
         sort,
         bvh,
+        two_pass,
     )
     ev = scene._device_cache.get(key)
     if ev is None:
@@ -292,6 +339,7 @@ def _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, 
             hull_grid=hull_grid,
             sort=sort,
             bvh=bvh,
+            two_pass=two_pass,
         )
         scene._device_cache[key] = ev
     return ev

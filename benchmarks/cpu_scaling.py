@@ -1,0 +1,75 @@
+"""CPU scaling: evaluate vehicles/s and sweep route-steps/s with 1, 2, 4, ... worker threads.
+
+    python benchmarks/cpu_scaling.py --workers 1 2 [--vehicles 1000000] [--routes 4000]
+
+Warp's CPU backend runs a launch on one thread (and releases the GIL); warp_terrain shards a
+batch across ``workers`` threads. Median of repeats after a warm-up; results are checked to be
+identical to ``workers=1``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import numpy as np
+import warp as wp
+
+import warp_terrain as wt
+from warp_terrain import bench
+
+
+def median_time(fn, repeats: int):
+    out = fn()
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scene", default="proving_ground")
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--vehicles", type=int, default=1_000_000)
+    ap.add_argument("--routes", type=int, default=4000)
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--repeats", type=int, default=3)
+    a = ap.parse_args(argv)
+    wp.config.log_level = wp.LOG_WARNING
+    scene = wt.Scene.load(a.scene)
+    fleet = bench.random_fleet(scene, a.vehicles)
+    routes = wt.Routes.random(scene, a.routes, seed=0)
+    print(
+        f"cpu cores: {os.cpu_count()}, scene {a.scene}, {a.vehicles:,} vehicles, "
+        f"{a.routes:,} routes x {a.steps} steps\n"
+    )
+    print("| workers | evaluate vehicles/s | speed-up | sweep route-steps/s | speed-up |")
+    print("|---|---|---|---|---|")
+    base_eval = base_sweep = None
+    ref_eval = ref_sweep = None
+    for w in a.workers:
+        te, r = median_time(
+            lambda w=w: wt.evaluate(scene, fleet, device="cpu", workers=w), a.repeats
+        )
+        ts, sw = median_time(
+            lambda w=w: wt.sweep(scene, routes, steps=a.steps, dt=0.2, device="cpu", workers=w),
+            a.repeats,
+        )
+        if ref_eval is None:
+            ref_eval, ref_sweep, base_eval, base_sweep = r, sw, te, ts
+        assert np.array_equal(r.heights, ref_eval.heights, equal_nan=True), "evaluate differs"
+        assert np.array_equal(sw.distance, ref_sweep.distance), "sweep differs"
+        print(
+            f"| {w} | {a.vehicles / te:.3g} | {base_eval / te:.2f} | "
+            f"{a.routes * a.steps / ts:.3g} | {base_sweep / ts:.2f} |"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
