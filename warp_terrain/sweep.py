@@ -429,6 +429,11 @@ def sweep(
     hull_grid: int = 4,
     max_record_bytes: int = DEFAULT_MAX_RECORD_BYTES,
     progress: bool | Callable[[int], Any] = False,
+    engine: str = "local",
+    address: str | None = None,
+    checkpoint_dir: str | Path | None = None,
+    resume: bool = False,
+    max_retries: int = 3,
 ) -> SweepResult:
     """Step every route ``steps`` times (SPEC §10), all routes in parallel.
 
@@ -454,12 +459,21 @@ def sweep(
         max_record_bytes: trajectory memory limit, checked before anything runs.
         progress: ``True`` for a tqdm bar, or a callable given the route-steps done so far
             after every launch.
+        engine: ``"local"`` (this process) or ``"ray"``: chunks of ``chunk_routes`` routes run
+            as Ray tasks, one CPU core (``workers`` cores) or one GPU each, merged into the
+            same result (:func:`warp_terrain.distributed.sweep_ray`; needs
+            ``pip install "warp-terrain[ray]"``).
+        address, checkpoint_dir, resume, max_retries: Ray engine only: the cluster to connect
+            to, the folder finished chunks are saved to, load those and run only the missing
+            ones, task retries after a worker died.
 
     Returns:
         :class:`SweepResult` with numpy arrays in the routes' order.
     """
     if not isinstance(routes, Routes):
         raise TypeError(f"routes must be a warp_terrain.Routes, got {type(routes).__name__}")
+    if engine not in ("local", "ray"):
+        raise ValueError(f'engine must be "local" or "ray", got {engine!r}')
     steps = _count("steps", steps)
     if not (isinstance(dt, (int, float, np.floating)) and not isinstance(dt, bool)):
         raise TypeError(f"dt must be a number of seconds, got {dt!r}")
@@ -478,15 +492,7 @@ def sweep(
         raise ValueError(f"tol must be a finite number >= 0 m, got {tol!r}")
     if hull_check and (not isinstance(hull_grid, int) or hull_grid < 1):
         raise ValueError(f"hull_grid must be an integer >= 1, got {hull_grid!r}")
-    dev = resolve_device(device)
     n = len(routes)
-    chunk = _count(
-        "chunk_routes",
-        DEFAULT_CHUNK_ROUTES["cuda" if dev.is_cuda else "cpu"]
-        if chunk_routes is None
-        else chunk_routes,
-        minimum=1,
-    )
     n_rec = steps // record_every if record_every else 0
     need = n * n_rec * RECORD_BYTES
     if record_every and need > max_record_bytes:
@@ -496,6 +502,41 @@ def sweep(
             f"{max_record_bytes:,}; record less often (larger record_every), sweep fewer routes, "
             "or raise max_record_bytes"
         )
+    if engine == "ray":
+        from .distributed import sweep_ray
+
+        return sweep_ray(
+            scene,
+            routes,
+            steps=steps,
+            dt=float(dt),
+            device=device,
+            seed=seed,
+            record_every=record_every,
+            workers=workers,
+            chunk_steps=chunk_steps,
+            chunk_routes=chunk_routes,
+            samples=int(samples),
+            tol=float(tol),
+            hull_check=hull_check,
+            hull_grid=hull_grid,
+            max_record_bytes=max_record_bytes,
+            progress=progress,
+            address=address,
+            checkpoint_dir=checkpoint_dir,
+            resume=resume,
+            max_retries=max_retries,
+        )
+    if address is not None or checkpoint_dir is not None or resume:
+        raise ValueError('address, checkpoint_dir and resume need engine="ray"')
+    dev = resolve_device(device)
+    chunk = _count(
+        "chunk_routes",
+        DEFAULT_CHUNK_ROUTES["cuda" if dev.is_cuda else "cpu"]
+        if chunk_routes is None
+        else chunk_routes,
+        minimum=1,
+    )
     n_workers = 1 if dev.is_cuda else _cpu_workers(workers)
 
     host = _HostRoutes(routes, n_rec)

@@ -4,6 +4,8 @@ Registered on the main app in ``warp_terrain/cli.py``. Example::
 
     warp-terrain sweep                                  # 10,000 routes x 500 steps, proving_ground
     warp-terrain sweep --scene flat_crater --routes 500 --steps 200 --out /tmp/sweep
+    warp-terrain sweep --engine ray --address auto --out /tmp/sweep   # on a Ray cluster
+    warp-terrain sweep --engine ray --address auto --out /tmp/sweep --resume
 """
 
 from __future__ import annotations
@@ -52,9 +54,34 @@ def sweep_command(
     ] = 10,
     workers: Annotated[
         Optional[int],  # noqa: UP045
-        typer.Option(help="CPU threads (default: all cores)"),
+        typer.Option(
+            help="CPU threads (default: all cores); with --engine ray: CPU cores per Ray task "
+            "(default 1)"
+        ),
     ] = None,
     chunk_steps: Annotated[int, typer.Option(help="steps per kernel launch")] = 50,
+    chunk_routes: Annotated[
+        Optional[int],  # noqa: UP045
+        typer.Option(help="routes per launch; with --engine ray: routes per Ray task"),
+    ] = None,
+    engine: Annotated[
+        str,
+        typer.Option(help="local (this process) or ray (chunks as Ray tasks on a cluster)"),
+    ] = "local",
+    address: Annotated[
+        Optional[str],  # noqa: UP045
+        typer.Option(
+            help="Ray cluster address (auto, HOST:6379, ray://HOST:10001; default: RAY_ADDRESS, "
+            "a cluster started here with `ray start`, else a local one); --engine ray only"
+        ),
+    ] = None,
+    resume: Annotated[
+        bool,
+        typer.Option(
+            help="load the chunks an interrupted --engine ray sweep saved in OUT/chunks and run "
+            "only the missing ones"
+        ),
+    ] = False,
     out: Annotated[Path, typer.Option(help="output folder")] = Path("results"),
     png: Annotated[bool, typer.Option(help="draw sweep.png")] = True,
     progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
@@ -75,6 +102,12 @@ def sweep_command(
         fail(f"--record-every must be >= 0, got {record_every}")
     if out.exists() and not out.is_dir():
         fail(f"--out {out} exists and is not a folder")
+    if engine not in ("local", "ray"):
+        fail(f"--engine must be local or ray, got {engine!r}")
+    if engine == "local" and (address is not None or resume):
+        fail("--address and --resume need --engine ray")
+    if chunk_routes is not None and chunk_routes < 1:
+        fail(f"--chunk-routes must be >= 1, got {chunk_routes}")
     t0 = time.perf_counter()
     sc = load_or_exit(scene)
     load_s = time.perf_counter() - t0
@@ -101,10 +134,16 @@ def sweep_command(
             record_every=min(record_every, steps),
             workers=workers,
             chunk_steps=chunk_steps,
+            chunk_routes=chunk_routes,
             progress=progress,
+            **(
+                dict(engine="ray", address=address, checkpoint_dir=out, resume=resume)
+                if engine == "ray"
+                else {}
+            ),
         )
         total_s = time.perf_counter() - t1
-    except (ValueError, TypeError) as e:
+    except (ValueError, TypeError, ImportError, ConnectionError) as e:
         fail(str(e))
     out.mkdir(parents=True, exist_ok=True)
     parquet = out / "sweep.parquet"
@@ -121,6 +160,12 @@ def sweep_command(
     t.add_column("", style="bold")
     t.add_column("", justify="right")
     t.add_row("routes", f"{s['routes']:,}")
+    if result.extra.get("engine") == "ray":
+        x = result.extra
+        t.add_row(
+            "ray chunks: run / loaded",
+            f"{x['chunks_run']:,} / {x['chunks_loaded']:,} of {x['chunk_routes']:,} routes",
+        )
     t.add_row("route-steps", f"{s['route_steps']:,}")
     t.add_row("stepping \\[s]", f"{result.seconds:.2f}")
     t.add_row("route-steps/s", f"{s['route_steps_per_s']:,.0f}")
