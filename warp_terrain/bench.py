@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .device_scene import device_scene, resolve_device
+from .device_scene import DEFAULT_BVH, device_scene, resolve_device
 from .evaluate import FLEET_FIELDS, DeviceResult, Evaluator, Scratch
 from .kernels.rays import ray_heights_kernel
 from .ordering import morton_order
@@ -120,7 +120,7 @@ def bench_rays(
             device=dev,
         )
 
-    label = bvh or "sah"
+    label = bvh or DEFAULT_BVH["cuda" if dev.is_cuda else "cpu"]
     rows = [
         Row(
             "ray_heights (Morton sort inside)",

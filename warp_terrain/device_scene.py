@@ -18,10 +18,11 @@ from .enums import FeatureKind
 from .features import Crater, Ridge
 from .scene import Scene
 
-#: BVH constructor used when none is given. SAH builds slower than LBVH/cuBQL but answers
-#: vertical-ray queries fastest on static terrain (benchmarks/RESULTS.md), and it is the one
-#: constructor that exists on both the CPU and CUDA.
-DEFAULT_BVH = "sah"
+#: BVH constructor used when none is given, per device type. Measured on the H100 with the
+#: 2.2M-triangle proving_ground (benchmarks/RESULTS.md): cuBQL builds 5x faster than SAH and
+#: answers vertical rays 15% faster; LBVH (Warp's CUDA default) builds fastest but queries
+#: 2.4x slower. On the CPU, SAH queries 1.5x faster than "median"; cuBQL and LBVH are CUDA-only.
+DEFAULT_BVH = {"cuda": "cubql", "cpu": "sah"}
 BVH_CONSTRUCTORS = ("sah", "median", "lbvh", "cubql")
 
 _lock = threading.Lock()
@@ -67,7 +68,7 @@ def device_scene(
 ) -> DeviceScene:
     """The cached :class:`DeviceScene` of ``scene`` on ``device`` (built on first use)."""
     dev = resolve_device(device)
-    bvh = bvh or DEFAULT_BVH
+    bvh = bvh or DEFAULT_BVH["cuda" if dev.is_cuda else "cpu"]
     if bvh not in BVH_CONSTRUCTORS:
         raise ValueError(f"bvh must be one of {BVH_CONSTRUCTORS}, got {bvh!r}")
     if not dev.is_cuda and bvh in ("lbvh", "cubql"):
