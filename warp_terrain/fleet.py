@@ -56,7 +56,7 @@ class Fleet:
             max_pitch_deg=math.inf if max_pitch_deg is None else max_pitch_deg,
             max_roll_deg=math.inf if max_roll_deg is None else max_roll_deg,
         )
-        arrays = {name: _field(name, v) for name, v in values.items()}
+        arrays = {name: numeric_field(name, v) for name, v in values.items()}
         sizes = {name: len(a) for name, a in arrays.items() if len(a) != 1}
         if len(set(sizes.values())) > 1:
             raise ValueError(
@@ -65,10 +65,10 @@ class Fleet:
                 + " (each must have the fleet's length or length 1)"
             )
         for name in ("length", "width"):
-            _check(name, arrays[name], arrays[name] > 0, "must be > 0 m")
-        _check("clearance", arrays["clearance"], arrays["clearance"] >= 0, "must be >= 0 m")
+            check_field(name, arrays[name], arrays[name] > 0, "must be > 0 m")
+        check_field("clearance", arrays["clearance"], arrays["clearance"] >= 0, "must be >= 0 m")
         for name in OPTIONAL:
-            _check(name, arrays[name], arrays[name] > 0, "must be > 0 deg (inf = off)")
+            check_field(name, arrays[name], arrays[name] > 0, "must be > 0 deg (inf = off)")
         for name, a in arrays.items():
             object.__setattr__(self, name, a)
 
@@ -107,28 +107,36 @@ class Fleet:
         return {f.name: np.broadcast_to(getattr(self, f.name), (n,)) for f in fields(self)}
 
 
-def _field(name: str, value: Any) -> np.ndarray:
+def numeric_field(
+    name: str, value: Any, owner: str = "fleet", inf_ok: tuple[str, ...] = OPTIONAL
+) -> np.ndarray:
+    """A scalar or 1-D numeric column as contiguous float32 (length >= 1), all finite.
+
+    ``owner`` ("fleet", "route") names the container in errors; fields in ``inf_ok`` may be +inf.
+    """
     a = np.asarray(value)
     if a.ndim == 0:
         a = a.reshape(1)
     if a.ndim != 1:
-        raise ValueError(f"fleet field {name!r} must be a scalar or 1-D, got shape {a.shape}")
+        raise ValueError(f"{owner} field {name!r} must be a scalar or 1-D, got shape {a.shape}")
     if a.dtype == object or not (
         np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)
     ):
-        raise TypeError(f"fleet field {name!r} must be numeric, got dtype {a.dtype}")
+        raise TypeError(f"{owner} field {name!r} must be numeric, got dtype {a.dtype}")
     if len(a) == 0:
-        raise ValueError(f"fleet field {name!r} is empty")
+        raise ValueError(f"{owner} field {name!r} is empty")
     a = np.ascontiguousarray(a, np.float32)
-    finite_ok = np.isfinite(a) | (np.isposinf(a) if name in OPTIONAL else False)
-    _check(name, a, finite_ok, "must be finite (no NaN or inf)")
+    finite_ok = np.isfinite(a) | (np.isposinf(a) if name in inf_ok else False)
+    check_field(name, a, finite_ok, "must be finite (no NaN or inf)", owner)
     return a
 
 
-def _check(name: str, a: np.ndarray, ok: np.ndarray, what: str) -> None:
+def check_field(name: str, a: np.ndarray, ok: np.ndarray, what: str, owner: str = "fleet") -> None:
+    """Raise ValueError naming the field, the rule and the first offending entry."""
     if not np.all(ok):
-        bad = np.flatnonzero(~ok)
+        bad = np.flatnonzero(~np.asarray(ok))
+        item = "vehicle" if owner == "fleet" else owner
         raise ValueError(
-            f"fleet field {name!r} {what}: {len(bad)} bad value(s), first vehicle {int(bad[0])} "
-            f"= {a[bad[0]]!r}"
+            f"{owner} field {name!r} {what}: {len(bad)} bad value(s), first {item} "
+            f"{int(bad[0])} = {a[bad[0]]!r}"
         )

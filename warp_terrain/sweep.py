@@ -25,6 +25,7 @@ import warp as wp
 from .device_scene import device_scene, resolve_device
 from .enums import Status
 from .evaluate import _cpu_workers
+from .fleet import check_field, numeric_field
 from .kernels.sweep import (
     TRAJ_VALUES,
     RouteParams,
@@ -831,21 +832,7 @@ def _seed_i32(seed: Any) -> int:
 
 
 def _float_field(name: str, value: Any) -> np.ndarray:
-    a = np.asarray(value)
-    if a.ndim == 0:
-        a = a.reshape(1)
-    if a.ndim != 1:
-        raise ValueError(f"route field {name!r} must be a scalar or 1-D, got shape {a.shape}")
-    if a.dtype == object or not (
-        np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)
-    ):
-        raise TypeError(f"route field {name!r} must be numeric, got dtype {a.dtype}")
-    if len(a) == 0:
-        raise ValueError(f"route field {name!r} is empty")
-    a = np.ascontiguousarray(a, np.float32)
-    inf_ok = name in ("max_pitch_deg", "max_roll_deg")
-    _check(name, a, np.isfinite(a) | (np.isposinf(a) if inf_ok else False), "must be finite")
-    return a
+    return numeric_field(name, value, owner="route", inf_ok=("max_pitch_deg", "max_roll_deg"))
 
 
 def _int_field(name: str, value: Any) -> np.ndarray:
@@ -860,9 +847,4 @@ def _int_field(name: str, value: Any) -> np.ndarray:
 
 
 def _check(name: str, a: np.ndarray, ok: np.ndarray, what: str) -> None:
-    if not np.all(ok):
-        bad = np.flatnonzero(~np.asarray(ok))
-        raise ValueError(
-            f"route field {name!r} {what}: {len(bad)} bad value(s), first route {int(bad[0])} "
-            f"= {a[bad[0]]!r}"
-        )
+    check_field(name, a, ok, what, owner="route")
