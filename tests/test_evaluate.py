@@ -320,3 +320,19 @@ def test_off_terrain_is_no_ground_not_an_error(device):
     r = wt.evaluate(scene, fleet, device=device)
     assert list(r.status) == [wt.Status.NO_GROUND, wt.Status.NO_GROUND]
     assert np.isnan(r.heights).all() and np.isnan(r.pitch).all()
+
+
+def test_evaluate_device_matches_host(device):
+    """evaluate_device on wp.arrays (shared length-1 fields, (V,4) previous) = evaluate()."""
+    scene = wt.Scene.load("ridge_and_crater")
+    fleet = random_fleet(scene, 2000, seed=12)
+    previous = np.random.default_rng(0).uniform(0, 1, (2000, 4)).astype(np.float32)
+    host = wt.evaluate(scene, dict(fleet, length=6.0), device=device, previous=previous)
+    arrays = {k: wp.array(np.asarray(fleet[k], np.float32), device=device) for k in FLEET_KEYS}
+    arrays["length"] = wp.array([6.0], dtype=float, device=device)
+    out = wt.evaluate_device(scene, arrays, previous=wp.array(previous, device=device))
+    np.testing.assert_array_equal(out.heights.numpy(), host.heights)
+    np.testing.assert_array_equal(out.branch.numpy(), host.branch)
+    with pytest.raises(ValueError, match="float32"):
+        bad = dict(arrays, cx=wp.array(np.zeros(2000), dtype=wp.float64, device=device))
+        wt.evaluate_device(scene, bad)

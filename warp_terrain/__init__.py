@@ -11,7 +11,7 @@ if not (_Path(__file__).parent / "kernels").is_dir():
         __path__.append(str(_root))
 
 from .enums import Branch, Flags, Status
-from .evaluate import Evaluator, evaluate
+from .evaluate import DeviceResult, Evaluator, evaluate, evaluate_device
 from .features import Crater, Ridge
 from .fleet import Fleet
 from .rays import ray_heights, ray_heights_device
@@ -24,6 +24,7 @@ __version__ = "0.1.0"
 __all__ = [
     "Branch",
     "Crater",
+    "DeviceResult",
     "Evaluator",
     "Flags",
     "Fleet",
@@ -36,6 +37,7 @@ __all__ = [
     "Trajectory",
     "__version__",
     "evaluate",
+    "evaluate_device",
     "ray_heights",
     "ray_heights_device",
     "sweep",

@@ -314,6 +314,70 @@ def evaluate(
     return ev.evaluate(fleet, previous=previous, chunk_size=chunk_size, workers=workers)
 
 
+def evaluate_device(
+    scene: Scene,
+    fleet: dict[str, Any],
+    *,
+    previous: Any | None = None,
+    out: DeviceResult | None = None,
+    samples: int = 16,
+    tol: float = 1e-4,
+    hull_check: bool = False,
+    hull_grid: int = 4,
+    sort: bool | None = None,
+    bvh: str | None = None,
+) -> DeviceResult:
+    """:func:`evaluate` on device arrays, without host copies.
+
+    Args:
+        fleet: ``cx, cz, heading_deg, length, width, clearance`` and optional ``max_pitch``,
+            ``max_roll`` [rad] — float32 1-D ``wp.array`` or DLPack tensors (torch, JAX) of
+            length V or 1, all on one device (which the call runs on). No value is checked on
+            this path (no host copy is made); use :func:`evaluate` for validated input.
+        previous: optional (V, 4) float32 tensor / (V,) vec4 array of previous heights.
+        out: optional preallocated :class:`DeviceResult` of length V.
+
+    Returns:
+        :class:`DeviceResult` of ``wp.array`` on the fleet's device (``wp.to_torch`` /
+        ``wp.to_jax`` or DLPack to hand them back).
+    """
+    arrays = {k: _as_warp(k, v) for k, v in fleet.items()}
+    missing = [k for k in FLEET_FIELDS if k not in arrays]
+    if missing:
+        raise ValueError(f"fleet is missing column(s) {missing}")
+    dev = arrays["cx"].device
+    n = max(a.shape[0] for a in arrays.values())
+    for k, a in arrays.items():
+        if a.ndim != 1 or a.dtype != wp.float32 or a.shape[0] not in (1, n) or a.device != dev:
+            raise ValueError(
+                f"fleet field {k!r} must be a 1-D float32 array of length {n} or 1 on {dev}, "
+                f"got shape {a.shape} {a.dtype} on {a.device}"
+            )
+    for k in ("max_pitch", "max_roll"):
+        if k not in arrays:
+            arrays[k] = wp.array([np.inf], dtype=float, device=dev)
+    prev = None
+    if previous is not None:
+        prev = previous if isinstance(previous, wp.array) else wp.from_dlpack(previous)
+        if prev.dtype == wp.float32 and prev.ndim == 2 and prev.shape[1] == 4:
+            prev = prev.view(wp.vec4)  # (V, 4) float32 -> (V,) vec4, no copy
+        if prev.dtype != wp.vec4 or prev.shape[0] != n:
+            raise ValueError(f"previous must hold {n} poses, got shape {prev.shape}")
+    ev = _cached_evaluator(scene, dev, samples, tol, hull_check, hull_grid, sort, bvh, True)
+    out = out if out is not None else DeviceResult.allocate(n, dev)
+    return ev.launch(arrays, out, prev)
+
+
+def _as_warp(name: str, a: Any) -> wp.array:
+    if isinstance(a, wp.array):
+        return a
+    if hasattr(a, "__dlpack__"):
+        return wp.from_dlpack(a)
+    raise TypeError(
+        f"fleet field {name!r} must be a wp.array or a DLPack tensor, got {type(a).__name__}"
+    )
+
+
 def _cached_evaluator(
     scene, device, samples, tol, hull_check, hull_grid, sort, bvh, two_pass
 ) -> Evaluator:
