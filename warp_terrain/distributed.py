@@ -37,19 +37,20 @@ from .sweep import (
     DEFAULT_MAX_RECORD_BYTES,
     RESULT_COLUMNS,
     ROUTE_FIELDS,
+    TRAJ_FIELDS,
     Routes,
     SweepResult,
     Trajectory,
     _count,
     _progress,
     _seed_value,
+    merge_results,
 )
 
 #: Version of the checkpoint layout (manifest + chunk files).
 CHECKPOINT_FORMAT = 1
 CHUNK_DIR = "chunks"
 MANIFEST = "manifest.json"
-TRAJ_FIELDS = ("cx", "cz", "y", "pitch", "roll", "blocked")
 #: Chunks per task slot when ``chunk_routes`` is not given (load balance vs overhead).
 CHUNKS_PER_SLOT = 4
 
@@ -222,7 +223,7 @@ def sweep_ray(
         if bar is not None:
             bar.close()
     seconds = time.perf_counter() - start_time
-    result = _merge([done[i] for i in range(len(bounds))], seconds)
+    result = merge_results([done[i] for i in range(len(bounds))], seconds)
     result.extra.update(
         engine="ray",
         chunks=len(bounds),
@@ -276,28 +277,6 @@ def _device_kind(device: Any, resources: dict) -> str:
     if name == "cuda" or name.startswith("cuda:"):
         return "cuda"
     raise ValueError(f'device must be "cpu", "cuda", "cuda:N" or None, got {device!r}')
-
-
-def _merge(parts: list[SweepResult], seconds: float) -> SweepResult:
-    first = parts[0]
-    cols = {k: np.concatenate([getattr(p, k) for p in parts]) for k in RESULT_COLUMNS}
-    traj = None
-    if first.trajectory is not None:
-        t = first.trajectory
-        traj = Trajectory(
-            record_every=t.record_every,
-            step=t.step.copy(),
-            **{k: np.concatenate([getattr(p.trajectory, k) for p in parts]) for k in TRAJ_FIELDS},
-        )
-    return SweepResult(
-        **cols,
-        trajectory=traj,
-        steps=first.steps,
-        dt=first.dt,
-        seed=first.seed,
-        device=first.device,
-        seconds=seconds,
-    )
 
 
 # -- checkpoints -------------------------------------------------------------------------------

@@ -287,6 +287,9 @@ class Trajectory:
 
 
 #: Per-route columns of :class:`SweepResult`, in table order.
+#: Per-step trajectory fields of :class:`Trajectory`.
+TRAJ_FIELDS = ("cx", "cz", "y", "pitch", "roll", "blocked")
+
 RESULT_COLUMNS = (
     "route_id",
     "start_cx",
@@ -530,7 +533,29 @@ def sweep(
         )
     if address is not None or checkpoint_dir is not None or resume:
         raise ValueError('address, checkpoint_dir and resume need engine="ray"')
-    dev = resolve_device(device)
+    devices = _device_list(device)
+    if len(devices) > 1:
+        return _sweep_devices(
+            scene,
+            routes,
+            devices,
+            progress,
+            dict(
+                steps=steps,
+                dt=float(dt),
+                seed=seed,
+                record_every=record_every,
+                workers=workers,
+                chunk_steps=chunk_steps,
+                chunk_routes=chunk_routes,
+                samples=int(samples),
+                tol=float(tol),
+                hull_check=hull_check,
+                hull_grid=hull_grid,
+                max_record_bytes=max_record_bytes,
+            ),
+        )
+    dev = devices[0]
     chunk = _count(
         "chunk_routes",
         DEFAULT_CHUNK_ROUTES["cuda" if dev.is_cuda else "cpu"]
@@ -776,6 +801,58 @@ class _Runner:
             host.traj_blocked[start:stop] = self.traj_blocked[:m].numpy()
 
 
+def _device_list(device) -> list:
+    """``device`` as a list of Warp devices: one, a list/tuple of them, or ``"cuda:all"``."""
+    if isinstance(device, (list, tuple)):
+        if not device:
+            raise ValueError("device list is empty")
+        return [resolve_device(d) for d in device]
+    if device == "cuda:all":
+        cuda = [d for d in wp.get_devices() if d.is_cuda]
+        if not cuda:
+            raise ValueError('device "cuda:all": no CUDA device here')
+        return cuda
+    return [resolve_device(device)]
+
+
+def _sweep_devices(scene, routes: Routes, devices: list, progress, kw: dict) -> SweepResult:
+    """One sweep over several devices: consecutive route shards, one thread per device.
+
+    Route ids travel with the shards and every draw depends on (seed, route id, step), so the
+    merged result equals a one-device run on the same kind of device. CPU entries share the
+    cores: each gets ``workers // (number of CPU entries)`` threads (at least 1).
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    n = len(routes)
+    edges = np.linspace(0, n, len(devices) + 1).round().astype(int)
+    n_cpu = sum(not d.is_cuda for d in devices)
+    cpu_workers = max(1, _cpu_workers(kw["workers"]) // max(n_cpu, 1))
+    bar, report = _progress(progress, n * kw["steps"])
+
+    def run(k: int) -> SweepResult:
+        done = [0]
+
+        def shard_progress(total_done: int) -> None:
+            report(total_done - done[0])
+            done[0] = total_done
+
+        args = dict(kw, workers=None if devices[k].is_cuda else cpu_workers)
+        shard = routes[int(edges[k]) : int(edges[k + 1])]
+        return sweep(scene, shard, device=devices[k], progress=shard_progress, **args)
+
+    start = time.perf_counter()
+    try:
+        with ThreadPoolExecutor(len(devices)) as pool:
+            parts = list(pool.map(run, range(len(devices))))
+    finally:
+        if bar is not None:
+            bar.close()
+    result = merge_results(parts, time.perf_counter() - start)
+    result.device = ",".join(d.alias for d in devices)
+    return result
+
+
 def _progress(progress, total: int):
     """(tqdm bar or None, thread-safe report(n) callback)."""
     lock = threading.Lock()
@@ -848,3 +925,26 @@ def _int_field(name: str, value: Any) -> np.ndarray:
 
 def _check(name: str, a: np.ndarray, ok: np.ndarray, what: str) -> None:
     check_field(name, a, ok, what, owner="route")
+
+
+def merge_results(parts: list[SweepResult], seconds: float) -> SweepResult:
+    """Concatenate sweeps of consecutive route shards, in order, into one result."""
+    first = parts[0]
+    cols = {k: np.concatenate([getattr(p, k) for p in parts]) for k in RESULT_COLUMNS}
+    traj = None
+    if first.trajectory is not None:
+        t = first.trajectory
+        traj = Trajectory(
+            record_every=t.record_every,
+            step=t.step.copy(),
+            **{k: np.concatenate([getattr(p.trajectory, k) for p in parts]) for k in TRAJ_FIELDS},
+        )
+    return SweepResult(
+        **cols,
+        trajectory=traj,
+        steps=first.steps,
+        dt=first.dt,
+        seed=first.seed,
+        device=first.device,
+        seconds=seconds,
+    )
