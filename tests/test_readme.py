@@ -23,3 +23,13 @@ def test_readme_names_the_ci_test_command():
     ci = (README.parent / ".ci" / "run").read_text()
     assert 'pip install -q ".[test]"' in ci and "python -m pytest -q" in ci
     assert "pip install . && warp-terrain sweep" in text
+
+
+def test_docs_spec_is_the_shared_spec():
+    """docs/spec.md is the project's copy of ../shared/SPEC.md; they change together."""
+    shared = README.parent.parent / "shared" / "SPEC.md"
+    if not shared.exists():
+        import pytest
+
+        pytest.skip("no ../shared/SPEC.md beside this checkout")
+    assert (README.parent / "docs" / "spec.md").read_text() == shared.read_text()
