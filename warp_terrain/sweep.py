@@ -506,55 +506,40 @@ def sweep(
             f"{max_record_bytes:,}; record less often (larger record_every), sweep fewer routes, "
             "or raise max_record_bytes"
         )
+    # the options every engine and device shard passes on unchanged
+    options = dict(
+        steps=steps,
+        dt=float(dt),
+        seed=seed,
+        record_every=record_every,
+        workers=workers,
+        chunk_steps=chunk_steps,
+        chunk_routes=chunk_routes,
+        samples=int(samples),
+        tol=float(tol),
+        hull_check=hull_check,
+        hull_grid=hull_grid,
+        max_record_bytes=max_record_bytes,
+    )
     if engine == "ray":
         from .distributed import sweep_ray
 
         return sweep_ray(
             scene,
             routes,
-            steps=steps,
-            dt=float(dt),
             device=device,
-            seed=seed,
-            record_every=record_every,
-            workers=workers,
-            chunk_steps=chunk_steps,
-            chunk_routes=chunk_routes,
-            samples=int(samples),
-            tol=float(tol),
-            hull_check=hull_check,
-            hull_grid=hull_grid,
-            max_record_bytes=max_record_bytes,
             progress=progress,
             address=address,
             checkpoint_dir=checkpoint_dir,
             resume=resume,
             max_retries=max_retries,
+            **options,
         )
     if address is not None or checkpoint_dir is not None or resume:
         raise ValueError('address, checkpoint_dir and resume need engine="ray"')
     devices = _device_list(device)
     if len(devices) > 1:
-        return _sweep_devices(
-            scene,
-            routes,
-            devices,
-            progress,
-            dict(
-                steps=steps,
-                dt=float(dt),
-                seed=seed,
-                record_every=record_every,
-                workers=workers,
-                chunk_steps=chunk_steps,
-                chunk_routes=chunk_routes,
-                samples=int(samples),
-                tol=float(tol),
-                hull_check=hull_check,
-                hull_grid=hull_grid,
-                max_record_bytes=max_record_bytes,
-            ),
-        )
+        return _sweep_devices(scene, routes, devices, progress, options)
     dev = devices[0]
     chunk = _count(
         "chunk_routes",
