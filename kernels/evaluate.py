@@ -350,17 +350,8 @@ def evaluate_kernel(
     flags_out: wp.array(dtype=int),
     feature_out: wp.array(dtype=int),
     rays_out: wp.array(dtype=int),
-    # Two-pass mode (pending_out non-empty): special-terrain vehicles are only queued here
-    pending_count_out: wp.array(dtype=int),
-    pending_out: wp.array(dtype=int),
 ):
-    """SPEC §1-§9 for every vehicle, one thread each (thread t handles vehicle ``order[t]``).
-
-    Single pass (``pending_out`` empty): every table runs here. Two passes: this launch
-    finishes ordinary-ground and off-terrain vehicles — most of a fleet — and queues those a
-    ridge or crater governs for :func:`evaluate_pending_kernel`, so the light common path is
-    not slowed by the registers of the special tables.
-    """
+    """SPEC §1-§9 for every vehicle, one thread each (thread t handles vehicle ``order[t]``)."""
     t = wp.tid()
     i = t
     if order.shape[0] > 0:
@@ -378,11 +369,85 @@ def evaluate_kernel(
         st.status = STATUS_NO_GROUND
     elif feature < 0:  # §4
         st = settle(fp, st)
-    elif pending_out.shape[0] > 0:  # §5/§6 in the second pass
-        pending_out[wp.atomic_add(pending_count_out, 0, 1)] = i
-        return
     else:  # §5, §6
         st, branch = special_table(ground, features, fp, feature, heading)
+    st, angles = legality_extensions(
+        ground,
+        fp,
+        st,
+        hull_grid,
+        length_i,
+        width_i,
+        broadcast(max_pitch, i),
+        broadcast(max_roll, i),
+    )
+    store_result(
+        i, st, branch, feature, angles, length_i, width_i, previous,
+        heights_out, y_out, pitch_out, roll_out, status_out, branch_out, flags_out,
+        feature_out, rays_out,
+    )  # fmt: skip
+
+
+@wp.kernel
+def evaluate_common_kernel(
+    # Terrain:
+    mesh: wp.uint64,
+    top: float,
+    depth: float,
+    features: wp.array(dtype=FeatureParams),
+    feature_bvh: wp.uint64,
+    # Options:
+    tol: float,
+    samples: int,
+    hull_grid: int,  # 0: hull check off
+    # Fleet (length V, or 1 = shared):
+    cx: wp.array(dtype=float),
+    cz: wp.array(dtype=float),
+    heading_deg: wp.array(dtype=float),
+    length: wp.array(dtype=float),
+    width: wp.array(dtype=float),
+    clearance: wp.array(dtype=float),
+    max_pitch: wp.array(dtype=float),  # [rad]; inf = off
+    max_roll: wp.array(dtype=float),  # [rad]; inf = off
+    previous: wp.array(dtype=wp.vec4),  # (V,) previous heights, or empty
+    order: wp.array(dtype=int),  # processing order, or empty for identity
+    # Out (length V):
+    heights_out: wp.array(dtype=wp.vec4),
+    y_out: wp.array(dtype=float),
+    pitch_out: wp.array(dtype=float),
+    roll_out: wp.array(dtype=float),
+    status_out: wp.array(dtype=int),
+    branch_out: wp.array(dtype=int),
+    flags_out: wp.array(dtype=int),
+    feature_out: wp.array(dtype=int),
+    rays_out: wp.array(dtype=int),
+    # Queue of the vehicles a ridge or crater governs, for evaluate_pending_kernel:
+    pending_count_out: wp.array(dtype=int),
+    pending_out: wp.array(dtype=int),
+):
+    """First of two passes: finishes ordinary-ground and off-terrain vehicles (most of a
+    fleet) and queues those a ridge or crater governs. Without the special tables compiled in,
+    this kernel needs far fewer registers than :func:`evaluate_kernel`."""
+    t = wp.tid()
+    i = t
+    if order.shape[0] > 0:
+        i = order[t]
+    ground = make_ground(mesh, top, depth, tol, samples)
+    length_i = broadcast(length, i)
+    width_i = broadcast(width, i)
+    c = wp.vec2(broadcast(cx, i), broadcast(cz, i))
+    heading = broadcast(heading_deg, i)
+    fp = vehicle_footprint(ground, c, heading, length_i, width_i, broadcast(clearance, i))
+    feature = governing_feature(features, feature_bvh, c[0], c[1])  # §7
+    st = start_state()
+    branch = BRANCH_NORMAL
+    if missed_ground(fp):  # §2
+        st.status = STATUS_NO_GROUND
+    elif feature < 0:  # §4
+        st = settle(fp, st)
+    else:  # §5, §6: queued for the second pass
+        pending_out[wp.atomic_add(pending_count_out, 0, 1)] = i
+        return
     st, angles = legality_extensions(
         ground,
         fp,

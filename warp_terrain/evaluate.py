@@ -13,7 +13,7 @@ import warp as wp
 
 from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import Fleet
-from .kernels.evaluate import evaluate_kernel, evaluate_pending_kernel
+from .kernels.evaluate import evaluate_common_kernel, evaluate_kernel, evaluate_pending_kernel
 from .ordering import SORT_MIN_COUNT, morton_order
 from .result import Result
 from .scene import Scene
@@ -162,19 +162,24 @@ class Evaluator:
         vehicles = [*(fleet[k] for k in FLEET_FIELDS), fleet["max_pitch"], fleet["max_roll"]]
         prev = self._empty_vec4 if previous is None else previous
         outputs = [getattr(out, k) for k in OUTPUT_FIELDS]
-        if self.two_pass:
+        if not self.two_pass:
+            wp.launch(
+                evaluate_kernel,
+                dim=n,
+                inputs=[*terrain, *options, *vehicles, prev, order],
+                outputs=outputs,
+                device=self.device,
+            )
+        else:
             scratch.pending_count.zero_()
             queue = [scratch.pending_count, scratch.pending]
-        else:
-            queue = [self._empty_int, self._empty_int]
-        wp.launch(
-            evaluate_kernel,
-            dim=n,
-            inputs=[*terrain, *options, *vehicles, prev, order],
-            outputs=[*outputs, *queue],
-            device=self.device,
-        )
-        if self.two_pass:
+            wp.launch(
+                evaluate_common_kernel,
+                dim=n,
+                inputs=[*terrain, *options, *vehicles, prev, order],
+                outputs=[*outputs, *queue],
+                device=self.device,
+            )
             wp.launch(
                 evaluate_pending_kernel,
                 dim=n,
@@ -241,10 +246,7 @@ class Evaluator:
         dev = self.device
         size = min(chunk, n)
         buf = DeviceResult.allocate(size, dev)
-        scratch = (
-            wp.empty(2 * size, dtype=int, device=dev),
-            wp.empty(2 * size, dtype=int, device=dev),
-        )
+        scratch = Scratch.allocate(size, dev)
         for start in range(0, n, chunk):
             stop = min(start + chunk, n)
             arrays = self._fleet_arrays(fleet, start, stop, dev)

@@ -811,11 +811,11 @@ def _sweep_devices(scene, routes: Routes, devices: list, progress, kw: dict) -> 
 
     n = len(routes)
     edges = np.linspace(0, n, len(devices) + 1).round().astype(int)
-    n_cpu = sum(not d.is_cuda for d in devices)
+    n_cpu = len({d.alias for d in devices if not d.is_cuda})
     cpu_workers = max(1, _cpu_workers(kw["workers"]) // max(n_cpu, 1))
     bar, report = _progress(progress, n * kw["steps"])
 
-    def run(k: int) -> SweepResult:
+    def run_shard(k: int) -> SweepResult:
         done = [0]
 
         def shard_progress(total_done: int) -> None:
@@ -826,10 +826,20 @@ def _sweep_devices(scene, routes: Routes, devices: list, progress, kw: dict) -> 
         shard = routes[int(edges[k]) : int(edges[k + 1])]
         return sweep(scene, shard, device=devices[k], progress=shard_progress, **args)
 
+    # one thread per distinct device; a device named twice runs its shards one after the
+    # other (a CUDA stream captures one graph at a time)
+    by_device: dict[str, list[int]] = {}
+    for k, d in enumerate(devices):
+        by_device.setdefault(d.alias, []).append(k)
+
+    def run_device(shards: list[int]) -> list[tuple[int, SweepResult]]:
+        return [(k, run_shard(k)) for k in shards]
+
     start = time.perf_counter()
     try:
-        with ThreadPoolExecutor(len(devices)) as pool:
-            parts = list(pool.map(run, range(len(devices))))
+        with ThreadPoolExecutor(len(by_device)) as pool:
+            done_parts = dict(p for ps in pool.map(run_device, by_device.values()) for p in ps)
+        parts = [done_parts[k] for k in range(len(devices))]
     finally:
         if bar is not None:
             bar.close()
