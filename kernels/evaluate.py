@@ -11,6 +11,7 @@ import warp as wp
 from .features import (
     KIND_RIDGE,
     REGION_TOP,
+    FeatureGrid,
     FeatureParams,
     crater_inside,
     governing_feature,
@@ -247,7 +248,7 @@ def legality_extensions(
 def match_vehicle(
     ground: Ground,
     features: wp.array(dtype=FeatureParams),
-    feature_bvh: wp.uint64,
+    feature_grid: FeatureGrid,
     hull_grid: int,
     c: wp.vec2,
     heading: float,
@@ -263,7 +264,7 @@ def match_vehicle(
     table's heights; the caller applies SPEC §8's previous-pose rule.
     """
     fp = vehicle_footprint(ground, c, heading, length, width, clearance)  # §1, §2
-    feature = governing_feature(features, feature_bvh, c[0], c[1])  # §7
+    feature = governing_feature(features, feature_grid, c[0], c[1])  # §7
     st = start_state()
     branch = BRANCH_NORMAL
     if missed_ground(fp):  # §2: NO_GROUND before any table runs
@@ -324,7 +325,7 @@ def evaluate_kernel(
     top: float,
     depth: float,
     features: wp.array(dtype=FeatureParams),
-    feature_bvh: wp.uint64,
+    feature_grid: FeatureGrid,
     # Options:
     tol: float,
     samples: int,
@@ -362,7 +363,7 @@ def evaluate_kernel(
     c = wp.vec2(broadcast(cx, i), broadcast(cz, i))
     heading = broadcast(heading_deg, i)
     fp = vehicle_footprint(ground, c, heading, length_i, width_i, broadcast(clearance, i))
-    feature = governing_feature(features, feature_bvh, c[0], c[1])  # §7
+    feature = governing_feature(features, feature_grid, c[0], c[1])  # §7
     st = start_state()
     branch = BRANCH_NORMAL
     if missed_ground(fp):  # §2
@@ -395,7 +396,7 @@ def evaluate_common_kernel(
     top: float,
     depth: float,
     features: wp.array(dtype=FeatureParams),
-    feature_bvh: wp.uint64,
+    feature_grid: FeatureGrid,
     # Options:
     tol: float,
     samples: int,
@@ -438,7 +439,7 @@ def evaluate_common_kernel(
     c = wp.vec2(broadcast(cx, i), broadcast(cz, i))
     heading = broadcast(heading_deg, i)
     fp = vehicle_footprint(ground, c, heading, length_i, width_i, broadcast(clearance, i))
-    feature = governing_feature(features, feature_bvh, c[0], c[1])  # §7
+    feature = governing_feature(features, feature_grid, c[0], c[1])  # §7
     st = start_state()
     branch = BRANCH_NORMAL
     if missed_ground(fp):  # §2
@@ -472,7 +473,7 @@ def evaluate_pending_kernel(
     top: float,
     depth: float,
     features: wp.array(dtype=FeatureParams),
-    feature_bvh: wp.uint64,
+    feature_grid: FeatureGrid,
     # Options:
     tol: float,
     samples: int,
@@ -515,7 +516,7 @@ def evaluate_pending_kernel(
     st, branch, feature, angles = match_vehicle(
         ground,
         features,
-        feature_bvh,
+        feature_grid,
         hull_grid,
         wp.vec2(broadcast(cx, i), broadcast(cz, i)),
         broadcast(heading_deg, i),

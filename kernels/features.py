@@ -89,23 +89,46 @@ def feature_contains(f: FeatureParams, x: float, z: float) -> bool:
     return crater_inside(f, x, z)
 
 
+@wp.struct
+class FeatureGrid:
+    """Uniform grid over the feature footprints' bounding boxes (host: device_scene).
+
+    Cell ``c = iz * nx + ix`` lists the features whose box overlaps it in ``items[offsets[c] :
+    offsets[c + 1]]``, in ascending (governing) order.
+
+    Attributes:
+        offsets: int32 (nx * nz + 1,) CSR row starts.
+        items: int32 feature indices.
+        x0, z0: grid origin [m]; inv_cell: 1 / cell size [1/m]; nx, nz: cells along x and z.
+    """
+
+    offsets: wp.array(dtype=int)
+    items: wp.array(dtype=int)
+    x0: float
+    z0: float
+    inv_cell: float
+    nx: int
+    nz: int
+
+
 @wp.func
 def governing_feature(
-    features: wp.array(dtype=FeatureParams), feature_bvh: wp.uint64, x: float, z: float
+    features: wp.array(dtype=FeatureParams), grid: FeatureGrid, x: float, z: float
 ) -> int:
     """SPEC §7: index of the first feature (scene order) whose footprint holds (x, z), or -1.
 
-    Candidates come from a BVH over the footprints' bounding boxes (y in [-1, 1]), so the cost
-    does not grow with the number of features in the scene.
+    Only the features listed in (x, z)'s grid cell are tested, so the cost does not grow with
+    the number of features in the scene.
     """
-    best = int(-1)
     if features.shape[0] == 0:
-        return best
-    p = wp.vec3(x, 0.0, z)
-    query = wp.bvh_query_aabb(feature_bvh, p, p)
-    candidate = int(0)
-    while wp.bvh_query_next(query, candidate):
-        if best < 0 or candidate < best:
-            if feature_contains(features[candidate], x, z):
-                best = candidate
-    return best
+        return -1
+    fx = (x - grid.x0) * grid.inv_cell
+    fz = (z - grid.z0) * grid.inv_cell
+    if not (fx >= 0.0 and fz >= 0.0 and fx < float(grid.nx) and fz < float(grid.nz)):
+        return -1  # outside every footprint box (or NaN)
+    cell = int(fz) * grid.nx + int(fx)
+    for j in range(grid.offsets[cell], grid.offsets[cell + 1]):
+        k = grid.items[j]
+        if feature_contains(features[k], x, z):
+            return k  # items are ascending: the first hit governs
+    return -1

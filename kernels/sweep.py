@@ -28,7 +28,7 @@ One step (SPEC §10; the choices marked [gap] are this module's):
 import warp as wp
 
 from .evaluate import match_vehicle
-from .features import FeatureParams
+from .features import FeatureGrid, FeatureParams
 from .ground import make_ground
 from .tables import STATUS_OK, angle_mod360
 
@@ -122,7 +122,7 @@ def init_kernel(
     top: float,
     depth: float,
     features: wp.array(dtype=FeatureParams),
-    feature_bvh: wp.uint64,
+    feature_grid: FeatureGrid,
     tol: float,
     samples: int,
     hull_grid: int,
@@ -143,7 +143,7 @@ def init_kernel(
     st, branch, feature, angles = match_vehicle(
         ground,
         features,
-        feature_bvh,
+        feature_grid,
         hull_grid,
         c,
         heading,
@@ -191,7 +191,7 @@ def sweep_kernel(
     top: float,
     depth: float,
     features: wp.array(dtype=FeatureParams),
-    feature_bvh: wp.uint64,
+    feature_grid: FeatureGrid,
     tol: float,
     samples: int,
     hull_grid: int,  # 0: hull check off
@@ -257,7 +257,7 @@ def sweep_kernel(
             st, branch, feature, angles = match_vehicle(
                 ground,
                 features,
-                feature_bvh,
+                feature_grid,
                 hull_grid,
                 c_new,
                 psi,

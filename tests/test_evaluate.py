@@ -336,3 +336,38 @@ def test_evaluate_device_matches_host(device):
     with pytest.raises(ValueError, match="float32"):
         bad = dict(arrays, cx=wp.array(np.zeros(2000), dtype=wp.float64, device=device))
         wt.evaluate_device(scene, bad)
+
+
+def test_ten_thousand_features_lookup(device):
+    """SPEC §7 with 10,000 overlapping craters: the grid lookup finds the first that holds the
+    centre, as a brute-force scan of every feature does."""
+    xs = np.linspace(-520, 520, 53)
+    X, Z = np.meshgrid(xs, xs)
+    verts = np.stack([X.ravel(), np.zeros(X.size), Z.ravel()], 1)
+    idx = np.arange(X.size).reshape(X.shape)
+    a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
+    faces = np.concatenate([np.stack([a, b, c], -1), np.stack([b, d, c], -1)]).reshape(-1, 3)
+    rng = np.random.default_rng(5)
+    centres = rng.uniform(-480, 480, (10_000, 2))
+    radii = rng.uniform(2.0, 12.0, 10_000)
+    craters = [
+        wt.Crater(cx=x, cz=z, radius=r, depth=0.5) for (x, z), r in zip(centres, radii, strict=True)
+    ]
+    scene = wt.Scene.from_arrays(verts, faces, craters)
+    n = 20_000
+    fleet = dict(cx=rng.uniform(-490, 490, n), cz=rng.uniform(-490, 490, n),
+                 heading_deg=rng.uniform(0, 360, n), length=6.0, width=3.0, clearance=0.4)  # fmt: skip
+    r = wt.evaluate(scene, fleet, device=device)
+    expected = np.full(n, -1)
+    near_edge = np.zeros(n, bool)
+    for start in range(0, n, 2000):
+        sl = slice(start, start + 2000)
+        dist = np.hypot(
+            fleet["cx"][sl, None] - centres[:, 0], fleet["cz"][sl, None] - centres[:, 1]
+        )
+        inside = dist < radii
+        first = np.where(inside.any(1), inside.argmax(1), -1)
+        expected[sl] = first
+        near_edge[sl] = (np.abs(dist - radii) < 1e-3).any(1)
+    assert (expected >= 0).mean() > 0.3  # many vehicles are governed, often by overlaps
+    np.testing.assert_array_equal(r.feature[~near_edge], expected[~near_edge])

@@ -37,7 +37,7 @@ class DeviceScene:
         mesh: the terrain ``wp.Mesh``; ``mesh.id`` goes to kernels.
         top: ray origin height [m]; depth: ray length [m].
         features: ``wp.array(dtype=FeatureParams)`` of length F (possibly 0).
-        feature_bvh: ``wp.Bvh`` over feature footprints, or ``None`` without features.
+        feature_grid: ``FeatureGrid`` over the feature footprints (SPEC §7 lookup).
         build_seconds: wall time to build the mesh BVH and the feature tables [s].
     """
 
@@ -46,12 +46,8 @@ class DeviceScene:
     top: float
     depth: float
     features: wp.array
-    feature_bvh: wp.Bvh | None
+    feature_grid: object  # kernels.features.FeatureGrid
     build_seconds: float
-
-    @property
-    def feature_bvh_id(self) -> int:
-        return 0 if self.feature_bvh is None else self.feature_bvh.id
 
 
 def resolve_device(device: str | wp.context.Device | None) -> wp.context.Device:
@@ -94,8 +90,6 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     depth = top - y_min + 1.0
 
     params = []
-    lowers = np.zeros((len(scene.features), 3), np.float32)
-    uppers = np.zeros((len(scene.features), 3), np.float32)
     for k, f in enumerate(scene.features):
         p = FeatureParams()
         p.cx, p.cz = float(f.cx), float(f.cz)
@@ -115,16 +109,9 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
             p.kind = int(FeatureKind.CRATER)
             p.radius = float(f.radius)
         params.append(p)
-        x0, z0, x1, z1 = f.footprint_aabb()
-        lowers[k] = (x0, -1.0, z0)
-        uppers[k] = (x1, 1.0, z1)
     features = wp.array(params, dtype=FeatureParams, device=dev)
-    feature_bvh = None
-    if params:
-        feature_bvh = wp.Bvh(
-            wp.array(lowers, dtype=wp.vec3, device=dev),
-            wp.array(uppers, dtype=wp.vec3, device=dev),
-        )
+    boxes = np.array([f.footprint_aabb() for f in scene.features], np.float64).reshape(-1, 4)
+    feature_grid = build_feature_grid(boxes, dev)
     wp.synchronize_device(dev)
     return DeviceScene(
         device=dev,
@@ -132,6 +119,53 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
         top=top,
         depth=depth,
         features=features,
-        feature_bvh=feature_bvh,
+        feature_grid=feature_grid,
         build_seconds=time.perf_counter() - start,
     )
+
+
+#: At most this many grid cells along each axis of the feature grid.
+FEATURE_GRID_MAX_CELLS = 1024
+
+
+def build_feature_grid(boxes: np.ndarray, device):
+    """``FeatureGrid`` over F feature boxes ``(xmin, zmin, xmax, zmax)`` [m], shape (F, 4).
+
+    The cell is the median box size (each feature then overlaps about 4 cells), but no finer
+    than ``FEATURE_GRID_MAX_CELLS`` cells per axis; each cell lists its features in ascending
+    (governing) order. Measured on the H100: a per-vehicle ``wp.Bvh`` query over 84 boxes took
+    half of ``evaluate``'s time (benchmarks/RESULTS.md); a grid cell lookup is one read.
+    """
+    from warp_terrain.kernels.features import FeatureGrid
+
+    grid = FeatureGrid()
+    if len(boxes) == 0:
+        offsets, items = np.zeros(2, np.int32), np.zeros(0, np.int32)
+        grid.x0 = grid.z0 = 0.0
+        grid.inv_cell, grid.nx, grid.nz = 1.0, 1, 1
+    else:
+        # pad the boxes so a kernel's float32 cell index never misses a feature's cell
+        pad = 1e-5 * float(np.abs(boxes).max()) + 1e-3
+        boxes = boxes + np.array([-pad, -pad, pad, pad])
+        lo, hi = boxes[:, :2].min(axis=0), boxes[:, 2:].max(axis=0)
+        extent = np.maximum(hi - lo, 1e-6)
+        size = np.median(np.maximum(boxes[:, 2:] - boxes[:, :2], 1e-6))
+        cell = float(max(size, extent.max() / FEATURE_GRID_MAX_CELLS))
+        nx, nz = (np.floor(extent / cell).astype(int) + 1).tolist()
+        first = np.floor((boxes[:, :2] - lo) / cell).astype(np.int64)
+        last = np.minimum(np.floor((boxes[:, 2:] - lo) / cell).astype(np.int64), [nx - 1, nz - 1])
+        cells, owners = [], []
+        for k, ((ix0, iz0), (ix1, iz1)) in enumerate(zip(first, last, strict=True)):
+            ix, iz = np.meshgrid(np.arange(ix0, ix1 + 1), np.arange(iz0, iz1 + 1))
+            cells.append((iz * nx + ix).ravel())
+            owners.append(np.full(ix.size, k))
+        cells, owners = np.concatenate(cells), np.concatenate(owners)
+        order = np.lexsort((owners, cells))  # by cell, then ascending feature index
+        items = owners[order].astype(np.int32)
+        counts = np.bincount(cells, minlength=nx * nz)
+        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        grid.x0, grid.z0 = float(lo[0]), float(lo[1])
+        grid.inv_cell, grid.nx, grid.nz = 1.0 / cell, int(nx), int(nz)
+    grid.offsets = wp.array(offsets, dtype=wp.int32, device=device)
+    grid.items = wp.array(items, dtype=wp.int32, device=device)
+    return grid

@@ -157,7 +157,7 @@ class Evaluator:
                 fleet["cx"], fleet["cz"], self.scene.bounds, (scratch.keys, scratch.order)
             )
         ds = self.ds
-        terrain = [ds.mesh.id, ds.top, ds.depth, ds.features, wp.uint64(ds.feature_bvh_id)]
+        terrain = [ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid]
         options = [self.tol, self.samples, self.hull_grid]
         vehicles = [*(fleet[k] for k in FLEET_FIELDS), fleet["max_pitch"], fleet["max_roll"]]
         prev = self._empty_vec4 if previous is None else previous

@@ -726,7 +726,7 @@ class _Runner:
             ds.top,
             ds.depth,
             ds.features,
-            wp.uint64(ds.feature_bvh_id),
+            ds.feature_grid,
             plan.tol,
             plan.samples,
             plan.hull_grid,
