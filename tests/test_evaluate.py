@@ -201,8 +201,7 @@ def test_planes_give_exact_slope(device, slope):
 
 
 def test_split_and_order_never_change_results():
-    """workers, chunk_size, Morton sorting and the two-pass split change the schedule, never a
-    result (bit for bit)."""
+    """workers, chunk_size and Morton sorting change the schedule, never a result (bit for bit)."""
     scene = wt.Scene.load("ridge_and_crater")
     fleet = random_fleet(scene, 20000, seed=2)
     base = wt.evaluate(scene, fleet, device="cpu", workers=1, sort=False)
@@ -210,7 +209,6 @@ def test_split_and_order_never_change_results():
         dict(workers=2),
         dict(workers=2, chunk_size=3001),
         dict(sort=True, workers=1),
-        dict(two_pass=False, workers=1),
     ):
         other = wt.evaluate(scene, fleet, device="cpu", **kw)
         for field in ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature"):

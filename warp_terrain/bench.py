@@ -169,22 +169,15 @@ def bench_evaluate(
     dev = resolve_device(device)
     fleet = random_fleet(scene, n)
     ev = Evaluator(scene, device=dev, samples=samples, sort=True)
-    single = Evaluator(scene, device=dev, samples=samples, sort=True, two_pass=False)
     arrays = {k: wp.array(fleet[k], dtype=float, device=dev) for k in FLEET_FIELDS}
     arrays["max_pitch"] = wp.array([np.inf], dtype=float, device=dev)
     arrays["max_roll"] = wp.array([np.inf], dtype=float, device=dev)
     out = DeviceResult.allocate(n, dev)
     scratch = Scratch.allocate(n, dev)
     t_launch = timed(lambda: ev.launch(arrays, out, scratch=scratch), dev, repeats)
-    t_single = timed(lambda: single.launch(arrays, out, scratch=scratch), dev, repeats)
     rays_per_vehicle = float(out.rays.numpy().mean())
 
-    rows = [
-        Row(
-            "evaluate, device arrays", dev.alias, n, t_launch, "vehicles", f"K={samples}, two-pass"
-        ),
-        Row("evaluate, device arrays", dev.alias, n, t_single, "vehicles", "single pass"),
-    ]
+    rows = [Row("evaluate, device arrays", dev.alias, n, t_launch, "vehicles", f"K={samples}")]
     t_host = timed(lambda: ev.evaluate(fleet, workers=workers), dev, repeats)
     note = "incl. host<->device copies" if dev.is_cuda else f"workers={workers or 'all cores'}"
     rows.append(Row("evaluate(), host arrays", dev.alias, n, t_host, "vehicles", note))

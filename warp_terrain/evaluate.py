@@ -13,7 +13,7 @@ import warp as wp
 
 from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import Fleet
-from .kernels.evaluate import evaluate_common_kernel, evaluate_kernel, evaluate_pending_kernel
+from .kernels.evaluate import evaluate_kernel
 from .ordering import SORT_MIN_COUNT, morton_order
 from .result import Result
 from .scene import Scene
@@ -60,27 +60,21 @@ class Scratch:
 
     Attributes:
         keys, order: Morton sort buffers, int32 (2 * capacity,).
-        pending_count: int32 (1,), length of the second-pass queue.
-        pending: int32 (capacity,), vehicles queued for the special-terrain tables.
     """
 
     keys: wp.array
     order: wp.array
-    pending_count: wp.array
-    pending: wp.array
 
     @classmethod
     def allocate(cls, capacity: int, device) -> Scratch:
         return cls(
             keys=wp.empty(2 * capacity, dtype=int, device=device),
             order=wp.empty(2 * capacity, dtype=int, device=device),
-            pending_count=wp.zeros(1, dtype=int, device=device),
-            pending=wp.empty(capacity, dtype=int, device=device),
         )
 
     @property
     def capacity(self) -> int:
-        return self.pending.shape[0]
+        return self.keys.shape[0] // 2
 
 
 class Evaluator:
@@ -94,8 +88,6 @@ class Evaluator:
         hull_check: SPEC §9 hull check on a ``hull_grid`` x ``hull_grid`` lattice.
         sort: process vehicles in Morton order of their centres (``None``: for large batches).
         bvh: terrain BVH constructor (see :func:`warp_terrain.device_scene.device_scene`).
-        two_pass: finish ordinary-ground vehicles in a light first kernel and run the ridge
-            and crater tables in a second one (faster on GPUs; same results bit for bit).
     """
 
     def __init__(
@@ -109,7 +101,6 @@ class Evaluator:
         hull_grid: int = 4,
         sort: bool | None = None,
         bvh: str | None = None,
-        two_pass: bool = True,
     ) -> None:
         if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
             raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
@@ -123,7 +114,6 @@ class Evaluator:
         self.tol = float(tol)
         self.hull_grid = int(hull_grid) if hull_check else 0
         self.sort = sort
-        self.two_pass = bool(two_pass)
         self.ds: DeviceScene = device_scene(scene, self.device, bvh)
         self._empty_vec4 = wp.empty(0, dtype=wp.vec4, device=self.device)
         self._empty_int = wp.empty(0, dtype=int, device=self.device)
@@ -162,31 +152,13 @@ class Evaluator:
         vehicles = [*(fleet[k] for k in FLEET_FIELDS), fleet["max_pitch"], fleet["max_roll"]]
         prev = self._empty_vec4 if previous is None else previous
         outputs = [getattr(out, k) for k in OUTPUT_FIELDS]
-        if not self.two_pass:
-            wp.launch(
-                evaluate_kernel,
-                dim=n,
-                inputs=[*terrain, *options, *vehicles, prev, order],
-                outputs=outputs,
-                device=self.device,
-            )
-        else:
-            scratch.pending_count.zero_()
-            queue = [scratch.pending_count, scratch.pending]
-            wp.launch(
-                evaluate_common_kernel,
-                dim=n,
-                inputs=[*terrain, *options, *vehicles, prev, order],
-                outputs=[*outputs, *queue],
-                device=self.device,
-            )
-            wp.launch(
-                evaluate_pending_kernel,
-                dim=n,
-                inputs=[*terrain, *options, *vehicles, prev, *queue],
-                outputs=outputs,
-                device=self.device,
-            )
+        wp.launch(
+            evaluate_kernel,
+            dim=n,
+            inputs=[*terrain, *options, *vehicles, prev, order],
+            outputs=outputs,
+            device=self.device,
+        )
         return out
 
     def evaluate(
@@ -282,7 +254,6 @@ def evaluate(
     chunk_size: int | None = None,
     workers: int | None = None,
     bvh: str | None = None,
-    two_pass: bool = True,
 ) -> Result:
     """Fit every vehicle of ``fleet`` to the terrain (SPEC §1-§9), all in parallel.
 
@@ -301,7 +272,6 @@ def evaluate(
         chunk_size: vehicles per launch (bounds memory; default 1M on CPU, 16M on CUDA).
         workers: CPU threads (default: all cores; 1 = one thread). Results never depend on it.
         bvh: terrain BVH constructor.
-        two_pass: see :class:`Evaluator` (results never depend on it).
 
     Returns:
         :class:`Result` with numpy arrays in the fleet's order.
@@ -312,7 +282,7 @@ def evaluate(
         cols["max_pitch_deg"] = fleet.max_pitch_deg if max_pitch_deg is None else max_pitch_deg
         cols["max_roll_deg"] = fleet.max_roll_deg if max_roll_deg is None else max_roll_deg
         fleet = Fleet(**cols)
-    ev = _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh, two_pass)
+    ev = _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh)
     return ev.evaluate(fleet, previous=previous, chunk_size=chunk_size, workers=workers)
 
 
@@ -365,7 +335,7 @@ def evaluate_device(
             prev = prev.view(wp.vec4)  # (V, 4) float32 -> (V,) vec4, no copy
         if prev.dtype != wp.vec4 or prev.shape[0] != n:
             raise ValueError(f"previous must hold {n} poses, got shape {prev.shape}")
-    ev = _cached_evaluator(scene, dev, samples, tol, hull_check, hull_grid, sort, bvh, True)
+    ev = _cached_evaluator(scene, dev, samples, tol, hull_check, hull_grid, sort, bvh)
     out = out if out is not None else DeviceResult.allocate(n, dev)
     return ev.launch(arrays, out, prev)
 
@@ -380,9 +350,7 @@ def _as_warp(name: str, a: Any) -> wp.array:
     )
 
 
-def _cached_evaluator(
-    scene, device, samples, tol, hull_check, hull_grid, sort, bvh, two_pass
-) -> Evaluator:
+def _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh) -> Evaluator:
     key = (
         "evaluator",
         resolve_device(device).alias,
@@ -392,7 +360,6 @@ def _cached_evaluator(
         hull_grid,
         sort,
         bvh,
-        two_pass,
     )
     ev = scene._device_cache.get(key)
     if ev is None:
@@ -405,7 +372,6 @@ def _cached_evaluator(
             hull_grid=hull_grid,
             sort=sort,
             bvh=bvh,
-            two_pass=two_pass,
         )
         scene._device_cache[key] = ev
     return ev
