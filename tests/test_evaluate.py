@@ -369,3 +369,13 @@ def test_ten_thousand_features_lookup(device):
         near_edge[sl] = (np.abs(dist - radii) < 1e-3).any(1)
     assert (expected >= 0).mean() > 0.3  # many vehicles are governed, often by overlaps
     np.testing.assert_array_equal(r.feature[~near_edge], expected[~near_edge])
+
+
+def test_progress_counts_every_vehicle():
+    scene = wt.Scene.load("flat_crater")
+    fleet = random_fleet(scene, 10_000, seed=3)
+    seen = []
+    wt.evaluate(scene, fleet, device="cpu", chunk_size=3000, workers=2, progress=seen.append)
+    assert seen and max(seen) == 10_000
+    with pytest.raises(TypeError, match="progress"):
+        wt.evaluate(scene, fleet, device="cpu", progress="yes")

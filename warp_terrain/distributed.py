@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from .progress import progress_reporter as _progress
 from .scene import Scene
 from .sweep import (
     DEFAULT_CHUNK_ROUTES,
@@ -42,7 +43,6 @@ from .sweep import (
     SweepResult,
     Trajectory,
     _count,
-    _progress,
     _seed_value,
     merge_results,
 )

@@ -15,6 +15,7 @@ from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import Fleet
 from .kernels.evaluate import evaluate_kernel
 from .ordering import SORT_MIN_COUNT, morton_order
+from .progress import progress_reporter
 from .result import Result
 from .scene import Scene
 
@@ -168,6 +169,7 @@ class Evaluator:
         previous: Result | np.ndarray | None = None,
         chunk_size: int | None = None,
         workers: int | None = None,
+        progress: bool | Any = False,
     ) -> Result:
         """Host-array entry point: see :func:`evaluate`."""
         fleet = Fleet.from_any(fleet)
@@ -178,20 +180,30 @@ class Evaluator:
         chunk = int(chunk_size or DEFAULT_CHUNK["cuda" if dev.is_cuda else "cpu"])
         if chunk < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size!r}")
-        if dev.is_cuda:
-            self._run_cuda(fleet, prev, result, chunk)
-        else:
-            n_workers = _cpu_workers(workers)
-            # Shards: at most one per worker and chunk; every vehicle is computed on its own,
-            # so the split never changes a result (bit for bit).
-            bounds = _shard_bounds(n, chunk, n_workers)
-            if n_workers > 1 and len(bounds) > 1:
-                self._warm_up()
-                with ThreadPoolExecutor(n_workers) as pool:
-                    list(pool.map(lambda b: self._run_cpu(fleet, prev, result, *b), bounds))
+        bar, report = progress_reporter(progress, n, unit="vehicle", desc="evaluate")
+        try:
+            if dev.is_cuda:
+                self._run_cuda(fleet, prev, result, chunk, report)
             else:
-                for b in bounds:
+                n_workers = _cpu_workers(workers)
+                # Shards: at most one per worker and chunk; every vehicle is computed on its
+                # own, so the split never changes a result (bit for bit).
+                bounds = _shard_bounds(n, chunk, n_workers)
+
+                def run(b: tuple[int, int]) -> None:
                     self._run_cpu(fleet, prev, result, *b)
+                    report(b[1] - b[0])
+
+                if n_workers > 1 and len(bounds) > 1:
+                    self._warm_up()
+                    with ThreadPoolExecutor(n_workers) as pool:
+                        list(pool.map(run, bounds))
+                else:
+                    for b in bounds:
+                        run(b)
+        finally:
+            if bar is not None:
+                bar.close()
         return result
 
     # -- host <-> device -----------------------------------------------------------------------
@@ -213,7 +225,7 @@ class Evaluator:
         p = None if prev is None else wp.array(prev[start:stop], dtype=wp.vec4, device=dev)
         self.launch(arrays, out, p)
 
-    def _run_cuda(self, fleet: Fleet, prev, result: Result, chunk: int) -> None:
+    def _run_cuda(self, fleet: Fleet, prev, result: Result, chunk: int, report) -> None:
         n = len(fleet)
         dev = self.device
         size = min(chunk, n)
@@ -228,6 +240,7 @@ class Evaluator:
             host = _wrap_result(result, start, stop, "cpu")
             for k in OUTPUT_FIELDS:
                 wp.copy(getattr(host, k), getattr(out, k))
+            report(stop - start)
         wp.synchronize_device(dev)
 
     def _warm_up(self) -> None:
@@ -254,6 +267,7 @@ def evaluate(
     chunk_size: int | None = None,
     workers: int | None = None,
     bvh: str | None = None,
+    progress: bool | Any = False,
 ) -> Result:
     """Fit every vehicle of ``fleet`` to the terrain (SPEC §1-§9), all in parallel.
 
@@ -272,6 +286,8 @@ def evaluate(
         chunk_size: vehicles per launch (bounds memory; default 1M on CPU, 16M on CUDA).
         workers: CPU threads (default: all cores; 1 = one thread). Results never depend on it.
         bvh: terrain BVH constructor.
+        progress: ``True`` for a progress bar over the chunks, or a callable given the number
+            of vehicles done so far.
 
     Returns:
         :class:`Result` with numpy arrays in the fleet's order.
@@ -283,7 +299,9 @@ def evaluate(
         cols["max_roll_deg"] = fleet.max_roll_deg if max_roll_deg is None else max_roll_deg
         fleet = Fleet(**cols)
     ev = _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh)
-    return ev.evaluate(fleet, previous=previous, chunk_size=chunk_size, workers=workers)
+    return ev.evaluate(
+        fleet, previous=previous, chunk_size=chunk_size, workers=workers, progress=progress
+    )
 
 
 def evaluate_device(

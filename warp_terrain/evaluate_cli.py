@@ -72,7 +72,14 @@ def evaluate_command(
         fl = wt.Fleet.from_any(table)
         start = time.perf_counter()
         result = wt.evaluate(
-            sc, fl, device=device, samples=samples, tol=tol, hull_check=hull_check, workers=workers
+            sc,
+            fl,
+            device=device,
+            samples=samples,
+            tol=tol,
+            hull_check=hull_check,
+            workers=workers,
+            progress=len(fl) >= 4_000_000,  # a bar for batches that take seconds
         )
         seconds = time.perf_counter() - start
     except (ValueError, TypeError) as e:

@@ -11,7 +11,6 @@ threads, and on any machine with the same device kind.
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -34,6 +33,7 @@ from .kernels.sweep import (
     init_kernel,
     sweep_kernel,
 )
+from .progress import progress_reporter as _progress
 from .scene import Scene
 
 #: Float fields of :class:`Routes`, each (R,) or (1,) float32.
@@ -846,32 +846,6 @@ def _sweep_devices(scene, routes: Routes, devices: list, progress, kw: dict) -> 
     result = merge_results(parts, time.perf_counter() - start)
     result.device = ",".join(d.alias for d in devices)
     return result
-
-
-def _progress(progress, total: int):
-    """(tqdm bar or None, thread-safe report(n) callback)."""
-    lock = threading.Lock()
-    done = [0]
-    bar = None
-    callback = None
-    if progress is True:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=total, unit="route-step", unit_scale=True, desc="sweep")
-    elif callable(progress):
-        callback = progress
-    elif progress not in (False, None):
-        raise TypeError(f"progress must be a bool or a callable, got {progress!r}")
-
-    def report(k: int) -> None:
-        with lock:
-            done[0] += k
-            if bar is not None:
-                bar.update(k)
-            if callback is not None:
-                callback(done[0])
-
-    return bar, report
 
 
 def _shard_bounds(n: int, chunk: int, workers: int) -> list[tuple[int, int]]:
