@@ -379,3 +379,15 @@ def test_progress_counts_every_vehicle():
     assert seen and max(seen) == 10_000
     with pytest.raises(TypeError, match="progress"):
         wt.evaluate(scene, fleet, device="cpu", progress="yes")
+
+
+def test_chunks_on_every_device(device):
+    """Batches split into several launches (the path that lets 100 M vehicles through a
+    fixed-size device buffer) give the single launch's answers, on CPU and CUDA."""
+    scene = wt.Scene.load("ridge_and_crater")
+    fleet = random_fleet(scene, 12_000, seed=6)
+    previous = np.random.default_rng(2).uniform(0, 1, (12_000, 4))
+    one = wt.evaluate(scene, fleet, device=device, previous=previous)
+    chunked = wt.evaluate(scene, fleet, device=device, previous=previous, chunk_size=2_500)
+    for field in ("heights", "pitch", "status", "branch", "feature", "rays"):
+        np.testing.assert_array_equal(getattr(chunked, field), getattr(one, field), err_msg=field)
