@@ -18,4 +18,4 @@ for rep in range(2):
     t = time.perf_counter(); r = wt.evaluate(s, f, device="cuda:0"); dt = time.perf_counter() - t
     print(f"100M vehicles on cuda:0 (host arrays, 16M chunks): {dt:.2f} s = {1e8 / dt / 1e6:.1f} M/s", r.counts()["status"])
 PY
-timeout 240 python3 benchmarks/cpu_scaling.py --workers 1 4 16 --vehicles 1000000 --routes 8000 --steps 200 2>&1 | tee "$OUT/cpu_scaling.txt"
+timeout 240 python3 -m benchmarks.cpu_scaling --workers 1 4 16 --vehicles 1000000 --routes 8000 --steps 200 2>&1 | tee "$OUT/cpu_scaling.txt"

@@ -18,6 +18,7 @@ from .ordering import SORT_MIN_COUNT, morton_order
 from .progress import progress_reporter
 from .result import Result
 from .scene import Scene
+from .shards import shard_bounds
 
 FLEET_FIELDS = ("cx", "cz", "heading_deg", "length", "width", "clearance")
 OUTPUT_FIELDS = ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature", "rays")
@@ -188,7 +189,7 @@ class Evaluator:
                 n_workers = _cpu_workers(workers)
                 # Shards: at most one per worker and chunk; every vehicle is computed on its
                 # own, so the split never changes a result (bit for bit).
-                bounds = _shard_bounds(n, chunk, n_workers)
+                bounds = shard_bounds(n, chunk, n_workers, min_shard=4096)
 
                 def run(b: tuple[int, int]) -> None:
                     self._run_cpu(fleet, prev, result, *b)
@@ -426,10 +427,3 @@ def _cpu_workers(workers: int | None) -> int:
     if not isinstance(workers, (int, np.integer)) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     return int(workers)
-
-
-def _shard_bounds(n: int, chunk: int, workers: int) -> list[tuple[int, int]]:
-    """[start, stop) ranges: at least ``workers`` shards (when n allows), none over ``chunk``."""
-    pieces = max(math.ceil(n / chunk), min(workers, math.ceil(n / 4096)), 1)
-    edges = np.linspace(0, n, pieces + 1).round().astype(int)
-    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]

@@ -35,6 +35,7 @@ from .kernels.sweep import (
 )
 from .progress import progress_reporter as _progress
 from .scene import Scene
+from .shards import shard_bounds
 
 #: Float fields of :class:`Routes`, each (R,) or (1,) float32.
 ROUTE_FIELDS = (
@@ -568,7 +569,7 @@ def sweep(
     for kernel in (init_kernel, sweep_kernel, advance_kernel):
         wp.load_module(kernel.module, device=dev)
 
-    bounds = _shard_bounds(n, chunk, n_workers)
+    bounds = shard_bounds(n, chunk, n_workers)
     bar, report = _progress(progress, n * steps)
     start_time = time.perf_counter()
     try:
@@ -846,15 +847,6 @@ def _sweep_devices(scene, routes: Routes, devices: list, progress, kw: dict) -> 
     result = merge_results(parts, time.perf_counter() - start)
     result.device = ",".join(d.alias for d in devices)
     return result
-
-
-def _shard_bounds(n: int, chunk: int, workers: int) -> list[tuple[int, int]]:
-    """[start, stop) route ranges: at least ``workers`` (when n allows), none over ``chunk``."""
-    if n == 0:
-        return []
-    pieces = max(math.ceil(n / chunk), min(workers, n))
-    edges = np.linspace(0, n, pieces + 1).round().astype(int)
-    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 
 def _count(name: str, value: Any, minimum: int = 0) -> int:
