@@ -21,24 +21,7 @@ import warp as wp
 
 import warp_terrain as wt
 from warp_terrain import bench
-
-
-def corners(f: dict[str, np.ndarray]) -> np.ndarray:
-    """(V, 4, 2) corner (x, z) per SPEC §1."""
-    psi = np.radians(f["heading_deg"])
-    fwd = np.stack([np.cos(psi), np.sin(psi)], -1)
-    right = np.stack([-np.sin(psi), np.cos(psi)], -1)
-    c = np.stack([f["cx"], f["cz"]], -1)
-    hl, hw = (f["length"] / 2)[:, None], (f["width"] / 2)[:, None]
-    return np.stack(
-        [
-            c + hl * fwd - hw * right,
-            c + hl * fwd + hw * right,
-            c - hl * fwd - hw * right,
-            c - hl * fwd + hw * right,
-        ],
-        1,
-    )
+from warp_terrain.fleet import corner_points
 
 
 class Open3DPeer:
@@ -64,7 +47,7 @@ class Open3DPeer:
         return np.where(np.isfinite(t), self.top - t, np.nan)
 
     def evaluate(self, f: dict[str, np.ndarray]) -> np.ndarray:
-        p = corners(f)
+        p = corner_points(f["cx"], f["cz"], f["heading_deg"], f["length"], f["width"])
         g = self.rays(p.reshape(-1, 2)).reshape(-1, 4)
         # obstruction samples for vehicles near a feature (all 6 pairs x K)
         cx, cz = f["cx"][:, None], f["cz"][:, None]

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import warp as wp
-from spec_oracle import RayOracle, evaluate_oracle
+from spec_oracle import RayOracle, corner_points, evaluate_oracle
 
 import warp_terrain as wt
 from warp_terrain.features import feature_from_dict
@@ -150,21 +150,11 @@ def test_invariants(device):
     )
     from warp_terrain.rays import ray_heights
 
-    corners = corner_points(fleet)
+    keys = ("cx", "cz", "heading_deg", "length", "width")
+    corners = corner_points(*(np.asarray(fleet[k], np.float64) for k in keys))
     ground = ray_heights(scene, corners.reshape(-1, 2), device=device).reshape(-1, 4)
     assert (h[settled] >= ground[settled] - 1e-4 - 1e-5).all()
     np.testing.assert_allclose(r.y, h.mean(axis=1), atol=1e-5)
-
-
-def corner_points(fleet) -> np.ndarray:
-    psi = np.radians(fleet["heading_deg"])
-    f = np.stack([np.cos(psi), np.sin(psi)], 1)
-    s = np.stack([-np.sin(psi), np.cos(psi)], 1)
-    c = np.stack([fleet["cx"], fleet["cz"]], 1)
-    hl, hw = fleet["length"][:, None] / 2, fleet["width"][:, None] / 2
-    return np.stack(
-        [c + hl * f - hw * s, c + hl * f + hw * s, c - hl * f - hw * s, c - hl * f + hw * s], 1
-    )
 
 
 @pytest.mark.parametrize("slope", [(0.0, 0.0), (0.1, -0.05)])

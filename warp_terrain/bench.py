@@ -16,6 +16,7 @@ import warp as wp
 
 from .device_scene import DEFAULT_BVH, device_scene, resolve_device
 from .evaluate import FLEET_FIELDS, DeviceResult, Evaluator, Scratch
+from .fleet import corner_points
 from .kernels.rays import ray_heights_kernel
 from .ordering import morton_order
 from .rays import ray_heights_device
@@ -188,11 +189,8 @@ def bench_evaluate(
     vehicle_order = morton_order(arrays["cx"], arrays["cz"], scene.bounds).numpy()
     owner = np.repeat(vehicle_order, counts[vehicle_order])
     corner_id = np.arange(len(owner)) % 4
-    psi = np.radians(fleet["heading_deg"][owner])
-    along = np.where(corner_id < 2, 0.5, -0.5) * fleet["length"][owner]
-    across = np.where(corner_id % 2 == 0, -0.5, 0.5) * fleet["width"][owner]
-    x = fleet["cx"][owner] + along * np.cos(psi) - across * np.sin(psi)
-    z = fleet["cz"][owner] + along * np.sin(psi) + across * np.cos(psi)
+    xz = corner_points(*(fleet[k] for k in ("cx", "cz", "heading_deg", "length", "width")))
+    x, z = xz[owner, corner_id, 0], xz[owner, corner_id, 1]
     xz_sorted = wp.array(np.stack([x, z], 1).astype(np.float32), dtype=float, device=dev)
     total = len(owner)
     ds = device_scene(scene, dev)

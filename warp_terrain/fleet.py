@@ -107,6 +107,23 @@ class Fleet:
         return {f.name: np.broadcast_to(getattr(self, f.name), (n,)) for f in fields(self)}
 
 
+def corner_points(cx, cz, heading_deg, length, width) -> np.ndarray:
+    """SPEC §1 corner positions (x, z) [m], ids 0 front-left, 1 front-right, 2 rear-left,
+    3 rear-right: (V, 4, 2) float64 from (V,) or broadcastable inputs (heading in degrees)."""
+    cx, cz, heading_deg, length, width = np.broadcast_arrays(
+        *(np.asarray(a, np.float64) for a in (cx, cz, heading_deg, length, width))
+    )
+    psi = np.radians(heading_deg)
+    fwd = np.stack([np.cos(psi), np.sin(psi)], -1)
+    right = np.stack([-np.sin(psi), np.cos(psi)], -1)
+    c = np.stack([cx, cz], -1)
+    hl, hw = (length / 2)[..., None], (width / 2)[..., None]
+    return np.stack(
+        [c + hl * fwd - hw * right, c + hl * fwd + hw * right,
+         c - hl * fwd - hw * right, c - hl * fwd + hw * right], -2,
+    )  # fmt: skip
+
+
 def numeric_field(
     name: str, value: Any, owner: str = "fleet", inf_ok: tuple[str, ...] = OPTIONAL
 ) -> np.ndarray:
