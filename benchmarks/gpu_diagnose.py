@@ -23,11 +23,6 @@ from pathlib import Path
 
 import numpy as np
 import warp as wp
-
-import warp_terrain as wt
-from warp_terrain import bench
-from warp_terrain.device_scene import device_scene, resolve_device
-from warp_terrain.evaluate import FLEET_FIELDS, OUTPUT_FIELDS, DeviceResult, Evaluator, Scratch
 from warp_terrain.kernels.evaluate import (
     broadcast,
     evaluate_kernel,
@@ -40,6 +35,11 @@ from warp_terrain.kernels.evaluate import (
 from warp_terrain.kernels.features import FeatureGrid, FeatureParams, governing_feature
 from warp_terrain.kernels.ground import make_ground, ray_height
 from warp_terrain.kernels.tables import BRANCH_NORMAL, STATUS_NO_GROUND, Footprint, settle
+
+import warp_terrain as wt
+from warp_terrain import bench
+from warp_terrain.device_scene import device_scene, resolve_device
+from warp_terrain.evaluate import FLEET_FIELDS, OUTPUT_FIELDS, DeviceResult, Evaluator, Scratch
 from warp_terrain.ordering import morton_order
 
 wp.set_module_options({"enable_backward": False})
@@ -159,7 +159,14 @@ def tables_from_corners(
     else:
         st, branch = special_table(ground, features, fp, feature, heading)
     st, angles = legality_extensions(
-        ground, fp, st, hull_grid, length_i, width_i, broadcast(max_pitch, i), broadcast(max_roll, i)
+        ground,
+        fp,
+        st,
+        hull_grid,
+        length_i,
+        width_i,
+        broadcast(max_pitch, i),
+        broadcast(max_roll, i),
     )
     store_result(
         i, st, branch, feature, angles, length_i, width_i, previous,
@@ -234,7 +241,9 @@ def main(argv=None) -> int:
 
     def add(name, fn, note=""):
         s = bench.timed(fn, dev, a.repeats)
-        rows.append({"variant": name, "median_ms": 1e3 * s, "M_vehicles_per_s": n / s / 1e6, "note": note})
+        rows.append(
+            {"variant": name, "median_ms": 1e3 * s, "M_vehicles_per_s": n / s / 1e6, "note": note}
+        )
         print(f"{name:58s} {1e3 * s:8.3f} ms  {n / s / 1e6:8.1f} M/s  {note}", flush=True)
 
     def kernel(features, block_dim=256):
@@ -305,8 +314,10 @@ def main(argv=None) -> int:
     if a.out:
         a.out.mkdir(parents=True, exist_ok=True)
         (a.out / "diagnose.json").write_text(
-            json.dumps({"device": dev.name, "rows": rows, "mismatch": mismatch,
-                        "resources": resources}, indent=1)  # fmt: skip
+            json.dumps(
+                {"device": dev.name, "rows": rows, "mismatch": mismatch, "resources": resources},
+                indent=1,
+            )  # fmt: skip
         )
     return 0
 
