@@ -97,12 +97,15 @@ def corner_rays_4threads(
     length: wp.array(dtype=float),
     width: wp.array(dtype=float),
     order: wp.array(dtype=int),
+    fleet_sorted: int,  # 1: fleet fields are already in processing order
     g_out: wp.array2d(dtype=float),  # (V, 4) in processing order
 ):
     t = wp.tid()
     slot = t >> 2
     k = t & 3
-    i = order[slot]
+    i = slot
+    if fleet_sorted == 0:
+        i = order[slot]
     ground = make_ground(mesh, top, depth, 0.0, 0)
     fp = corners(wp.vec2(cx[i], cz[i]), heading_deg[i], length[i], width[i], 0.0)
     g_out[slot, k] = ray_height(ground, fp.px[k], fp.pz[k])
@@ -130,6 +133,7 @@ def tables_from_corners(
     previous: wp.array(dtype=wp.vec4),
     order: wp.array(dtype=int),
     corner_g: wp.array(dtype=wp.vec4),  # (V,) in processing order
+    fleet_sorted: int,  # 1: fleet fields are already in processing order
     heights_out: wp.array(dtype=wp.vec4),
     y_out: wp.array(dtype=float),
     pitch_out: wp.array(dtype=float),
@@ -142,12 +146,15 @@ def tables_from_corners(
 ):
     t = wp.tid()
     i = order[t]
+    r = i  # where the fleet fields are read
+    if fleet_sorted == 1:
+        r = t
     ground = make_ground(mesh, top, depth, tol, samples)
-    length_i = broadcast(length, i)
-    width_i = broadcast(width, i)
-    heading = broadcast(heading_deg, i)
-    c = wp.vec2(broadcast(cx, i), broadcast(cz, i))
-    fp = corners(c, heading, length_i, width_i, broadcast(clearance, i))
+    length_i = broadcast(length, r)
+    width_i = broadcast(width, r)
+    heading = broadcast(heading_deg, r)
+    c = wp.vec2(broadcast(cx, r), broadcast(cz, r))
+    fp = corners(c, heading, length_i, width_i, broadcast(clearance, r))
     fp.g = corner_g[t]
     feature = governing_feature(features, feature_grid, c[0], c[1])
     st = start_state()
@@ -173,6 +180,31 @@ def tables_from_corners(
         heights_out, y_out, pitch_out, roll_out, status_out, branch_out, flags_out,
         feature_out, rays_out,
     )  # fmt: skip
+
+
+@wp.kernel
+def gather_fleet(
+    order: wp.array(dtype=int),
+    a0: wp.array(dtype=float),
+    a1: wp.array(dtype=float),
+    a2: wp.array(dtype=float),
+    a3: wp.array(dtype=float),
+    a4: wp.array(dtype=float),
+    a5: wp.array(dtype=float),
+    a6: wp.array(dtype=float),
+    a7: wp.array(dtype=float),
+    out: wp.array2d(dtype=float),  # (8, V)
+):
+    t = wp.tid()
+    i = order[t]
+    out[0, t] = broadcast(a0, i)
+    out[1, t] = broadcast(a1, i)
+    out[2, t] = broadcast(a2, i)
+    out[3, t] = broadcast(a3, i)
+    out[4, t] = broadcast(a4, i)
+    out[5, t] = broadcast(a5, i)
+    out[6, t] = broadcast(a6, i)
+    out[7, t] = broadcast(a7, i)
 
 
 # --------------------------------------------------------------------------------------------
@@ -270,16 +302,16 @@ def main(argv=None) -> int:
         outputs=[y1], device=dev))  # fmt: skip
     g4 = wp.empty((n, 4), dtype=float, device=dev)
     add("corner rays only, 4 threads/vehicle", lambda: wp.launch(
-        corner_rays_4threads, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl, order],
+        corner_rays_4threads, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl, order, 0],
         outputs=[g4], device=dev))  # fmt: skip
     corner_g = g4.view(wp.vec4)
 
-    def tables(special):
+    def tables(special, fleet=vehicles, fleet_sorted=0):
         wp.launch(
             tables_from_corners,
             dim=n,
             inputs=[ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid, 1e-4, 16, 0,
-                    special, *vehicles, empty_vec4, order, corner_g],
+                    special, *fleet, empty_vec4, order, corner_g, fleet_sorted],
             outputs=outputs,
             device=dev,
         )  # fmt: skip
@@ -290,15 +322,38 @@ def main(argv=None) -> int:
     def two_kernel():
         morton_order(arrays["cx"], arrays["cz"], scene.bounds, (scratch.keys, scratch.order))
         wp.launch(corner_rays_4threads, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl,
-                  order], outputs=[g4], device=dev)  # fmt: skip
+                  order, 0], outputs=[g4], device=dev)  # fmt: skip
         tables(1)
 
+    def mismatch():
+        return {
+            k: int(np.sum(~np.isclose(getattr(out, k).numpy(), reference[k], equal_nan=True)))
+            for k in OUTPUT_FIELDS
+        }
+
     add("two-kernel prototype (sort + corners x4 + tables)", two_kernel)
-    mismatch = {
-        k: int(np.sum(~np.isclose(getattr(out, k).numpy(), reference[k], equal_nan=True)))
-        for k in OUTPUT_FIELDS
-    }
-    print("two-kernel prototype vs Evaluator.launch, mismatching elements:", mismatch)
+    mismatches = {"two_kernel": mismatch()}
+    print("two-kernel prototype vs Evaluator.launch, mismatching elements:", mismatches)
+    sorted_fleet = wp.empty((8, n), dtype=float, device=dev)
+    sorted_fields = [sorted_fleet[j] for j in range(8)]
+
+    def gather():
+        wp.launch(gather_fleet, dim=n, inputs=[order, *vehicles], outputs=[sorted_fleet],
+                  device=dev)  # fmt: skip
+
+    add("gather fleet into processing order", gather)
+
+    def sorted_pipeline():
+        morton_order(arrays["cx"], arrays["cz"], scene.bounds, (scratch.keys, scratch.order))
+        gather()
+        wp.launch(corner_rays_4threads, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth,
+                  *sorted_fields[:5], order, 1], outputs=[g4], device=dev)  # fmt: skip
+        tables(1, sorted_fields, 1)
+
+    add("sorted pipeline (sort + gather + corners x4 + tables)", sorted_pipeline)
+    add("  its tables kernel alone", lambda: tables(1, sorted_fields, 1))
+    mismatches["sorted_pipeline"] = mismatch()
+    print("sorted pipeline vs Evaluator.launch, mismatching elements:", mismatches)
     bench_rows, rays_per_vehicle = bench.bench_evaluate(scene, n, dev, a.repeats)
     for r in bench_rows:
         rows.append({"variant": r.name, "median_ms": 1e3 * r.median_s,
@@ -315,7 +370,7 @@ def main(argv=None) -> int:
         a.out.mkdir(parents=True, exist_ok=True)
         (a.out / "diagnose.json").write_text(
             json.dumps(
-                {"device": dev.name, "rows": rows, "mismatch": mismatch, "resources": resources},
+                {"device": dev.name, "rows": rows, "mismatch": mismatches, "resources": resources},
                 indent=1,
             )  # fmt: skip
         )
