@@ -256,7 +256,8 @@ def main(argv=None) -> int:
     n = a.vehicles
     fleet = bench.random_fleet(scene, n)
     ds = device_scene(scene, dev)
-    ev = Evaluator(scene, device=dev, sort=True)
+    ev = Evaluator(scene, device=dev, sort=True, corner_pass=False)
+    ev_pass = Evaluator(scene, device=dev, sort=True, corner_pass=True)
     arrays = {k: wp.array(fleet[k], dtype=float, device=dev) for k in FLEET_FIELDS}
     arrays["max_pitch"] = wp.array([np.inf], dtype=float, device=dev)
     arrays["max_roll"] = wp.array([np.inf], dtype=float, device=dev)
@@ -264,6 +265,13 @@ def main(argv=None) -> int:
     scratch = Scratch.allocate(n, dev)
     ev.launch(arrays, out, scratch=scratch)
     reference = {k: getattr(out, k).numpy().copy() for k in OUTPUT_FIELDS}
+
+    def mismatch():
+        return {
+            k: int(np.sum(~np.isclose(getattr(out, k).numpy(), reference[k], equal_nan=True)))
+            for k in OUTPUT_FIELDS
+        }
+
     order = wp.clone(morton_order(arrays["cx"], arrays["cz"], scene.bounds))
     empty_vec4 = wp.empty(0, dtype=wp.vec4, device=dev)
     no_features = wp.empty(0, dtype=FeatureParams, device=dev)
@@ -283,13 +291,18 @@ def main(argv=None) -> int:
             evaluate_kernel,
             dim=n,
             inputs=[ds.mesh.id, ds.top, ds.depth, features, ds.feature_grid, 1e-4, 16, 0,
-                    *vehicles, empty_vec4, order],
+                    *vehicles, empty_vec4, order, empty_vec4],
             outputs=outputs,
             device=dev,
             block_dim=block_dim,
         )  # fmt: skip
 
-    add("Evaluator.launch (sort + kernel)", lambda: ev.launch(arrays, out, scratch=scratch))
+    add("Evaluator.launch, corner_pass=False", lambda: ev.launch(arrays, out, scratch=scratch))
+    scratch_pass = Scratch.allocate(n, dev)
+    scratch_pass.corner_heights = wp.empty((n, 4), dtype=float, device=dev)
+    add("Evaluator.launch, corner_pass=True",
+        lambda: ev_pass.launch(arrays, out, scratch=scratch_pass))  # fmt: skip
+    mismatches = {"corner_pass": mismatch()}
     add("morton_order alone", lambda: morton_order(arrays["cx"], arrays["cz"], scene.bounds,
                                                     (scratch.keys, scratch.order)))  # fmt: skip
     for bd in (64, 128, 256):
@@ -325,14 +338,8 @@ def main(argv=None) -> int:
                   order, 0], outputs=[g4], device=dev)  # fmt: skip
         tables(1)
 
-    def mismatch():
-        return {
-            k: int(np.sum(~np.isclose(getattr(out, k).numpy(), reference[k], equal_nan=True)))
-            for k in OUTPUT_FIELDS
-        }
-
     add("two-kernel prototype (sort + corners x4 + tables)", two_kernel)
-    mismatches = {"two_kernel": mismatch()}
+    mismatches["two_kernel"] = mismatch()
     print("two-kernel prototype vs Evaluator.launch, mismatching elements:", mismatches)
     sorted_fleet = wp.empty((8, n), dtype=float, device=dev)
     sorted_fields = [sorted_fleet[j] for j in range(8)]

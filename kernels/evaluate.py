@@ -4,6 +4,11 @@ Vehicle fields are struct-of-arrays; a field of length 1 is shared by the whole 
 as ``field[i % field.shape[0]]``. Thread ``t`` handles vehicle ``order[t]`` (a Morton order of
 the centres, so neighbouring threads cast neighbouring rays) and writes that vehicle's slot,
 so results come back in input order.
+
+On CUDA the four corner rays go first through :func:`corner_rays_kernel` (four threads per
+vehicle, the layout of a bare ray kernel); the table kernel then reads them and casts only the
+rays the special tables need. On the CPU one kernel does both (a second pass costs more there
+than it saves; benchmarks/RESULTS.md).
 """
 
 import warp as wp
@@ -161,10 +166,13 @@ def pitch_roll(h: wp.vec4, length: float, width: float) -> wp.vec2:
 
 
 @wp.func
-def vehicle_footprint(
-    ground: Ground, c: wp.vec2, heading: float, length: float, width: float, clearance: float
+def vehicle_corners(
+    c: wp.vec2, heading: float, length: float, width: float, clearance: float
 ) -> Footprint:
-    """SPEC §1 corners of the hull footprint and SPEC §2 the four corner rays (NaN: a miss)."""
+    """SPEC §1 corners of the hull footprint (centre ``c`` [m], heading [deg], sizes [m]).
+
+    The corner-ray heights ``g`` are left at zero: see :func:`cast_corner_rays`.
+    """
     psi = wp.radians(heading)
     fwd = wp.vec2(wp.cos(psi), wp.sin(psi))
     right = wp.vec2(-fwd[1], fwd[0])
@@ -177,14 +185,30 @@ def vehicle_footprint(
     fp = Footprint()
     fp.px = wp.vec4(p0[0], p1[0], p2[0], p3[0])
     fp.pz = wp.vec4(p0[1], p1[1], p2[1], p3[1])
+    fp.g = wp.vec4(0.0)
     fp.clearance = clearance
-    fp.g = wp.vec4(
-        ray_height(ground, p0[0], p0[1]),
-        ray_height(ground, p1[0], p1[1]),
-        ray_height(ground, p2[0], p2[1]),
-        ray_height(ground, p3[0], p3[1]),
-    )
     return fp
+
+
+@wp.func
+def cast_corner_rays(ground: Ground, fp: Footprint) -> Footprint:
+    """SPEC §2 the four corner rays (NaN: a miss)."""
+    out = fp
+    out.g = wp.vec4(
+        ray_height(ground, fp.px[0], fp.pz[0]),
+        ray_height(ground, fp.px[1], fp.pz[1]),
+        ray_height(ground, fp.px[2], fp.pz[2]),
+        ray_height(ground, fp.px[3], fp.pz[3]),
+    )
+    return out
+
+
+@wp.func
+def vehicle_footprint(
+    ground: Ground, c: wp.vec2, heading: float, length: float, width: float, clearance: float
+) -> Footprint:
+    """SPEC §1 corners of the hull footprint and SPEC §2 the four corner rays (NaN: a miss)."""
+    return cast_corner_rays(ground, vehicle_corners(c, heading, length, width, clearance))
 
 
 @wp.func
@@ -245,6 +269,40 @@ def legality_extensions(
 
 
 @wp.func
+def match_footprint(
+    ground: Ground,
+    features: wp.array(dtype=FeatureParams),
+    feature_grid: FeatureGrid,
+    hull_grid: int,
+    fp: Footprint,
+    c: wp.vec2,
+    heading: float,
+    length: float,
+    width: float,
+    max_pitch: float,
+    max_roll: float,
+):
+    """SPEC §2-§9 for one vehicle whose footprint ``fp`` has its corner rays cast.
+
+    Returns ``(state, branch, feature, angles)`` with ``angles = (pitch, roll)`` [rad] of the
+    table's heights; the caller applies SPEC §8's previous-pose rule.
+    """
+    feature = governing_feature(features, feature_grid, c[0], c[1])  # §7
+    st = start_state()
+    branch = BRANCH_NORMAL
+    if missed_ground(fp):  # §2: NO_GROUND before any table runs
+        st.status = STATUS_NO_GROUND
+    elif feature < 0:  # §4 normal terrain
+        st = settle(fp, st)
+    else:  # §5, §6
+        st, branch = special_table(ground, features, fp, feature, heading)
+    st, angles = legality_extensions(
+        ground, fp, st, hull_grid, length, width, max_pitch, max_roll
+    )  # §9
+    return st, branch, feature, angles
+
+
+@wp.func
 def match_vehicle(
     ground: Ground,
     features: wp.array(dtype=FeatureParams),
@@ -260,23 +318,13 @@ def match_vehicle(
 ):
     """SPEC §1-§9 for one vehicle (centre ``c`` [m], heading [deg], sizes [m], limits [rad]).
 
-    Returns ``(state, branch, feature, angles)`` with ``angles = (pitch, roll)`` [rad] of the
-    table's heights; the caller applies SPEC §8's previous-pose rule.
+    Returns ``(state, branch, feature, angles)``: see :func:`match_footprint`.
     """
     fp = vehicle_footprint(ground, c, heading, length, width, clearance)  # §1, §2
-    feature = governing_feature(features, feature_grid, c[0], c[1])  # §7
-    st = start_state()
-    branch = BRANCH_NORMAL
-    if missed_ground(fp):  # §2: NO_GROUND before any table runs
-        st.status = STATUS_NO_GROUND
-    elif feature < 0:  # §4 normal terrain
-        st = settle(fp, st)
-    else:  # §5, §6
-        st, branch = special_table(ground, features, fp, feature, heading)
-    st, angles = legality_extensions(
-        ground, fp, st, hull_grid, length, width, max_pitch, max_roll
-    )  # §9
-    return st, branch, feature, angles
+    return match_footprint(
+        ground, features, feature_grid, hull_grid, fp, c, heading, length, width, max_pitch,
+        max_roll,
+    )  # fmt: skip
 
 
 @wp.func
@@ -319,6 +367,41 @@ def store_result(
 
 
 @wp.kernel
+def corner_rays_kernel(
+    # Terrain:
+    mesh: wp.uint64,
+    top: float,
+    depth: float,
+    # Fleet (length V, or 1 = shared):
+    cx: wp.array(dtype=float),
+    cz: wp.array(dtype=float),
+    heading_deg: wp.array(dtype=float),
+    length: wp.array(dtype=float),
+    width: wp.array(dtype=float),
+    order: wp.array(dtype=int),  # processing order, or empty for identity
+    # Out:
+    corner_heights_out: wp.array2d(dtype=float),  # (V, 4), row t = vehicle order[t]
+):
+    """SPEC §1, §2 corner rays, four threads per vehicle: thread ``4 t + k`` casts corner k of
+    vehicle ``order[t]`` into row t, so a warp casts eight neighbouring vehicles' corners."""
+    tid = wp.tid()
+    t = tid >> 2
+    k = tid & 3
+    i = t
+    if order.shape[0] > 0:
+        i = order[t]
+    ground = make_ground(mesh, top, depth, 0.0, 0)
+    fp = vehicle_corners(
+        wp.vec2(broadcast(cx, i), broadcast(cz, i)),
+        broadcast(heading_deg, i),
+        broadcast(length, i),
+        broadcast(width, i),
+        0.0,
+    )
+    corner_heights_out[t, k] = ray_height(ground, fp.px[k], fp.pz[k])
+
+
+@wp.kernel
 def evaluate_kernel(
     # Terrain:
     mesh: wp.uint64,
@@ -341,6 +424,7 @@ def evaluate_kernel(
     max_roll: wp.array(dtype=float),  # [rad]; inf = off
     previous: wp.array(dtype=wp.vec4),  # (V,) previous heights, or empty
     order: wp.array(dtype=int),  # processing order, or empty for identity
+    corner_heights: wp.array(dtype=wp.vec4),  # (V,) from corner_rays_kernel, or empty
     # Out (length V):
     heights_out: wp.array(dtype=wp.vec4),
     y_out: wp.array(dtype=float),
@@ -352,24 +436,34 @@ def evaluate_kernel(
     feature_out: wp.array(dtype=int),
     rays_out: wp.array(dtype=int),
 ):
-    """SPEC §1-§9 for every vehicle, one thread each (thread t handles vehicle ``order[t]``)."""
+    """SPEC §1-§9 for every vehicle, one thread each (thread t handles vehicle ``order[t]``).
+
+    With ``corner_heights`` (row t = thread t's vehicle) the corner rays are not cast again.
+    """
     t = wp.tid()
     i = t
     if order.shape[0] > 0:
         i = order[t]
     ground = make_ground(mesh, top, depth, tol, samples)
+    c = wp.vec2(broadcast(cx, i), broadcast(cz, i))
+    heading_i = broadcast(heading_deg, i)
     length_i = broadcast(length, i)
     width_i = broadcast(width, i)
-    st, branch, feature, angles = match_vehicle(
+    fp = vehicle_corners(c, heading_i, length_i, width_i, broadcast(clearance, i))  # §1
+    if corner_heights.shape[0] > 0:
+        fp.g = corner_heights[t]  # §2, cast by corner_rays_kernel
+    else:
+        fp = cast_corner_rays(ground, fp)  # §2
+    st, branch, feature, angles = match_footprint(
         ground,
         features,
         feature_grid,
         hull_grid,
-        wp.vec2(broadcast(cx, i), broadcast(cz, i)),
-        broadcast(heading_deg, i),
+        fp,
+        c,
+        heading_i,
         length_i,
         width_i,
-        broadcast(clearance, i),
         broadcast(max_pitch, i),
         broadcast(max_roll, i),
     )

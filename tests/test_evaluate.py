@@ -207,6 +207,20 @@ def test_split_and_order_never_change_results():
             )
 
 
+@pytest.mark.parametrize("sort", [True, False])
+def test_corner_pass_never_changes_results(device, sort):
+    """The separate corner-ray launch (CUDA default) equals casting them in the table kernel."""
+    scene = wt.Scene.load("ridge_and_crater")
+    fleet = random_fleet(scene, 20000, seed=12)
+    shared = dict(fleet, length=6.5, width=np.array([3.2]))  # broadcast fields in both kernels
+    for f in (fleet, shared):
+        one = wt.Evaluator(scene, device=device, sort=sort, corner_pass=False).evaluate(f)
+        two = wt.Evaluator(scene, device=device, sort=sort, corner_pass=True).evaluate(f)
+        assert (one.branch != wt.Branch.NORMAL).sum() > 100  # the special tables ran
+        for field in ("heights", "y", "pitch", "roll", "status", "branch", "flags", "rays"):
+            np.testing.assert_array_equal(getattr(two, field), getattr(one, field), err_msg=field)
+
+
 def test_cpu_and_cuda_agree(cuda_available):
     if not cuda_available:
         pytest.skip("no CUDA device")

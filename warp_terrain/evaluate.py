@@ -13,7 +13,7 @@ import warp as wp
 
 from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import Fleet
-from .kernels.evaluate import evaluate_kernel
+from .kernels.evaluate import corner_rays_kernel, evaluate_kernel
 from .ordering import SORT_MIN_COUNT, morton_order
 from .progress import progress_reporter
 from .result import Result
@@ -62,16 +62,21 @@ class Scratch:
 
     Attributes:
         keys, order: Morton sort buffers, int32 (2 * capacity,).
+        corner_heights: the corner-ray pass's output, float32 (capacity, 4), in processing
+            order (allocated on CUDA only, where the pass runs by default).
     """
 
     keys: wp.array
     order: wp.array
+    corner_heights: wp.array
 
     @classmethod
     def allocate(cls, capacity: int, device) -> Scratch:
+        dev = resolve_device(device)
         return cls(
-            keys=wp.empty(2 * capacity, dtype=int, device=device),
-            order=wp.empty(2 * capacity, dtype=int, device=device),
+            keys=wp.empty(2 * capacity, dtype=int, device=dev),
+            order=wp.empty(2 * capacity, dtype=int, device=dev),
+            corner_heights=wp.empty((capacity if dev.is_cuda else 0, 4), dtype=float, device=dev),
         )
 
     @property
@@ -90,6 +95,9 @@ class Evaluator:
         hull_check: SPEC §9 hull check on a ``hull_grid`` x ``hull_grid`` lattice.
         sort: process vehicles in Morton order of their centres (``None``: for large batches).
         bvh: terrain BVH constructor (see :func:`warp_terrain.device_scene.device_scene`).
+        corner_pass: cast the four corner rays in a launch of their own, four threads per
+            vehicle, before the tables (``None``: on CUDA, where it is faster; not on the CPU).
+            Results never depend on it.
     """
 
     def __init__(
@@ -103,6 +111,7 @@ class Evaluator:
         hull_grid: int = 4,
         sort: bool | None = None,
         bvh: str | None = None,
+        corner_pass: bool | None = None,
     ) -> None:
         if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
             raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
@@ -116,6 +125,7 @@ class Evaluator:
         self.tol = float(tol)
         self.hull_grid = int(hull_grid) if hull_check else 0
         self.sort = sort
+        self.corner_pass = self.device.is_cuda if corner_pass is None else bool(corner_pass)
         self.ds: DeviceScene = device_scene(scene, self.device, bvh)
         self._empty_vec4 = wp.empty(0, dtype=wp.vec4, device=self.device)
         self._empty_int = wp.empty(0, dtype=int, device=self.device)
@@ -142,6 +152,8 @@ class Evaluator:
             return out
         if scratch is None or scratch.capacity < n:
             scratch = Scratch.allocate(n, self.device)
+        if self.corner_pass and scratch.corner_heights.shape[0] < n:
+            scratch.corner_heights = wp.empty((n, 4), dtype=float, device=self.device)
         use_sort = (n >= SORT_MIN_COUNT) if self.sort is None else self.sort
         order = self._empty_int
         if use_sort and n > 1 and fleet["cx"].shape[0] == n and fleet["cz"].shape[0] == n:
@@ -149,6 +161,17 @@ class Evaluator:
                 fleet["cx"], fleet["cz"], self.scene.bounds, (scratch.keys, scratch.order)
             )
         ds = self.ds
+        corner_heights = self._empty_vec4
+        if self.corner_pass:
+            rows = scratch.corner_heights[:n]
+            wp.launch(
+                corner_rays_kernel,
+                dim=4 * n,
+                inputs=[ds.mesh.id, ds.top, ds.depth, *(fleet[k] for k in FLEET_FIELDS[:5]), order],
+                outputs=[rows],
+                device=self.device,
+            )
+            corner_heights = rows.view(wp.vec4)
         terrain = [ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid]
         options = [self.tol, self.samples, self.hull_grid]
         vehicles = [*(fleet[k] for k in FLEET_FIELDS), fleet["max_pitch"], fleet["max_roll"]]
@@ -157,7 +180,7 @@ class Evaluator:
         wp.launch(
             evaluate_kernel,
             dim=n,
-            inputs=[*terrain, *options, *vehicles, prev, order],
+            inputs=[*terrain, *options, *vehicles, prev, order, corner_heights],
             outputs=outputs,
             device=self.device,
         )
