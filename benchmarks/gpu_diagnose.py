@@ -286,12 +286,12 @@ def main(argv=None) -> int:
         )
         print(f"{name:58s} {1e3 * s:8.3f} ms  {n / s / 1e6:8.1f} M/s  {note}", flush=True)
 
-    def kernel(features, block_dim=256):
+    def kernel(features, block_dim=256, corner_heights=empty_vec4):
         wp.launch(
             evaluate_kernel,
             dim=n,
             inputs=[ds.mesh.id, ds.top, ds.depth, features, ds.feature_grid, 1e-4, 16, 0,
-                    *vehicles, empty_vec4, order, empty_vec4],
+                    *vehicles, empty_vec4, order, corner_heights],
             outputs=outputs,
             device=dev,
             block_dim=block_dim,
@@ -330,6 +330,9 @@ def main(argv=None) -> int:
         )  # fmt: skip
 
     add("tables kernel reading corner heights", lambda: tables(1))
+    for bd in (64, 128, 256):
+        add(f"evaluate_kernel given corner heights, block_dim={bd}",
+            lambda bd=bd: kernel(ds.features, bd, corner_g))  # fmt: skip
     add("tables kernel reading corner heights, no special", lambda: tables(0))
 
     def two_kernel():
