@@ -256,8 +256,8 @@ def main(argv=None) -> int:
     n = a.vehicles
     fleet = bench.random_fleet(scene, n)
     ds = device_scene(scene, dev)
-    ev = Evaluator(scene, device=dev, sort=True, corner_pass=False)
-    ev_pass = Evaluator(scene, device=dev, sort=True, corner_pass=True)
+    ev = Evaluator(scene, device=dev, sort=True, multipass=False)
+    ev_pass = Evaluator(scene, device=dev, sort=True, multipass=True)
     arrays = {k: wp.array(fleet[k], dtype=float, device=dev) for k in FLEET_FIELDS}
     arrays["max_pitch"] = wp.array([np.inf], dtype=float, device=dev)
     arrays["max_roll"] = wp.array([np.inf], dtype=float, device=dev)
@@ -286,23 +286,27 @@ def main(argv=None) -> int:
         )
         print(f"{name:58s} {1e3 * s:8.3f} ms  {n / s / 1e6:8.1f} M/s  {note}", flush=True)
 
-    def kernel(features, block_dim=256, corner_heights=empty_vec4):
+    def kernel(features, block_dim=256):
         wp.launch(
             evaluate_kernel,
             dim=n,
             inputs=[ds.mesh.id, ds.top, ds.depth, features, ds.feature_grid, 1e-4, 16, 0,
-                    *vehicles, empty_vec4, order, corner_heights],
+                    *vehicles, empty_vec4, order],
             outputs=outputs,
             device=dev,
             block_dim=block_dim,
         )  # fmt: skip
 
-    add("Evaluator.launch, corner_pass=False", lambda: ev.launch(arrays, out, scratch=scratch))
+    add("Evaluator.launch, multipass=False", lambda: ev.launch(arrays, out, scratch=scratch))
     scratch_pass = Scratch.allocate(n, dev)
-    scratch_pass.corner_heights = wp.empty((n, 4), dtype=float, device=dev)
-    add("Evaluator.launch, corner_pass=True",
+    add("Evaluator.launch, multipass=True",
         lambda: ev_pass.launch(arrays, out, scratch=scratch_pass))  # fmt: skip
-    mismatches = {"corner_pass": mismatch()}
+    mismatches = {"multipass": mismatch()}
+    print("multipass vs one kernel, mismatching elements:", mismatches, flush=True)
+    if dev.is_cuda:  # per-kernel GPU times of one multipass launch
+        wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+        ev_pass.launch(arrays, out, scratch=scratch_pass)
+        wp.timing_print(wp.timing_end())
     add("morton_order alone", lambda: morton_order(arrays["cx"], arrays["cz"], scene.bounds,
                                                     (scratch.keys, scratch.order)))  # fmt: skip
     for bd in (64, 128, 256):
@@ -330,9 +334,6 @@ def main(argv=None) -> int:
         )  # fmt: skip
 
     add("tables kernel reading corner heights", lambda: tables(1))
-    for bd in (64, 128, 256):
-        add(f"evaluate_kernel given corner heights, block_dim={bd}",
-            lambda bd=bd: kernel(ds.features, bd, corner_g))  # fmt: skip
     add("tables kernel reading corner heights, no special", lambda: tables(0))
 
     def two_kernel():

@@ -5,10 +5,8 @@ as ``field[i % field.shape[0]]``. Thread ``t`` handles vehicle ``order[t]`` (a M
 the centres, so neighbouring threads cast neighbouring rays) and writes that vehicle's slot,
 so results come back in input order.
 
-On CUDA the four corner rays go first through :func:`corner_rays_kernel` (four threads per
-vehicle, the layout of a bare ray kernel); the table kernel then reads them and casts only the
-rays the special tables need. On the CPU one kernel does both (a second pass costs more there
-than it saves; benchmarks/RESULTS.md).
+:func:`evaluate_kernel` does everything in one launch (the CPU default); kernels/pipeline.py
+splits the same functions into passes that keep a GPU busy (the CUDA default).
 """
 
 import warp as wp
@@ -367,41 +365,6 @@ def store_result(
 
 
 @wp.kernel
-def corner_rays_kernel(
-    # Terrain:
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
-    # Fleet (length V, or 1 = shared):
-    cx: wp.array(dtype=float),
-    cz: wp.array(dtype=float),
-    heading_deg: wp.array(dtype=float),
-    length: wp.array(dtype=float),
-    width: wp.array(dtype=float),
-    order: wp.array(dtype=int),  # processing order, or empty for identity
-    # Out:
-    corner_heights_out: wp.array2d(dtype=float),  # (V, 4), row t = vehicle order[t]
-):
-    """SPEC §1, §2 corner rays, four threads per vehicle: thread ``4 t + k`` casts corner k of
-    vehicle ``order[t]`` into row t, so a warp casts eight neighbouring vehicles' corners."""
-    tid = wp.tid()
-    t = tid >> 2
-    k = tid & 3
-    i = t
-    if order.shape[0] > 0:
-        i = order[t]
-    ground = make_ground(mesh, top, depth, 0.0, 0)
-    fp = vehicle_corners(
-        wp.vec2(broadcast(cx, i), broadcast(cz, i)),
-        broadcast(heading_deg, i),
-        broadcast(length, i),
-        broadcast(width, i),
-        0.0,
-    )
-    corner_heights_out[t, k] = ray_height(ground, fp.px[k], fp.pz[k])
-
-
-@wp.kernel
 def evaluate_kernel(
     # Terrain:
     mesh: wp.uint64,
@@ -424,7 +387,6 @@ def evaluate_kernel(
     max_roll: wp.array(dtype=float),  # [rad]; inf = off
     previous: wp.array(dtype=wp.vec4),  # (V,) previous heights, or empty
     order: wp.array(dtype=int),  # processing order, or empty for identity
-    corner_heights: wp.array(dtype=wp.vec4),  # (V,) from corner_rays_kernel, or empty
     # Out (length V):
     heights_out: wp.array(dtype=wp.vec4),
     y_out: wp.array(dtype=float),
@@ -436,10 +398,7 @@ def evaluate_kernel(
     feature_out: wp.array(dtype=int),
     rays_out: wp.array(dtype=int),
 ):
-    """SPEC §1-§9 for every vehicle, one thread each (thread t handles vehicle ``order[t]``).
-
-    With ``corner_heights`` (row t = thread t's vehicle) the corner rays are not cast again.
-    """
+    """SPEC §1-§9 for every vehicle, one thread each (thread t handles vehicle ``order[t]``)."""
     t = wp.tid()
     i = t
     if order.shape[0] > 0:
@@ -449,11 +408,7 @@ def evaluate_kernel(
     heading_i = broadcast(heading_deg, i)
     length_i = broadcast(length, i)
     width_i = broadcast(width, i)
-    fp = vehicle_corners(c, heading_i, length_i, width_i, broadcast(clearance, i))  # §1
-    if corner_heights.shape[0] > 0:
-        fp.g = corner_heights[t]  # §2, cast by corner_rays_kernel
-    else:
-        fp = cast_corner_rays(ground, fp)  # §2
+    fp = vehicle_footprint(ground, c, heading_i, length_i, width_i, broadcast(clearance, i))
     st, branch, feature, angles = match_footprint(
         ground,
         features,

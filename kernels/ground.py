@@ -1,4 +1,4 @@
-"""Vertical rays and obstruction sampling against the terrain mesh (SPEC §2, §3).
+"""Vertical rays against the terrain mesh (SPEC §2).
 
 Every height in warp_terrain comes from :func:`ray_height`: a ray cast straight down from
 ``top`` (the scene's highest point + 1 m) against the terrain's ``wp.Mesh`` BVH.
@@ -19,6 +19,10 @@ class Ground:
         depth: ray length [m]: from ``top`` to 1 m below the lowest point.
         tol: height tolerance [m] of every comparison (SPEC §2, default 1e-4).
         samples: K, obstruction samples per corner pair (SPEC §3, default 16).
+        sample_heights: (S, 4 K) ground heights at the obstruction samples, cast ahead by
+            ``kernels/pipeline.py`` (row layout: ``tables.pair_sample_point``); unused when
+            ``sample_row < 0``.
+        sample_row: this vehicle's row of ``sample_heights``, or -1: cast the samples here.
     """
 
     mesh: wp.uint64
@@ -26,6 +30,8 @@ class Ground:
     depth: float
     tol: float
     samples: int
+    sample_heights: wp.array2d(dtype=float)
+    sample_row: int
 
 
 @wp.func
@@ -36,6 +42,18 @@ def make_ground(mesh: wp.uint64, top: float, depth: float, tol: float, samples: 
     g.depth = depth
     g.tol = tol
     g.samples = samples
+    g.sample_row = -1
+    return g
+
+
+@wp.func
+def with_sample_heights(
+    ground: Ground, sample_heights: wp.array2d(dtype=float), row: int
+) -> Ground:
+    """``ground`` reading this vehicle's obstruction samples from row ``row`` (-1: cast them)."""
+    g = ground
+    g.sample_heights = sample_heights
+    g.sample_row = row
     return g
 
 
@@ -48,24 +66,3 @@ def ray_height(ground: Ground, x: float, z: float) -> float:
     if q.result:
         return ground.top - q.t
     return wp.nan
-
-
-@wp.func
-def obstruction(ground: Ground, pa: wp.vec2, pb: wp.vec2, ha: float, hb: float):
-    """SPEC §3 ``obstruction(a, b)`` between corners at ``pa``, ``pb`` with heights ``ha``, ``hb``.
-
-    Returns ``(o, pivot_hb)``: the obstruction height ``o = max_k(g_k - l_k)`` [m] and the
-    height ``max_k[ha + (g_k - ha)/s_k]`` that pivot-raising b about a needs [m]; both are
-    ``-inf`` when no sample hits the terrain.
-    """
-    o = float(-wp.inf)
-    pivot_hb = float(-wp.inf)
-    k_plus_1 = float(ground.samples + 1)
-    for k in range(1, ground.samples + 1):
-        s = float(k) / k_plus_1
-        p = pa + s * (pb - pa)
-        g = ray_height(ground, p[0], p[1])
-        if not wp.isnan(g):
-            o = wp.max(o, g - (ha + s * (hb - ha)))
-            pivot_hb = wp.max(pivot_hb, ha + (g - ha) / s)
-    return o, pivot_hb

@@ -12,7 +12,7 @@ that finds an illegal position sets ``status`` and returns at once (SPEC §3 "st
 
 import warp as wp
 
-from .ground import Ground, obstruction
+from .ground import Ground, ray_height
 
 wp.set_module_options({"enable_backward": False})
 
@@ -99,9 +99,66 @@ def below_terrain(ground: Ground, fp: Footprint, h: wp.vec4, k: int) -> bool:
 
 
 @wp.func
+def pair_index(a: int, b: int) -> int:
+    """Row block of corner pair {a, b}: edges {0,1} -> 0, {2,3} -> 1; tracks {0,2} -> 2, {1,3} -> 3."""
+    if (a ^ b) == 1:
+        return a >> 1
+    return 2 + (a & 1)
+
+
+@wp.func
+def pair_sample_point(fp: Footprint, pair: int, j: int, samples: int) -> wp.vec2:
+    """Sample j (1..K) of ``pair`` (:func:`pair_index`), counted from its lower corner id.
+
+    Both ways of walking a pair (a -> b, b -> a) read these same points, so a sample cast
+    ahead of the tables (kernels/pipeline.py) and one cast inside them are the same ray.
+    """
+    lo = 2 * pair
+    hi = lo + 1
+    if pair >= 2:
+        lo = pair - 2
+        hi = lo + 2
+    s = float(j) / float(samples + 1)
+    return corner(fp, lo) + s * (corner(fp, hi) - corner(fp, lo))
+
+
+@wp.func
+def sample_height(ground: Ground, fp: Footprint, a: int, b: int, k: int) -> float:
+    """Ground height of SPEC §3 sample k (1..K) from corner a toward b; NaN on a miss."""
+    j = k
+    if a > b:
+        j = ground.samples + 1 - k
+    pair = pair_index(a, b)
+    if ground.sample_row >= 0:  # cast ahead (kernels/pipeline.py)
+        return ground.sample_heights[ground.sample_row, pair * ground.samples + j - 1]
+    p = pair_sample_point(fp, pair, j, ground.samples)
+    return ray_height(ground, p[0], p[1])
+
+
+@wp.func
+def obstruction(ground: Ground, fp: Footprint, a: int, b: int, ha: float, hb: float):
+    """SPEC §3 ``obstruction(a, b)`` between corners a, b with heights ``ha``, ``hb``.
+
+    Returns ``(o, pivot_hb)``: the obstruction height ``o = max_k(g_k - l_k)`` [m] and the
+    height ``max_k[ha + (g_k - ha)/s_k]`` that pivot-raising b about a needs [m]; both are
+    ``-inf`` when no sample hits the terrain.
+    """
+    o = float(-wp.inf)
+    pivot_hb = float(-wp.inf)
+    k_plus_1 = float(ground.samples + 1)
+    for k in range(1, ground.samples + 1):
+        s = float(k) / k_plus_1
+        g = sample_height(ground, fp, a, b, k)
+        if not wp.isnan(g):
+            o = wp.max(o, g - (ha + s * (hb - ha)))
+            pivot_hb = wp.max(pivot_hb, ha + (g - ha) / s)
+    return o, pivot_hb
+
+
+@wp.func
 def sample_pair(ground: Ground, fp: Footprint, st: TableState, a: int, b: int):
     """SPEC §3 obstruction(a, b) with the current heights; returns (state, o, pivot height of b about a)."""
-    o, pivot_hb = obstruction(ground, corner(fp, a), corner(fp, b), st.h[a], st.h[b])
+    o, pivot_hb = obstruction(ground, fp, a, b, st.h[a], st.h[b])
     out = st
     out.rays = st.rays + ground.samples
     return out, o, pivot_hb

@@ -208,17 +208,32 @@ def test_split_and_order_never_change_results():
 
 
 @pytest.mark.parametrize("sort", [True, False])
-def test_corner_pass_never_changes_results(device, sort):
-    """The separate corner-ray launch (CUDA default) equals casting them in the table kernel."""
+def test_multipass_never_changes_results(device, sort):
+    """The five-pass launch (CUDA default) gives the one-kernel path's results, bit for bit."""
     scene = wt.Scene.load("ridge_and_crater")
     fleet = random_fleet(scene, 20000, seed=12)
-    shared = dict(fleet, length=6.5, width=np.array([3.2]))  # broadcast fields in both kernels
-    for f in (fleet, shared):
-        one = wt.Evaluator(scene, device=device, sort=sort, corner_pass=False).evaluate(f)
-        two = wt.Evaluator(scene, device=device, sort=sort, corner_pass=True).evaluate(f)
-        assert (one.branch != wt.Branch.NORMAL).sum() > 100  # the special tables ran
-        for field in ("heights", "y", "pitch", "roll", "status", "branch", "flags", "rays"):
-            np.testing.assert_array_equal(getattr(two, field), getattr(one, field), err_msg=field)
+    (x0, _), (x1, _) = scene.bounds
+    fleet["cx"][:300] = x1 - 1.0  # hanging over the edge: NO_GROUND, some still governed
+    fleet["cx"][300:400] = x0 - 50.0  # off the terrain
+    f0 = scene.features[0]
+    fleet["cx"][400:450], fleet["cz"][400:450] = f0.cx, f0.cz  # governed, corners off the edge
+    fleet["length"][400:450] = 1e4
+    shared = dict(fleet, width=np.array([3.2]), clearance=0.45)  # broadcast fields
+    previous = np.random.default_rng(3).uniform(0, 2, (20000, 4)).astype(np.float32)
+    for f, options, prev in (
+        (fleet, {}, None),
+        (shared, dict(hull_check=True, hull_grid=3), previous),
+        (fleet, dict(samples=5), previous),
+    ):
+        one = wt.Evaluator(scene, device=device, sort=sort, multipass=False, **options)
+        two = wt.Evaluator(scene, device=device, sort=sort, multipass=True, **options)
+        a, b = one.evaluate(f, previous=prev), two.evaluate(f, previous=prev)
+        assert (a.branch != wt.Branch.NORMAL).sum() > 100  # the special tables ran
+        assert (a.status == wt.Status.NO_GROUND).sum() >= 400
+        assert ((a.status == wt.Status.NO_GROUND) & (a.feature >= 0)).any()
+        for field in ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature"):
+            np.testing.assert_array_equal(getattr(b, field), getattr(a, field), err_msg=field)
+        np.testing.assert_array_equal(b.rays, a.rays)
 
 
 def test_cpu_and_cuda_agree(cuda_available):

@@ -13,7 +13,8 @@ import warp as wp
 
 from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import Fleet
-from .kernels.evaluate import corner_rays_kernel, evaluate_kernel
+from .kernels import pipeline
+from .kernels.evaluate import evaluate_kernel
 from .ordering import SORT_MIN_COUNT, morton_order
 from .progress import progress_reporter
 from .result import Result
@@ -57,26 +58,51 @@ class DeviceResult:
 
 
 @dataclass
+class PassBuffers:
+    """Working arrays of the multi-pass launch (kernels/pipeline.py) for ``capacity`` vehicles.
+
+    Attributes:
+        corner_heights: pass 1 output, float32 (capacity, 4), rows in processing order.
+        special: pass 2 flags, int32 (capacity,); rows: their inclusive scan, int32 (capacity,).
+        special_list: processing positions of the flagged vehicles, int32 (capacity,).
+        sample_heights: pass 3 output, float32 (S, 4 K); grows to the largest S seen.
+    """
+
+    corner_heights: wp.array
+    special: wp.array
+    rows: wp.array
+    special_list: wp.array
+    sample_heights: wp.array
+
+    @classmethod
+    def allocate(cls, capacity: int, device) -> PassBuffers:
+        return cls(
+            corner_heights=wp.empty((capacity, 4), dtype=float, device=device),
+            special=wp.empty(capacity, dtype=int, device=device),
+            rows=wp.empty(capacity, dtype=int, device=device),
+            special_list=wp.empty(capacity, dtype=int, device=device),
+            sample_heights=wp.empty((0, 0), dtype=float, device=device),
+        )
+
+
+@dataclass
 class Scratch:
     """Per-launch working arrays for up to ``capacity`` vehicles; reuse across launches.
 
     Attributes:
         keys, order: Morton sort buffers, int32 (2 * capacity,).
-        corner_heights: the corner-ray pass's output, float32 (capacity, 4), in processing
-            order (allocated on CUDA only, where the pass runs by default).
+        passes: the multi-pass launch's arrays (allocated on first use).
     """
 
     keys: wp.array
     order: wp.array
-    corner_heights: wp.array
+    passes: PassBuffers | None = None
 
     @classmethod
     def allocate(cls, capacity: int, device) -> Scratch:
-        dev = resolve_device(device)
         return cls(
-            keys=wp.empty(2 * capacity, dtype=int, device=dev),
-            order=wp.empty(2 * capacity, dtype=int, device=dev),
-            corner_heights=wp.empty((capacity if dev.is_cuda else 0, 4), dtype=float, device=dev),
+            keys=wp.empty(2 * capacity, dtype=int, device=device),
+            order=wp.empty(2 * capacity, dtype=int, device=device),
         )
 
     @property
@@ -95,9 +121,11 @@ class Evaluator:
         hull_check: SPEC §9 hull check on a ``hull_grid`` x ``hull_grid`` lattice.
         sort: process vehicles in Morton order of their centres (``None``: for large batches).
         bvh: terrain BVH constructor (see :func:`warp_terrain.device_scene.device_scene`).
-        corner_pass: cast the four corner rays in a launch of their own, four threads per
-            vehicle, before the tables (``None``: on CUDA, where it is faster; not on the CPU).
-            Results never depend on it.
+        multipass: run the tables as the five passes of kernels/pipeline.py (corner rays four
+            threads per vehicle; obstruction samples of feature-governed vehicles one thread
+            per ray; then the ordinary and the special vehicles apart) instead of one kernel.
+            ``None``: on CUDA, where it is faster; one kernel on the CPU. Results never depend
+            on it.
     """
 
     def __init__(
@@ -111,7 +139,7 @@ class Evaluator:
         hull_grid: int = 4,
         sort: bool | None = None,
         bvh: str | None = None,
-        corner_pass: bool | None = None,
+        multipass: bool | None = None,
     ) -> None:
         if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
             raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
@@ -125,7 +153,7 @@ class Evaluator:
         self.tol = float(tol)
         self.hull_grid = int(hull_grid) if hull_check else 0
         self.sort = sort
-        self.corner_pass = self.device.is_cuda if corner_pass is None else bool(corner_pass)
+        self.multipass = self.device.is_cuda if multipass is None else bool(multipass)
         self.ds: DeviceScene = device_scene(scene, self.device, bvh)
         self._empty_vec4 = wp.empty(0, dtype=wp.vec4, device=self.device)
         self._empty_int = wp.empty(0, dtype=int, device=self.device)
@@ -152,8 +180,6 @@ class Evaluator:
             return out
         if scratch is None or scratch.capacity < n:
             scratch = Scratch.allocate(n, self.device)
-        if self.corner_pass and scratch.corner_heights.shape[0] < n:
-            scratch.corner_heights = wp.empty((n, 4), dtype=float, device=self.device)
         use_sort = (n >= SORT_MIN_COUNT) if self.sort is None else self.sort
         order = self._empty_int
         if use_sort and n > 1 and fleet["cx"].shape[0] == n and fleet["cz"].shape[0] == n:
@@ -161,30 +187,84 @@ class Evaluator:
                 fleet["cx"], fleet["cz"], self.scene.bounds, (scratch.keys, scratch.order)
             )
         ds = self.ds
-        corner_heights = self._empty_vec4
-        if self.corner_pass:
-            rows = scratch.corner_heights[:n]
-            wp.launch(
-                corner_rays_kernel,
-                dim=4 * n,
-                inputs=[ds.mesh.id, ds.top, ds.depth, *(fleet[k] for k in FLEET_FIELDS[:5]), order],
-                outputs=[rows],
-                device=self.device,
-            )
-            corner_heights = rows.view(wp.vec4)
         terrain = [ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid]
         options = [self.tol, self.samples, self.hull_grid]
         vehicles = [*(fleet[k] for k in FLEET_FIELDS), fleet["max_pitch"], fleet["max_roll"]]
         prev = self._empty_vec4 if previous is None else previous
         outputs = [getattr(out, k) for k in OUTPUT_FIELDS]
-        wp.launch(
-            evaluate_kernel,
-            dim=n,
-            inputs=[*terrain, *options, *vehicles, prev, order, corner_heights],
-            outputs=outputs,
-            device=self.device,
-        )
+        if self.multipass:
+            self._launch_passes(n, scratch, terrain, options, vehicles, prev, order, outputs)
+        else:
+            wp.launch(
+                evaluate_kernel,
+                dim=n,
+                inputs=[*terrain, *options, *vehicles, prev, order],
+                outputs=outputs,
+                device=self.device,
+            )
         return out
+
+    def _launch_passes(self, n, scratch, terrain, options, vehicles, prev, order, outputs):
+        """The five passes of kernels/pipeline.py (one host sync: the flagged count)."""
+        dev = self.device
+        if scratch.passes is None or scratch.passes.special.shape[0] < n:
+            scratch.passes = PassBuffers.allocate(max(n, scratch.capacity), dev)
+        buf = scratch.passes
+        mesh = terrain[:3]
+        placement = vehicles[:5]  # cx, cz, heading_deg, length, width
+        corner_rows = buf.corner_heights[:n]
+        special, rows, special_list = buf.special[:n], buf.rows[:n], buf.special_list
+        wp.launch(
+            pipeline.corner_rays_kernel,
+            dim=4 * n,
+            inputs=[*mesh, *placement, order],
+            outputs=[corner_rows],
+            device=dev,
+        )  # pass 1
+        corner_heights = corner_rows.view(wp.vec4)
+        wp.launch(
+            pipeline.special_flags_kernel,
+            dim=n,
+            inputs=[*terrain[3:], *vehicles[:2], order, corner_heights],
+            outputs=[special],
+            device=dev,
+        )  # pass 2
+        wp.utils.array_scan(special, rows, inclusive=True)
+        count = int(rows[n - 1 : n].numpy()[0])
+        wp.launch(
+            pipeline.compact_kernel,
+            dim=n,
+            inputs=[special, rows],
+            outputs=[special_list],
+            device=dev,
+        )
+        samples = self.samples
+        if count > 0:  # pass 3
+            if buf.sample_heights.shape[0] < count:
+                buf.sample_heights = wp.empty((count, 4 * samples), dtype=float, device=dev)
+            wp.launch(
+                pipeline.sample_rays_kernel,
+                dim=count * 4 * samples,
+                inputs=[*mesh, samples, *placement, order, special_list],
+                outputs=[buf.sample_heights],
+                device=dev,
+            )
+        wp.launch(
+            pipeline.ordinary_kernel,
+            dim=n,
+            inputs=[*terrain, *options, *vehicles, prev, order, corner_heights, special],
+            outputs=outputs,
+            device=dev,
+        )  # pass 4
+        if count > 0:  # pass 5
+            wp.launch(
+                pipeline.special_kernel,
+                dim=count,
+                inputs=[*terrain, *options, *vehicles, prev, order, corner_heights,
+                        special_list, buf.sample_heights],
+                outputs=outputs,
+                device=dev,
+            )  # fmt: skip
 
     def evaluate(
         self,
