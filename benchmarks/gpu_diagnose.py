@@ -249,6 +249,7 @@ def main(argv=None) -> int:
     ap.add_argument("--vehicles", type=int, default=1_000_000)
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--quick", action="store_true", help="only the product paths and the bound")
     a = ap.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
     dev = resolve_device(a.device)
@@ -307,64 +308,65 @@ def main(argv=None) -> int:
         wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
         ev_pass.launch(arrays, out, scratch=scratch_pass)
         wp.timing_print(wp.timing_end())
-    add("morton_order alone", lambda: morton_order(arrays["cx"], arrays["cz"], scene.bounds,
-                                                    (scratch.keys, scratch.order)))  # fmt: skip
-    for bd in (64, 128, 256):
-        add(f"evaluate_kernel alone, block_dim={bd}", lambda bd=bd: kernel(ds.features, bd))
-    add("evaluate_kernel, no features", lambda: kernel(no_features))
-    y1 = wp.empty(n, dtype=float, device=dev)
-    fl = [arrays[k] for k in ("cx", "cz", "heading_deg", "length", "width")]
-    add("corner rays only, 1 thread/vehicle", lambda: wp.launch(
-        corner_rays_1thread, dim=n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl, order],
-        outputs=[y1], device=dev))  # fmt: skip
-    g4 = wp.empty((n, 4), dtype=float, device=dev)
-    add("corner rays only, 4 threads/vehicle", lambda: wp.launch(
-        corner_rays_4threads, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl, order, 0],
-        outputs=[g4], device=dev))  # fmt: skip
-    corner_g = g4.view(wp.vec4)
+    if not a.quick:  # the prototypes and variants behind RESULTS.md's breakdown
+        add("morton_order alone", lambda: morton_order(arrays["cx"], arrays["cz"], scene.bounds,
+                                                        (scratch.keys, scratch.order)))  # fmt: skip
+        for bd in (64, 128, 256):
+            add(f"evaluate_kernel alone, block_dim={bd}", lambda bd=bd: kernel(ds.features, bd))
+        add("evaluate_kernel, no features", lambda: kernel(no_features))
+        y1 = wp.empty(n, dtype=float, device=dev)
+        fl = [arrays[k] for k in ("cx", "cz", "heading_deg", "length", "width")]
+        add("corner rays only, 1 thread/vehicle", lambda: wp.launch(
+            corner_rays_1thread, dim=n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl, order],
+            outputs=[y1], device=dev))  # fmt: skip
+        g4 = wp.empty((n, 4), dtype=float, device=dev)
+        add("corner rays only, 4 threads/vehicle", lambda: wp.launch(
+            corner_rays_4threads, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl, order, 0],
+            outputs=[g4], device=dev))  # fmt: skip
+        corner_g = g4.view(wp.vec4)
 
-    def tables(special, fleet=vehicles, fleet_sorted=0):
-        wp.launch(
-            tables_from_corners,
-            dim=n,
-            inputs=[ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid, 1e-4, 16, 0,
-                    special, *fleet, empty_vec4, order, corner_g, fleet_sorted],
-            outputs=outputs,
-            device=dev,
-        )  # fmt: skip
+        def tables(special, fleet=vehicles, fleet_sorted=0):
+            wp.launch(
+                tables_from_corners,
+                dim=n,
+                inputs=[ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid, 1e-4, 16, 0,
+                        special, *fleet, empty_vec4, order, corner_g, fleet_sorted],
+                outputs=outputs,
+                device=dev,
+            )  # fmt: skip
 
-    add("tables kernel reading corner heights", lambda: tables(1))
-    add("tables kernel reading corner heights, no special", lambda: tables(0))
+        add("tables kernel reading corner heights", lambda: tables(1))
+        add("tables kernel reading corner heights, no special", lambda: tables(0))
 
-    def two_kernel():
-        morton_order(arrays["cx"], arrays["cz"], scene.bounds, (scratch.keys, scratch.order))
-        wp.launch(corner_rays_4threads, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl,
-                  order, 0], outputs=[g4], device=dev)  # fmt: skip
-        tables(1)
+        def two_kernel():
+            morton_order(arrays["cx"], arrays["cz"], scene.bounds, (scratch.keys, scratch.order))
+            wp.launch(corner_rays_4threads, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl,
+                      order, 0], outputs=[g4], device=dev)  # fmt: skip
+            tables(1)
 
-    add("two-kernel prototype (sort + corners x4 + tables)", two_kernel)
-    mismatches["two_kernel"] = mismatch()
-    print("two-kernel prototype vs Evaluator.launch, mismatching elements:", mismatches)
-    sorted_fleet = wp.empty((8, n), dtype=float, device=dev)
-    sorted_fields = [sorted_fleet[j] for j in range(8)]
+        add("two-kernel prototype (sort + corners x4 + tables)", two_kernel)
+        mismatches["two_kernel"] = mismatch()
+        print("two-kernel prototype vs Evaluator.launch, mismatching elements:", mismatches)
+        sorted_fleet = wp.empty((8, n), dtype=float, device=dev)
+        sorted_fields = [sorted_fleet[j] for j in range(8)]
 
-    def gather():
-        wp.launch(gather_fleet, dim=n, inputs=[order, *vehicles], outputs=[sorted_fleet],
-                  device=dev)  # fmt: skip
+        def gather():
+            wp.launch(gather_fleet, dim=n, inputs=[order, *vehicles], outputs=[sorted_fleet],
+                      device=dev)  # fmt: skip
 
-    add("gather fleet into processing order", gather)
+        add("gather fleet into processing order", gather)
 
-    def sorted_pipeline():
-        morton_order(arrays["cx"], arrays["cz"], scene.bounds, (scratch.keys, scratch.order))
-        gather()
-        wp.launch(corner_rays_4threads, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth,
-                  *sorted_fields[:5], order, 1], outputs=[g4], device=dev)  # fmt: skip
-        tables(1, sorted_fields, 1)
+        def sorted_pipeline():
+            morton_order(arrays["cx"], arrays["cz"], scene.bounds, (scratch.keys, scratch.order))
+            gather()
+            wp.launch(corner_rays_4threads, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth,
+                      *sorted_fields[:5], order, 1], outputs=[g4], device=dev)  # fmt: skip
+            tables(1, sorted_fields, 1)
 
-    add("sorted pipeline (sort + gather + corners x4 + tables)", sorted_pipeline)
-    add("  its tables kernel alone", lambda: tables(1, sorted_fields, 1))
-    mismatches["sorted_pipeline"] = mismatch()
-    print("sorted pipeline vs Evaluator.launch, mismatching elements:", mismatches)
+        add("sorted pipeline (sort + gather + corners x4 + tables)", sorted_pipeline)
+        add("  its tables kernel alone", lambda: tables(1, sorted_fields, 1))
+        mismatches["sorted_pipeline"] = mismatch()
+        print("sorted pipeline vs Evaluator.launch, mismatching elements:", mismatches)
     bench_rows, rays_per_vehicle = bench.bench_evaluate(scene, n, dev, a.repeats)
     for r in bench_rows:
         rows.append({"variant": r.name, "median_ms": 1e3 * r.median_s,
