@@ -165,7 +165,10 @@ class Evaluator:
         previous: wp.array | None = None,
         scratch: Scratch | None = None,
     ) -> DeviceResult:
-        """Evaluate n vehicles already on the device; no host copies.
+        """Evaluate n vehicles already on the device; no host copies of the fleet or results.
+
+        The multi-pass launch (the CUDA default) reads one int32 back (how many vehicles a
+        feature governs, to size the sample pass), so it synchronises the device once.
 
         Args:
             fleet: ``FLEET_FIELDS`` plus ``max_pitch``/``max_roll`` [rad] as float32 arrays of
@@ -421,7 +424,8 @@ def evaluate_device(
     sort: bool | None = None,
     bvh: str | None = None,
 ) -> DeviceResult:
-    """:func:`evaluate` on device arrays, without host copies.
+    """:func:`evaluate` on device arrays, without host copies of the fleet or the results
+    (see :meth:`Evaluator.launch` for the one count the CUDA launch reads back).
 
     Args:
         fleet: ``cx, cz, heading_deg, length, width, clearance`` and optional ``max_pitch``,
