@@ -129,14 +129,17 @@ def sample_rays_kernel(
     width: wp.array(dtype=float),
     order: wp.array(dtype=int),
     special_list: wp.array(dtype=int),  # (S,) processing positions
+    first_row: int,  # launches of more than 2^31 threads are split by rows
     # Out:
     sample_heights_out: wp.array2d(dtype=float),  # (S, 4 K)
 ):
-    """Pass 3: thread ``4 K r + K pair + (j - 1)`` casts sample j of ``pair`` of listed vehicle r."""
+    """Pass 3: thread ``4 K (r - first_row) + K pair + (j - 1)`` casts sample j of ``pair`` of
+    listed vehicle r."""
     tid = wp.tid()
     per_vehicle = 4 * samples
-    r = tid // per_vehicle
-    column = tid - r * per_vehicle
+    local_row = tid // per_vehicle
+    column = tid - local_row * per_vehicle
+    r = first_row + local_row
     pair = column // samples
     j = column - pair * samples + 1
     i = vehicle_index(order, special_list[r])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 from dataclasses import asdict
 from pathlib import Path
@@ -234,6 +235,20 @@ def test_multipass_never_changes_results(device, sort):
         for field in ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature"):
             np.testing.assert_array_equal(getattr(b, field), getattr(a, field), err_msg=field)
         np.testing.assert_array_equal(b.rays, a.rays)
+
+
+def test_multipass_splits_large_sample_launches(device, monkeypatch):
+    """A sample pass over the thread limit is launched in row slices; results do not change."""
+    ev_module = importlib.import_module("warp_terrain.evaluate")  # the attribute is the function
+
+    scene = wt.Scene.load("ridge_and_crater")
+    fleet = random_fleet(scene, 3000, seed=13)
+    whole = wt.Evaluator(scene, device=device, multipass=True).evaluate(fleet)
+    monkeypatch.setattr(ev_module, "MAX_LAUNCH_THREADS", 3 * 4 * 16 + 5)  # 3 rows a launch
+    sliced = wt.Evaluator(scene, device=device, multipass=True).evaluate(fleet)
+    assert (whole.branch != wt.Branch.NORMAL).sum() > 30
+    np.testing.assert_array_equal(sliced.heights, whole.heights)
+    np.testing.assert_array_equal(sliced.status, whole.status)
 
 
 def test_cpu_and_cuda_agree(cuda_available):

@@ -24,6 +24,9 @@ from .shards import shard_bounds
 FLEET_FIELDS = ("cx", "cz", "heading_deg", "length", "width", "clearance")
 OUTPUT_FIELDS = ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature", "rays")
 
+#: Most threads in one launch (Warp thread ids are int32); larger sample passes are split.
+MAX_LAUNCH_THREADS = 2**31 - 1
+
 #: Vehicles per launch. Bounds device memory (about 80 bytes a vehicle in flight).
 DEFAULT_CHUNK = {"cpu": 1 << 20, "cuda": 1 << 24}
 
@@ -245,13 +248,15 @@ class Evaluator:
         if count > 0:  # pass 3
             if buf.sample_heights.shape[0] < count:
                 buf.sample_heights = wp.empty((count, 4 * samples), dtype=float, device=dev)
-            wp.launch(
-                pipeline.sample_rays_kernel,
-                dim=count * 4 * samples,
-                inputs=[*mesh, samples, *placement, order, special_list],
-                outputs=[buf.sample_heights],
-                device=dev,
-            )
+            rows_per_launch = max(1, MAX_LAUNCH_THREADS // (4 * samples))
+            for first in range(0, count, rows_per_launch):
+                wp.launch(
+                    pipeline.sample_rays_kernel,
+                    dim=min(rows_per_launch, count - first) * 4 * samples,
+                    inputs=[*mesh, samples, *placement, order, special_list, first],
+                    outputs=[buf.sample_heights],
+                    device=dev,
+                )
         wp.launch(
             pipeline.ordinary_kernel,
             dim=n,
