@@ -239,16 +239,25 @@ def test_multipass_never_changes_results(device, sort):
 
 def test_multipass_splits_large_sample_launches(device, monkeypatch):
     """A sample pass over the thread limit is launched in row slices; results do not change."""
-    ev_module = importlib.import_module("warp_terrain.evaluate")  # the attribute is the function
+    from warp_terrain.evaluate import FLEET_FIELDS, DeviceResult, PassBuffers, Scratch
 
+    ev_module = importlib.import_module("warp_terrain.evaluate")  # the attribute is the function
     scene = wt.Scene.load("ridge_and_crater")
-    fleet = random_fleet(scene, 3000, seed=13)
-    whole = wt.Evaluator(scene, device=device, multipass=True).evaluate(fleet)
+    n = 3000
+    fleet = random_fleet(scene, n, seed=13)
+    arrays = {k: wp.array(fleet[k], dtype=float, device=device) for k in FLEET_FIELDS}
+    arrays["max_pitch"] = arrays["max_roll"] = wp.array([np.inf], dtype=float, device=device)
+    ev = wt.Evaluator(scene, device=device, multipass=True)
+    whole = ev.launch(arrays, DeviceResult.allocate(n, device))
     monkeypatch.setattr(ev_module, "MAX_LAUNCH_THREADS", 3 * 4 * 16 + 5)  # 3 rows a launch
-    sliced = wt.Evaluator(scene, device=device, multipass=True).evaluate(fleet)
-    assert (whole.branch != wt.Branch.NORMAL).sum() > 30
-    np.testing.assert_array_equal(sliced.heights, whole.heights)
-    np.testing.assert_array_equal(sliced.status, whole.status)
+    scratch = Scratch.allocate(n, device)
+    scratch.passes = PassBuffers.allocate(n, device)
+    # poison: a 1 km wall in every sample a slice fails to write
+    scratch.passes.sample_heights = wp.full((n, 4 * 16), 1000.0, dtype=float, device=device)
+    sliced = ev.launch(arrays, DeviceResult.allocate(n, device), scratch=scratch)
+    assert (whole.branch.numpy() != wt.Branch.NORMAL).sum() > 30
+    np.testing.assert_array_equal(sliced.heights.numpy(), whole.heights.numpy())
+    np.testing.assert_array_equal(sliced.status.numpy(), whole.status.numpy())
 
 
 def test_cpu_and_cuda_agree(cuda_available):
