@@ -235,6 +235,8 @@ def test_multipass_never_changes_results(device, sort):
         for field in ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature"):
             np.testing.assert_array_equal(getattr(b, field), getattr(a, field), err_msg=field)
         np.testing.assert_array_equal(b.rays, a.rays)
+    via_api = wt.evaluate(scene, fleet, device=device, sort=sort, multipass=True)
+    np.testing.assert_array_equal(via_api.heights, wt.evaluate(scene, fleet, device=device).heights)
 
 
 def test_multipass_splits_large_sample_launches(device, monkeypatch):

@@ -380,6 +380,7 @@ def evaluate(
     workers: int | None = None,
     bvh: str | None = None,
     progress: bool | Any = False,
+    multipass: bool | None = None,
 ) -> Result:
     """Fit every vehicle of ``fleet`` to the terrain (SPEC §1-§9), all in parallel.
 
@@ -400,6 +401,7 @@ def evaluate(
         bvh: terrain BVH constructor.
         progress: ``True`` for a progress bar over the chunks, or a callable given the number
             of vehicles done so far.
+        multipass: the five-pass launch (``None``: on CUDA); see :class:`Evaluator`.
 
     Returns:
         :class:`Result` with numpy arrays in the fleet's order.
@@ -410,7 +412,7 @@ def evaluate(
         cols["max_pitch_deg"] = fleet.max_pitch_deg if max_pitch_deg is None else max_pitch_deg
         cols["max_roll_deg"] = fleet.max_roll_deg if max_roll_deg is None else max_roll_deg
         fleet = Fleet(**cols)
-    ev = _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh)
+    ev = _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh, multipass)
     return ev.evaluate(
         fleet, previous=previous, chunk_size=chunk_size, workers=workers, progress=progress
     )
@@ -428,6 +430,7 @@ def evaluate_device(
     hull_grid: int = 4,
     sort: bool | None = None,
     bvh: str | None = None,
+    multipass: bool | None = None,
 ) -> DeviceResult:
     """:func:`evaluate` on device arrays, without host copies of the fleet or the results
     (see :meth:`Evaluator.launch` for the one count the CUDA launch reads back).
@@ -439,6 +442,7 @@ def evaluate_device(
             this path (no host copy is made); use :func:`evaluate` for validated input.
         previous: optional (V, 4) float32 tensor / (V,) vec4 array of previous heights.
         out: optional preallocated :class:`DeviceResult` of length V.
+        multipass: the five-pass launch (``None``: on CUDA); see :class:`Evaluator`.
 
     Returns:
         :class:`DeviceResult` of ``wp.array`` on the fleet's device (``wp.to_torch`` /
@@ -466,7 +470,7 @@ def evaluate_device(
             prev = prev.view(wp.vec4)  # (V, 4) float32 -> (V,) vec4, no copy
         if prev.dtype != wp.vec4 or prev.shape[0] != n:
             raise ValueError(f"previous must hold {n} poses, got shape {prev.shape}")
-    ev = _cached_evaluator(scene, dev, samples, tol, hull_check, hull_grid, sort, bvh)
+    ev = _cached_evaluator(scene, dev, samples, tol, hull_check, hull_grid, sort, bvh, multipass)
     out = out if out is not None else DeviceResult.allocate(n, dev)
     return ev.launch(arrays, out, prev)
 
@@ -481,7 +485,9 @@ def _as_warp(name: str, a: Any) -> wp.array:
     )
 
 
-def _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh) -> Evaluator:
+def _cached_evaluator(
+    scene, device, samples, tol, hull_check, hull_grid, sort, bvh, multipass
+) -> Evaluator:
     key = (
         "evaluator",
         resolve_device(device).alias,
@@ -491,6 +497,7 @@ def _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, 
         hull_grid,
         sort,
         bvh,
+        multipass,
     )
     ev = scene._device_cache.get(key)
     if ev is None:
@@ -503,6 +510,7 @@ def _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, 
             hull_grid=hull_grid,
             sort=sort,
             bvh=bvh,
+            multipass=multipass,
         )
         scene._device_cache[key] = ev
     return ev
