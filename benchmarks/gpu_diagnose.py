@@ -1,13 +1,14 @@
 """Where evaluate's time goes on one device: variants of the same 1 M-vehicle batch.
 
-    python -m benchmarks.gpu_diagnose --device cuda:0 [--vehicles 1000000] [--out DIR]
+    python -m benchmarks.gpu_diagnose --device cuda:0 [--vehicles 1000000] [--quick] [--out DIR]
 
-Times (median of repeats after a warm-up, synchronised): the whole device-array launch, the
-Morton sort alone, the evaluate kernel alone at several block sizes, the same kernel without
-features, a minimal kernel casting each vehicle's four corner rays in one thread, the same
-rays with four threads per vehicle, a two-kernel prototype (corner rays 4 threads/vehicle,
-then the tables reading them), and the bare-ray bound of ``bench.bench_evaluate``. On CUDA it
-also prints each kernel's registers and local memory (through the driver API).
+Times (median of repeats after a warm-up, synchronised): ``Evaluator.launch`` one kernel and
+five passes (with per-kernel GPU times of one five-pass launch), and unless ``--quick``: the
+Morton sort alone, the one kernel alone at several block sizes and without features, the four
+corner rays per vehicle in one thread or four (pass 1); then ``bench.bench_evaluate``'s rows
+and bare-ray bound. On CUDA it also prints each kernel's registers and local memory (through
+the driver API). The prototypes behind the first breakdown in RESULTS.md (a table kernel
+reading corner heights, a gathered fleet) are in this file at commit c49edc7.
 """
 
 from __future__ import annotations
@@ -23,18 +24,10 @@ from pathlib import Path
 
 import numpy as np
 import warp as wp
-from warp_terrain.kernels.evaluate import (
-    broadcast,
-    evaluate_kernel,
-    legality_extensions,
-    missed_ground,
-    special_table,
-    start_state,
-    store_result,
-)
-from warp_terrain.kernels.features import FeatureGrid, FeatureParams, governing_feature
+from warp_terrain.kernels import pipeline
+from warp_terrain.kernels.evaluate import evaluate_kernel, vehicle_corners
+from warp_terrain.kernels.features import FeatureParams
 from warp_terrain.kernels.ground import make_ground, ray_height
-from warp_terrain.kernels.tables import BRANCH_NORMAL, STATUS_NO_GROUND, Footprint, settle
 
 import warp_terrain as wt
 from warp_terrain import bench
@@ -43,24 +36,6 @@ from warp_terrain.evaluate import FLEET_FIELDS, OUTPUT_FIELDS, DeviceResult, Eva
 from warp_terrain.ordering import morton_order
 
 wp.set_module_options({"enable_backward": False})
-
-
-@wp.func
-def corners(c: wp.vec2, heading: float, length: float, width: float, clearance: float):
-    psi = wp.radians(heading)
-    fwd = wp.vec2(wp.cos(psi), wp.sin(psi))
-    right = wp.vec2(-fwd[1], fwd[0])
-    half_l = 0.5 * length
-    half_w = 0.5 * width
-    p0 = c + half_l * fwd - half_w * right
-    p1 = c + half_l * fwd + half_w * right
-    p2 = c - half_l * fwd - half_w * right
-    p3 = c - half_l * fwd + half_w * right
-    fp = Footprint()
-    fp.px = wp.vec4(p0[0], p1[0], p2[0], p3[0])
-    fp.pz = wp.vec4(p0[1], p1[1], p2[1], p3[1])
-    fp.clearance = clearance
-    return fp
 
 
 @wp.kernel
@@ -76,135 +51,15 @@ def corner_rays_1thread(
     order: wp.array(dtype=int),
     y_out: wp.array(dtype=float),
 ):
+    """The four corner rays of vehicle ``order[t]`` one after another (compare pass 1)."""
     t = wp.tid()
     i = order[t]
     ground = make_ground(mesh, top, depth, 0.0, 0)
-    fp = corners(wp.vec2(cx[i], cz[i]), heading_deg[i], length[i], width[i], 0.0)
+    fp = vehicle_corners(wp.vec2(cx[i], cz[i]), heading_deg[i], length[i], width[i], 0.0)
     y = float(0.0)
     for k in range(4):
         y += ray_height(ground, fp.px[k], fp.pz[k])
     y_out[i] = 0.25 * y
-
-
-@wp.kernel
-def corner_rays_4threads(
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
-    cx: wp.array(dtype=float),
-    cz: wp.array(dtype=float),
-    heading_deg: wp.array(dtype=float),
-    length: wp.array(dtype=float),
-    width: wp.array(dtype=float),
-    order: wp.array(dtype=int),
-    fleet_sorted: int,  # 1: fleet fields are already in processing order
-    g_out: wp.array2d(dtype=float),  # (V, 4) in processing order
-):
-    t = wp.tid()
-    slot = t >> 2
-    k = t & 3
-    i = slot
-    if fleet_sorted == 0:
-        i = order[slot]
-    ground = make_ground(mesh, top, depth, 0.0, 0)
-    fp = corners(wp.vec2(cx[i], cz[i]), heading_deg[i], length[i], width[i], 0.0)
-    g_out[slot, k] = ray_height(ground, fp.px[k], fp.pz[k])
-
-
-@wp.kernel
-def tables_from_corners(
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
-    features: wp.array(dtype=FeatureParams),
-    feature_grid: FeatureGrid,
-    tol: float,
-    samples: int,
-    hull_grid: int,
-    special: int,  # 0: skip the special tables (light variant, for timing only)
-    cx: wp.array(dtype=float),
-    cz: wp.array(dtype=float),
-    heading_deg: wp.array(dtype=float),
-    length: wp.array(dtype=float),
-    width: wp.array(dtype=float),
-    clearance: wp.array(dtype=float),
-    max_pitch: wp.array(dtype=float),
-    max_roll: wp.array(dtype=float),
-    previous: wp.array(dtype=wp.vec4),
-    order: wp.array(dtype=int),
-    corner_g: wp.array(dtype=wp.vec4),  # (V,) in processing order
-    fleet_sorted: int,  # 1: fleet fields are already in processing order
-    heights_out: wp.array(dtype=wp.vec4),
-    y_out: wp.array(dtype=float),
-    pitch_out: wp.array(dtype=float),
-    roll_out: wp.array(dtype=float),
-    status_out: wp.array(dtype=int),
-    branch_out: wp.array(dtype=int),
-    flags_out: wp.array(dtype=int),
-    feature_out: wp.array(dtype=int),
-    rays_out: wp.array(dtype=int),
-):
-    t = wp.tid()
-    i = order[t]
-    r = i  # where the fleet fields are read
-    if fleet_sorted == 1:
-        r = t
-    ground = make_ground(mesh, top, depth, tol, samples)
-    length_i = broadcast(length, r)
-    width_i = broadcast(width, r)
-    heading = broadcast(heading_deg, r)
-    c = wp.vec2(broadcast(cx, r), broadcast(cz, r))
-    fp = corners(c, heading, length_i, width_i, broadcast(clearance, r))
-    fp.g = corner_g[t]
-    feature = governing_feature(features, feature_grid, c[0], c[1])
-    st = start_state()
-    branch = BRANCH_NORMAL
-    if missed_ground(fp):
-        st.status = STATUS_NO_GROUND
-    elif feature < 0 or special == 0:
-        st = settle(fp, st)
-    else:
-        st, branch = special_table(ground, features, fp, feature, heading)
-    st, angles = legality_extensions(
-        ground,
-        fp,
-        st,
-        hull_grid,
-        length_i,
-        width_i,
-        broadcast(max_pitch, i),
-        broadcast(max_roll, i),
-    )
-    store_result(
-        i, st, branch, feature, angles, length_i, width_i, previous,
-        heights_out, y_out, pitch_out, roll_out, status_out, branch_out, flags_out,
-        feature_out, rays_out,
-    )  # fmt: skip
-
-
-@wp.kernel
-def gather_fleet(
-    order: wp.array(dtype=int),
-    a0: wp.array(dtype=float),
-    a1: wp.array(dtype=float),
-    a2: wp.array(dtype=float),
-    a3: wp.array(dtype=float),
-    a4: wp.array(dtype=float),
-    a5: wp.array(dtype=float),
-    a6: wp.array(dtype=float),
-    a7: wp.array(dtype=float),
-    out: wp.array2d(dtype=float),  # (8, V)
-):
-    t = wp.tid()
-    i = order[t]
-    out[0, t] = broadcast(a0, i)
-    out[1, t] = broadcast(a1, i)
-    out[2, t] = broadcast(a2, i)
-    out[3, t] = broadcast(a3, i)
-    out[4, t] = broadcast(a4, i)
-    out[5, t] = broadcast(a5, i)
-    out[6, t] = broadcast(a6, i)
-    out[7, t] = broadcast(a7, i)
 
 
 # --------------------------------------------------------------------------------------------
@@ -308,7 +163,7 @@ def main(argv=None) -> int:
         wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
         ev_pass.launch(arrays, out, scratch=scratch_pass)
         wp.timing_print(wp.timing_end())
-    if not a.quick:  # the prototypes and variants behind RESULTS.md's breakdown
+    if not a.quick:
         add("morton_order alone", lambda: morton_order(arrays["cx"], arrays["cz"], scene.bounds,
                                                         (scratch.keys, scratch.order)))  # fmt: skip
         for bd in (64, 128, 256):
@@ -320,53 +175,9 @@ def main(argv=None) -> int:
             corner_rays_1thread, dim=n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl, order],
             outputs=[y1], device=dev))  # fmt: skip
         g4 = wp.empty((n, 4), dtype=float, device=dev)
-        add("corner rays only, 4 threads/vehicle", lambda: wp.launch(
-            corner_rays_4threads, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl, order, 0],
-            outputs=[g4], device=dev))  # fmt: skip
-        corner_g = g4.view(wp.vec4)
-
-        def tables(special, fleet=vehicles, fleet_sorted=0):
-            wp.launch(
-                tables_from_corners,
-                dim=n,
-                inputs=[ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid, 1e-4, 16, 0,
-                        special, *fleet, empty_vec4, order, corner_g, fleet_sorted],
-                outputs=outputs,
-                device=dev,
-            )  # fmt: skip
-
-        add("tables kernel reading corner heights", lambda: tables(1))
-        add("tables kernel reading corner heights, no special", lambda: tables(0))
-
-        def two_kernel():
-            morton_order(arrays["cx"], arrays["cz"], scene.bounds, (scratch.keys, scratch.order))
-            wp.launch(corner_rays_4threads, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl,
-                      order, 0], outputs=[g4], device=dev)  # fmt: skip
-            tables(1)
-
-        add("two-kernel prototype (sort + corners x4 + tables)", two_kernel)
-        mismatches["two_kernel"] = mismatch()
-        print("two-kernel prototype vs Evaluator.launch, mismatching elements:", mismatches)
-        sorted_fleet = wp.empty((8, n), dtype=float, device=dev)
-        sorted_fields = [sorted_fleet[j] for j in range(8)]
-
-        def gather():
-            wp.launch(gather_fleet, dim=n, inputs=[order, *vehicles], outputs=[sorted_fleet],
-                      device=dev)  # fmt: skip
-
-        add("gather fleet into processing order", gather)
-
-        def sorted_pipeline():
-            morton_order(arrays["cx"], arrays["cz"], scene.bounds, (scratch.keys, scratch.order))
-            gather()
-            wp.launch(corner_rays_4threads, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth,
-                      *sorted_fields[:5], order, 1], outputs=[g4], device=dev)  # fmt: skip
-            tables(1, sorted_fields, 1)
-
-        add("sorted pipeline (sort + gather + corners x4 + tables)", sorted_pipeline)
-        add("  its tables kernel alone", lambda: tables(1, sorted_fields, 1))
-        mismatches["sorted_pipeline"] = mismatch()
-        print("sorted pipeline vs Evaluator.launch, mismatching elements:", mismatches)
+        add("corner rays only, 4 threads/vehicle (pass 1)", lambda: wp.launch(
+            pipeline.corner_rays_kernel, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl,
+            order], outputs=[g4], device=dev))  # fmt: skip
     bench_rows, rays_per_vehicle = bench.bench_evaluate(scene, n, dev, a.repeats)
     for r in bench_rows:
         rows.append({"variant": r.name, "median_ms": 1e3 * r.median_s,
@@ -374,7 +185,7 @@ def main(argv=None) -> int:
         print(f"{r.name:58s} {1e3 * r.median_s:8.3f} ms  {r.rate / 1e6:8.1f} M/s  {r.note}")
     resources = []
     if dev.is_cuda:
-        for mod in ("warp_terrain.kernels.evaluate", "benchmarks.gpu_diagnose", __name__,
+        for mod in ("warp_terrain.kernels.evaluate", "warp_terrain.kernels.pipeline", __name__,
                     "warp_terrain.kernels.rays", "warp_terrain.kernels.sweep"):  # fmt: skip
             for r in kernel_resources(mod, dev):
                 resources.append(r)
