@@ -132,7 +132,7 @@ def main(argv=None) -> int:
     empty_vec4 = wp.empty(0, dtype=wp.vec4, device=dev)
     no_features = wp.empty(0, dtype=FeatureParams, device=dev)
     vehicles = [*(arrays[k] for k in FLEET_FIELDS), arrays["max_pitch"], arrays["max_roll"]]
-    outputs = [getattr(out, k) for k in OUTPUT_FIELDS]
+    outputs = [out.kernel_outputs()]
     rows = []
 
     def add(name, fn, note=""):

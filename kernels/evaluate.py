@@ -325,6 +325,26 @@ def match_vehicle(
     )  # fmt: skip
 
 
+@wp.struct
+class Outputs:
+    """Per-vehicle results, each array of length V, written at the vehicle's input index.
+
+    Attributes (host: ``warp_terrain.evaluate.DeviceResult``; meaning: ``Result``):
+        heights: vec4 corner heights [m]; y, pitch, roll: float32 [m, rad, rad];
+        status, branch, flags, feature, rays: int32.
+    """
+
+    heights: wp.array(dtype=wp.vec4)
+    y: wp.array(dtype=float)
+    pitch: wp.array(dtype=float)
+    roll: wp.array(dtype=float)
+    status: wp.array(dtype=int)
+    branch: wp.array(dtype=int)
+    flags: wp.array(dtype=int)
+    feature: wp.array(dtype=int)
+    rays: wp.array(dtype=int)
+
+
 @wp.func
 def store_result(
     i: int,
@@ -335,15 +355,7 @@ def store_result(
     length: float,
     width: float,
     previous: wp.array(dtype=wp.vec4),
-    heights_out: wp.array(dtype=wp.vec4),
-    y_out: wp.array(dtype=float),
-    pitch_out: wp.array(dtype=float),
-    roll_out: wp.array(dtype=float),
-    status_out: wp.array(dtype=int),
-    branch_out: wp.array(dtype=int),
-    flags_out: wp.array(dtype=int),
-    feature_out: wp.array(dtype=int),
-    rays_out: wp.array(dtype=int),
+    out: Outputs,
 ):
     """SPEC §8 outputs of vehicle i; an illegal position reports the previous pose, or NaN."""
     h = st.h
@@ -353,15 +365,15 @@ def store_result(
         if previous.shape[0] > 0:
             h = previous[i]
         pose_angles = pitch_roll(h, length, width)
-    heights_out[i] = h
-    y_out[i] = 0.25 * (h[0] + h[1] + h[2] + h[3])
-    pitch_out[i] = pose_angles[0]
-    roll_out[i] = pose_angles[1]
-    status_out[i] = st.status
-    branch_out[i] = branch
-    flags_out[i] = st.flags
-    feature_out[i] = feature
-    rays_out[i] = st.rays
+    out.heights[i] = h
+    out.y[i] = 0.25 * (h[0] + h[1] + h[2] + h[3])
+    out.pitch[i] = pose_angles[0]
+    out.roll[i] = pose_angles[1]
+    out.status[i] = st.status
+    out.branch[i] = branch
+    out.flags[i] = st.flags
+    out.feature[i] = feature
+    out.rays[i] = st.rays
 
 
 @wp.kernel
@@ -387,16 +399,8 @@ def evaluate_kernel(
     max_roll: wp.array(dtype=float),  # [rad]; inf = off
     previous: wp.array(dtype=wp.vec4),  # (V,) previous heights, or empty
     order: wp.array(dtype=int),  # processing order, or empty for identity
-    # Out (length V):
-    heights_out: wp.array(dtype=wp.vec4),
-    y_out: wp.array(dtype=float),
-    pitch_out: wp.array(dtype=float),
-    roll_out: wp.array(dtype=float),
-    status_out: wp.array(dtype=int),
-    branch_out: wp.array(dtype=int),
-    flags_out: wp.array(dtype=int),
-    feature_out: wp.array(dtype=int),
-    rays_out: wp.array(dtype=int),
+    # Out:
+    out: Outputs,
 ):
     """SPEC §1-§9 for every vehicle, one thread each (thread t handles vehicle ``order[t]``)."""
     t = wp.tid()
@@ -422,8 +426,4 @@ def evaluate_kernel(
         broadcast(max_pitch, i),
         broadcast(max_roll, i),
     )
-    store_result(
-        i, st, branch, feature, angles, length_i, width_i, previous,
-        heights_out, y_out, pitch_out, roll_out, status_out, branch_out, flags_out,
-        feature_out, rays_out,
-    )  # fmt: skip
+    store_result(i, st, branch, feature, angles, length_i, width_i, previous, out)

@@ -22,6 +22,7 @@ results are bit for bit the same (tests/test_evaluate.py).
 import warp as wp
 
 from .evaluate import (
+    Outputs,
     broadcast,
     legality_extensions,
     missed_ground,
@@ -180,16 +181,8 @@ def ordinary_kernel(
     order: wp.array(dtype=int),
     corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
     special: wp.array(dtype=int),  # (V,) flags of pass 2: those are left to pass 5
-    # Out (length V):
-    heights_out: wp.array(dtype=wp.vec4),
-    y_out: wp.array(dtype=float),
-    pitch_out: wp.array(dtype=float),
-    roll_out: wp.array(dtype=float),
-    status_out: wp.array(dtype=int),
-    branch_out: wp.array(dtype=int),
-    flags_out: wp.array(dtype=int),
-    feature_out: wp.array(dtype=int),
-    rays_out: wp.array(dtype=int),
+    # Out:
+    out: Outputs,
 ):
     """Pass 4: SPEC §2 NO_GROUND or §4 normal terrain, then §9 and §8, for unflagged vehicles.
 
@@ -223,11 +216,7 @@ def ordinary_kernel(
         broadcast(max_pitch, i),
         broadcast(max_roll, i),
     )  # §9
-    store_result(
-        i, st, BRANCH_NORMAL, feature, angles, length_i, width_i, previous,
-        heights_out, y_out, pitch_out, roll_out, status_out, branch_out, flags_out,
-        feature_out, rays_out,
-    )  # fmt: skip
+    store_result(i, st, BRANCH_NORMAL, feature, angles, length_i, width_i, previous, out)
 
 
 @wp.kernel
@@ -256,16 +245,8 @@ def special_kernel(
     corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
     special_list: wp.array(dtype=int),  # (S,) from pass 2
     sample_heights: wp.array2d(dtype=float),  # (S, 4 K) from pass 3
-    # Out (length V):
-    heights_out: wp.array(dtype=wp.vec4),
-    y_out: wp.array(dtype=float),
-    pitch_out: wp.array(dtype=float),
-    roll_out: wp.array(dtype=float),
-    status_out: wp.array(dtype=int),
-    branch_out: wp.array(dtype=int),
-    flags_out: wp.array(dtype=int),
-    feature_out: wp.array(dtype=int),
-    rays_out: wp.array(dtype=int),
+    # Out:
+    out: Outputs,
 ):
     """Pass 5: SPEC §5 or §6 for listed vehicle r (samples from row r), then §9 and §8."""
     r = wp.tid()
@@ -290,8 +271,4 @@ def special_kernel(
         broadcast(max_pitch, i),
         broadcast(max_roll, i),
     )  # §9
-    store_result(
-        i, st, branch, feature, angles, length_i, width_i, previous,
-        heights_out, y_out, pitch_out, roll_out, status_out, branch_out, flags_out,
-        feature_out, rays_out,
-    )  # fmt: skip
+    store_result(i, st, branch, feature, angles, length_i, width_i, previous, out)

@@ -14,7 +14,7 @@ import warp as wp
 from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import Fleet
 from .kernels import pipeline
-from .kernels.evaluate import evaluate_kernel
+from .kernels.evaluate import Outputs, evaluate_kernel
 from .ordering import SORT_MIN_COUNT, morton_order
 from .progress import progress_reporter
 from .result import Result
@@ -58,6 +58,13 @@ class DeviceResult:
 
     def view(self, start: int, stop: int) -> DeviceResult:
         return DeviceResult(**{k: getattr(self, k)[start:stop] for k in OUTPUT_FIELDS})
+
+    def kernel_outputs(self) -> Outputs:
+        """The same arrays as the kernels' ``Outputs`` struct."""
+        outputs = Outputs()
+        for k in OUTPUT_FIELDS:
+            setattr(outputs, k, getattr(self, k))
+        return outputs
 
 
 @dataclass
@@ -197,7 +204,7 @@ class Evaluator:
         options = [self.tol, self.samples, self.hull_grid]
         vehicles = [*(fleet[k] for k in FLEET_FIELDS), fleet["max_pitch"], fleet["max_roll"]]
         prev = self._empty_vec4 if previous is None else previous
-        outputs = [getattr(out, k) for k in OUTPUT_FIELDS]
+        outputs = [out.kernel_outputs()]
         if self.multipass:
             self._launch_passes(n, scratch, terrain, options, vehicles, prev, order, outputs)
         else:
