@@ -32,7 +32,14 @@ from warp_terrain.kernels.ground import make_ground, ray_height
 import warp_terrain as wt
 from warp_terrain import bench
 from warp_terrain.device_scene import device_scene, resolve_device
-from warp_terrain.evaluate import FLEET_FIELDS, OUTPUT_FIELDS, DeviceResult, Evaluator, Scratch
+from warp_terrain.evaluate import (
+    FLEET_FIELDS,
+    OUTPUT_FIELDS,
+    DeviceResult,
+    Evaluator,
+    Scratch,
+    fleet_arrays,
+)
 from warp_terrain.ordering import morton_order
 
 wp.set_module_options({"enable_backward": False})
@@ -131,7 +138,7 @@ def main(argv=None) -> int:
     order = wp.clone(morton_order(arrays["cx"], arrays["cz"], scene.bounds))
     empty_vec4 = wp.empty(0, dtype=wp.vec4, device=dev)
     no_features = wp.empty(0, dtype=FeatureParams, device=dev)
-    vehicles = [*(arrays[k] for k in FLEET_FIELDS), arrays["max_pitch"], arrays["max_roll"]]
+    vehicles = fleet_arrays(arrays)
     outputs = [out.kernel_outputs()]
     rows = []
 
@@ -147,7 +154,7 @@ def main(argv=None) -> int:
             evaluate_kernel,
             dim=n,
             inputs=[ds.mesh.id, ds.top, ds.depth, features, ds.feature_grid, 1e-4, 16, 0,
-                    *vehicles, empty_vec4, order],
+                    vehicles, empty_vec4, order],
             outputs=outputs,
             device=dev,
             block_dim=block_dim,
@@ -176,8 +183,8 @@ def main(argv=None) -> int:
             outputs=[y1], device=dev))  # fmt: skip
         g4 = wp.empty((n, 4), dtype=float, device=dev)
         add("corner rays only, 4 threads/vehicle (pass 1)", lambda: wp.launch(
-            pipeline.corner_rays_kernel, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl,
-            order], outputs=[g4], device=dev))  # fmt: skip
+            pipeline.corner_rays_kernel, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth,
+            vehicles, order], outputs=[g4], device=dev))  # fmt: skip
     bench_rows, rays_per_vehicle = bench.bench_evaluate(scene, n, dev, a.repeats)
     for r in bench_rows:
         rows.append({"variant": r.name, "median_ms": 1e3 * r.median_s,

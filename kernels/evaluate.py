@@ -62,6 +62,60 @@ def broadcast(field: wp.array(dtype=float), i: int) -> float:
     return field[i % field.shape[0]]
 
 
+@wp.struct
+class FleetArrays:
+    """The fleet as struct-of-arrays: float32 fields of length V, or 1 (shared by all).
+
+    Attributes:
+        cx, cz: centre [m]; heading_deg [deg]; length, width, clearance [m];
+        max_pitch, max_roll: SPEC §9 limits [rad] (inf: off).
+    """
+
+    cx: wp.array(dtype=float)
+    cz: wp.array(dtype=float)
+    heading_deg: wp.array(dtype=float)
+    length: wp.array(dtype=float)
+    width: wp.array(dtype=float)
+    clearance: wp.array(dtype=float)
+    max_pitch: wp.array(dtype=float)
+    max_roll: wp.array(dtype=float)
+
+
+@wp.struct
+class Vehicle:
+    """One vehicle's fields (see :class:`FleetArrays`); ``c`` is the centre (x, z) [m]."""
+
+    c: wp.vec2
+    heading: float
+    length: float
+    width: float
+    clearance: float
+    max_pitch: float
+    max_roll: float
+
+
+@wp.func
+def vehicle_at(fleet: FleetArrays, i: int) -> Vehicle:
+    """Vehicle i of the fleet (a length-1 field gives every vehicle its one value)."""
+    v = Vehicle()
+    v.c = wp.vec2(broadcast(fleet.cx, i), broadcast(fleet.cz, i))
+    v.heading = broadcast(fleet.heading_deg, i)
+    v.length = broadcast(fleet.length, i)
+    v.width = broadcast(fleet.width, i)
+    v.clearance = broadcast(fleet.clearance, i)
+    v.max_pitch = broadcast(fleet.max_pitch, i)
+    v.max_roll = broadcast(fleet.max_roll, i)
+    return v
+
+
+@wp.func
+def vehicle_index(order: wp.array(dtype=int), t: int) -> int:
+    """Input index of the vehicle at processing position t (identity when ``order`` is empty)."""
+    if order.shape[0] > 0:
+        return order[t]
+    return t
+
+
 @wp.func
 def ridge_table(
     ground: Ground, fp: Footprint, st: TableState, f: FeatureParams, heading_deg: float
@@ -388,42 +442,29 @@ def evaluate_kernel(
     tol: float,
     samples: int,
     hull_grid: int,  # 0: hull check off
-    # Fleet (length V, or 1 = shared):
-    cx: wp.array(dtype=float),
-    cz: wp.array(dtype=float),
-    heading_deg: wp.array(dtype=float),
-    length: wp.array(dtype=float),
-    width: wp.array(dtype=float),
-    clearance: wp.array(dtype=float),
-    max_pitch: wp.array(dtype=float),  # [rad]; inf = off
-    max_roll: wp.array(dtype=float),  # [rad]; inf = off
+    # Vehicles:
+    fleet: FleetArrays,
     previous: wp.array(dtype=wp.vec4),  # (V,) previous heights, or empty
     order: wp.array(dtype=int),  # processing order, or empty for identity
     # Out:
     out: Outputs,
 ):
     """SPEC §1-§9 for every vehicle, one thread each (thread t handles vehicle ``order[t]``)."""
-    t = wp.tid()
-    i = t
-    if order.shape[0] > 0:
-        i = order[t]
+    i = vehicle_index(order, wp.tid())
     ground = make_ground(mesh, top, depth, tol, samples)
-    c = wp.vec2(broadcast(cx, i), broadcast(cz, i))
-    heading_i = broadcast(heading_deg, i)
-    length_i = broadcast(length, i)
-    width_i = broadcast(width, i)
-    fp = vehicle_footprint(ground, c, heading_i, length_i, width_i, broadcast(clearance, i))
-    st, branch, feature, angles = match_footprint(
+    length = broadcast(fleet.length, i)
+    width = broadcast(fleet.width, i)
+    st, branch, feature, angles = match_vehicle(
         ground,
         features,
         feature_grid,
         hull_grid,
-        fp,
-        c,
-        heading_i,
-        length_i,
-        width_i,
-        broadcast(max_pitch, i),
-        broadcast(max_roll, i),
+        wp.vec2(broadcast(fleet.cx, i), broadcast(fleet.cz, i)),
+        broadcast(fleet.heading_deg, i),
+        length,
+        width,
+        broadcast(fleet.clearance, i),
+        broadcast(fleet.max_pitch, i),
+        broadcast(fleet.max_roll, i),
     )
-    store_result(i, st, branch, feature, angles, length_i, width_i, previous, out)
+    store_result(i, st, branch, feature, angles, length, width, previous, out)

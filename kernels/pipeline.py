@@ -22,28 +22,29 @@ results are bit for bit the same (tests/test_evaluate.py).
 import warp as wp
 
 from .evaluate import (
+    FleetArrays,
     Outputs,
-    broadcast,
+    Vehicle,
     legality_extensions,
     missed_ground,
     special_table,
     start_state,
     store_result,
+    vehicle_at,
     vehicle_corners,
+    vehicle_index,
 )
 from .features import FeatureGrid, FeatureParams, governing_feature
 from .ground import make_ground, ray_height, with_sample_heights
-from .tables import BRANCH_NORMAL, STATUS_NO_GROUND, pair_sample_point, settle
+from .tables import BRANCH_NORMAL, STATUS_NO_GROUND, Footprint, pair_sample_point, settle
 
 wp.set_module_options({"enable_backward": False})
 
 
 @wp.func
-def vehicle_index(order: wp.array(dtype=int), t: int) -> int:
-    """Input index of the vehicle at processing position t (identity when ``order`` is empty)."""
-    if order.shape[0] > 0:
-        return order[t]
-    return t
+def corners_of(v: Vehicle) -> Footprint:
+    """SPEC §1 corners of vehicle ``v`` (corner heights not cast)."""
+    return vehicle_corners(v.c, v.heading, v.length, v.width, v.clearance)
 
 
 @wp.kernel
@@ -52,12 +53,8 @@ def corner_rays_kernel(
     mesh: wp.uint64,
     top: float,
     depth: float,
-    # Fleet (length V, or 1 = shared):
-    cx: wp.array(dtype=float),
-    cz: wp.array(dtype=float),
-    heading_deg: wp.array(dtype=float),
-    length: wp.array(dtype=float),
-    width: wp.array(dtype=float),
+    # Vehicles:
+    fleet: FleetArrays,
     order: wp.array(dtype=int),  # processing order, or empty for identity
     # Out:
     corner_heights_out: wp.array2d(dtype=float),  # (V, 4), row t = vehicle order[t]
@@ -66,15 +63,8 @@ def corner_rays_kernel(
     tid = wp.tid()
     t = tid >> 2
     k = tid & 3
-    i = vehicle_index(order, t)
+    fp = corners_of(vehicle_at(fleet, vehicle_index(order, t)))
     ground = make_ground(mesh, top, depth, 0.0, 0)
-    fp = vehicle_corners(
-        wp.vec2(broadcast(cx, i), broadcast(cz, i)),
-        broadcast(heading_deg, i),
-        broadcast(length, i),
-        broadcast(width, i),
-        0.0,
-    )
     corner_heights_out[t, k] = ray_height(ground, fp.px[k], fp.pz[k])
 
 
@@ -82,8 +72,7 @@ def corner_rays_kernel(
 def special_flags_kernel(
     features: wp.array(dtype=FeatureParams),
     feature_grid: FeatureGrid,
-    cx: wp.array(dtype=float),
-    cz: wp.array(dtype=float),
+    fleet: FleetArrays,
     order: wp.array(dtype=int),
     corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
     # Out:
@@ -97,7 +86,8 @@ def special_flags_kernel(
     g = corner_heights[t]
     special = 0
     if not (wp.isnan(g[0]) or wp.isnan(g[1]) or wp.isnan(g[2]) or wp.isnan(g[3])):
-        if governing_feature(features, feature_grid, broadcast(cx, i), broadcast(cz, i)) >= 0:
+        c = vehicle_at(fleet, i).c
+        if governing_feature(features, feature_grid, c[0], c[1]) >= 0:
             special = 1
     special_out[t] = special
 
@@ -122,12 +112,8 @@ def sample_rays_kernel(
     top: float,
     depth: float,
     samples: int,  # K
-    # Fleet:
-    cx: wp.array(dtype=float),
-    cz: wp.array(dtype=float),
-    heading_deg: wp.array(dtype=float),
-    length: wp.array(dtype=float),
-    width: wp.array(dtype=float),
+    # Vehicles:
+    fleet: FleetArrays,
     order: wp.array(dtype=int),
     special_list: wp.array(dtype=int),  # (S,) processing positions
     first_row: int,  # launches of more than 2^31 threads are split by rows
@@ -140,19 +126,12 @@ def sample_rays_kernel(
     per_vehicle = 4 * samples
     local_row = tid // per_vehicle
     column = tid - local_row * per_vehicle
-    r = first_row + local_row
     pair = column // samples
     j = column - pair * samples + 1
-    i = vehicle_index(order, special_list[r])
-    ground = make_ground(mesh, top, depth, 0.0, 0)
-    fp = vehicle_corners(
-        wp.vec2(broadcast(cx, i), broadcast(cz, i)),
-        broadcast(heading_deg, i),
-        broadcast(length, i),
-        broadcast(width, i),
-        0.0,
-    )
+    r = first_row + local_row
+    fp = corners_of(vehicle_at(fleet, vehicle_index(order, special_list[r])))
     p = pair_sample_point(fp, pair, j, samples)
+    ground = make_ground(mesh, top, depth, 0.0, 0)
     sample_heights_out[r, column] = ray_height(ground, p[0], p[1])
 
 
@@ -168,15 +147,8 @@ def ordinary_kernel(
     tol: float,
     samples: int,
     hull_grid: int,
-    # Fleet (length V, or 1 = shared):
-    cx: wp.array(dtype=float),
-    cz: wp.array(dtype=float),
-    heading_deg: wp.array(dtype=float),
-    length: wp.array(dtype=float),
-    width: wp.array(dtype=float),
-    clearance: wp.array(dtype=float),
-    max_pitch: wp.array(dtype=float),
-    max_roll: wp.array(dtype=float),
+    # Vehicles:
+    fleet: FleetArrays,
     previous: wp.array(dtype=wp.vec4),
     order: wp.array(dtype=int),
     corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
@@ -193,30 +165,21 @@ def ordinary_kernel(
     if special[t] != 0:
         return
     i = vehicle_index(order, t)
-    ground = make_ground(mesh, top, depth, tol, samples)
-    c = wp.vec2(broadcast(cx, i), broadcast(cz, i))
-    length_i = broadcast(length, i)
-    width_i = broadcast(width, i)
-    fp = vehicle_corners(c, broadcast(heading_deg, i), length_i, width_i, broadcast(clearance, i))
+    v = vehicle_at(fleet, i)
+    fp = corners_of(v)
     fp.g = corner_heights[t]
+    ground = make_ground(mesh, top, depth, tol, samples)
     st = start_state()
     feature = int(-1)
     if missed_ground(fp):  # §2
         st.status = STATUS_NO_GROUND
-        feature = governing_feature(features, feature_grid, c[0], c[1])  # §7
+        feature = governing_feature(features, feature_grid, v.c[0], v.c[1])  # §7
     else:  # §4
         st = settle(fp, st)
     st, angles = legality_extensions(
-        ground,
-        fp,
-        st,
-        hull_grid,
-        length_i,
-        width_i,
-        broadcast(max_pitch, i),
-        broadcast(max_roll, i),
+        ground, fp, st, hull_grid, v.length, v.width, v.max_pitch, v.max_roll
     )  # §9
-    store_result(i, st, BRANCH_NORMAL, feature, angles, length_i, width_i, previous, out)
+    store_result(i, st, BRANCH_NORMAL, feature, angles, v.length, v.width, previous, out)
 
 
 @wp.kernel
@@ -231,15 +194,8 @@ def special_kernel(
     tol: float,
     samples: int,
     hull_grid: int,
-    # Fleet (length V, or 1 = shared):
-    cx: wp.array(dtype=float),
-    cz: wp.array(dtype=float),
-    heading_deg: wp.array(dtype=float),
-    length: wp.array(dtype=float),
-    width: wp.array(dtype=float),
-    clearance: wp.array(dtype=float),
-    max_pitch: wp.array(dtype=float),
-    max_roll: wp.array(dtype=float),
+    # Vehicles:
+    fleet: FleetArrays,
     previous: wp.array(dtype=wp.vec4),
     order: wp.array(dtype=int),
     corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
@@ -252,23 +208,13 @@ def special_kernel(
     r = wp.tid()
     t = special_list[r]
     i = vehicle_index(order, t)
-    ground = with_sample_heights(make_ground(mesh, top, depth, tol, samples), sample_heights, r)
-    c = wp.vec2(broadcast(cx, i), broadcast(cz, i))
-    heading_i = broadcast(heading_deg, i)
-    length_i = broadcast(length, i)
-    width_i = broadcast(width, i)
-    fp = vehicle_corners(c, heading_i, length_i, width_i, broadcast(clearance, i))
+    v = vehicle_at(fleet, i)
+    fp = corners_of(v)
     fp.g = corner_heights[t]
-    feature = governing_feature(features, feature_grid, c[0], c[1])  # §7
-    st, branch = special_table(ground, features, fp, feature, heading_i)  # §5, §6
+    ground = with_sample_heights(make_ground(mesh, top, depth, tol, samples), sample_heights, r)
+    feature = governing_feature(features, feature_grid, v.c[0], v.c[1])  # §7
+    st, branch = special_table(ground, features, fp, feature, v.heading)  # §5, §6
     st, angles = legality_extensions(
-        ground,
-        fp,
-        st,
-        hull_grid,
-        length_i,
-        width_i,
-        broadcast(max_pitch, i),
-        broadcast(max_roll, i),
+        ground, fp, st, hull_grid, v.length, v.width, v.max_pitch, v.max_roll
     )  # §9
-    store_result(i, st, branch, feature, angles, length_i, width_i, previous, out)
+    store_result(i, st, branch, feature, angles, v.length, v.width, previous, out)

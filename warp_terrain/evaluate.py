@@ -14,7 +14,7 @@ import warp as wp
 from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import Fleet
 from .kernels import pipeline
-from .kernels.evaluate import Outputs, evaluate_kernel
+from .kernels.evaluate import FleetArrays, Outputs, evaluate_kernel
 from .ordering import SORT_MIN_COUNT, morton_order
 from .progress import progress_reporter
 from .result import Result
@@ -29,6 +29,15 @@ MAX_LAUNCH_THREADS = 2**31 - 1
 
 #: Vehicles per launch. Bounds device memory (about 80 bytes a vehicle in flight).
 DEFAULT_CHUNK = {"cpu": 1 << 20, "cuda": 1 << 24}
+
+
+def fleet_arrays(fleet: dict[str, wp.array]) -> FleetArrays:
+    """The kernels' :class:`FleetArrays` struct of a dict of ``FLEET_FIELDS`` + ``max_pitch``,
+    ``max_roll`` device arrays (no copies)."""
+    arrays = FleetArrays()
+    for k in (*FLEET_FIELDS, "max_pitch", "max_roll"):
+        setattr(arrays, k, fleet[k])
+    return arrays
 
 
 @dataclass
@@ -202,7 +211,7 @@ class Evaluator:
         ds = self.ds
         terrain = [ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid]
         options = [self.tol, self.samples, self.hull_grid]
-        vehicles = [*(fleet[k] for k in FLEET_FIELDS), fleet["max_pitch"], fleet["max_roll"]]
+        vehicles = fleet_arrays(fleet)
         prev = self._empty_vec4 if previous is None else previous
         outputs = [out.kernel_outputs()]
         if self.multipass:
@@ -211,7 +220,7 @@ class Evaluator:
             wp.launch(
                 evaluate_kernel,
                 dim=n,
-                inputs=[*terrain, *options, *vehicles, prev, order],
+                inputs=[*terrain, *options, vehicles, prev, order],
                 outputs=outputs,
                 device=self.device,
             )
@@ -224,13 +233,12 @@ class Evaluator:
             scratch.passes = PassBuffers.allocate(max(n, scratch.capacity), dev)
         buf = scratch.passes
         mesh = terrain[:3]
-        placement = vehicles[:5]  # cx, cz, heading_deg, length, width
         corner_rows = buf.corner_heights[:n]
         special, rows, special_list = buf.special[:n], buf.rows[:n], buf.special_list
         wp.launch(
             pipeline.corner_rays_kernel,
             dim=4 * n,
-            inputs=[*mesh, *placement, order],
+            inputs=[*mesh, vehicles, order],
             outputs=[corner_rows],
             device=dev,
         )  # pass 1
@@ -238,7 +246,7 @@ class Evaluator:
         wp.launch(
             pipeline.special_flags_kernel,
             dim=n,
-            inputs=[*terrain[3:], *vehicles[:2], order, corner_heights],
+            inputs=[*terrain[3:], vehicles, order, corner_heights],
             outputs=[special],
             device=dev,
         )  # pass 2
@@ -260,14 +268,14 @@ class Evaluator:
                 wp.launch(
                     pipeline.sample_rays_kernel,
                     dim=min(rows_per_launch, count - first) * 4 * samples,
-                    inputs=[*mesh, samples, *placement, order, special_list, first],
+                    inputs=[*mesh, samples, vehicles, order, special_list, first],
                     outputs=[buf.sample_heights],
                     device=dev,
                 )
         wp.launch(
             pipeline.ordinary_kernel,
             dim=n,
-            inputs=[*terrain, *options, *vehicles, prev, order, corner_heights, special],
+            inputs=[*terrain, *options, vehicles, prev, order, corner_heights, special],
             outputs=outputs,
             device=dev,
         )  # pass 4
@@ -275,7 +283,7 @@ class Evaluator:
             wp.launch(
                 pipeline.special_kernel,
                 dim=count,
-                inputs=[*terrain, *options, *vehicles, prev, order, corner_heights,
+                inputs=[*terrain, *options, vehicles, prev, order, corner_heights,
                         special_list, buf.sample_heights],
                 outputs=outputs,
                 device=dev,
