@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import warp as wp
+from sweep_fixtures import assert_same, mixed_routes
 
 import warp_terrain as wt
 from warp_terrain.sweep import RESULT_COLUMNS
@@ -21,18 +22,7 @@ def scene() -> wt.Scene:
 
 @pytest.fixture(scope="module")
 def routes(scene) -> wt.Routes:
-    """Random starts plus a few aimed at the ridge and crater, noisy, turning when blocked."""
-    r = wt.Routes.random(scene, 48, seed=1, margin=5.0, heading_noise_deg=6.0, block_turn_deg=90.0)
-    aimed = dict(cx=[-12.0, 15.0, -20.0], cz=[0.0, -22.0, 10.0], heading_deg=[90.0, 90.0, 0.0])
-    cols = {k: np.concatenate([r.field(k), aimed[k]]) for k in aimed}
-    return wt.Routes(
-        **cols,
-        speed=np.linspace(2.0, 6.0, 51),
-        clearance=0.3,
-        max_pitch_deg=25.0,
-        heading_noise_deg=6.0,
-        block_turn_deg=90.0,
-    )
+    return mixed_routes(scene)
 
 
 def run(scene, routes, device, **kw):
@@ -41,19 +31,6 @@ def run(scene, routes, device, **kw):
     kw.setdefault("seed", 7)
     kw.setdefault("record_every", 4)
     return wt.sweep(scene, routes, device=device, **kw)
-
-
-def assert_same(a: wt.SweepResult, b: wt.SweepResult, rows=None) -> None:
-    """Bit-for-bit equality of every per-route column and of the trajectories."""
-    rows = slice(None) if rows is None else rows
-    for k in RESULT_COLUMNS:
-        x, y = getattr(a, k)[rows], getattr(b, k)
-        assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), k
-    assert (a.trajectory is None) == (b.trajectory is None)
-    if a.trajectory is not None:
-        for k in ("cx", "cz", "y", "pitch", "roll", "blocked"):
-            x, y = getattr(a.trajectory, k)[rows], getattr(b.trajectory, k)
-            assert x.tobytes() == y.tobytes(), f"trajectory.{k}"
 
 
 def test_reproducible_across_runs_chunks_and_workers(scene, routes, device):

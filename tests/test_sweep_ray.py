@@ -12,9 +12,11 @@ ray = pytest.importorskip(
     "ray", reason='Ray is not installed (pip install "warp-terrain[ray]"): no Ray engine tests'
 )
 
+from sweep_fixtures import assert_same as assert_same_columns  # noqa: E402
+from sweep_fixtures import mixed_routes  # noqa: E402
+
 import warp_terrain as wt  # noqa: E402
 from warp_terrain.distributed import sweep_ray  # noqa: E402
-from warp_terrain.sweep import RESULT_COLUMNS  # noqa: E402
 
 KW = dict(steps=40, dt=0.25, seed=7, record_every=4, device="cpu")
 CHUNK = 9  # 51 routes -> 6 chunks
@@ -44,18 +46,7 @@ def scene() -> wt.Scene:
 
 @pytest.fixture(scope="module")
 def routes(scene) -> wt.Routes:
-    r = wt.Routes.random(scene, 48, seed=1, margin=5.0, heading_noise_deg=6.0, block_turn_deg=90.0)
-    aimed = dict(cx=[-12.0, 15.0, -20.0], cz=[0.0, -22.0, 10.0], heading_deg=[90.0, 90.0, 0.0])
-    cols = {k: np.concatenate([r.field(k), aimed[k]]) for k in aimed}
-    return wt.Routes(
-        **cols,
-        speed=np.linspace(2.0, 6.0, 51),
-        clearance=0.3,
-        max_pitch_deg=25.0,
-        heading_noise_deg=6.0,
-        block_turn_deg=90.0,
-        route_id=np.arange(51) * 3 + 100,  # ids that are not positions
-    )
+    return mixed_routes(scene, route_id=np.arange(51) * 3 + 100)  # ids that are not positions
 
 
 @pytest.fixture(scope="module")
@@ -64,15 +55,9 @@ def local(scene, routes) -> wt.SweepResult:
 
 
 def assert_same(a: wt.SweepResult, b: wt.SweepResult) -> None:
-    for k in RESULT_COLUMNS:
-        x, y = getattr(a, k), getattr(b, k)
-        assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), k
-    assert (a.trajectory is None) == (b.trajectory is None)
+    assert_same_columns(a, b)
     if a.trajectory is not None:
         assert a.trajectory.step.tobytes() == b.trajectory.step.tobytes()
-        for k in ("cx", "cz", "y", "pitch", "roll", "blocked"):
-            x, y = getattr(a.trajectory, k), getattr(b.trajectory, k)
-            assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), f"trajectory.{k}"
     assert (a.steps, a.dt, a.seed, a.device) == (b.steps, b.dt, b.seed, b.device)
 
 
