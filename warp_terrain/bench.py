@@ -163,7 +163,8 @@ def bench_evaluate(
 ) -> tuple[list[Row], float]:
     """vehicles/s of the tables on n random vehicles; returns (rows, mean rays per vehicle).
 
-    Rows: the device-array path (``Evaluator.launch``, Morton sort inside), the host path
+    Rows: the device-array path (``Evaluator.launch``, Morton sort inside; the device's default
+    and the other of one kernel / five passes), the host path
     ``evaluate()`` (uploads, chunks, CPU threads), and a bare ray kernel casting the same
     number of rays at the same vehicles' corners, the bound the tables can approach.
     """
@@ -178,7 +179,28 @@ def bench_evaluate(
     t_launch = timed(lambda: ev.launch(arrays, out, scratch=scratch), dev, repeats)
     rays_per_vehicle = float(out.rays.numpy().mean())
 
-    rows = [Row("evaluate, device arrays", dev.alias, n, t_launch, "vehicles", f"K={samples}")]
+    rows = [
+        Row(
+            "evaluate, device arrays",
+            dev.alias,
+            n,
+            t_launch,
+            "vehicles",
+            f"K={samples}, multipass={ev.multipass}",
+        )
+    ]
+    other = Evaluator(scene, device=dev, samples=samples, sort=True, multipass=not ev.multipass)
+    t_other = timed(lambda: other.launch(arrays, out, scratch=scratch), dev, repeats)
+    rows.append(
+        Row(
+            "evaluate, device arrays, alternative",
+            dev.alias,
+            n,
+            t_other,
+            "vehicles",
+            f"K={samples}, multipass={other.multipass}",
+        )
+    )
     t_host = timed(lambda: ev.evaluate(fleet, workers=workers), dev, repeats)
     note = "incl. host<->device copies" if dev.is_cuda else f"workers={workers or 'all cores'}"
     rows.append(Row("evaluate(), host arrays", dev.alias, n, t_host, "vehicles", note))
