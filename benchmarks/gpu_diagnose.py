@@ -33,7 +33,6 @@ import warp_terrain as wt
 from warp_terrain import bench
 from warp_terrain.device_scene import device_scene, resolve_device
 from warp_terrain.evaluate import (
-    FLEET_FIELDS,
     OUTPUT_FIELDS,
     DeviceResult,
     Evaluator,
@@ -74,8 +73,9 @@ def corner_rays_1thread(
 # --------------------------------------------------------------------------------------------
 
 
-def kernel_resources(module_name: str, device) -> list[dict]:
-    """Registers / local bytes / max threads per block of every kernel of a loaded module."""
+def driver_kernel_resources(module_name: str, device) -> list[dict]:
+    """Registers / local bytes / max threads per block of every kernel of a loaded module, from
+    the CUDA driver (benchmarks/kernel_resources.py gives the same without a GPU)."""
     try:
         cu = ctypes.CDLL("libcuda.so.1")
     except OSError as e:
@@ -121,9 +121,7 @@ def main(argv=None) -> int:
     ds = device_scene(scene, dev)
     ev = Evaluator(scene, device=dev, sort=True, multipass=False)
     ev_pass = Evaluator(scene, device=dev, sort=True, multipass=True)
-    arrays = {k: wp.array(fleet[k], dtype=float, device=dev) for k in FLEET_FIELDS}
-    arrays["max_pitch"] = wp.array([np.inf], dtype=float, device=dev)
-    arrays["max_roll"] = wp.array([np.inf], dtype=float, device=dev)
+    arrays = bench.device_fleet(fleet, dev)
     out = DeviceResult.allocate(n, dev)
     scratch = Scratch.allocate(n, dev)
     ev.launch(arrays, out, scratch=scratch)
@@ -194,7 +192,7 @@ def main(argv=None) -> int:
     if dev.is_cuda:
         for mod in ("warp_terrain.kernels.evaluate", "warp_terrain.kernels.pipeline", __name__,
                     "warp_terrain.kernels.rays", "warp_terrain.kernels.sweep"):  # fmt: skip
-            for r in kernel_resources(mod, dev):
+            for r in driver_kernel_resources(mod, dev):
                 resources.append(r)
                 print("resources", mod, r)
     if a.out:

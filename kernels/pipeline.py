@@ -8,7 +8,8 @@ vehicles. So (host side: ``warp_terrain.evaluate.Evaluator``; thread t handles v
 ``order[t]``, the Morton order):
 
 1. :func:`corner_rays_kernel` — SPEC §1, §2: the four corner rays, four threads per vehicle.
-2. :func:`special_flags_kernel` — SPEC §7: which vehicles a feature governs; a scan and
+2. :func:`special_flags_kernel` — SPEC §7: each vehicle's governing feature, and which run a
+   table; a scan and
    :func:`compact_kernel` list them (in processing order, so still spatially coherent).
 3. :func:`sample_rays_kernel` — SPEC §3: every obstruction sample of the listed vehicles,
    one thread per ray, into ``sample_heights`` (layout: ``tables.pair_sample_point``).
@@ -75,20 +76,19 @@ def special_flags_kernel(
     fleet: FleetArrays,
     order: wp.array(dtype=int),
     corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
-    # Out:
-    special_out: wp.array(
-        dtype=int
-    ),  # (V,) 1: a feature governs vehicle order[t] (and it has ground)
+    # Out (row t = vehicle order[t]):
+    governing_out: wp.array(dtype=int),  # (V,) SPEC §7 governing feature, or -1
+    special_out: wp.array(dtype=int),  # (V,) 1: governed and on the ground (runs a table)
 ):
-    """Pass 2: SPEC §7 flag per processing position (§2 NO_GROUND vehicles run no table)."""
+    """Pass 2: SPEC §7 per processing position (§2 NO_GROUND vehicles run no table)."""
     t = wp.tid()
-    i = vehicle_index(order, t)
+    c = vehicle_at(fleet, vehicle_index(order, t)).c
+    feature = governing_feature(features, feature_grid, c[0], c[1])
     g = corner_heights[t]
     special = 0
-    if not (wp.isnan(g[0]) or wp.isnan(g[1]) or wp.isnan(g[2]) or wp.isnan(g[3])):
-        c = vehicle_at(fleet, i).c
-        if governing_feature(features, feature_grid, c[0], c[1]) >= 0:
-            special = 1
+    if feature >= 0 and not (wp.isnan(g[0]) or wp.isnan(g[1]) or wp.isnan(g[2]) or wp.isnan(g[3])):
+        special = 1
+    governing_out[t] = feature
     special_out[t] = special
 
 
@@ -141,8 +141,6 @@ def ordinary_kernel(
     mesh: wp.uint64,
     top: float,
     depth: float,
-    features: wp.array(dtype=FeatureParams),
-    feature_grid: FeatureGrid,
     # Options:
     tol: float,
     samples: int,
@@ -152,15 +150,12 @@ def ordinary_kernel(
     previous: wp.array(dtype=wp.vec4),
     order: wp.array(dtype=int),
     corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
+    governing: wp.array(dtype=int),  # (V,) from pass 2
     special: wp.array(dtype=int),  # (V,) flags of pass 2: those are left to pass 5
     # Out:
     out: Outputs,
 ):
-    """Pass 4: SPEC §2 NO_GROUND or §4 normal terrain, then §9 and §8, for unflagged vehicles.
-
-    An unflagged vehicle with ground has no governing feature (pass 2); one without ground
-    still reports its feature, as in the one-kernel path.
-    """
+    """Pass 4: SPEC §2 NO_GROUND or §4 normal terrain, then §9 and §8, for unflagged vehicles."""
     t = wp.tid()
     if special[t] != 0:
         return
@@ -170,16 +165,14 @@ def ordinary_kernel(
     fp.g = corner_heights[t]
     ground = make_ground(mesh, top, depth, tol, samples)
     st = start_state()
-    feature = int(-1)
     if missed_ground(fp):  # §2
         st.status = STATUS_NO_GROUND
-        feature = governing_feature(features, feature_grid, v.c[0], v.c[1])  # §7
     else:  # §4
         st = settle(fp, st)
     st, angles = legality_extensions(
         ground, fp, st, hull_grid, v.length, v.width, v.max_pitch, v.max_roll
     )  # §9
-    store_result(i, st, BRANCH_NORMAL, feature, angles, v.length, v.width, previous, out)
+    store_result(i, st, BRANCH_NORMAL, governing[t], angles, v.length, v.width, previous, out)
 
 
 @wp.kernel
@@ -189,7 +182,6 @@ def special_kernel(
     top: float,
     depth: float,
     features: wp.array(dtype=FeatureParams),
-    feature_grid: FeatureGrid,
     # Options:
     tol: float,
     samples: int,
@@ -199,6 +191,7 @@ def special_kernel(
     previous: wp.array(dtype=wp.vec4),
     order: wp.array(dtype=int),
     corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
+    governing: wp.array(dtype=int),  # (V,) from pass 2
     special_list: wp.array(dtype=int),  # (S,) from pass 2
     sample_heights: wp.array2d(dtype=float),  # (S, 4 K) from pass 3
     # Out:
@@ -212,7 +205,7 @@ def special_kernel(
     fp = corners_of(v)
     fp.g = corner_heights[t]
     ground = with_sample_heights(make_ground(mesh, top, depth, tol, samples), sample_heights, r)
-    feature = governing_feature(features, feature_grid, v.c[0], v.c[1])  # §7
+    feature = governing[t]  # §7, pass 2
     st, branch = special_table(ground, features, fp, feature, v.heading)  # §5, §6
     st, angles = legality_extensions(
         ground, fp, st, hull_grid, v.length, v.width, v.max_pitch, v.max_roll

@@ -83,6 +83,13 @@ def random_fleet(scene: Scene, n: int, seed: int = 0) -> dict[str, np.ndarray]:
     }
 
 
+def device_fleet(fleet: dict[str, np.ndarray], device) -> dict[str, wp.array]:
+    """``Evaluator.launch``'s fleet dict on ``device``: the fleet's columns, no pitch/roll limit."""
+    arrays = {k: wp.array(fleet[k], dtype=float, device=device) for k in FLEET_FIELDS}
+    arrays["max_pitch"] = arrays["max_roll"] = wp.array([np.inf], dtype=float, device=device)
+    return arrays
+
+
 def setup_times(scene: Scene, device, bvh: str | None = None) -> dict[str, float]:
     """BVH build [s] and kernel module load/compile [s] (first use on this device)."""
     dev = resolve_device(device)
@@ -171,9 +178,7 @@ def bench_evaluate(
     dev = resolve_device(device)
     fleet = random_fleet(scene, n)
     ev = Evaluator(scene, device=dev, samples=samples, sort=True)
-    arrays = {k: wp.array(fleet[k], dtype=float, device=dev) for k in FLEET_FIELDS}
-    arrays["max_pitch"] = wp.array([np.inf], dtype=float, device=dev)
-    arrays["max_roll"] = wp.array([np.inf], dtype=float, device=dev)
+    arrays = device_fleet(fleet, dev)
     out = DeviceResult.allocate(n, dev)
     scratch = Scratch.allocate(n, dev)
     t_launch = timed(lambda: ev.launch(arrays, out, scratch=scratch), dev, repeats)

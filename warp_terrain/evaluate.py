@@ -31,6 +31,16 @@ MAX_LAUNCH_THREADS = 2**31 - 1
 DEFAULT_CHUNK = {"cpu": 1 << 20, "cuda": 1 << 24}
 
 
+def check_table_options(samples: Any, tol: Any, hull_check: bool, hull_grid: Any) -> None:
+    """Raise ``ValueError`` naming the option when K, tol or the hull grid is unusable."""
+    if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
+        raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
+    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 0):
+        raise ValueError(f"tol must be a finite number >= 0 m, got {tol!r}")
+    if hull_check and (not isinstance(hull_grid, int) or hull_grid < 1):
+        raise ValueError(f"hull_grid must be an integer >= 1, got {hull_grid!r}")
+
+
 def fleet_arrays(fleet: dict[str, wp.array]) -> FleetArrays:
     """The kernels' :class:`FleetArrays` struct of a dict of ``FLEET_FIELDS`` + ``max_pitch``,
     ``max_roll`` device arrays (no copies)."""
@@ -82,12 +92,14 @@ class PassBuffers:
 
     Attributes:
         corner_heights: pass 1 output, float32 (capacity, 4), rows in processing order.
+        governing: pass 2 governing feature per row, int32 (capacity,).
         special: pass 2 flags, int32 (capacity,); rows: their inclusive scan, int32 (capacity,).
         special_list: processing positions of the flagged vehicles, int32 (capacity,).
         sample_heights: pass 3 output, float32 (S, 4 K); grows to the largest S seen.
     """
 
     corner_heights: wp.array
+    governing: wp.array
     special: wp.array
     rows: wp.array
     special_list: wp.array
@@ -97,6 +109,7 @@ class PassBuffers:
     def allocate(cls, capacity: int, device) -> PassBuffers:
         return cls(
             corner_heights=wp.empty((capacity, 4), dtype=float, device=device),
+            governing=wp.empty(capacity, dtype=int, device=device),
             special=wp.empty(capacity, dtype=int, device=device),
             rows=wp.empty(capacity, dtype=int, device=device),
             special_list=wp.empty(capacity, dtype=int, device=device),
@@ -160,12 +173,7 @@ class Evaluator:
         bvh: str | None = None,
         multipass: bool | None = None,
     ) -> None:
-        if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
-            raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
-        if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 0):
-            raise ValueError(f"tol must be a finite number >= 0 m, got {tol!r}")
-        if hull_check and (not isinstance(hull_grid, int) or hull_grid < 1):
-            raise ValueError(f"hull_grid must be an integer >= 1, got {hull_grid!r}")
+        check_table_options(samples, tol, hull_check, hull_grid)
         self.scene = scene
         self.device = resolve_device(device)
         self.samples = int(samples)
@@ -234,7 +242,8 @@ class Evaluator:
         buf = scratch.passes
         mesh = terrain[:3]
         corner_rows = buf.corner_heights[:n]
-        special, rows, special_list = buf.special[:n], buf.rows[:n], buf.special_list
+        governing, special, rows = buf.governing[:n], buf.special[:n], buf.rows[:n]
+        special_list = buf.special_list
         wp.launch(
             pipeline.corner_rays_kernel,
             dim=4 * n,
@@ -247,7 +256,7 @@ class Evaluator:
             pipeline.special_flags_kernel,
             dim=n,
             inputs=[*terrain[3:], vehicles, order, corner_heights],
-            outputs=[special],
+            outputs=[governing, special],
             device=dev,
         )  # pass 2
         wp.utils.array_scan(special, rows, inclusive=True)
@@ -275,7 +284,7 @@ class Evaluator:
         wp.launch(
             pipeline.ordinary_kernel,
             dim=n,
-            inputs=[*terrain, *options, vehicles, prev, order, corner_heights, special],
+            inputs=[*mesh, *options, vehicles, prev, order, corner_heights, governing, special],
             outputs=outputs,
             device=dev,
         )  # pass 4
@@ -283,8 +292,8 @@ class Evaluator:
             wp.launch(
                 pipeline.special_kernel,
                 dim=count,
-                inputs=[*terrain, *options, vehicles, prev, order, corner_heights,
-                        special_list, buf.sample_heights],
+                inputs=[*mesh, terrain[3], *options, vehicles, prev, order, corner_heights,
+                        governing, special_list, buf.sample_heights],
                 outputs=outputs,
                 device=dev,
             )  # fmt: skip

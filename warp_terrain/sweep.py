@@ -23,7 +23,7 @@ import warp as wp
 
 from .device_scene import device_scene, resolve_device
 from .enums import Status
-from .evaluate import _cpu_workers
+from .evaluate import _cpu_workers, check_table_options
 from .fleet import check_field, numeric_field
 from .kernels.sweep import (
     TRAJ_VALUES,
@@ -491,12 +491,7 @@ def sweep(
             f"record_every={record_every} is more than steps={steps}: nothing to record"
         )
     chunk_steps = _count("chunk_steps", chunk_steps, minimum=1)
-    if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
-        raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
-    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 0):
-        raise ValueError(f"tol must be a finite number >= 0 m, got {tol!r}")
-    if hull_check and (not isinstance(hull_grid, int) or hull_grid < 1):
-        raise ValueError(f"hull_grid must be an integer >= 1, got {hull_grid!r}")
+    check_table_options(samples, tol, hull_check, hull_grid)
     n = len(routes)
     n_rec = steps // record_every if record_every else 0
     need = n * n_rec * RECORD_BYTES
