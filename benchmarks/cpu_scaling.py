@@ -3,13 +3,16 @@
     python benchmarks/cpu_scaling.py --workers 1 2 [--vehicles 1000000] [--routes 4000]
 
 Warp's CPU backend runs a launch on one thread (and releases the GIL); warp_terrain shards a
-batch across ``workers`` threads. Median of repeats after a warm-up; results are checked to be
-identical to ``workers=1``.
+batch across ``workers`` threads: evaluate by spatial tiles (warp_terrain/tiles.py), sweep by
+route shards taken from a queue. ``--compare`` also times the earlier splits (input ranges;
+one sweep shard a thread) in the same run. Median of repeats after a warm-up; results are
+checked to be identical to the first row's (speed-ups are against it: 1 worker).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import statistics
 import time
@@ -19,6 +22,10 @@ import warp as wp
 
 import warp_terrain as wt
 from warp_terrain import bench
+
+# The modules, not the functions of the same name that warp_terrain exports.
+evaluate_mod = importlib.import_module("warp_terrain.evaluate")
+sweep_mod = importlib.import_module("warp_terrain.sweep")
 
 
 def median_time(fn, repeats: int):
@@ -39,6 +46,11 @@ def main(argv=None) -> int:
     ap.add_argument("--routes", type=int, default=4000)
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument(
+        "--compare",
+        action="store_true",
+        help="also time the earlier splits: evaluate by input range, one sweep shard a thread",
+    )
     a = ap.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
     scene = wt.Scene.load(a.scene)
@@ -48,26 +60,33 @@ def main(argv=None) -> int:
         f"cpu cores: {os.cpu_count()}, scene {a.scene}, {a.vehicles:,} vehicles, "
         f"{a.routes:,} routes x {a.steps} steps\n"
     )
-    print("| workers | evaluate vehicles/s | speed-up | sweep route-steps/s | speed-up |")
-    print("|---|---|---|---|---|")
+    # (label, evaluate tiles per worker, sweep shards per worker); the first is the default.
+    splits = [("default", evaluate_mod.TILES_PER_WORKER, sweep_mod.SHARDS_PER_WORKER)]
+    if a.compare:
+        splits.append(("input ranges / 1 shard a thread", 0, 1))
+    print("| split | workers | evaluate vehicles/s | speed-up | sweep route-steps/s | speed-up |")
+    print("|---|---|---|---|---|---|")
     base_eval = base_sweep = None
     ref_eval = ref_sweep = None
-    for w in a.workers:
-        te, r = median_time(
-            lambda w=w: wt.evaluate(scene, fleet, device="cpu", workers=w), a.repeats
-        )
-        ts, sw = median_time(
-            lambda w=w: wt.sweep(scene, routes, steps=a.steps, dt=0.2, device="cpu", workers=w),
-            a.repeats,
-        )
-        if ref_eval is None:
-            ref_eval, ref_sweep, base_eval, base_sweep = r, sw, te, ts
-        assert np.array_equal(r.heights, ref_eval.heights, equal_nan=True), "evaluate differs"
-        assert np.array_equal(sw.distance, ref_sweep.distance), "sweep differs"
-        print(
-            f"| {w} | {a.vehicles / te:.3g} | {base_eval / te:.2f} | "
-            f"{a.routes * a.steps / ts:.3g} | {base_sweep / ts:.2f} |"
-        )
+    for label, tiles, shards in splits:
+        evaluate_mod.TILES_PER_WORKER, sweep_mod.SHARDS_PER_WORKER = tiles, shards
+        for w in a.workers:
+            te, r = median_time(
+                lambda w=w: wt.evaluate(scene, fleet, device="cpu", workers=w), a.repeats
+            )
+            ts, sw = median_time(
+                lambda w=w: wt.sweep(scene, routes, steps=a.steps, dt=0.2, device="cpu", workers=w),
+                a.repeats,
+            )
+            if ref_eval is None:
+                ref_eval, ref_sweep, base_eval, base_sweep = r, sw, te, ts
+            assert np.array_equal(r.heights, ref_eval.heights, equal_nan=True), "evaluate differs"
+            assert np.array_equal(sw.distance, ref_sweep.distance), "sweep differs"
+            print(
+                f"| {label} | {w} | {a.vehicles / te:.3g} | {base_eval / te:.2f} | "
+                f"{a.routes * a.steps / ts:.3g} | {base_sweep / ts:.2f} |",
+                flush=True,
+            )
     return 0
 
 

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # A short device-tool call (after .device/b/install.sh, PYTHONPATH=/tmp/site): the evaluate
 # paths with per-kernel GPU times and the bare bound, then the CUDA multipass test; logs in $OUT.
+# CPU_SCALING=1 adds benchmarks/cpu_scaling.py on the host's cores (both CPU splits, ~1 min).
 set -uo pipefail
 export PYTHONUNBUFFERED=1
 OUT=${OUT:-results/gpu}
@@ -9,3 +10,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 timeout 60 python3 -m benchmarks.gpu_diagnose --device cuda:0 --repeats 7 --quick --out "$OUT" 2>&1 | tee "$OUT/diagnose.txt"
 timeout 40 python3 -m pytest -q -p no:cacheprovider -x -k "cuda and (multipass or worked or oracle)" \
   tests/test_evaluate.py 2>&1 | tail -4 | tee "$OUT/tests.txt"
+if [ "${CPU_SCALING:-0}" = 1 ]; then
+  timeout 150 python3 -m benchmarks.cpu_scaling --workers 1 4 16 --vehicles 1000000 --routes 8000 \
+    --steps 200 --compare 2>&1 | tee "$OUT/cpu_scaling.txt"
+fi

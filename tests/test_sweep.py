@@ -48,6 +48,26 @@ def test_reproducible_across_runs_chunks_and_workers(scene, routes, device):
     assert not np.array_equal(other.final_cx, base.final_cx)
 
 
+def test_shard_queue_never_changes_results(scene, routes, monkeypatch):
+    """CPU threads taking many small shards from the queue give the one-thread result."""
+    import importlib
+
+    sweep_module = importlib.import_module("warp_terrain.sweep")
+    base = run(scene, routes, "cpu", workers=1)
+    monkeypatch.setattr(sweep_module, "MIN_SHARD_ROUTE_STEPS", 1)
+    assert sweep_module._shards_per_worker(len(routes) * STEPS, 3) == 4
+    assert_same(base, run(scene, routes, "cpu", workers=3, chunk_steps=7))
+
+
+def test_shards_per_worker_keeps_shards_large():
+    from warp_terrain.sweep import MIN_SHARD_ROUTE_STEPS, SHARDS_PER_WORKER, _shards_per_worker
+
+    assert _shards_per_worker(10**9, 1) == 1
+    assert _shards_per_worker(10**9, 16) == SHARDS_PER_WORKER
+    assert _shards_per_worker(16 * 2 * MIN_SHARD_ROUTE_STEPS, 16) == 2
+    assert _shards_per_worker(1000, 16) == 1
+
+
 def test_route_alone_equals_route_in_batch(scene, routes, device):
     base = run(scene, routes, device)
     for sel in (slice(17, 18), [3, 40, 50], np.arange(len(routes)) % 5 == 0):

@@ -20,6 +20,7 @@ from .progress import progress_reporter
 from .result import Result
 from .scene import Scene
 from .shards import shard_bounds
+from .tiles import Tile, spatial_tiles
 
 FLEET_FIELDS = ("cx", "cz", "heading_deg", "length", "width", "clearance")
 OUTPUT_FIELDS = ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature", "rays")
@@ -29,6 +30,14 @@ MAX_LAUNCH_THREADS = 2**31 - 1
 
 #: Vehicles per launch. Bounds device memory (about 80 bytes a vehicle in flight).
 DEFAULT_CHUNK = {"cpu": 1 << 20, "cuda": 1 << 24}
+
+#: Fewest vehicles worth a CPU worker thread of their own.
+MIN_SHARD = 4096
+
+#: Spatial tiles per CPU worker: more balance the load (threads take tiles as they come free),
+#: fewer keep each tile's patch of terrain larger; 0 cuts by input range instead (what
+#: benchmarks/cpu_scaling.py compares against).
+TILES_PER_WORKER = 4
 
 
 def check_table_options(samples: Any, tol: Any, hull_check: bool, hull_grid: Any) -> None:
@@ -191,6 +200,7 @@ class Evaluator:
         out: DeviceResult,
         previous: wp.array | None = None,
         scratch: Scratch | None = None,
+        order: wp.array | None = None,
     ) -> DeviceResult:
         """Evaluate n vehicles already on the device; no host copies of the fleet or results.
 
@@ -204,18 +214,22 @@ class Evaluator:
             previous: optional (n,) vec4 previous heights.
             scratch: working arrays for >= n vehicles (allocated here when not given); one per
                 concurrent caller.
+            order: optional (m,) int32 input indices: evaluate just these m vehicles, in this
+                order (no sort here), writing their rows of ``out``. Concurrent callers may
+                share ``fleet`` and ``out`` when their orders are disjoint.
         """
-        n = out.y.shape[0]
+        n = out.y.shape[0] if order is None else order.shape[0]
         if n == 0:
             return out
         if scratch is None or scratch.capacity < n:
             scratch = Scratch.allocate(n, self.device)
         use_sort = (n >= SORT_MIN_COUNT) if self.sort is None else self.sort
-        order = self._empty_int
-        if use_sort and n > 1 and fleet["cx"].shape[0] == n and fleet["cz"].shape[0] == n:
-            order = morton_order(
-                fleet["cx"], fleet["cz"], self.scene.bounds, (scratch.keys, scratch.order)
-            )
+        if order is None:
+            order = self._empty_int
+            if use_sort and n > 1 and fleet["cx"].shape[0] == n and fleet["cz"].shape[0] == n:
+                order = morton_order(
+                    fleet["cx"], fleet["cz"], self.scene.bounds, (scratch.keys, scratch.order)
+                )
         ds = self.ds
         terrain = [ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid]
         options = [self.tol, self.samples, self.hull_grid]
@@ -322,9 +336,12 @@ class Evaluator:
                 self._run_cuda(fleet, prev, result, chunk, report)
             else:
                 n_workers = _cpu_workers(workers)
+                if n_workers > 1 and self._tiles_pay(n, n_workers):
+                    self._run_cpu_tiles(fleet, prev, result, chunk, n_workers, report)
+                    return result
                 # Shards: at most one per worker and chunk; every vehicle is computed on its
                 # own, so the split never changes a result (bit for bit).
-                bounds = shard_bounds(n, chunk, n_workers, min_shard=4096)
+                bounds = shard_bounds(n, chunk, n_workers, min_shard=MIN_SHARD)
 
                 def run(b: tuple[int, int]) -> None:
                     self._run_cpu(fleet, prev, result, *b)
@@ -360,6 +377,52 @@ class Evaluator:
         out = _wrap_result(result, start, stop, dev)
         p = None if prev is None else wp.array(prev[start:stop], dtype=wp.vec4, device=dev)
         self.launch(arrays, out, p)
+
+    def _tiles_pay(self, n: int, n_workers: int) -> bool:
+        """Cut a CPU batch by space (:mod:`warp_terrain.tiles`) rather than by input range?
+        Only when vehicles are Morton-sorted at all and each worker gets a sizeable tile."""
+        enough = n >= max(SORT_MIN_COUNT, 2 * MIN_SHARD * n_workers)
+        return TILES_PER_WORKER > 0 and self.sort is not False and enough
+
+    def _run_cpu_tiles(
+        self, fleet: Fleet, prev, result: Result, chunk: int, n_workers: int, report
+    ) -> None:
+        """CPU threads on spatial tiles of each chunk: ``TILES_PER_WORKER`` tiles a worker, taken
+        as threads come free (load balance), each launched over the whole chunk's zero-copy
+        arrays with the tile's order. The cut never changes a result (bit for bit)."""
+        dev = self.device
+        n = len(fleet)
+        self._warm_up()
+        with ThreadPoolExecutor(n_workers) as pool:
+            for start in range(0, n, chunk):
+                stop = min(start + chunk, n)
+                arrays = self._fleet_views(fleet, start, stop)
+                out = _wrap_result(result, start, stop, dev)
+                p = None if prev is None else wp.array(prev[start:stop], dtype=wp.vec4, device=dev)
+                cut = spatial_tiles(
+                    arrays["cx"], arrays["cz"], self.scene.bounds,
+                    tiles=n_workers * TILES_PER_WORKER, runs=n_workers, parallel_map=pool.map,
+                )  # fmt: skip
+
+                def run(tile: Tile, arrays=arrays, out=out, p=p) -> None:
+                    if len(tile):
+                        self.launch(arrays, out, p, order=tile.order(dev))
+                        report(len(tile))
+
+                list(pool.map(run, cut))
+
+    def _fleet_views(self, fleet: Fleet, start: int, stop: int) -> dict[str, wp.array]:
+        """CPU arrays of vehicles [start, stop): views of the fleet's float32 columns (no
+        copies) and the pitch/roll limits in radians."""
+        dev = self.device
+        arrays = {
+            k: wp.array(fleet.field(k, start, stop), dtype=float, device=dev, copy=False)
+            for k in FLEET_FIELDS
+        }
+        for k in ("max_pitch", "max_roll"):
+            rad = np.radians(fleet.field(k + "_deg", start, stop)).astype(np.float32)
+            arrays[k] = wp.array(rad, dtype=float, device=dev)
+        return arrays
 
     def _run_cuda(self, fleet: Fleet, prev, result: Result, chunk: int, report) -> None:
         n = len(fleet)

@@ -10,6 +10,14 @@ from .kernels.morton import morton_keys_kernel
 SORT_MIN_COUNT = 8192
 
 
+def morton_scale(bounds: tuple[tuple[float, float], tuple[float, float]]) -> tuple[float, ...]:
+    """``(x0, z0, inv_cell)`` of ``morton_code``: the grid origin [m] and cells per metre that
+    spread ``bounds`` ``((xmin, zmin), (xmax, zmax))`` over the codes' 15 bits per axis."""
+    (x0, z0), (x1, z1) = bounds
+    extent = max(x1 - x0, z1 - z0, 1e-6)
+    return float(x0), float(z0), 32767.0 / extent
+
+
 def morton_order(
     x: wp.array,
     z: wp.array,
@@ -28,16 +36,14 @@ def morton_order(
     """
     n = x.shape[0]
     dev = x.device
-    (x0, z0), (x1, z1) = bounds
-    extent = max(x1 - x0, z1 - z0, 1e-6)
-    inv_cell = 32767.0 / extent
+    x0, z0, inv_cell = morton_scale(bounds)
     if scratch is None or scratch[0].shape[0] < 2 * n:
         scratch = (wp.empty(2 * n, dtype=int, device=dev), wp.empty(2 * n, dtype=int, device=dev))
     keys, order = scratch
     wp.launch(
         morton_keys_kernel,
         dim=n,
-        inputs=[x, z, float(x0), float(z0), float(inv_cell)],
+        inputs=[x, z, x0, z0, inv_cell],
         outputs=[keys, order],
         device=dev,
     )

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from queue import Empty, SimpleQueue
 from typing import Any
 
 import numpy as np
@@ -57,6 +58,13 @@ ROUTE_FIELDS = (
 DEFAULT_CHUNK_ROUTES = {"cpu": 1 << 18, "cuda": 1 << 22}
 #: Default steps per launch: the progress bar moves between launches.
 DEFAULT_CHUNK_STEPS = 50
+
+#: Route shards per CPU worker thread, taken as threads come free (load balance); 1 = one
+#: shard a thread (what benchmarks/cpu_scaling.py compares against).
+SHARDS_PER_WORKER = 4
+#: Fewest route-steps worth a shard (a shard costs about 1 ms of copies and launches).
+MIN_SHARD_ROUTE_STEPS = 50_000
+
 #: Trajectory memory limit [bytes] unless ``max_record_bytes`` says otherwise.
 DEFAULT_MAX_RECORD_BYTES = 2 << 30
 #: Bytes per recorded trajectory point: cx, cz, y, pitch, roll float32 + blocked uint8.
@@ -564,15 +572,20 @@ def sweep(
     for kernel in (init_kernel, sweep_kernel, advance_kernel):
         wp.load_module(kernel.module, device=dev)
 
-    bounds = shard_bounds(n, chunk, n_workers)
+    bounds = shard_bounds(n, chunk, n_workers * _shards_per_worker(n * steps, n_workers))
     bar, report = _progress(progress, n * steps)
     start_time = time.perf_counter()
     try:
         if n_workers > 1 and len(bounds) > 1:
-            groups = [bounds[w::n_workers] for w in range(n_workers)]
-            groups = [g for g in groups if g]
-            with ThreadPoolExecutor(len(groups)) as pool:
-                list(pool.map(lambda g: _Runner(plan, host, g).run(report), groups))
+            # Threads take shards as they come free (a blocked route ends early, so shards
+            # differ in cost); each thread keeps one runner's buffers.
+            queue = SimpleQueue()
+            for b in bounds:
+                queue.put(b)
+            threads = min(n_workers, len(bounds))
+            with ThreadPoolExecutor(threads) as pool:
+                list(pool.map(lambda _: _Runner(plan, host, bounds).run_queue(queue, report),
+                              range(threads)))  # fmt: skip
         elif bounds:
             _Runner(plan, host, bounds).run(report)
         wp.synchronize_device(dev)
@@ -584,6 +597,14 @@ def sweep(
 
 
 # -- implementation ----------------------------------------------------------------------------
+
+
+def _shards_per_worker(route_steps: int, n_workers: int) -> int:
+    """Shards per CPU thread: up to ``SHARDS_PER_WORKER`` while each keeps
+    ``MIN_SHARD_ROUTE_STEPS`` of work."""
+    if n_workers <= 1:
+        return 1
+    return max(1, min(SHARDS_PER_WORKER, route_steps // (n_workers * MIN_SHARD_ROUTE_STEPS)))
 
 
 @dataclass
@@ -706,6 +727,15 @@ class _Runner:
 
     def run(self, report: Callable[[int], None]) -> None:
         for start, stop in self.bounds:
+            self._run_shard(start, stop, report)
+
+    def run_queue(self, queue: SimpleQueue, report: Callable[[int], None]) -> None:
+        """Run shards taken from ``queue`` until it is empty (one of several threads)."""
+        while True:
+            try:
+                start, stop = queue.get_nowait()
+            except Empty:
+                return
             self._run_shard(start, stop, report)
 
     def _run_shard(self, start: int, stop: int, report: Callable[[int], None]) -> None:

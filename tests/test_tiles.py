@@ -1,0 +1,108 @@
+"""Spatial tiles for CPU worker threads (warp_terrain/tiles.py) and the evaluate path using them."""
+
+from __future__ import annotations
+
+import importlib
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+import warp as wp
+
+import warp_terrain as wt
+from warp_terrain.ordering import morton_scale
+from warp_terrain.tiles import spatial_tiles
+
+evaluate_module = importlib.import_module("warp_terrain.evaluate")
+
+BOUNDS = ((0.0, 0.0), (100.0, 100.0))
+
+
+def morton_keys(x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Independent numpy Morton codes (15 bits per axis, x in the even bits)."""
+    x0, z0, inv_cell = morton_scale(BOUNDS)
+    ix = np.clip((x - x0) * inv_cell, 0, 32767).astype(np.int64)
+    iz = np.clip((z - z0) * inv_cell, 0, 32767).astype(np.int64)
+    key = np.zeros_like(ix)
+    for b in range(15):
+        key |= ((ix >> b) & 1) << (2 * b) | ((iz >> b) & 1) << (2 * b + 1)
+    return key
+
+
+def cut(x: np.ndarray, z: np.ndarray, tiles: int, runs: int):
+    xs = wp.array(x.astype(np.float32), dtype=float, device="cpu")
+    zs = wp.array(z.astype(np.float32), dtype=float, device="cpu")
+    with ThreadPoolExecutor(runs) as pool:
+        return spatial_tiles(xs, zs, BOUNDS, tiles=tiles, runs=runs, parallel_map=pool.map)
+
+
+@pytest.mark.parametrize("n, tiles, runs", [(50_000, 12, 3), (9_999, 7, 2), (100, 4, 4)])
+def test_tiles_partition_the_batch_into_equal_morton_ranges(n, tiles, runs):
+    rng = np.random.default_rng(n)
+    x, z = rng.uniform(0, 100, n), rng.uniform(0, 100, n)
+    keys = morton_keys(x.astype(np.float32), z.astype(np.float32))
+    result = cut(x, z, tiles, runs)
+    orders = [t.order("cpu").numpy() for t in result]
+    assert len(result) == tiles
+    # every vehicle exactly once
+    np.testing.assert_array_equal(np.sort(np.concatenate(orders)), np.arange(n))
+    # each tile in Morton order, and the tiles are consecutive key ranges
+    for o in orders:
+        assert (np.diff(keys[o]) >= 0).all()
+    nonempty = [o for o in orders if len(o)]
+    for a, b in zip(nonempty[:-1], nonempty[1:], strict=True):
+        assert keys[a].max() <= keys[b].min()
+    # about equal sizes (regular sampling: within n / (samples per run) of n / tiles)
+    sizes = np.array([len(o) for o in orders])
+    assert abs(sizes - n / tiles).max() <= max(0.15 * n / tiles, 2 * n / (256 * runs) + runs)
+
+
+def test_vehicles_at_one_spot_still_split_evenly():
+    """Equal Morton keys are told apart by input index, so one spot still fills every tile."""
+    n = 40_000
+    result = cut(np.full(n, 37.0), np.full(n, 61.0), tiles=8, runs=4)
+    sizes = [len(t) for t in result]
+    assert max(sizes) - min(sizes) <= n // 50, sizes
+
+
+def fleet_with_limits(n: int, seed: int) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    scene = wt.Scene.load("ridge_and_crater")
+    (x0, z0), (x1, z1) = scene.bounds
+    return {
+        "cx": rng.uniform(x0 - 5, x1 + 5, n),  # some off the terrain
+        "cz": rng.uniform(z0 - 5, z1 + 5, n),
+        "heading_deg": rng.uniform(0, 360, n),
+        "length": rng.uniform(4.0, 9.0, n),
+        "width": rng.uniform(2.5, 3.6, n),
+        "clearance": rng.uniform(0.2, 0.6, n),
+        "max_pitch_deg": rng.uniform(5, 40, n),
+        "max_roll_deg": 25.0,
+    }
+
+
+def test_tiled_threads_match_one_thread_bit_for_bit():
+    """The tiled CPU path (workers > 1, Morton sort on) against one thread, with per-vehicle
+    pitch limits, a shared roll limit and a previous pose, over several chunks."""
+    scene = wt.Scene.load("ridge_and_crater")
+    n = 30_000
+    fleet = fleet_with_limits(n, seed=4)
+    previous = np.random.default_rng(5).uniform(0.0, 2.0, (n, 4))
+    ev = wt.Evaluator(scene, device="cpu")
+    assert ev._tiles_pay(n, 3)
+    base = ev.evaluate(fleet, previous=previous, workers=1)
+    for kw in (dict(workers=3), dict(workers=2, chunk_size=17_000)):
+        other = ev.evaluate(fleet, previous=previous, **kw)
+        for field in ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature"):
+            np.testing.assert_array_equal(getattr(other, field), getattr(base, field), str(kw))
+    assert (base.status == wt.Status.TOO_STEEP).any() and (base.status == wt.Status.NO_GROUND).any()
+
+
+def test_tiles_are_used_only_where_they_pay(monkeypatch):
+    scene = wt.Scene.load("ridge_and_crater")
+    ev = wt.Evaluator(scene, device="cpu")
+    assert ev._tiles_pay(100_000, 4)
+    assert not ev._tiles_pay(20_000, 4)  # under two MIN_SHARDs a worker
+    assert not wt.Evaluator(scene, device="cpu", sort=False)._tiles_pay(100_000, 4)
+    monkeypatch.setattr(evaluate_module, "TILES_PER_WORKER", 0)
+    assert not ev._tiles_pay(100_000, 4)

@@ -1,0 +1,129 @@
+"""Spatial tiles for CPU worker threads: a batch cut into Morton-key ranges of about equal size.
+
+Warp's CPU backend runs a launch on one thread, so a CPU batch is split among threads. Cut by
+*input* range, every shard of a scattered fleet is a sparse sample of the whole terrain, and each
+thread's consecutive vehicles share few BVH nodes in cache. Cut by *space*, each thread walks a
+compact patch as densely as one thread walking the whole batch.
+
+The cut is parallel sorting by regular sampling (PSRS), so no step is serial over the batch:
+
+1. each of ``runs`` input ranges is Morton-sorted on its own thread (Warp's CPU radix sort
+   releases the GIL);
+2. evenly spaced samples of the sorted runs give ``tiles - 1`` splitters (tiny, serial);
+3. tile t is the union over runs of the vehicles between splitters t - 1 and t, re-sorted on the
+   thread that evaluates it.
+
+Ties in the Morton key (many vehicles at one spot) are broken by input index, so a fleet of
+configurations at a single point still splits into equal tiles.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from .kernels.morton import morton_keys_kernel
+from .ordering import morton_scale
+from .shards import shard_bounds
+
+#: Samples taken from each sorted run to choose the splitters (PSRS's regular sample).
+SAMPLES_PER_RUN = 256
+
+
+@dataclass
+class Tile:
+    """The vehicles of one tile as pieces of the sorted runs.
+
+    Attributes:
+        pieces: ``(keys, index)`` int32 pairs, one per run, each sorted by (key, index);
+            ``index`` counts from the batch's first vehicle.
+    """
+
+    pieces: list[tuple[np.ndarray, np.ndarray]]
+
+    def __len__(self) -> int:
+        return sum(len(k) for k, _ in self.pieces)
+
+    def order(self, device) -> wp.array:
+        """(m,) int32 Morton processing order of the tile's vehicles (sorted on this thread)."""
+        m = len(self)
+        keys = wp.empty(2 * m, dtype=int, device=device)
+        index = wp.empty(2 * m, dtype=int, device=device)
+        keys.numpy()[:m] = np.concatenate([k for k, _ in self.pieces])
+        index.numpy()[:m] = np.concatenate([i for _, i in self.pieces])
+        wp.utils.radix_sort_pairs(keys, index, m)
+        return index[:m]
+
+
+def sorted_run(x: wp.array, z: wp.array, bounds, start: int, stop: int) -> tuple[np.ndarray, ...]:
+    """Step 1 for points [start, stop) of the CPU arrays ``x``, ``z`` (float32 [m]).
+
+    Returns:
+        ``(keys, index, rank)``: int32 Morton keys and batch indices sorted by (key, index), and
+        the int64 ``key << 32 | index`` they are sorted by.
+    """
+    m = stop - start
+    x0, z0, inv_cell = morton_scale(bounds)
+    keys = wp.empty(2 * m, dtype=int, device=x.device)
+    index = wp.empty(2 * m, dtype=int, device=x.device)
+    wp.launch(
+        morton_keys_kernel,
+        dim=m,
+        inputs=[x[start:stop], z[start:stop], x0, z0, inv_cell],
+        outputs=[keys, index],
+        device=x.device,
+    )
+    wp.utils.radix_sort_pairs(keys, index, m)  # stable: equal keys keep index order
+    k = keys.numpy()[:m].copy()
+    i = index.numpy()[:m] + np.int32(start)
+    return k, i, (k.astype(np.int64) << 32) | i
+
+
+def spatial_tiles(
+    x: wp.array,
+    z: wp.array,
+    bounds,
+    tiles: int,
+    runs: int,
+    parallel_map: Callable[[Callable, Iterable], Iterable],
+) -> list[Tile]:
+    """Cut the n points of CPU arrays ``x``, ``z`` into ``tiles`` Morton-key ranges.
+
+    Args:
+        x, z: (n,) float32 CPU arrays [m] (vehicle centres).
+        bounds: ``((xmin, zmin), (xmax, zmax))`` the Morton codes are quantised over [m].
+        tiles: number of tiles (about n / tiles points each, exactly so for distinct points).
+        runs: input ranges sorted concurrently in step 1 (one per worker thread).
+        parallel_map: ``ThreadPoolExecutor.map`` or ``map``.
+
+    Returns:
+        ``tiles`` tiles (some may be empty) that together hold every index of ``range(n)`` once.
+    """
+    n = x.shape[0]
+    ranges = shard_bounds(n, n, runs)
+    sorted_runs = list(parallel_map(lambda r: sorted_run(x, z, bounds, *r), ranges))  # step 1
+    sample = np.sort(
+        np.concatenate(
+            [
+                rank[np.linspace(0, len(rank) - 1, SAMPLES_PER_RUN).round().astype(int)]
+                for _, _, rank in sorted_runs
+            ]
+        )
+    )
+    splitters = sample[(np.arange(1, tiles) * len(sample)) // tiles]  # step 2
+    cuts = [
+        np.concatenate([[0], np.searchsorted(rank, splitters), [len(rank)]])
+        for _, _, rank in sorted_runs
+    ]
+    return [
+        Tile(
+            [
+                (k[c[t] : c[t + 1]], i[c[t] : c[t + 1]])
+                for (k, i, _), c in zip(sorted_runs, cuts, strict=True)
+            ]
+        )
+        for t in range(tiles)
+    ]  # step 3's pieces
