@@ -6,7 +6,8 @@ Warp's CPU backend runs a launch on one thread (and releases the GIL); warp_terr
 batch across ``workers`` threads: evaluate by spatial tiles (warp_terrain/tiles.py), sweep by
 route shards taken from a queue. ``--compare`` also times the earlier splits (input ranges;
 one sweep shard a thread) in the same run. Median of repeats after a warm-up; results are
-checked to be identical to the first row's (speed-ups are against it: 1 worker).
+checked to be identical to the first row's (speed-ups are against it: 1 worker). ``--ceiling``
+first times an arithmetic-only kernel on the same thread counts: the machine's own limit.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import importlib
 import os
 import statistics
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import warp as wp
@@ -38,6 +40,40 @@ def median_time(fn, repeats: int):
     return statistics.median(times), out
 
 
+@wp.kernel
+def busy_kernel(iterations: int, out: wp.array(dtype=float)):
+    """Arithmetic only (a dependent multiply-add chain): no memory traffic to share."""
+    i = wp.tid()
+    x = float(i) * 1.0e-6
+    for _ in range(iterations):
+        x = x * 0.999 + 0.5
+    out[i] = x
+
+
+def arithmetic_ceiling(workers: list[int], repeats: int) -> None:
+    """Speed-up of a kernel that shares nothing between cores but the clock: what the machine
+    itself allows W threads (all-core clocks, SMT, other tenants)."""
+    n, iterations = 1 << 20, 400
+    out = wp.empty(n, dtype=float, device="cpu")
+
+    def run(w: int) -> None:
+        bounds = np.linspace(0, n, w + 1).astype(int)
+
+        def shard(k: int) -> None:
+            a, b = int(bounds[k]), int(bounds[k + 1])
+            wp.launch(busy_kernel, dim=b - a, inputs=[iterations], outputs=[out[a:b]], device="cpu")
+
+        with ThreadPoolExecutor(w) as pool:
+            list(pool.map(shard, range(w)))
+
+    print("\n| workers | arithmetic-only kernel speed-up (the machine's ceiling) |\n|---|---|")
+    base = None
+    for w in workers:
+        t, _ = median_time(lambda w=w: run(w), repeats)
+        base = base or t
+        print(f"| {w} | {base / t:.2f} |", flush=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="proving_ground")
@@ -51,8 +87,13 @@ def main(argv=None) -> int:
         action="store_true",
         help="also time the earlier splits: evaluate by input range, one sweep shard a thread",
     )
+    ap.add_argument(
+        "--ceiling", action="store_true", help="also time an arithmetic-only kernel's scaling"
+    )
     a = ap.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
+    if a.ceiling:
+        arithmetic_ceiling(a.workers, a.repeats)
     scene = wt.Scene.load(a.scene)
     fleet = bench.random_fleet(scene, a.vehicles)
     routes = wt.Routes.random(scene, a.routes, seed=0)

@@ -3,7 +3,8 @@
     python -m benchmarks.gpu_diagnose --device cuda:0 [--vehicles 1000000] [--quick] [--out DIR]
 
 Times (median of repeats after a warm-up, synchronised): ``Evaluator.launch`` one kernel and
-five passes (with per-kernel GPU times of one five-pass launch), and unless ``--quick``: the
+multi-pass (with the GPU times of every kernel, copy and library call of one multi-pass
+launch), and unless ``--quick``: the
 Morton sort alone, the one kernel alone at several block sizes and without features, the four
 corner rays per vehicle in one thread or four (pass 1); then ``bench.bench_evaluate``'s rows
 and bare-ray bound. On CUDA it also prints each kernel's registers and local memory (through
@@ -128,10 +129,13 @@ def main(argv=None) -> int:
     reference = {k: getattr(out, k).numpy().copy() for k in OUTPUT_FIELDS}
 
     def mismatch():
-        return {
-            k: int(np.sum(~np.isclose(getattr(out, k).numpy(), reference[k], equal_nan=True)))
-            for k in OUTPUT_FIELDS
-        }
+        """Per output: (elements not bit-equal, largest absolute difference)."""
+        found = {}
+        for k in OUTPUT_FIELDS:
+            got, ref = getattr(out, k).numpy().astype(float), reference[k].astype(float)
+            differ = ~((got == ref) | (np.isnan(got) & np.isnan(ref)))
+            found[k] = (int(differ.sum()), float(np.abs(got - ref)[differ].max(initial=0.0)))
+        return found
 
     order = wp.clone(morton_order(arrays["cx"], arrays["cz"], scene.bounds))
     empty_vec4 = wp.empty(0, dtype=wp.vec4, device=dev)
@@ -165,7 +169,7 @@ def main(argv=None) -> int:
     mismatches = {"multipass": mismatch()}
     print("multipass vs one kernel, mismatching elements:", mismatches, flush=True)
     if dev.is_cuda:  # per-kernel GPU times of one multipass launch
-        wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+        wp.timing_begin(cuda_filter=wp.TIMING_ALL)
         ev_pass.launch(arrays, out, scratch=scratch_pass)
         wp.timing_print(wp.timing_end())
     if not a.quick:

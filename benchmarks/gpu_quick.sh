@@ -12,5 +12,5 @@ timeout 40 python3 -m pytest -q -p no:cacheprovider -x -k "cuda and (multipass o
   tests/test_evaluate.py 2>&1 | tail -4 | tee "$OUT/tests.txt"
 if [ "${CPU_SCALING:-0}" = 1 ]; then
   timeout 150 python3 -m benchmarks.cpu_scaling --workers 1 4 16 --vehicles 1000000 --routes 8000 \
-    --steps 200 --compare 2>&1 | tee "$OUT/cpu_scaling.txt"
+    --steps 200 --compare --ceiling 2>&1 | tee "$OUT/cpu_scaling.txt"
 fi

@@ -1,23 +1,26 @@
-"""The tables of kernels/evaluate.py as five passes that keep a GPU busy (the CUDA default).
+"""The tables of kernels/evaluate.py as four passes that keep a GPU busy (the CUDA default).
 
 One thread per vehicle with every ray inside it leaves a GPU idle: the < 1% of vehicles on a
 ridge or crater cast up to 4 + 4 K rays one after another (a long serial chain while the rest
 of the chip waits), and their table code makes every thread heavy. Measured on the H100
 (benchmarks/RESULTS.md): 2.2 ms per 1 M vehicles for the table kernel, 1.4 ms of it the special
-vehicles. So (host side: ``warp_terrain.evaluate.Evaluator``; thread t handles vehicle
-``order[t]``, the Morton order):
+vehicles. So (host side: ``warp_terrain.evaluate.Evaluator``):
 
-1. :func:`corner_rays_kernel` — SPEC §1, §2: the four corner rays, four threads per vehicle.
-2. :func:`special_flags_kernel` — SPEC §7: each vehicle's governing feature, and which run a
-   table; a scan and
-   :func:`compact_kernel` list them (in processing order, so still spatially coherent).
+1. :func:`corner_rays_kernel` — SPEC §1, §2: the four corner rays, four threads per vehicle,
+   in the Morton order ``order`` (neighbouring threads, neighbouring rays).
+2. :func:`ordinary_kernel` — SPEC §7 for every vehicle, in input order; the vehicles no feature
+   governs finish here (SPEC §2 NO_GROUND or §4, then §9, §8). No rays, so no need for spatial
+   order, and every read and write is coalesced (on the H100 the same kernel in Morton order
+   spent 0.72 ms per 1 M vehicles scattering its nine outputs). The flagged rest is listed in
+   Morton order by :func:`flags_in_order_kernel`, a scan and :func:`compact_kernel`.
 3. :func:`sample_rays_kernel` — SPEC §3: every obstruction sample of the listed vehicles,
    one thread per ray, into ``sample_heights`` (layout: ``tables.pair_sample_point``).
-4. :func:`ordinary_kernel` — SPEC §4, §8, §9 for the vehicles no feature governs.
-5. :func:`special_kernel` — SPEC §5, §6, §8, §9 for the listed vehicles, reading the samples.
+4. :func:`special_kernel` — SPEC §5, §6, §8, §9 for the listed vehicles, reading the samples.
 
-Every vehicle runs the same ``wp.func`` steps as in :func:`~.evaluate.evaluate_kernel`, so
-results are bit for bit the same (tests/test_evaluate.py).
+Per-vehicle buffers (corner heights, governing feature, flag) are indexed by input index.
+Every vehicle runs the same ``wp.func`` steps as in :func:`~.evaluate.evaluate_kernel`: on the
+CPU results are bit for bit the same; on CUDA the compiler contracts the same expressions
+differently in different kernels, so floats agree to rounding (tests/test_evaluate.py).
 """
 
 import warp as wp
@@ -48,6 +51,15 @@ def corners_of(v: Vehicle) -> Footprint:
     return vehicle_corners(v.c, v.heading, v.length, v.width, v.clearance)
 
 
+@wp.func
+def runs_special_table(feature: int, g: wp.vec4) -> bool:
+    """Is the vehicle left to pass 4: a feature governs it (SPEC §7) and all four corner rays
+    hit (a §2 NO_GROUND vehicle runs no table)?"""
+    return feature >= 0 and not (
+        wp.isnan(g[0]) or wp.isnan(g[1]) or wp.isnan(g[2]) or wp.isnan(g[3])
+    )
+
+
 @wp.kernel
 def corner_rays_kernel(
     # Terrain:
@@ -58,51 +70,88 @@ def corner_rays_kernel(
     fleet: FleetArrays,
     order: wp.array(dtype=int),  # processing order, or empty for identity
     # Out:
-    corner_heights_out: wp.array2d(dtype=float),  # (V, 4), row t = vehicle order[t]
+    corner_heights_out: wp.array2d(dtype=float),  # (V, 4), row i = vehicle i
 ):
-    """Pass 1: thread ``4 t + k`` casts corner k of vehicle ``order[t]`` into row t."""
+    """Pass 1: thread ``4 t + k`` casts corner k of vehicle ``order[t]``."""
     tid = wp.tid()
     t = tid >> 2
     k = tid & 3
-    fp = corners_of(vehicle_at(fleet, vehicle_index(order, t)))
+    i = vehicle_index(order, t)
+    fp = corners_of(vehicle_at(fleet, i))
     ground = make_ground(mesh, top, depth, 0.0, 0)
-    corner_heights_out[t, k] = ray_height(ground, fp.px[k], fp.pz[k])
+    corner_heights_out[i, k] = ray_height(ground, fp.px[k], fp.pz[k])
 
 
 @wp.kernel
-def special_flags_kernel(
+def ordinary_kernel(
+    # Terrain:
+    mesh: wp.uint64,
+    top: float,
+    depth: float,
     features: wp.array(dtype=FeatureParams),
     feature_grid: FeatureGrid,
+    # Options:
+    tol: float,
+    samples: int,
+    hull_grid: int,
+    # Vehicles:
     fleet: FleetArrays,
-    order: wp.array(dtype=int),
+    previous: wp.array(dtype=wp.vec4),
+    visit: wp.array(dtype=int),  # the vehicles to run, or empty for all in input order
     corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
-    # Out (row t = vehicle order[t]):
+    # Out:
     governing_out: wp.array(dtype=int),  # (V,) SPEC §7 governing feature, or -1
-    special_out: wp.array(dtype=int),  # (V,) 1: governed and on the ground (runs a table)
+    special_out: wp.array(dtype=int),  # (V,) 1: left to pass 4
+    out: Outputs,
 ):
-    """Pass 2: SPEC §7 per processing position (§2 NO_GROUND vehicles run no table)."""
+    """Pass 2: SPEC §7 for vehicle i; unless a feature governs it, SPEC §2 NO_GROUND or §4
+    normal terrain, then §9 and §8."""
+    i = vehicle_index(visit, wp.tid())
+    v = vehicle_at(fleet, i)
+    feature = governing_feature(features, feature_grid, v.c[0], v.c[1])  # §7
+    fp = corners_of(v)
+    fp.g = corner_heights[i]
+    governing_out[i] = feature
+    if runs_special_table(feature, fp.g):  # §5, §6: pass 4
+        special_out[i] = 1
+        return
+    special_out[i] = 0
+    ground = make_ground(mesh, top, depth, tol, samples)
+    st = start_state()
+    if missed_ground(fp):  # §2
+        st.status = STATUS_NO_GROUND
+    else:  # §4
+        st = settle(fp, st)
+    st, angles = legality_extensions(
+        ground, fp, st, hull_grid, v.length, v.width, v.max_pitch, v.max_roll
+    )  # §9
+    store_result(i, st, BRANCH_NORMAL, feature, angles, v.length, v.width, previous, out)
+
+
+@wp.kernel
+def flags_in_order_kernel(
+    special: wp.array(dtype=int),  # (V,) flags of pass 2, by vehicle
+    order: wp.array(dtype=int),  # processing order (not empty)
+    # Out:
+    flags_out: wp.array(dtype=int),  # (n,) the flags in processing order
+):
+    """Pass 2b: the flags in Morton order, so that the list of flagged vehicles is too."""
     t = wp.tid()
-    c = vehicle_at(fleet, vehicle_index(order, t)).c
-    feature = governing_feature(features, feature_grid, c[0], c[1])
-    g = corner_heights[t]
-    special = 0
-    if feature >= 0 and not (wp.isnan(g[0]) or wp.isnan(g[1]) or wp.isnan(g[2]) or wp.isnan(g[3])):
-        special = 1
-    governing_out[t] = feature
-    special_out[t] = special
+    flags_out[t] = special[order[t]]
 
 
 @wp.kernel
 def compact_kernel(
-    special: wp.array(dtype=int),  # (V,) flags of pass 2
-    rows: wp.array(dtype=int),  # (V,) inclusive scan of ``special``
+    flags: wp.array(dtype=int),  # (n,) flags in processing order
+    rows: wp.array(dtype=int),  # (n,) inclusive scan of ``flags``
+    order: wp.array(dtype=int),  # processing order, or empty for identity
     # Out:
-    special_list_out: wp.array(dtype=int),  # (S,) processing positions of the flagged vehicles
+    special_list_out: wp.array(dtype=int),  # (S,) the flagged vehicles, in processing order
 ):
-    """Pass 2b: flagged position t goes to ``special_list_out[rows[t] - 1]`` (order kept)."""
+    """Pass 2c: flagged position t lists its vehicle at ``special_list_out[rows[t] - 1]``."""
     t = wp.tid()
-    if special[t] != 0:
-        special_list_out[rows[t] - 1] = t
+    if flags[t] != 0:
+        special_list_out[rows[t] - 1] = vehicle_index(order, t)
 
 
 @wp.kernel
@@ -114,8 +163,7 @@ def sample_rays_kernel(
     samples: int,  # K
     # Vehicles:
     fleet: FleetArrays,
-    order: wp.array(dtype=int),
-    special_list: wp.array(dtype=int),  # (S,) processing positions
+    special_list: wp.array(dtype=int),  # (S,) vehicle indices
     first_row: int,  # launches of more than 2^31 threads are split by rows
     # Out:
     sample_heights_out: wp.array2d(dtype=float),  # (S, 4 K)
@@ -129,50 +177,10 @@ def sample_rays_kernel(
     pair = column // samples
     j = column - pair * samples + 1
     r = first_row + local_row
-    fp = corners_of(vehicle_at(fleet, vehicle_index(order, special_list[r])))
+    fp = corners_of(vehicle_at(fleet, special_list[r]))
     p = pair_sample_point(fp, pair, j, samples)
     ground = make_ground(mesh, top, depth, 0.0, 0)
     sample_heights_out[r, column] = ray_height(ground, p[0], p[1])
-
-
-@wp.kernel
-def ordinary_kernel(
-    # Terrain:
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
-    # Options:
-    tol: float,
-    samples: int,
-    hull_grid: int,
-    # Vehicles:
-    fleet: FleetArrays,
-    previous: wp.array(dtype=wp.vec4),
-    order: wp.array(dtype=int),
-    corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
-    governing: wp.array(dtype=int),  # (V,) from pass 2
-    special: wp.array(dtype=int),  # (V,) flags of pass 2: those are left to pass 5
-    # Out:
-    out: Outputs,
-):
-    """Pass 4: SPEC §2 NO_GROUND or §4 normal terrain, then §9 and §8, for unflagged vehicles."""
-    t = wp.tid()
-    if special[t] != 0:
-        return
-    i = vehicle_index(order, t)
-    v = vehicle_at(fleet, i)
-    fp = corners_of(v)
-    fp.g = corner_heights[t]
-    ground = make_ground(mesh, top, depth, tol, samples)
-    st = start_state()
-    if missed_ground(fp):  # §2
-        st.status = STATUS_NO_GROUND
-    else:  # §4
-        st = settle(fp, st)
-    st, angles = legality_extensions(
-        ground, fp, st, hull_grid, v.length, v.width, v.max_pitch, v.max_roll
-    )  # §9
-    store_result(i, st, BRANCH_NORMAL, governing[t], angles, v.length, v.width, previous, out)
 
 
 @wp.kernel
@@ -189,7 +197,6 @@ def special_kernel(
     # Vehicles:
     fleet: FleetArrays,
     previous: wp.array(dtype=wp.vec4),
-    order: wp.array(dtype=int),
     corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
     governing: wp.array(dtype=int),  # (V,) from pass 2
     special_list: wp.array(dtype=int),  # (S,) from pass 2
@@ -197,15 +204,14 @@ def special_kernel(
     # Out:
     out: Outputs,
 ):
-    """Pass 5: SPEC §5 or §6 for listed vehicle r (samples from row r), then §9 and §8."""
+    """Pass 4: SPEC §5 or §6 for listed vehicle r (samples from row r), then §9 and §8."""
     r = wp.tid()
-    t = special_list[r]
-    i = vehicle_index(order, t)
+    i = special_list[r]
     v = vehicle_at(fleet, i)
     fp = corners_of(v)
-    fp.g = corner_heights[t]
+    fp.g = corner_heights[i]
     ground = with_sample_heights(make_ground(mesh, top, depth, tol, samples), sample_heights, r)
-    feature = governing[t]  # §7, pass 2
+    feature = governing[i]  # §7, pass 2
     st, branch = special_table(ground, features, fp, feature, v.heading)  # §5, §6
     st, angles = legality_extensions(
         ground, fp, st, hull_grid, v.length, v.width, v.max_pitch, v.max_roll

@@ -96,6 +96,12 @@ def test_tiled_threads_match_one_thread_bit_for_bit():
         for field in ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature"):
             np.testing.assert_array_equal(getattr(other, field), getattr(base, field), str(kw))
     assert (base.status == wt.Status.TOO_STEEP).any() and (base.status == wt.Status.NO_GROUND).any()
+    # the multi-pass launch over a tile visits just the tile's vehicles
+    passes = wt.Evaluator(scene, device="cpu", multipass=True).evaluate(
+        fleet, previous=previous, workers=3
+    )
+    for field in ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature"):
+        np.testing.assert_array_equal(getattr(passes, field), getattr(base, field), field)
 
 
 def test_tiles_are_used_only_where_they_pay(monkeypatch):

@@ -100,30 +100,34 @@ class PassBuffers:
     """Working arrays of the multi-pass launch (kernels/pipeline.py) for ``capacity`` vehicles.
 
     Attributes:
-        corner_heights: pass 1 output, float32 (capacity, 4), rows in processing order.
-        governing: pass 2 governing feature per row, int32 (capacity,).
-        special: pass 2 flags, int32 (capacity,); rows: their inclusive scan, int32 (capacity,).
-        special_list: processing positions of the flagged vehicles, int32 (capacity,).
+        corner_heights: pass 1 output, float32 (capacity, 4), row i = vehicle i.
+        governing: pass 2 governing feature of vehicle i, int32 (capacity,).
+        special: pass 2 flag of vehicle i, int32 (capacity,).
+        flags, rows: the flags in processing order and their inclusive scan, int32 (capacity,).
+        special_list: the flagged vehicles in processing order, int32 (capacity,).
         sample_heights: pass 3 output, float32 (S, 4 K); grows to the largest S seen.
     """
 
     corner_heights: wp.array
     governing: wp.array
     special: wp.array
+    flags: wp.array
     rows: wp.array
     special_list: wp.array
     sample_heights: wp.array
 
     @classmethod
     def allocate(cls, capacity: int, device) -> PassBuffers:
+        ints = ("governing", "special", "flags", "rows", "special_list")
         return cls(
             corner_heights=wp.empty((capacity, 4), dtype=float, device=device),
-            governing=wp.empty(capacity, dtype=int, device=device),
-            special=wp.empty(capacity, dtype=int, device=device),
-            rows=wp.empty(capacity, dtype=int, device=device),
-            special_list=wp.empty(capacity, dtype=int, device=device),
+            **{k: wp.empty(capacity, dtype=int, device=device) for k in ints},
             sample_heights=wp.empty((0, 0), dtype=float, device=device),
         )
+
+    @property
+    def capacity(self) -> int:
+        return self.special.shape[0]
 
 
 @dataclass
@@ -162,11 +166,11 @@ class Evaluator:
         hull_check: SPEC §9 hull check on a ``hull_grid`` x ``hull_grid`` lattice.
         sort: process vehicles in Morton order of their centres (``None``: for large batches).
         bvh: terrain BVH constructor (see :func:`warp_terrain.device_scene.device_scene`).
-        multipass: run the tables as the five passes of kernels/pipeline.py (corner rays four
-            threads per vehicle; obstruction samples of feature-governed vehicles one thread
-            per ray; then the ordinary and the special vehicles apart) instead of one kernel.
-            ``None``: on CUDA, where it is faster; one kernel on the CPU. Results never depend
-            on it.
+        multipass: run the tables as the four passes of kernels/pipeline.py (corner rays four
+            threads per vehicle in Morton order; the vehicles no feature governs in input
+            order; obstruction samples of the others one thread per ray; then their tables)
+            instead of one kernel. ``None``: on CUDA, where it is faster; one kernel on the
+            CPU. Results never depend on it (on CUDA: up to float rounding, ~1e-5 m).
     """
 
     def __init__(
@@ -218,13 +222,14 @@ class Evaluator:
                 order (no sort here), writing their rows of ``out``. Concurrent callers may
                 share ``fleet`` and ``out`` when their orders are disjoint.
         """
-        n = out.y.shape[0] if order is None else order.shape[0]
+        subset = order is not None
+        n = order.shape[0] if subset else out.y.shape[0]
         if n == 0:
             return out
         if scratch is None or scratch.capacity < n:
             scratch = Scratch.allocate(n, self.device)
         use_sort = (n >= SORT_MIN_COUNT) if self.sort is None else self.sort
-        if order is None:
+        if not subset:
             order = self._empty_int
             if use_sort and n > 1 and fleet["cx"].shape[0] == n and fleet["cz"].shape[0] == n:
                 order = morton_order(
@@ -237,7 +242,9 @@ class Evaluator:
         prev = self._empty_vec4 if previous is None else previous
         outputs = [out.kernel_outputs()]
         if self.multipass:
-            self._launch_passes(n, scratch, terrain, options, vehicles, prev, order, outputs)
+            self._launch_passes(
+                n, subset, scratch, terrain, options, vehicles, prev, order, outputs
+            )
         else:
             wp.launch(
                 evaluate_kernel,
@@ -248,16 +255,20 @@ class Evaluator:
             )
         return out
 
-    def _launch_passes(self, n, scratch, terrain, options, vehicles, prev, order, outputs):
-        """The five passes of kernels/pipeline.py (one host sync: the flagged count)."""
+    def _launch_passes(self, n, subset, scratch, terrain, options, vehicles, prev, order, outputs):
+        """The passes of kernels/pipeline.py over the n vehicles of ``order`` (or all n).
+
+        ``subset``: ``order`` lists only some of the vehicles, which pass 2 then visits in that
+        order instead of all in input order. One host sync: the flagged count.
+        """
         dev = self.device
-        if scratch.passes is None or scratch.passes.special.shape[0] < n:
-            scratch.passes = PassBuffers.allocate(max(n, scratch.capacity), dev)
+        n_vehicles = outputs[0].y.shape[0]
+        if scratch.passes is None or scratch.passes.capacity < n_vehicles:
+            scratch.passes = PassBuffers.allocate(n_vehicles, dev)
         buf = scratch.passes
-        mesh = terrain[:3]
-        corner_rows = buf.corner_heights[:n]
-        governing, special, rows = buf.governing[:n], buf.special[:n], buf.rows[:n]
-        special_list = buf.special_list
+        mesh, features = terrain[:3], terrain[3]
+        corner_rows = buf.corner_heights[:n_vehicles]
+        corner_heights = corner_rows.view(wp.vec4)
         wp.launch(
             pipeline.corner_rays_kernel,
             dim=4 * n,
@@ -265,52 +276,58 @@ class Evaluator:
             outputs=[corner_rows],
             device=dev,
         )  # pass 1
-        corner_heights = corner_rows.view(wp.vec4)
-        wp.launch(
-            pipeline.special_flags_kernel,
-            dim=n,
-            inputs=[*terrain[3:], vehicles, order, corner_heights],
-            outputs=[governing, special],
-            device=dev,
-        )  # pass 2
-        wp.utils.array_scan(special, rows, inclusive=True)
-        count = int(rows[n - 1 : n].numpy()[0])
-        wp.launch(
-            pipeline.compact_kernel,
-            dim=n,
-            inputs=[special, rows],
-            outputs=[special_list],
-            device=dev,
-        )
-        samples = self.samples
-        if count > 0:  # pass 3
-            if buf.sample_heights.shape[0] < count:
-                buf.sample_heights = wp.empty((count, 4 * samples), dtype=float, device=dev)
-            rows_per_launch = max(1, MAX_LAUNCH_THREADS // (4 * samples))
-            for first in range(0, count, rows_per_launch):
-                wp.launch(
-                    pipeline.sample_rays_kernel,
-                    dim=min(rows_per_launch, count - first) * 4 * samples,
-                    inputs=[*mesh, samples, vehicles, order, special_list, first],
-                    outputs=[buf.sample_heights],
-                    device=dev,
-                )
         wp.launch(
             pipeline.ordinary_kernel,
             dim=n,
-            inputs=[*mesh, *options, vehicles, prev, order, corner_heights, governing, special],
+            inputs=[*terrain, *options, vehicles, prev, order if subset else self._empty_int,
+                    corner_heights],
+            outputs=[buf.governing, buf.special, *outputs],
+            device=dev,
+        )  # fmt: skip  # pass 2
+        flags = buf.flags[:n]
+        if order.shape[0] > 0:
+            wp.launch(
+                pipeline.flags_in_order_kernel,
+                dim=n,
+                inputs=[buf.special, order],
+                outputs=[flags],
+                device=dev,
+            )
+        else:
+            flags = buf.special[:n]
+        rows = buf.rows[:n]
+        wp.utils.array_scan(flags, rows, inclusive=True)
+        count = int(rows[n - 1 : n].numpy()[0])
+        if count == 0:
+            return
+        special_list = buf.special_list[:count]
+        wp.launch(
+            pipeline.compact_kernel,
+            dim=n,
+            inputs=[flags, rows, order],
+            outputs=[buf.special_list],
+            device=dev,
+        )
+        samples = self.samples
+        if buf.sample_heights.shape[0] < count:
+            buf.sample_heights = wp.empty((count, 4 * samples), dtype=float, device=dev)
+        rows_per_launch = max(1, MAX_LAUNCH_THREADS // (4 * samples))
+        for first in range(0, count, rows_per_launch):
+            wp.launch(
+                pipeline.sample_rays_kernel,
+                dim=min(rows_per_launch, count - first) * 4 * samples,
+                inputs=[*mesh, samples, vehicles, special_list, first],
+                outputs=[buf.sample_heights],
+                device=dev,
+            )  # pass 3
+        wp.launch(
+            pipeline.special_kernel,
+            dim=count,
+            inputs=[*mesh, features, *options, vehicles, prev, corner_heights, buf.governing,
+                    special_list, buf.sample_heights],
             outputs=outputs,
             device=dev,
-        )  # pass 4
-        if count > 0:  # pass 5
-            wp.launch(
-                pipeline.special_kernel,
-                dim=count,
-                inputs=[*mesh, terrain[3], *options, vehicles, prev, order, corner_heights,
-                        governing, special_list, buf.sample_heights],
-                outputs=outputs,
-                device=dev,
-            )  # fmt: skip
+        )  # fmt: skip  # pass 4
 
     def evaluate(
         self,
@@ -488,7 +505,7 @@ def evaluate(
         bvh: terrain BVH constructor.
         progress: ``True`` for a progress bar over the chunks, or a callable given the number
             of vehicles done so far.
-        multipass: the five-pass launch (``None``: on CUDA); see :class:`Evaluator`.
+        multipass: the multi-pass launch (``None``: on CUDA); see :class:`Evaluator`.
 
     Returns:
         :class:`Result` with numpy arrays in the fleet's order.
@@ -529,7 +546,7 @@ def evaluate_device(
             this path (no host copy is made); use :func:`evaluate` for validated input.
         previous: optional (V, 4) float32 tensor / (V,) vec4 array of previous heights.
         out: optional preallocated :class:`DeviceResult` of length V.
-        multipass: the five-pass launch (``None``: on CUDA); see :class:`Evaluator`.
+        multipass: the multi-pass launch (``None``: on CUDA); see :class:`Evaluator`.
 
     Returns:
         :class:`DeviceResult` of ``wp.array`` on the fleet's device (``wp.to_torch`` /
