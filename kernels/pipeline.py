@@ -154,6 +154,13 @@ def compact_kernel(
         special_list_out[rows[t] - 1] = vehicle_index(order, t)
 
 
+@wp.func
+def listed_rows_end(rows: wp.array(dtype=int), n: int, row_end: int) -> int:
+    """End of a launch's listed rows: ``row_end``, or the flagged count if that is smaller. The
+    count is read on the device (the scan's last element), so the host need not wait for it."""
+    return wp.min(row_end, rows[n - 1])
+
+
 @wp.kernel
 def sample_rays_kernel(
     # Terrain:
@@ -164,23 +171,59 @@ def sample_rays_kernel(
     # Vehicles:
     fleet: FleetArrays,
     special_list: wp.array(dtype=int),  # (S,) vehicle indices
-    first_row: int,  # launches of more than 2^31 threads are split by rows
+    rows: wp.array(dtype=int),  # (n,) inclusive scan of the flags: rows[n - 1] = S
+    n: int,
+    row_begin: int,  # this launch's rows: [row_begin, min(row_end, S))
+    row_end: int,
+    threads: int,  # the launch's size (threads stride over the rays)
     # Out:
-    sample_heights_out: wp.array2d(dtype=float),  # (S, 4 K)
+    sample_heights_out: wp.array2d(dtype=float),  # (>= S, 4 K)
 ):
-    """Pass 3: thread ``4 K (r - first_row) + K pair + (j - 1)`` casts sample j of ``pair`` of
-    listed vehicle r."""
-    tid = wp.tid()
+    """Pass 3: ray ``q = 4 K (r - row_begin) + K pair + (j - 1)`` casts sample j of ``pair``
+    of listed vehicle r; thread tid casts rays q = tid, tid + threads, ..."""
     per_vehicle = 4 * samples
-    local_row = tid // per_vehicle
-    column = tid - local_row * per_vehicle
-    pair = column // samples
-    j = column - pair * samples + 1
-    r = first_row + local_row
-    fp = corners_of(vehicle_at(fleet, special_list[r]))
-    p = pair_sample_point(fp, pair, j, samples)
+    total = (listed_rows_end(rows, n, row_end) - row_begin) * per_vehicle
     ground = make_ground(mesh, top, depth, 0.0, 0)
-    sample_heights_out[r, column] = ray_height(ground, p[0], p[1])
+    for q in range(wp.tid(), total, threads):
+        local_row = q // per_vehicle
+        column = q - local_row * per_vehicle
+        pair = column // samples
+        j = column - pair * samples + 1
+        r = row_begin + local_row
+        fp = corners_of(vehicle_at(fleet, special_list[r]))
+        p = pair_sample_point(fp, pair, j, samples)
+        sample_heights_out[r, column] = ray_height(ground, p[0], p[1])
+
+
+@wp.func
+def special_vehicle(
+    mesh: wp.uint64,
+    top: float,
+    depth: float,
+    features: wp.array(dtype=FeatureParams),
+    tol: float,
+    samples: int,
+    hull_grid: int,
+    fleet: FleetArrays,
+    previous: wp.array(dtype=wp.vec4),
+    corner_heights: wp.array(dtype=wp.vec4),
+    governing: wp.array(dtype=int),
+    i: int,
+    r: int,
+    sample_heights: wp.array2d(dtype=float),
+    out: Outputs,
+):
+    """Pass 4 for vehicle i, whose obstruction samples are row r of ``sample_heights``."""
+    v = vehicle_at(fleet, i)
+    fp = corners_of(v)
+    fp.g = corner_heights[i]
+    ground = with_sample_heights(make_ground(mesh, top, depth, tol, samples), sample_heights, r)
+    feature = governing[i]  # §7, pass 2
+    st, branch = special_table(ground, features, fp, feature, v.heading)  # §5, §6
+    st, angles = legality_extensions(
+        ground, fp, st, hull_grid, v.length, v.width, v.max_pitch, v.max_roll
+    )  # §9
+    store_result(i, st, branch, feature, angles, v.length, v.width, previous, out)
 
 
 @wp.kernel
@@ -200,20 +243,19 @@ def special_kernel(
     corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
     governing: wp.array(dtype=int),  # (V,) from pass 2
     special_list: wp.array(dtype=int),  # (S,) from pass 2
-    sample_heights: wp.array2d(dtype=float),  # (S, 4 K) from pass 3
+    rows: wp.array(dtype=int),  # (n,) inclusive scan of the flags: rows[n - 1] = S
+    n: int,
+    row_begin: int,  # this launch's rows: [row_begin, min(row_end, S))
+    row_end: int,
+    threads: int,  # the launch's size (threads stride over the rows)
+    sample_heights: wp.array2d(dtype=float),  # (>= S, 4 K) from pass 3
     # Out:
     out: Outputs,
 ):
-    """Pass 4: SPEC §5 or §6 for listed vehicle r (samples from row r), then §9 and §8."""
-    r = wp.tid()
-    i = special_list[r]
-    v = vehicle_at(fleet, i)
-    fp = corners_of(v)
-    fp.g = corner_heights[i]
-    ground = with_sample_heights(make_ground(mesh, top, depth, tol, samples), sample_heights, r)
-    feature = governing[i]  # §7, pass 2
-    st, branch = special_table(ground, features, fp, feature, v.heading)  # §5, §6
-    st, angles = legality_extensions(
-        ground, fp, st, hull_grid, v.length, v.width, v.max_pitch, v.max_roll
-    )  # §9
-    store_result(i, st, branch, feature, angles, v.length, v.width, previous, out)
+    """Pass 4: SPEC §5 or §6 for listed vehicles r = row_begin + tid, + threads, ... (samples
+    from row r), then §9 and §8."""
+    for r in range(row_begin + wp.tid(), listed_rows_end(rows, n, row_end), threads):
+        special_vehicle(
+            mesh, top, depth, features, tol, samples, hull_grid, fleet, previous,
+            corner_heights, governing, special_list[r], r, sample_heights, out,
+        )  # fmt: skip

@@ -273,6 +273,25 @@ def test_multipass_splits_large_sample_launches(device, monkeypatch):
     np.testing.assert_array_equal(sliced.status.numpy(), whole.status.numpy())
 
 
+@pytest.mark.parametrize("min_rows", [1, 1024])
+def test_multipass_without_waiting_for_the_count(device, monkeypatch, min_rows):
+    """The CUDA schedule (passes 3-4 over the sample rows there are, striding threads, a second
+    round when the flagged count outgrew them) gives the counted schedule's results."""
+    ev_module = importlib.import_module("warp_terrain.evaluate")
+    scene = wt.Scene.load("ridge_and_crater")
+    fleet = random_fleet(scene, 6000, seed=14)
+    counted = wt.Evaluator(scene, device=device, multipass=True)
+    counted._count_first = True
+    base = counted.evaluate(fleet)
+    monkeypatch.setattr(ev_module, "MIN_SAMPLE_ROWS", min_rows)  # 1: a second round
+    monkeypatch.setattr(ev_module, "STRIDING_THREADS", 37)  # threads stride many rows / rays
+    ahead = wt.Evaluator(scene, device=device, multipass=True)
+    ahead._count_first = False
+    assert (base.branch != wt.Branch.NORMAL).sum() > 6000 // 16  # more than one round's rows
+    for _ in range(2):  # the second call reuses the grown buffer
+        assert_same_results(ahead.evaluate(fleet), base, exact=device == "cpu")
+
+
 def test_cpu_and_cuda_agree(cuda_available):
     if not cuda_available:
         pytest.skip("no CUDA device")

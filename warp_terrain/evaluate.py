@@ -31,6 +31,13 @@ MAX_LAUNCH_THREADS = 2**31 - 1
 #: Vehicles per launch. Bounds device memory (about 80 bytes a vehicle in flight).
 DEFAULT_CHUNK = {"cpu": 1 << 20, "cuda": 1 << 24}
 
+#: On CUDA, passes 3-4 run before the flagged count is known, over sample rows allocated for
+#: at least this many (or n / 16) flagged vehicles; more run in a second round.
+MIN_SAMPLE_ROWS = 1024
+
+#: Threads of a CUDA pass 3 or 4 launch whose size the host does not know (they stride).
+STRIDING_THREADS = 1 << 19
+
 #: Fewest vehicles worth a CPU worker thread of their own.
 MIN_SHARD = 4096
 
@@ -105,7 +112,8 @@ class PassBuffers:
         special: pass 2 flag of vehicle i, int32 (capacity,).
         flags, rows: the flags in processing order and their inclusive scan, int32 (capacity,).
         special_list: the flagged vehicles in processing order, int32 (capacity,).
-        sample_heights: pass 3 output, float32 (S, 4 K); grows to the largest S seen.
+        sample_heights: pass 3 output, float32 (>= S, 4 K); grows to the largest S seen.
+        count_host: the flagged count S read back, int32 (1,) (pinned host memory on CUDA).
     """
 
     corner_heights: wp.array
@@ -115,6 +123,7 @@ class PassBuffers:
     rows: wp.array
     special_list: wp.array
     sample_heights: wp.array
+    count_host: wp.array | None = None
 
     @classmethod
     def allocate(cls, capacity: int, device) -> PassBuffers:
@@ -128,6 +137,24 @@ class PassBuffers:
     @property
     def capacity(self) -> int:
         return self.special.shape[0]
+
+    def grow_samples(self, rows: int, samples: int) -> int:
+        """Make ``sample_heights`` hold at least ``rows`` rows of 4 K; returns its rows."""
+        shape = self.sample_heights.shape
+        if shape[0] < rows or shape[1] != 4 * samples:
+            rows = max(rows, shape[0] if shape[1] == 4 * samples else 0)
+            self.sample_heights = wp.empty(
+                (rows, 4 * samples), dtype=float, device=self.rows.device
+            )
+        return self.sample_heights.shape[0]
+
+    def read_count(self, rows: wp.array, n: int) -> int:
+        """The flagged count (the scan's last element); waits for the device."""
+        if self.count_host is None:
+            self.count_host = wp.empty(1, dtype=int, device="cpu", pinned=rows.device.is_cuda)
+        wp.copy(self.count_host, rows, src_offset=n - 1, count=1)
+        wp.synchronize_device(rows.device)
+        return int(self.count_host.numpy()[0])
 
 
 @dataclass
@@ -195,6 +222,8 @@ class Evaluator:
         self.sort = sort
         self.multipass = self.device.is_cuda if multipass is None else bool(multipass)
         self.ds: DeviceScene = device_scene(scene, self.device, bvh)
+        # Multi-pass: read the flagged count before passes 3-4 (CPU) or after (CUDA, no wait).
+        self._count_first = self.device.is_cpu
         self._empty_vec4 = wp.empty(0, dtype=wp.vec4, device=self.device)
         self._empty_int = wp.empty(0, dtype=int, device=self.device)
 
@@ -259,75 +288,119 @@ class Evaluator:
         """The passes of kernels/pipeline.py over the n vehicles of ``order`` (or all n).
 
         ``subset``: ``order`` lists only some of the vehicles, which pass 2 then visits in that
-        order instead of all in input order. One host sync: the flagged count.
+        order instead of all in input order. On CUDA the host waits for the device once, at the
+        end (the flagged count), and launches a second round only if that count outgrew the
+        sample buffer.
         """
-        dev = self.device
         n_vehicles = outputs[0].y.shape[0]
         if scratch.passes is None or scratch.passes.capacity < n_vehicles:
-            scratch.passes = PassBuffers.allocate(n_vehicles, dev)
+            scratch.passes = PassBuffers.allocate(n_vehicles, self.device)
         buf = scratch.passes
-        mesh, features = terrain[:3], terrain[3]
+        corner_heights = self._corner_pass(n, terrain, vehicles, order, buf, n_vehicles)  # 1
+        visit = order if subset else self._empty_int
+        self._ordinary_pass(n, terrain, options, vehicles, prev, visit, corner_heights, buf,
+                            outputs)  # fmt: skip  # 2
+        self._listed_passes(n, terrain, options, vehicles, prev, order, corner_heights, buf, buf,
+                            outputs)  # fmt: skip  # 2b-4
+
+    def _corner_pass(self, n, terrain, vehicles, order, buf, n_vehicles) -> wp.array:
+        """Pass 1 for the n vehicles of ``order`` into ``buf``; returns the (V,) vec4 view."""
         corner_rows = buf.corner_heights[:n_vehicles]
-        corner_heights = corner_rows.view(wp.vec4)
         wp.launch(
             pipeline.corner_rays_kernel,
             dim=4 * n,
-            inputs=[*mesh, vehicles, order],
+            inputs=[*terrain[:3], vehicles, order],
             outputs=[corner_rows],
-            device=dev,
-        )  # pass 1
+            device=self.device,
+        )
+        return corner_rows.view(wp.vec4)
+
+    def _ordinary_pass(self, n, terrain, options, vehicles, prev, visit, corner_heights, buf,
+                       outputs):  # fmt: skip
+        """Pass 2 for n vehicles (``visit``, or all in input order)."""
         wp.launch(
             pipeline.ordinary_kernel,
             dim=n,
-            inputs=[*terrain, *options, vehicles, prev, order if subset else self._empty_int,
-                    corner_heights],
+            inputs=[*terrain, *options, vehicles, prev, visit, corner_heights],
             outputs=[buf.governing, buf.special, *outputs],
-            device=dev,
-        )  # fmt: skip  # pass 2
-        flags = buf.flags[:n]
+            device=self.device,
+        )
+
+    def _listed_passes(self, n, terrain, options, vehicles, prev, order, corner_heights, vbuf,
+                       lbuf, outputs):  # fmt: skip
+        """Passes 2b-4 for the n vehicles of ``order``: list the flagged ones (per-vehicle
+        arrays of ``vbuf``, list arrays of ``lbuf``), cast their samples, run their tables."""
+        dev = self.device
+        flags = lbuf.flags[:n]
         if order.shape[0] > 0:
             wp.launch(
                 pipeline.flags_in_order_kernel,
                 dim=n,
-                inputs=[buf.special, order],
+                inputs=[vbuf.special, order],
                 outputs=[flags],
                 device=dev,
             )
         else:
-            flags = buf.special[:n]
-        rows = buf.rows[:n]
+            flags = vbuf.special[:n]
+        rows = lbuf.rows[:n]
         wp.utils.array_scan(flags, rows, inclusive=True)
-        count = int(rows[n - 1 : n].numpy()[0])
-        if count == 0:
-            return
-        special_list = buf.special_list[:count]
         wp.launch(
             pipeline.compact_kernel,
             dim=n,
             inputs=[flags, rows, order],
-            outputs=[buf.special_list],
+            outputs=[lbuf.special_list],
             device=dev,
         )
+        mesh, features = terrain[:3], terrain[3]
+        special = (mesh, features, options, vehicles, prev, corner_heights, rows, n, outputs)
+        if self._count_first:  # the CPU: reading the count costs nothing, launch exactly
+            count = lbuf.read_count(rows, n)
+            lbuf.grow_samples(count, self.samples)
+            self._special_passes(*special, vbuf, lbuf, 0, count, exact=True)
+            return
+        # CUDA: no host wait in the middle. Passes 3-4 run over the sample rows there are
+        # (the kernels read the count on the device and stop there); the count read at the end
+        # says whether more rows were needed, which then run in a second round.
+        capacity = lbuf.grow_samples(max(MIN_SAMPLE_ROWS, n // 16), self.samples)
+        self._special_passes(*special, vbuf, lbuf, 0, capacity, exact=False)
+        count = lbuf.read_count(rows, n)
+        if count > capacity:
+            lbuf.grow_samples(count, self.samples)
+            self._special_passes(*special, vbuf, lbuf, capacity, count, exact=False)
+
+    def _special_passes(
+        self, mesh, features, options, vehicles, prev, corner_heights, rows, n, outputs, vbuf,
+        lbuf, begin, end, exact,
+    ):  # fmt: skip
+        """Passes 3-4 for listed rows [begin, min(end, count)). ``exact``: ``end`` is the count,
+        so launch one thread per ray and per row; else a fixed number that stride."""
+        dev = self.device
         samples = self.samples
-        if buf.sample_heights.shape[0] < count:
-            buf.sample_heights = wp.empty((count, 4 * samples), dtype=float, device=dev)
-        rows_per_launch = max(1, MAX_LAUNCH_THREADS // (4 * samples))
-        for first in range(0, count, rows_per_launch):
+        per_vehicle = 4 * samples
+        rows_per_launch = max(1, MAX_LAUNCH_THREADS // per_vehicle)
+        for first in range(begin, end, rows_per_launch):
+            last = min(first + rows_per_launch, end)
+            threads = (last - first) * per_vehicle
+            if not exact:
+                threads = min(threads, STRIDING_THREADS)
             wp.launch(
                 pipeline.sample_rays_kernel,
-                dim=min(rows_per_launch, count - first) * 4 * samples,
-                inputs=[*mesh, samples, vehicles, special_list, first],
-                outputs=[buf.sample_heights],
+                dim=threads,
+                inputs=[*mesh, samples, vehicles, lbuf.special_list, rows, n, first, last,
+                        threads],
+                outputs=[lbuf.sample_heights],
                 device=dev,
-            )  # pass 3
-        wp.launch(
-            pipeline.special_kernel,
-            dim=count,
-            inputs=[*mesh, features, *options, vehicles, prev, corner_heights, buf.governing,
-                    special_list, buf.sample_heights],
-            outputs=outputs,
-            device=dev,
-        )  # fmt: skip  # pass 4
+            )  # fmt: skip  # pass 3
+        threads = end - begin if exact else min(end - begin, STRIDING_THREADS)
+        if threads > 0:
+            wp.launch(
+                pipeline.special_kernel,
+                dim=threads,
+                inputs=[*mesh, features, *options, vehicles, prev, corner_heights, vbuf.governing,
+                        lbuf.special_list, rows, n, begin, end, threads, lbuf.sample_heights],
+                outputs=outputs,
+                device=dev,
+            )  # fmt: skip  # pass 4
 
     def evaluate(
         self,
