@@ -4,8 +4,9 @@
 
 Warp's CPU backend runs a launch on one thread (and releases the GIL); warp_terrain shards a
 batch across ``workers`` threads: evaluate by spatial tiles (warp_terrain/tiles.py), sweep by
-route shards taken from a queue. ``--compare`` also times the earlier splits (input ranges;
-one sweep shard a thread) in the same run. Median of repeats after a warm-up; results are
+route shards taken from a queue. ``--compare`` also times, in the same run, evaluate's
+multi-pass and one-kernel paths on tiles and the earlier splits (input ranges; one sweep
+shard a thread). Median of repeats after a warm-up; results are
 checked to be identical to the first row's (speed-ups are against it: 1 worker). ``--ceiling``
 first times an arithmetic-only kernel on the same thread counts: the machine's own limit.
 """
@@ -101,31 +102,44 @@ def main(argv=None) -> int:
         f"cpu cores: {os.cpu_count()}, scene {a.scene}, {a.vehicles:,} vehicles, "
         f"{a.routes:,} routes x {a.steps} steps\n"
     )
-    # (label, evaluate tiles per worker, sweep shards per worker); the first is the default.
-    splits = [("default", evaluate_mod.TILES_PER_WORKER, sweep_mod.SHARDS_PER_WORKER)]
+    # (label, evaluate tiles per worker, sweep shards per worker, evaluate multipass, time the
+    # sweep); the first row is the default and the speed-ups' base.
+    default = (evaluate_mod.TILES_PER_WORKER, sweep_mod.SHARDS_PER_WORKER)
+    splits = [("default", *default, None, True)]
     if a.compare:
-        splits.append(("input ranges / 1 shard a thread", 0, 1))
+        splits.append(("tiles, multi-pass", *default, True, False))
+        splits.append(("tiles, one kernel", *default, False, False))
+        splits.append(("input ranges / 1 shard a thread", 0, 1, False, True))
     print("| split | workers | evaluate vehicles/s | speed-up | sweep route-steps/s | speed-up |")
     print("|---|---|---|---|---|---|")
     base_eval = base_sweep = None
     ref_eval = ref_sweep = None
-    for label, tiles, shards in splits:
+    for label, tiles, shards, multipass, with_sweep in splits:
         evaluate_mod.TILES_PER_WORKER, sweep_mod.SHARDS_PER_WORKER = tiles, shards
         for w in a.workers:
             te, r = median_time(
-                lambda w=w: wt.evaluate(scene, fleet, device="cpu", workers=w), a.repeats
-            )
-            ts, sw = median_time(
-                lambda w=w: wt.sweep(scene, routes, steps=a.steps, dt=0.2, device="cpu", workers=w),
+                lambda w=w, mp=multipass: wt.evaluate(
+                    scene, fleet, device="cpu", workers=w, multipass=mp
+                ),
                 a.repeats,
             )
             if ref_eval is None:
-                ref_eval, ref_sweep, base_eval, base_sweep = r, sw, te, ts
+                ref_eval, base_eval = r, te
             assert np.array_equal(r.heights, ref_eval.heights, equal_nan=True), "evaluate differs"
-            assert np.array_equal(sw.distance, ref_sweep.distance), "sweep differs"
+            sweep_cols = "— | —"
+            if with_sweep:
+                ts, sw = median_time(
+                    lambda w=w: wt.sweep(
+                        scene, routes, steps=a.steps, dt=0.2, device="cpu", workers=w
+                    ),
+                    a.repeats,
+                )
+                if ref_sweep is None:
+                    ref_sweep, base_sweep = sw, ts
+                assert np.array_equal(sw.distance, ref_sweep.distance), "sweep differs"
+                sweep_cols = f"{a.routes * a.steps / ts:.3g} | {base_sweep / ts:.2f}"
             print(
-                f"| {label} | {w} | {a.vehicles / te:.3g} | {base_eval / te:.2f} | "
-                f"{a.routes * a.steps / ts:.3g} | {base_sweep / ts:.2f} |",
+                f"| {label} | {w} | {a.vehicles / te:.3g} | {base_eval / te:.2f} | {sweep_cols} |",
                 flush=True,
             )
     return 0

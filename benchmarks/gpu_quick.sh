@@ -8,8 +8,8 @@ OUT=${OUT:-results/gpu}
 mkdir -p "$OUT"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
 timeout 60 python3 -m benchmarks.gpu_diagnose --device cuda:0 --repeats 7 --quick --out "$OUT" 2>&1 | tee "$OUT/diagnose.txt"
-timeout 40 python3 -m pytest -q -p no:cacheprovider -x -k "cuda and (multipass or worked or oracle)" \
-  tests/test_evaluate.py 2>&1 | tail -4 | tee "$OUT/tests.txt"
+timeout 120 python3 -m pytest -q -p no:cacheprovider -k cuda tests/test_evaluate.py \
+  tests/test_tables_hand.py tests/test_oracle_examples.py 2>&1 | tail -8 | tee "$OUT/tests.txt"
 if [ "${CPU_SCALING:-0}" = 1 ]; then
   timeout 150 python3 -m benchmarks.cpu_scaling --workers 1 4 16 --vehicles 1000000 --routes 8000 \
     --steps 200 --compare --ceiling 2>&1 | tee "$OUT/cpu_scaling.txt"

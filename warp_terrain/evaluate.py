@@ -138,6 +138,19 @@ class PassBuffers:
     def capacity(self) -> int:
         return self.special.shape[0]
 
+    def view(self, start: int, stop: int) -> PassBuffers:
+        """The per-vehicle arrays of vehicles [start, stop) (list arrays left empty)."""
+        empty = self.special[:0]
+        return PassBuffers(
+            corner_heights=self.corner_heights[start:stop],
+            governing=self.governing[start:stop],
+            special=self.special[start:stop],
+            flags=empty,
+            rows=empty,
+            special_list=empty,
+            sample_heights=self.sample_heights,
+        )
+
     def grow_samples(self, rows: int, samples: int) -> int:
         """Make ``sample_heights`` hold at least ``rows`` rows of 4 K; returns its rows."""
         shape = self.sample_heights.shape
@@ -494,12 +507,54 @@ class Evaluator:
                     tiles=n_workers * TILES_PER_WORKER, runs=n_workers, parallel_map=pool.map,
                 )  # fmt: skip
 
+                if self.multipass:
+                    self._staged_passes(pool, cut, arrays, out, p, n_workers, report)
+                    continue
+
                 def run(tile: Tile, arrays=arrays, out=out, p=p) -> None:
                     if len(tile):
                         self.launch(arrays, out, p, order=tile.order(dev))
                         report(len(tile))
 
                 list(pool.map(run, cut))
+
+    def _staged_passes(self, pool, cut, arrays, out, prev, n_workers, report) -> None:
+        """The multi-pass launch on CPU threads over one chunk: pass 1 by spatial tile (rays),
+        pass 2 by input range (coalesced, like the GPU's), passes 2b-4 by tile again."""
+        dev = self.device
+        n = out.y.shape[0]
+        shared = PassBuffers.allocate(n, dev)
+        ds = self.ds
+        terrain = [ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid]
+        options = [self.tol, self.samples, self.hull_grid]
+        vehicles = fleet_arrays(arrays)
+        prev = self._empty_vec4 if prev is None else prev
+        outputs = [out.kernel_outputs()]
+        orders = [tile.order(dev) for tile in cut if len(tile)]
+        corner_heights = shared.corner_heights.view(wp.vec4)
+
+        def corners(order: wp.array) -> None:
+            self._corner_pass(order.shape[0], terrain, vehicles, order, shared, n)
+
+        def ordinary(bounds: tuple[int, int]) -> None:
+            a, b = bounds
+            view = {k: v if v.shape[0] == 1 else v[a:b] for k, v in arrays.items()}
+            part = shared.view(a, b)
+            self._ordinary_pass(
+                b - a, terrain, options, fleet_arrays(view),
+                prev if prev.shape[0] == 0 else prev[a:b], self._empty_int,
+                corner_heights[a:b], part, [out.view(a, b).kernel_outputs()],
+            )  # fmt: skip
+
+        def listed(order: wp.array) -> None:
+            m = order.shape[0]
+            self._listed_passes(m, terrain, options, vehicles, prev, order, corner_heights,
+                                shared, PassBuffers.allocate(m, dev), outputs)  # fmt: skip
+            report(m)
+
+        list(pool.map(corners, orders))
+        list(pool.map(ordinary, shard_bounds(n, n, n_workers * TILES_PER_WORKER)))
+        list(pool.map(listed, orders))
 
     def _fleet_views(self, fleet: Fleet, start: int, stop: int) -> dict[str, wp.array]:
         """CPU arrays of vehicles [start, stop): views of the fleet's float32 columns (no
