@@ -11,6 +11,6 @@ timeout 60 python3 -m benchmarks.gpu_diagnose --device cuda:0 --repeats 7 --quic
 timeout 120 python3 -m pytest -q -p no:cacheprovider -k cuda tests/test_evaluate.py \
   tests/test_tables_hand.py tests/test_oracle_examples.py 2>&1 | tail -8 | tee "$OUT/tests.txt"
 if [ "${CPU_SCALING:-0}" = 1 ]; then
-  timeout 150 python3 -m benchmarks.cpu_scaling --workers 1 4 16 --vehicles 1000000 --routes 8000 \
-    --steps 200 --compare --ceiling 2>&1 | tee "$OUT/cpu_scaling.txt"
+  timeout 200 python3 -m benchmarks.cpu_scaling --workers 1 4 16 --vehicles 1000000 --routes 8000 \
+    --steps 200 --repeats 2 --compare --ceiling 2>&1 | tee "$OUT/cpu_scaling.txt"
 fi
