@@ -250,8 +250,9 @@ class Evaluator:
     ) -> DeviceResult:
         """Evaluate n vehicles already on the device; no host copies of the fleet or results.
 
-        The multi-pass launch (the CUDA default) reads one int32 back (how many vehicles a
-        feature governs, to size the sample pass), so it synchronises the device once.
+        The multi-pass launch (the CUDA default) reads one int32 back at the end (how many
+        vehicles a feature governs: whether the sample buffer was large enough), so it
+        synchronises the device once.
 
         Args:
             fleet: ``FLEET_FIELDS`` plus ``max_pitch``/``max_roll`` [rad] as float32 arrays of
@@ -268,12 +269,14 @@ class Evaluator:
         n = order.shape[0] if subset else out.y.shape[0]
         if n == 0:
             return out
-        if scratch is None or scratch.capacity < n:
-            scratch = Scratch.allocate(n, self.device)
         use_sort = (n >= SORT_MIN_COUNT) if self.sort is None else self.sort
+        sort_here = not subset and use_sort and n > 1
+        sort_here = sort_here and fleet["cx"].shape[0] == n and fleet["cz"].shape[0] == n
+        if (scratch is None or scratch.capacity < n) and (sort_here or self.multipass):
+            scratch = Scratch.allocate(n, self.device)
         if not subset:
             order = self._empty_int
-            if use_sort and n > 1 and fleet["cx"].shape[0] == n and fleet["cz"].shape[0] == n:
+            if sort_here:
                 order = morton_order(
                     fleet["cx"], fleet["cz"], self.scene.bounds, (scratch.keys, scratch.order)
                 )

@@ -48,14 +48,12 @@ class Tile:
         return sum(len(k) for k, _ in self.pieces)
 
     def order(self, device) -> wp.array:
-        """(m,) int32 Morton processing order of the tile's vehicles (sorted on this thread)."""
-        m = len(self)
-        keys = wp.empty(2 * m, dtype=int, device=device)
-        index = wp.empty(2 * m, dtype=int, device=device)
-        keys.numpy()[:m] = np.concatenate([k for k, _ in self.pieces])
-        index.numpy()[:m] = np.concatenate([i for _, i in self.pieces])
-        wp.utils.radix_sort_pairs(keys, index, m)
-        return index[:m]
+        """(m,) int32 Morton processing order of the tile's vehicles (merged on this thread:
+        the pieces are sorted runs, which NumPy's stable sort merges without the GIL)."""
+        keys = np.concatenate([k for k, _ in self.pieces])
+        index = np.concatenate([i for _, i in self.pieces])
+        merged = index[np.argsort(keys, kind="stable")]
+        return wp.array(merged, dtype=int, device=device, copy=False)
 
 
 def sorted_run(x: wp.array, z: wp.array, bounds, start: int, stop: int) -> tuple[np.ndarray, ...]:
