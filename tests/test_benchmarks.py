@@ -1,0 +1,29 @@
+"""Smoke runs of the benchmark scripts on tiny batches: they must keep working (not timed)."""
+
+from __future__ import annotations
+
+import importlib
+import json
+
+
+def run_main(module: str, argv: list[str]) -> int:
+    return importlib.import_module(module).main(argv)
+
+
+def test_cpu_scaling_compares_every_split(capsys):
+    argv = ["--workers", "1", "2", "--vehicles", "3000", "--routes", "40", "--steps", "5"]
+    assert (
+        run_main("benchmarks.cpu_scaling", [*argv, "--repeats", "1", "--compare", "--ceiling"]) == 0
+    )
+    printed = capsys.readouterr().out
+    for label in ("default", "tiles, multi-pass", "tiles, one kernel", "input ranges", "ceiling"):
+        assert label in printed
+
+
+def test_gpu_diagnose_runs_on_the_cpu(tmp_path, capsys):
+    argv = ["--device", "cpu", "--vehicles", "3000", "--repeats", "1", "--quick"]
+    assert run_main("benchmarks.gpu_diagnose", [*argv, "--out", str(tmp_path)]) == 0
+    assert "bare rays" in capsys.readouterr().out
+    rows = json.loads((tmp_path / "diagnose.json").read_text())
+    found = json.dumps(rows)
+    assert "multipass=True" in found and "bare rays" in found
