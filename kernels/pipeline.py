@@ -39,8 +39,15 @@ from .evaluate import (
     vehicle_index,
 )
 from .features import FeatureGrid, FeatureParams, governing_feature
-from .ground import make_ground, ray_height, with_sample_heights
-from .tables import BRANCH_NORMAL, STATUS_NO_GROUND, Footprint, pair_sample_point, settle
+from .ground import Ground, make_ground, ray_height, with_sample_heights
+from .tables import (
+    BRANCH_NORMAL,
+    STATUS_NO_GROUND,
+    Footprint,
+    TableState,
+    pair_sample_point,
+    settle,
+)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -58,6 +65,26 @@ def runs_special_table(feature: int, g: wp.vec4) -> bool:
     return feature >= 0 and not (
         wp.isnan(g[0]) or wp.isnan(g[1]) or wp.isnan(g[2]) or wp.isnan(g[3])
     )
+
+
+@wp.func
+def finish_vehicle(
+    ground: Ground,
+    fp: Footprint,
+    st: TableState,
+    branch: int,
+    feature: int,
+    hull_grid: int,
+    v: Vehicle,
+    i: int,
+    previous: wp.array(dtype=wp.vec4),
+    out: Outputs,
+):
+    """SPEC §9 on the table's state ``st``, then §8: vehicle i's outputs."""
+    final, angles = legality_extensions(
+        ground, fp, st, hull_grid, v.length, v.width, v.max_pitch, v.max_roll
+    )  # §9
+    store_result(i, final, branch, feature, angles, v.length, v.width, previous, out)  # §8
 
 
 @wp.kernel
@@ -122,10 +149,7 @@ def ordinary_kernel(
         st.status = STATUS_NO_GROUND
     else:  # §4
         st = settle(fp, st)
-    st, angles = legality_extensions(
-        ground, fp, st, hull_grid, v.length, v.width, v.max_pitch, v.max_roll
-    )  # §9
-    store_result(i, st, BRANCH_NORMAL, feature, angles, v.length, v.width, previous, out)
+    finish_vehicle(ground, fp, st, BRANCH_NORMAL, feature, hull_grid, v, i, previous, out)
 
 
 @wp.kernel
@@ -220,10 +244,7 @@ def special_vehicle(
     ground = with_sample_heights(make_ground(mesh, top, depth, tol, samples), sample_heights, r)
     feature = governing[i]  # §7, pass 2
     st, branch = special_table(ground, features, fp, feature, v.heading)  # §5, §6
-    st, angles = legality_extensions(
-        ground, fp, st, hull_grid, v.length, v.width, v.max_pitch, v.max_roll
-    )  # §9
-    store_result(i, st, branch, feature, angles, v.length, v.width, previous, out)
+    finish_vehicle(ground, fp, st, branch, feature, hull_grid, v, i, previous, out)
 
 
 @wp.kernel

@@ -280,12 +280,7 @@ class Evaluator:
                 order = morton_order(
                     fleet["cx"], fleet["cz"], self.scene.bounds, (scratch.keys, scratch.order)
                 )
-        ds = self.ds
-        terrain = [ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid]
-        options = [self.tol, self.samples, self.hull_grid]
-        vehicles = fleet_arrays(fleet)
-        prev = self._empty_vec4 if previous is None else previous
-        outputs = [out.kernel_outputs()]
+        terrain, options, vehicles, prev, outputs = self._kernel_args(fleet, out, previous)
         if self.multipass:
             self._launch_passes(
                 n, subset, scratch, terrain, options, vehicles, prev, order, outputs
@@ -299,6 +294,15 @@ class Evaluator:
                 device=self.device,
             )
         return out
+
+    def _kernel_args(self, fleet: dict[str, wp.array], out: DeviceResult, previous):
+        """The kernels' shared arguments: terrain and option lists, the fleet and output
+        structs, and the previous heights (empty when none)."""
+        ds = self.ds
+        terrain = [ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid]
+        options = [self.tol, self.samples, self.hull_grid]
+        prev = self._empty_vec4 if previous is None else previous
+        return terrain, options, fleet_arrays(fleet), prev, [out.kernel_outputs()]
 
     def _launch_passes(self, n, subset, scratch, terrain, options, vehicles, prev, order, outputs):
         """The passes of kernels/pipeline.py over the n vehicles of ``order`` (or all n).
@@ -527,12 +531,7 @@ class Evaluator:
         dev = self.device
         n = out.y.shape[0]
         shared = PassBuffers.allocate(n, dev)
-        ds = self.ds
-        terrain = [ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid]
-        options = [self.tol, self.samples, self.hull_grid]
-        vehicles = fleet_arrays(arrays)
-        prev = self._empty_vec4 if prev is None else prev
-        outputs = [out.kernel_outputs()]
+        terrain, options, vehicles, prev, outputs = self._kernel_args(arrays, out, prev)
         orders = [tile.order(dev) for tile in cut if len(tile)]
         corner_heights = shared.corner_heights.view(wp.vec4)
 
