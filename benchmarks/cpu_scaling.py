@@ -114,35 +114,45 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|---|")
     base_eval = base_sweep = None
     ref_eval = ref_sweep = None
-    for label, tiles, shards, multipass, with_sweep in splits:
-        evaluate_mod.TILES_PER_WORKER, sweep_mod.SHARDS_PER_WORKER = tiles, shards
-        for w in a.workers:
-            te, r = median_time(
-                lambda w=w, mp=multipass: wt.evaluate(
-                    scene, fleet, device="cpu", workers=w, multipass=mp
-                ),
+    try:
+        for row in splits:
+            base_eval, base_sweep, ref_eval, ref_sweep = time_split(
+                a, scene, fleet, routes, row, base_eval, base_sweep, ref_eval, ref_sweep
+            )
+    finally:  # the module defaults back, for whoever imports this next
+        evaluate_mod.TILES_PER_WORKER, sweep_mod.SHARDS_PER_WORKER = default
+    return 0
+
+
+def time_split(a, scene, fleet, routes, row, base_eval, base_sweep, ref_eval, ref_sweep):
+    """Print one split's rows; returns the (first row's) bases and reference results."""
+    label, tiles, shards, multipass, with_sweep = row
+    evaluate_mod.TILES_PER_WORKER, sweep_mod.SHARDS_PER_WORKER = tiles, shards
+    for w in a.workers:
+        te, r = median_time(
+            lambda w=w, mp=multipass: wt.evaluate(
+                scene, fleet, device="cpu", workers=w, multipass=mp
+            ),
+            a.repeats,
+        )
+        if ref_eval is None:
+            ref_eval, base_eval = r, te
+        assert np.array_equal(r.heights, ref_eval.heights, equal_nan=True), "evaluate differs"
+        sweep_cols = "— | —"
+        if with_sweep:
+            ts, sw = median_time(
+                lambda w=w: wt.sweep(scene, routes, steps=a.steps, dt=0.2, device="cpu", workers=w),
                 a.repeats,
             )
-            if ref_eval is None:
-                ref_eval, base_eval = r, te
-            assert np.array_equal(r.heights, ref_eval.heights, equal_nan=True), "evaluate differs"
-            sweep_cols = "— | —"
-            if with_sweep:
-                ts, sw = median_time(
-                    lambda w=w: wt.sweep(
-                        scene, routes, steps=a.steps, dt=0.2, device="cpu", workers=w
-                    ),
-                    a.repeats,
-                )
-                if ref_sweep is None:
-                    ref_sweep, base_sweep = sw, ts
-                assert np.array_equal(sw.distance, ref_sweep.distance), "sweep differs"
-                sweep_cols = f"{a.routes * a.steps / ts:.3g} | {base_sweep / ts:.2f}"
-            print(
-                f"| {label} | {w} | {a.vehicles / te:.3g} | {base_eval / te:.2f} | {sweep_cols} |",
-                flush=True,
-            )
-    return 0
+            if ref_sweep is None:
+                ref_sweep, base_sweep = sw, ts
+            assert np.array_equal(sw.distance, ref_sweep.distance), "sweep differs"
+            sweep_cols = f"{a.routes * a.steps / ts:.3g} | {base_sweep / ts:.2f}"
+        print(
+            f"| {label} | {w} | {a.vehicles / te:.3g} | {base_eval / te:.2f} | {sweep_cols} |",
+            flush=True,
+        )
+    return base_eval, base_sweep, ref_eval, ref_sweep
 
 
 if __name__ == "__main__":

@@ -11,6 +11,9 @@ def run_main(module: str, argv: list[str]) -> int:
 
 
 def test_cpu_scaling_compares_every_split(capsys):
+    evaluate_module = importlib.import_module("warp_terrain.evaluate")
+    sweep_module = importlib.import_module("warp_terrain.sweep")
+    defaults = (evaluate_module.TILES_PER_WORKER, sweep_module.SHARDS_PER_WORKER)
     argv = ["--workers", "1", "2", "--vehicles", "3000", "--routes", "40", "--steps", "5"]
     assert (
         run_main("benchmarks.cpu_scaling", [*argv, "--repeats", "1", "--compare", "--ceiling"]) == 0
@@ -18,6 +21,8 @@ def test_cpu_scaling_compares_every_split(capsys):
     printed = capsys.readouterr().out
     for label in ("default", "tiles, multi-pass", "tiles, one kernel", "input ranges", "ceiling"):
         assert label in printed
+    # the splits it tried are undone
+    assert (evaluate_module.TILES_PER_WORKER, sweep_module.SHARDS_PER_WORKER) == defaults
 
 
 def test_gpu_diagnose_runs_on_the_cpu(tmp_path, capsys):
