@@ -11,7 +11,7 @@ import warp as wp
 
 import warp_terrain as wt
 from warp_terrain.ordering import morton_scale
-from warp_terrain.tiles import spatial_tiles
+from warp_terrain.tiles import guided_weights, spatial_tiles
 
 evaluate_module = importlib.import_module("warp_terrain.evaluate")
 
@@ -29,11 +29,12 @@ def morton_keys(x: np.ndarray, z: np.ndarray) -> np.ndarray:
     return key
 
 
-def cut(x: np.ndarray, z: np.ndarray, tiles: int, runs: int):
+def cut(x: np.ndarray, z: np.ndarray, tiles: int, runs: int, weights=None):
     xs = wp.array(x.astype(np.float32), dtype=float, device="cpu")
     zs = wp.array(z.astype(np.float32), dtype=float, device="cpu")
+    weights = np.ones(tiles) if weights is None else weights
     with ThreadPoolExecutor(runs) as pool:
-        return spatial_tiles(xs, zs, BOUNDS, tiles=tiles, runs=runs, parallel_map=pool.map)
+        return spatial_tiles(xs, zs, BOUNDS, weights=weights, runs=runs, parallel_map=pool.map)
 
 
 @pytest.mark.parametrize("n, tiles, runs", [(50_000, 12, 3), (9_999, 7, 2), (100, 4, 4)])
@@ -54,7 +55,19 @@ def test_tiles_partition_the_batch_into_equal_morton_ranges(n, tiles, runs):
         assert keys[a].max() <= keys[b].min()
     # about equal sizes (regular sampling: within n / (samples per run) of n / tiles)
     sizes = np.array([len(o) for o in orders])
-    assert abs(sizes - n / tiles).max() <= max(0.15 * n / tiles, 2 * n / (256 * runs) + runs)
+    assert abs(sizes - n / tiles).max() <= max(0.15 * n / tiles, 2 * n / (1024 * runs) + runs)
+
+
+def test_guided_tiles_halve_round_by_round():
+    """``guided_weights``: rounds of one tile a worker, each round half the last one's size."""
+    n, workers = 200_000, 4
+    weights = guided_weights(workers, rounds=3)
+    np.testing.assert_array_equal(weights, np.repeat([1.0, 0.5, 0.25], workers))
+    rng = np.random.default_rng(9)
+    result = cut(rng.uniform(0, 100, n), rng.uniform(0, 100, n), len(weights), workers, weights)
+    sizes = np.array([len(t) for t in result])
+    assert sizes.sum() == n
+    np.testing.assert_allclose(sizes / n, weights / weights.sum(), rtol=0.05)
 
 
 def test_vehicles_at_one_spot_still_split_evenly():

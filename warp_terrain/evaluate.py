@@ -20,7 +20,7 @@ from .progress import progress_reporter
 from .result import Result
 from .scene import Scene
 from .shards import shard_bounds
-from .tiles import Tile, spatial_tiles
+from .tiles import Tile, guided_weights, spatial_tiles
 
 FLEET_FIELDS = ("cx", "cz", "heading_deg", "length", "width", "clearance")
 OUTPUT_FIELDS = ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature", "rays")
@@ -41,9 +41,9 @@ STRIDING_THREADS = 1 << 19
 #: Fewest vehicles worth a CPU worker thread of their own.
 MIN_SHARD = 4096
 
-#: Spatial tiles per CPU worker: more balance the load (threads take tiles as they come free),
-#: fewer keep each tile's patch of terrain larger; 0 cuts by input range instead (what
-#: benchmarks/cpu_scaling.py compares against).
+#: Spatial tiles per CPU worker, in rounds of halving size (``tiles.guided_weights``): threads
+#: take them as they come free, so the small last ones balance the load; 0 cuts by input
+#: range instead (what benchmarks/cpu_scaling.py compares against).
 TILES_PER_WORKER = 4
 
 
@@ -497,9 +497,9 @@ class Evaluator:
     def _run_cpu_tiles(
         self, fleet: Fleet, prev, result: Result, chunk: int, n_workers: int, report
     ) -> None:
-        """CPU threads on spatial tiles of each chunk: ``TILES_PER_WORKER`` tiles a worker, taken
-        as threads come free (load balance), each launched over the whole chunk's zero-copy
-        arrays with the tile's order. The cut never changes a result (bit for bit)."""
+        """CPU threads on spatial tiles of each chunk: ``TILES_PER_WORKER`` tiles a worker of
+        halving sizes, taken as threads come free (load balance), each launched over the whole
+        chunk's zero-copy arrays with the tile's order. The cut never changes a result."""
         dev = self.device
         n = len(fleet)
         self._warm_up()
@@ -511,7 +511,8 @@ class Evaluator:
                 p = None if prev is None else wp.array(prev[start:stop], dtype=wp.vec4, device=dev)
                 cut = spatial_tiles(
                     arrays["cx"], arrays["cz"], self.scene.bounds,
-                    tiles=n_workers * TILES_PER_WORKER, runs=n_workers, parallel_map=pool.map,
+                    weights=guided_weights(n_workers, TILES_PER_WORKER), runs=n_workers,
+                    parallel_map=pool.map,
                 )  # fmt: skip
 
                 if self.multipass:

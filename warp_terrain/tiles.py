@@ -19,7 +19,7 @@ configurations at a single point still splits into equal tiles.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,7 +30,7 @@ from .ordering import morton_scale
 from .shards import shard_bounds
 
 #: Samples taken from each sorted run to choose the splitters (PSRS's regular sample).
-SAMPLES_PER_RUN = 256
+SAMPLES_PER_RUN = 1024
 
 
 @dataclass
@@ -80,25 +80,36 @@ def sorted_run(x: wp.array, z: wp.array, bounds, start: int, stop: int) -> tuple
     return k, i, (k.astype(np.int64) << 32) | i
 
 
+def guided_weights(workers: int, rounds: int = 4) -> np.ndarray:
+    """Relative tile sizes for ``workers`` threads taking tiles in order: ``rounds`` rounds of
+    ``workers`` tiles, each round half the size of the one before (guided self-scheduling).
+    The big tiles keep the Python per tile few; the small last ones keep the threads' finishing
+    times close whatever the tiles' costs (vehicles on features cost more)."""
+    return np.repeat(0.5 ** np.arange(rounds), workers)
+
+
 def spatial_tiles(
     x: wp.array,
     z: wp.array,
     bounds,
-    tiles: int,
+    weights: Sequence[float],
     runs: int,
     parallel_map: Callable[[Callable, Iterable], Iterable],
 ) -> list[Tile]:
-    """Cut the n points of CPU arrays ``x``, ``z`` into ``tiles`` Morton-key ranges.
+    """Cut the n points of CPU arrays ``x``, ``z`` into Morton-key ranges of relative sizes
+    ``weights`` (in Morton order).
 
     Args:
         x, z: (n,) float32 CPU arrays [m] (vehicle centres).
         bounds: ``((xmin, zmin), (xmax, zmax))`` the Morton codes are quantised over [m].
-        tiles: number of tiles (about n / tiles points each, exactly so for distinct points).
+        weights: relative tile sizes (tile t gets about ``n * weights[t] / sum(weights)``
+            points, up to the sampling's resolution of ``n / (runs * SAMPLES_PER_RUN)``).
         runs: input ranges sorted concurrently in step 1 (one per worker thread).
         parallel_map: ``ThreadPoolExecutor.map`` or ``map``.
 
     Returns:
-        ``tiles`` tiles (some may be empty) that together hold every index of ``range(n)`` once.
+        ``len(weights)`` tiles (some may be empty) that together hold every index of
+        ``range(n)`` once.
     """
     n = x.shape[0]
     ranges = shard_bounds(n, n, runs)
@@ -111,7 +122,9 @@ def spatial_tiles(
             ]
         )
     )
-    splitters = sample[(np.arange(1, tiles) * len(sample)) // tiles]  # step 2
+    ends = np.cumsum(np.asarray(weights, dtype=float))
+    quantiles = ends[:-1] / ends[-1]
+    splitters = sample[np.minimum((quantiles * len(sample)).astype(int), len(sample) - 1)]  # 2
     cuts = [
         np.concatenate([[0], np.searchsorted(rank, splitters), [len(rank)]])
         for _, _, rank in sorted_runs
@@ -123,5 +136,5 @@ def spatial_tiles(
                 for (k, i, _), c in zip(sorted_runs, cuts, strict=True)
             ]
         )
-        for t in range(tiles)
+        for t in range(len(weights))
     ]  # step 3's pieces
