@@ -143,7 +143,9 @@ def numeric_field(
     if len(a) == 0:
         raise ValueError(f"{owner} field {name!r} is empty")
     a = np.ascontiguousarray(a, np.float32)
-    finite_ok = np.isfinite(a) | (np.isposinf(a) if name in inf_ok else False)
+    finite_ok = np.isfinite(a)
+    if name in inf_ok:
+        finite_ok |= np.isposinf(a)
     check_field(name, a, finite_ok, "must be finite (no NaN or inf)", owner)
     return a
 
