@@ -355,6 +355,9 @@ def test_result_table(tmp_path):
         (dict(clearance=-0.1), "clearance"),
         (dict(cz=np.zeros(3)), "mismatched"),
         (dict(heading_deg="north"), "heading_deg"),
+        (dict(max_pitch_deg=-np.inf), "max_pitch_deg"),
+        (dict(max_roll_deg=np.nan), "max_roll_deg"),
+        (dict(length=np.inf), "length"),
     ],
 )
 def test_bad_fleets_name_the_field(change, match):
@@ -362,6 +365,13 @@ def test_bad_fleets_name_the_field(change, match):
     fleet = dict(random_fleet(scene, 5, seed=0), **change)
     with pytest.raises((ValueError, TypeError), match=match):
         wt.evaluate(scene, fleet, device="cpu")
+
+
+def test_limits_may_be_off():
+    """+inf pitch/roll limits mean "no limit" (SPEC §9); only those two fields allow inf."""
+    scene = wt.Scene.load("flat_crater")
+    fleet = dict(random_fleet(scene, 5, seed=0), max_pitch_deg=np.inf, max_roll_deg=[np.inf])
+    assert (wt.evaluate(scene, fleet, device="cpu").status != wt.Status.TOO_STEEP).all()
 
 
 def test_bad_options():
