@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -124,6 +124,7 @@ class PassBuffers:
     special_list: wp.array
     sample_heights: wp.array
     count_host: wp.array | None = None
+    _prefixes: dict = field(default_factory=dict, repr=False)
 
     @classmethod
     def allocate(cls, capacity: int, device) -> PassBuffers:
@@ -137,6 +138,15 @@ class PassBuffers:
     @property
     def capacity(self) -> int:
         return self.special.shape[0]
+
+    def prefix(self, name: str, n: int, dtype=None) -> wp.array:
+        """The first n rows of array ``name`` (as ``dtype`` rows if given), made once per n:
+        a Warp array view costs ~15 µs of Python, and a launch takes several."""
+        key = (name, n, dtype)
+        if key not in self._prefixes:
+            view = getattr(self, name)[:n]
+            self._prefixes[key] = view if dtype is None else view.view(dtype)
+        return self._prefixes[key]
 
     def view(self, start: int, stop: int) -> PassBuffers:
         """The per-vehicle arrays of vehicles [start, stop) (list arrays left empty)."""
@@ -325,7 +335,7 @@ class Evaluator:
 
     def _corner_pass(self, n, terrain, vehicles, order, buf, n_vehicles) -> wp.array:
         """Pass 1 for the n vehicles of ``order`` into ``buf``; returns the (V,) vec4 view."""
-        corner_rows = buf.corner_heights[:n_vehicles]
+        corner_rows = buf.prefix("corner_heights", n_vehicles)
         wp.launch(
             pipeline.corner_rays_kernel,
             dim=4 * n,
@@ -333,7 +343,7 @@ class Evaluator:
             outputs=[corner_rows],
             device=self.device,
         )
-        return corner_rows.view(wp.vec4)
+        return buf.prefix("corner_heights", n_vehicles, wp.vec4)
 
     def _ordinary_pass(self, n, terrain, options, vehicles, prev, visit, corner_heights, buf,
                        outputs):  # fmt: skip
@@ -351,7 +361,7 @@ class Evaluator:
         """Passes 2b-4 for the n vehicles of ``order``: list the flagged ones (per-vehicle
         arrays of ``vbuf``, list arrays of ``lbuf``), cast their samples, run their tables."""
         dev = self.device
-        flags = lbuf.flags[:n]
+        flags = lbuf.prefix("flags", n)
         if order.shape[0] > 0:
             wp.launch(
                 pipeline.flags_in_order_kernel,
@@ -361,8 +371,8 @@ class Evaluator:
                 device=dev,
             )
         else:
-            flags = vbuf.special[:n]
-        rows = lbuf.rows[:n]
+            flags = vbuf.prefix("special", n)
+        rows = lbuf.prefix("rows", n)
         wp.utils.array_scan(flags, rows, inclusive=True)
         wp.launch(
             pipeline.compact_kernel,
