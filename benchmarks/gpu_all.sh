@@ -11,8 +11,8 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 nproc | tee -a "$OUT/gpu.txt"
 lscpu | grep -E "Model name|Thread|Core|Socket" | tee -a "$OUT/gpu.txt"
 timeout 75 python3 -m benchmarks.gpu_diagnose --device cuda:0 --out "$OUT" 2>&1 | tee "$OUT/diagnose.txt"
-timeout 150 python3 -m benchmarks.cpu_scaling --workers 1 4 16 --vehicles 1000000 --routes 8000 --compare --ceiling \
-  --steps 200 2>&1 | tee "$OUT/cpu_scaling.txt"
+timeout 200 python3 -m benchmarks.cpu_scaling --workers 1 4 16 --vehicles 1000000 --routes 8000 --compare --ceiling \
+  --steps 200 --repeats 2 2>&1 | tee "$OUT/cpu_scaling.txt"
 timeout 70 python3 - <<'PY' 2>&1 | tee "$OUT/evaluate_100m.txt"
 import time, warp as wp
 wp.config.log_level = wp.LOG_WARNING
