@@ -171,7 +171,7 @@ def bench_evaluate(
     """vehicles/s of the tables on n random vehicles; returns (rows, mean rays per vehicle).
 
     Rows: the device-array path (``Evaluator.launch``, Morton sort inside; the device's default
-    and the other of one kernel / five passes), the host path
+    and the other of one kernel / multi-pass), the host path
     ``evaluate()`` (uploads, chunks, CPU threads), and a bare ray kernel casting the same
     number of rays at the same vehicles' corners, the bound the tables can approach.
     """
