@@ -4,7 +4,9 @@
 
 Times (median of repeats after a warm-up, synchronised): ``Evaluator.launch`` one kernel and
 multi-pass (with the GPU times of every kernel, copy and library call of one multi-pass
-launch), and unless ``--quick``: the
+launch), the multi-pass launch with the flagged count read between passes 2 and 3 (the
+schedule before the no-wait one: their difference is the host wait), and unless ``--quick``:
+the
 Morton sort alone, the one kernel alone at several block sizes and without features, the four
 corner rays per vehicle in one thread or four (pass 1); then ``bench.bench_evaluate``'s rows
 and bare-ray bound. On CUDA it also prints each kernel's registers and local memory (through
@@ -164,9 +166,15 @@ def main(argv=None) -> int:
 
     add("Evaluator.launch, multipass=False", lambda: ev.launch(arrays, out, scratch=scratch))
     scratch_pass = Scratch.allocate(n, dev)
+    scratch_wait = Scratch.allocate(n, dev)
     add("Evaluator.launch, multipass=True",
         lambda: ev_pass.launch(arrays, out, scratch=scratch_pass))  # fmt: skip
     mismatches = {"multipass": mismatch()}
+    ev_wait = Evaluator(scene, device=dev, sort=True, multipass=True)
+    ev_wait._count_first = True  # the earlier schedule: read the count, then passes 3-4
+    add("Evaluator.launch, multipass=True, count read mid-way",
+        lambda: ev_wait.launch(arrays, out, scratch=scratch_wait))  # fmt: skip
+    mismatches["multipass, count read mid-way"] = mismatch()
     print("multipass vs one kernel, mismatching elements:", mismatches, flush=True)
     if dev.is_cuda:  # per-kernel GPU times of one multipass launch
         wp.timing_begin(cuda_filter=wp.TIMING_ALL)
