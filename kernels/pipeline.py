@@ -14,8 +14,12 @@ vehicles. So (host side: ``warp_terrain.evaluate.Evaluator``):
    spent 0.72 ms per 1 M vehicles scattering its nine outputs). The flagged rest is listed in
    Morton order by :func:`flags_in_order_kernel`, a scan and :func:`compact_kernel`.
 3. :func:`sample_rays_kernel` — SPEC §3: every obstruction sample of the listed vehicles,
-   one thread per ray, into ``sample_heights`` (layout: ``tables.pair_sample_point``).
+   one ray per thread, into ``sample_heights`` (layout: ``tables.pair_sample_point``).
 4. :func:`special_kernel` — SPEC §5, §6, §8, §9 for the listed vehicles, reading the samples.
+
+Passes 3 and 4 read the listed count on the device (:func:`listed_rows_end`), so on CUDA the
+host queues them without waiting for it: a fixed number of threads strides over the rays and
+rows (on the CPU, where the count costs nothing to read, exactly one thread per ray and row).
 
 Per-vehicle buffers (corner heights, governing feature, flag) are indexed by input index.
 Every vehicle runs the same ``wp.func`` steps as in :func:`~.evaluate.evaluate_kernel`: on the
