@@ -280,6 +280,26 @@ def start_state() -> TableState:
 
 
 @wp.func
+def runs_special_table(feature: int, g: wp.vec4) -> bool:
+    """Does a §5/§6 table run: a feature governs the vehicle (SPEC §7) and all four corner
+    rays hit (a §2 NO_GROUND vehicle runs no table)?"""
+    return feature >= 0 and not (
+        wp.isnan(g[0]) or wp.isnan(g[1]) or wp.isnan(g[2]) or wp.isnan(g[3])
+    )
+
+
+@wp.func
+def normal_table(fp: Footprint) -> TableState:
+    """A vehicle no table of §5/§6 runs for: SPEC §2 NO_GROUND, else the §4 settle rule."""
+    st = start_state()
+    if missed_ground(fp):  # §2: NO_GROUND before any table runs
+        st.status = STATUS_NO_GROUND
+    else:  # §4 normal terrain
+        st = settle(fp, st)
+    return st
+
+
+@wp.func
 def special_table(
     ground: Ground,
     features: wp.array(dtype=FeatureParams),
@@ -340,14 +360,11 @@ def match_footprint(
     table's heights; the caller applies SPEC §8's previous-pose rule.
     """
     feature = governing_feature(features, feature_grid, c[0], c[1])  # §7
-    st = start_state()
     branch = BRANCH_NORMAL
-    if missed_ground(fp):  # §2: NO_GROUND before any table runs
-        st.status = STATUS_NO_GROUND
-    elif feature < 0:  # §4 normal terrain
-        st = settle(fp, st)
-    else:  # §5, §6
+    if runs_special_table(feature, fp.g):  # §5, §6
         st, branch = special_table(ground, features, fp, feature, heading)
+    else:  # §2 NO_GROUND or §4 normal terrain
+        st = normal_table(fp)
     st, angles = legality_extensions(
         ground, fp, st, hull_grid, length, width, max_pitch, max_roll
     )  # §9

@@ -34,9 +34,9 @@ from .evaluate import (
     Outputs,
     Vehicle,
     legality_extensions,
-    missed_ground,
+    normal_table,
+    runs_special_table,
     special_table,
-    start_state,
     store_result,
     vehicle_at,
     vehicle_corners,
@@ -44,14 +44,7 @@ from .evaluate import (
 )
 from .features import FeatureGrid, FeatureParams, governing_feature
 from .ground import Ground, make_ground, ray_height, with_sample_heights
-from .tables import (
-    BRANCH_NORMAL,
-    STATUS_NO_GROUND,
-    Footprint,
-    TableState,
-    pair_sample_point,
-    settle,
-)
+from .tables import BRANCH_NORMAL, Footprint, TableState, pair_sample_point
 
 wp.set_module_options({"enable_backward": False})
 
@@ -60,15 +53,6 @@ wp.set_module_options({"enable_backward": False})
 def corners_of(v: Vehicle) -> Footprint:
     """SPEC §1 corners of vehicle ``v`` (corner heights not cast)."""
     return vehicle_corners(v.c, v.heading, v.length, v.width, v.clearance)
-
-
-@wp.func
-def runs_special_table(feature: int, g: wp.vec4) -> bool:
-    """Is the vehicle left to pass 4: a feature governs it (SPEC §7) and all four corner rays
-    hit (a §2 NO_GROUND vehicle runs no table)?"""
-    return feature >= 0 and not (
-        wp.isnan(g[0]) or wp.isnan(g[1]) or wp.isnan(g[2]) or wp.isnan(g[3])
-    )
 
 
 @wp.func
@@ -148,11 +132,7 @@ def ordinary_kernel(
         return
     special_out[i] = 0
     ground = make_ground(mesh, top, depth, tol, samples)
-    st = start_state()
-    if missed_ground(fp):  # §2
-        st.status = STATUS_NO_GROUND
-    else:  # §4
-        st = settle(fp, st)
+    st = normal_table(fp)  # §2 NO_GROUND or §4
     finish_vehicle(ground, fp, st, BRANCH_NORMAL, feature, hull_grid, v, i, previous, out)
 
 
@@ -223,34 +203,6 @@ def sample_rays_kernel(
         sample_heights_out[r, column] = ray_height(ground, p[0], p[1])
 
 
-@wp.func
-def special_vehicle(
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
-    features: wp.array(dtype=FeatureParams),
-    tol: float,
-    samples: int,
-    hull_grid: int,
-    fleet: FleetArrays,
-    previous: wp.array(dtype=wp.vec4),
-    corner_heights: wp.array(dtype=wp.vec4),
-    governing: wp.array(dtype=int),
-    i: int,
-    r: int,
-    sample_heights: wp.array2d(dtype=float),
-    out: Outputs,
-):
-    """Pass 4 for vehicle i, whose obstruction samples are row r of ``sample_heights``."""
-    v = vehicle_at(fleet, i)
-    fp = corners_of(v)
-    fp.g = corner_heights[i]
-    ground = with_sample_heights(make_ground(mesh, top, depth, tol, samples), sample_heights, r)
-    feature = governing[i]  # §7, pass 2
-    st, branch = special_table(ground, features, fp, feature, v.heading)  # §5, §6
-    finish_vehicle(ground, fp, st, branch, feature, hull_grid, v, i, previous, out)
-
-
 @wp.kernel
 def special_kernel(
     # Terrain:
@@ -280,7 +232,11 @@ def special_kernel(
     """Pass 4: SPEC §5 or §6 for listed vehicles r = row_begin + tid, + threads, ... (samples
     from row r), then §9 and §8."""
     for r in range(row_begin + wp.tid(), listed_rows_end(rows, n, row_end), threads):
-        special_vehicle(
-            mesh, top, depth, features, tol, samples, hull_grid, fleet, previous,
-            corner_heights, governing, special_list[r], r, sample_heights, out,
-        )  # fmt: skip
+        i = special_list[r]
+        v = vehicle_at(fleet, i)
+        fp = corners_of(v)
+        fp.g = corner_heights[i]
+        ground = with_sample_heights(make_ground(mesh, top, depth, tol, samples), sample_heights, r)
+        feature = governing[i]  # §7, pass 2
+        st, branch = special_table(ground, features, fp, feature, v.heading)  # §5, §6
+        finish_vehicle(ground, fp, st, branch, feature, hull_grid, v, i, previous, out)

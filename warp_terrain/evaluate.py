@@ -482,13 +482,12 @@ class Evaluator:
     # -- host <-> device -----------------------------------------------------------------------
 
     def _fleet_arrays(self, fleet: Fleet, start: int, stop: int, device) -> dict[str, wp.array]:
+        """Arrays of vehicles [start, stop) on ``device``: on the CPU views of the fleet's
+        float32 columns (no copies), elsewhere uploads; the pitch/roll limits in radians."""
         cols = {k: fleet.field(k, start, stop) for k in FLEET_FIELDS}
-        cols["max_pitch"] = np.radians(fleet.field("max_pitch_deg", start, stop)).astype(np.float32)
-        cols["max_roll"] = np.radians(fleet.field("max_roll_deg", start, stop)).astype(np.float32)
-        return {
-            k: wp.array(np.ascontiguousarray(v), dtype=float, device=device)
-            for k, v in cols.items()
-        }
+        for k in ("max_pitch", "max_roll"):
+            cols[k] = np.radians(fleet.field(k + "_deg", start, stop)).astype(np.float32)
+        return {k: wp.array(v, dtype=float, device=device, copy=False) for k, v in cols.items()}
 
     def _run_cpu(self, fleet: Fleet, prev, result: Result, start: int, stop: int) -> None:
         """CPU: kernels read the fleet and write the result's numpy memory directly (no copies)."""
@@ -516,7 +515,7 @@ class Evaluator:
         with ThreadPoolExecutor(n_workers) as pool:
             for start in range(0, n, chunk):
                 stop = min(start + chunk, n)
-                arrays = self._fleet_views(fleet, start, stop)
+                arrays = self._fleet_arrays(fleet, start, stop, dev)
                 out = _wrap_result(result, start, stop, dev)
                 p = None if prev is None else wp.array(prev[start:stop], dtype=wp.vec4, device=dev)
                 cut = spatial_tiles(
@@ -568,19 +567,6 @@ class Evaluator:
         list(pool.map(corners, orders))
         list(pool.map(ordinary, shard_bounds(n, n, n_workers * TILES_PER_WORKER)))
         list(pool.map(listed, orders))
-
-    def _fleet_views(self, fleet: Fleet, start: int, stop: int) -> dict[str, wp.array]:
-        """CPU arrays of vehicles [start, stop): views of the fleet's float32 columns (no
-        copies) and the pitch/roll limits in radians."""
-        dev = self.device
-        arrays = {
-            k: wp.array(fleet.field(k, start, stop), dtype=float, device=dev, copy=False)
-            for k in FLEET_FIELDS
-        }
-        for k in ("max_pitch", "max_roll"):
-            rad = np.radians(fleet.field(k + "_deg", start, stop)).astype(np.float32)
-            arrays[k] = wp.array(rad, dtype=float, device=dev)
-        return arrays
 
     def _run_cuda(self, fleet: Fleet, prev, result: Result, chunk: int, report) -> None:
         n = len(fleet)
