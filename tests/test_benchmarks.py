@@ -32,3 +32,13 @@ def test_gpu_diagnose_runs_on_the_cpu(tmp_path, capsys):
     rows = json.loads((tmp_path / "diagnose.json").read_text())
     found = json.dumps(rows)
     assert "multipass=True" in found and "bare rays" in found
+
+
+def test_cpu_timeline_traces_a_threaded_call(capsys):
+    argv = ["--workers", "2", "--vehicles", "20000", "--repeats", "1"]
+    assert run_main("benchmarks.cpu_timeline", argv) == 0
+    printed = capsys.readouterr().out
+    for step in ("prelude", "validate", "cut", "epilogue", "threads in launch"):
+        assert step in printed
+    # the wrappers are undone
+    assert importlib.import_module("warp_terrain.evaluate").Evaluator.launch.__name__ == "launch"

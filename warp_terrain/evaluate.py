@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,7 +18,7 @@ from .ordering import SORT_MIN_COUNT, morton_order
 from .progress import progress_reporter
 from .result import Result
 from .scene import Scene
-from .shards import shard_bounds
+from .shards import shard_bounds, worker_pool
 from .tiles import Tile, guided_weights, spatial_tiles
 
 FLEET_FIELDS = ("cx", "cz", "heading_deg", "length", "width", "clearance")
@@ -469,8 +468,7 @@ class Evaluator:
 
                 if n_workers > 1 and len(bounds) > 1:
                     self._warm_up()
-                    with ThreadPoolExecutor(n_workers) as pool:
-                        list(pool.map(run, bounds))
+                    list(worker_pool(n_workers).map(run, bounds))
                 else:
                     for b in bounds:
                         run(b)
@@ -512,28 +510,28 @@ class Evaluator:
         dev = self.device
         n = len(fleet)
         self._warm_up()
-        with ThreadPoolExecutor(n_workers) as pool:
-            for start in range(0, n, chunk):
-                stop = min(start + chunk, n)
-                arrays = self._fleet_arrays(fleet, start, stop, dev)
-                out = _wrap_result(result, start, stop, dev)
-                p = None if prev is None else wp.array(prev[start:stop], dtype=wp.vec4, device=dev)
-                cut = spatial_tiles(
-                    arrays["cx"], arrays["cz"], self.scene.bounds,
-                    weights=guided_weights(n_workers, TILES_PER_WORKER), runs=n_workers,
-                    parallel_map=pool.map,
-                )  # fmt: skip
+        pool = worker_pool(n_workers)
+        for start in range(0, n, chunk):
+            stop = min(start + chunk, n)
+            arrays = self._fleet_arrays(fleet, start, stop, dev)
+            out = _wrap_result(result, start, stop, dev)
+            p = None if prev is None else wp.array(prev[start:stop], dtype=wp.vec4, device=dev)
+            cut = spatial_tiles(
+                arrays["cx"], arrays["cz"], self.scene.bounds,
+                weights=guided_weights(n_workers, TILES_PER_WORKER), runs=n_workers,
+                parallel_map=pool.map,
+            )  # fmt: skip
 
-                if self.multipass:
-                    self._staged_passes(pool, cut, arrays, out, p, n_workers, report)
-                    continue
+            if self.multipass:
+                self._staged_passes(pool, cut, arrays, out, p, n_workers, report)
+                continue
 
-                def run(tile: Tile, arrays=arrays, out=out, p=p) -> None:
-                    if len(tile):
-                        self.launch(arrays, out, p, order=tile.order(dev))
-                        report(len(tile))
+            def run(tile: Tile, arrays=arrays, out=out, p=p) -> None:
+                if len(tile):
+                    self.launch(arrays, out, p, order=tile.order(dev))
+                    report(len(tile))
 
-                list(pool.map(run, cut))
+            list(pool.map(run, cut))
 
     def _staged_passes(self, pool, cut, arrays, out, prev, n_workers, report) -> None:
         """The multi-pass launch on CPU threads over one chunk: pass 1 by spatial tile (rays),

@@ -1,10 +1,16 @@
-"""Splitting a batch into contiguous shards for CPU worker threads (and device chunks)."""
+"""Splitting a batch into contiguous shards for CPU worker threads (and device chunks), and
+the threads that run them."""
 
 from __future__ import annotations
 
 import math
+import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
+
+_pools: dict[int, ThreadPoolExecutor] = {}
+_pools_lock = threading.Lock()
 
 
 def shard_bounds(n: int, chunk: int, workers: int, min_shard: int = 1) -> list[tuple[int, int]]:
@@ -15,3 +21,14 @@ def shard_bounds(n: int, chunk: int, workers: int, min_shard: int = 1) -> list[t
     pieces = max(math.ceil(n / chunk), min(workers, math.ceil(n / min_shard)), 1)
     edges = np.linspace(0, n, pieces + 1).round().astype(int)
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+def worker_pool(workers: int) -> ThreadPoolExecutor:
+    """A pool of ``workers`` threads kept for the process's life (one per size), so a batch
+    does not start its threads anew (~0.1 ms a thread). Tasks must not wait on tasks of the
+    same pool; concurrent callers share its threads."""
+    with _pools_lock:
+        pool = _pools.get(workers)
+        if pool is None:
+            pool = _pools[workers] = ThreadPoolExecutor(workers, thread_name_prefix="warp_terrain")
+        return pool

@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from queue import Empty, SimpleQueue
@@ -36,7 +35,7 @@ from .kernels.sweep import (
 )
 from .progress import progress_reporter as _progress
 from .scene import Scene
-from .shards import shard_bounds
+from .shards import shard_bounds, worker_pool
 
 #: Float fields of :class:`Routes`, each (R,) or (1,) float32.
 ROUTE_FIELDS = (
@@ -583,9 +582,9 @@ def sweep(
             for b in bounds:
                 queue.put(b)
             threads = min(n_workers, len(bounds))
-            with ThreadPoolExecutor(threads) as pool:
-                list(pool.map(lambda _: _Runner(plan, host, bounds).run_queue(queue, report),
-                              range(threads)))  # fmt: skip
+            list(worker_pool(n_workers).map(
+                lambda _: _Runner(plan, host, bounds).run_queue(queue, report), range(threads)
+            ))  # fmt: skip
         elif bounds:
             _Runner(plan, host, bounds).run(report)
         wp.synchronize_device(dev)

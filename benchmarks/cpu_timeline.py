@@ -1,0 +1,129 @@
+"""Where a multi-threaded CPU ``evaluate`` spends its wall time: one call, traced per thread.
+
+    python -m benchmarks.cpu_timeline --workers 16 [--vehicles 1000000] [--repeats 3]
+
+Wraps the host steps of :func:`warp_terrain.evaluate` (fleet validation, the spatial cut,
+each tile's order merge and kernel launch) with timers that note the thread, then prints for
+the median call: the serial prelude before the first kernel, the epilogue after the last, how
+busy the threads were in between, and when each thread started and finished. The wrappers
+cost a few microseconds a tile (64 tiles at 16 workers), so the call is timed bare too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import statistics
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+import warp as wp
+
+import warp_terrain as wt
+from warp_terrain import bench
+
+evaluate_mod = importlib.import_module("warp_terrain.evaluate")
+tiles_mod = importlib.import_module("warp_terrain.tiles")
+
+
+class Tracer:
+    """Intervals ``(step, thread id, start s, stop s)`` noted by wrapped functions."""
+
+    def __init__(self) -> None:
+        self.events: list[tuple[str, int, float, float]] = []
+        self._undo: list[tuple[object, str, Callable]] = []
+
+    def wrap(self, owner: object, name: str, step: str) -> None:
+        original = getattr(owner, name)
+
+        def traced(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                self.events.append((step, threading.get_ident(), t0, time.perf_counter()))
+
+        setattr(owner, name, traced)
+        self._undo.append((owner, name, original))
+
+    def restore(self) -> None:
+        for owner, name, original in reversed(self._undo):
+            setattr(owner, name, original)
+        self._undo.clear()
+
+
+def traced_call(scene, fleet, workers: int) -> tuple[float, list]:
+    """One evaluate call with the host steps traced; returns (start time, events)."""
+    tracer = Tracer()
+    tracer.wrap(evaluate_mod.Fleet, "from_any", "validate")
+    tracer.wrap(evaluate_mod, "spatial_tiles", "cut")
+    tracer.wrap(tiles_mod.Tile, "order", "merge")
+    tracer.wrap(evaluate_mod.Evaluator, "launch", "launch")
+    try:
+        start = time.perf_counter()
+        wt.evaluate(scene, fleet, device="cpu", workers=workers)
+        tracer.events.append(("call", threading.get_ident(), start, time.perf_counter()))
+    finally:
+        tracer.restore()
+    return start, tracer.events
+
+
+def summarise(start: float, events: list, workers: int) -> None:
+    call = next(e for e in events if e[0] == "call")
+    total = call[3] - start
+    launches = [e for e in events if e[0] == "launch"]
+    first, last = min(e[2] for e in launches), max(e[3] for e in launches)
+    ms = 1e3
+
+    def step_total(step: str) -> float:
+        return sum(e[3] - e[2] for e in events if e[0] == step)
+
+    print(f"call {total * ms:.1f} ms; tiles launched {len(launches)}")
+    print(f"  prelude (call start -> first kernel) {(first - start) * ms:.1f} ms:")
+    for step in ("validate", "cut"):
+        print(f"    {step:9s} {step_total(step) * ms:.1f} ms")
+    print(f"  epilogue (last kernel -> return)     {(call[3] - last) * ms:.1f} ms")
+    span = last - first
+    busy = step_total("launch")
+    print(
+        f"  in between {span * ms:.1f} ms: threads in launch {busy / (workers * span):.3f} of it, "
+        f"order merges {step_total('merge') * ms:.1f} ms in all"
+    )
+    threads = sorted({e[1] for e in launches})
+    begins = np.array([min(e[2] for e in launches if e[1] == t) for t in threads]) - first
+    ends = np.array([max(e[3] for e in launches if e[1] == t) for t in threads]) - first
+    print(f"  threads' first kernel at [ms]: {np.round(np.sort(begins) * ms, 1).tolist()}")
+    print(f"  threads' last kernel end [ms]: {np.round(np.sort(ends) * ms, 1).tolist()}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scene", default="proving_ground")
+    ap.add_argument("--workers", type=int, default=16)
+    ap.add_argument("--vehicles", type=int, default=1_000_000)
+    ap.add_argument("--repeats", type=int, default=3)
+    a = ap.parse_args(argv)
+    wp.config.log_level = wp.LOG_WARNING
+    scene = wt.Scene.load(a.scene)
+    fleet = bench.random_fleet(scene, a.vehicles)
+    wt.evaluate(scene, fleet, device="cpu", workers=a.workers)  # warm-up: compile, allocate
+    bare = []
+    for _ in range(a.repeats):
+        t = time.perf_counter()
+        wt.evaluate(scene, fleet, device="cpu", workers=a.workers)
+        bare.append(time.perf_counter() - t)
+    traced = [traced_call(scene, fleet, a.workers) for _ in range(a.repeats)]
+    totals = [next(e[3] for e in ev if e[0] == "call") - s for s, ev in traced]
+    median = traced[int(np.argsort(totals)[len(totals) // 2])]
+    print(
+        f"{a.vehicles:,} vehicles, {a.workers} workers: bare call median "
+        f"{statistics.median(bare) * 1e3:.1f} ms; traced (median call):"
+    )
+    summarise(*median, a.workers)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
