@@ -29,21 +29,23 @@ tiles_mod = importlib.import_module("warp_terrain.tiles")
 
 
 class Tracer:
-    """Intervals ``(step, thread id, start s, stop s)`` noted by wrapped functions."""
+    """Intervals ``(step, thread id, start s, stop s, thread CPU s)`` noted by wrapped
+    functions; wall time well above CPU time is waiting (for the GIL, or for a core)."""
 
     def __init__(self) -> None:
-        self.events: list[tuple[str, int, float, float]] = []
+        self.events: list[tuple[str, int, float, float, float]] = []
         self._undo: list[tuple[object, str, Callable]] = []
 
     def wrap(self, owner: object, name: str, step: str) -> None:
         original = getattr(owner, name)
 
         def traced(*args, **kwargs):
-            t0 = time.perf_counter()
+            t0, cpu0 = time.perf_counter(), time.thread_time()
             try:
                 return original(*args, **kwargs)
             finally:
-                self.events.append((step, threading.get_ident(), t0, time.perf_counter()))
+                cpu = time.thread_time() - cpu0
+                self.events.append((step, threading.get_ident(), t0, time.perf_counter(), cpu))
 
         setattr(owner, name, traced)
         self._undo.append((owner, name, original))
@@ -59,12 +61,13 @@ def traced_call(scene, fleet, workers: int) -> tuple[float, list]:
     tracer = Tracer()
     tracer.wrap(evaluate_mod.Fleet, "from_any", "validate")
     tracer.wrap(evaluate_mod, "spatial_tiles", "cut")
+    tracer.wrap(tiles_mod, "sorted_run", "sort run")
     tracer.wrap(tiles_mod.Tile, "order", "merge")
     tracer.wrap(evaluate_mod.Evaluator, "launch", "launch")
     try:
         start = time.perf_counter()
         wt.evaluate(scene, fleet, device="cpu", workers=workers)
-        tracer.events.append(("call", threading.get_ident(), start, time.perf_counter()))
+        tracer.events.append(("call", threading.get_ident(), start, time.perf_counter(), 0.0))
     finally:
         tracer.restore()
     return start, tracer.events
@@ -80,17 +83,26 @@ def summarise(start: float, events: list, workers: int) -> None:
     def step_total(step: str) -> float:
         return sum(e[3] - e[2] for e in events if e[0] == step)
 
+    def step_line(step: str) -> str:
+        steps = [e for e in events if e[0] == step]
+        wall, cpu = step_total(step), sum(e[4] for e in steps)
+        return f"{step:9s} {wall * ms:7.1f} ms wall, {cpu * ms:7.1f} ms thread CPU ({len(steps)}x)"
+
     print(f"call {total * ms:.1f} ms; tiles launched {len(launches)}")
     print(f"  prelude (call start -> first kernel) {(first - start) * ms:.1f} ms:")
     for step in ("validate", "cut"):
-        print(f"    {step:9s} {step_total(step) * ms:.1f} ms")
+        print(f"    {step_line(step)}")
+    runs = [e for e in events if e[0] == "sort run"]
+    cut = next(e for e in events if e[0] == "cut")
+    print(
+        f"    cut: sorted runs from {(min(e[2] for e in runs) - cut[2]) * ms:.1f} to "
+        f"{(max(e[3] for e in runs) - cut[2]) * ms:.1f} ms; {step_line('sort run')}"
+    )
     print(f"  epilogue (last kernel -> return)     {(call[3] - last) * ms:.1f} ms")
     span = last - first
     busy = step_total("launch")
-    print(
-        f"  in between {span * ms:.1f} ms: threads in launch {busy / (workers * span):.3f} of it, "
-        f"order merges {step_total('merge') * ms:.1f} ms in all"
-    )
+    print(f"  in between {span * ms:.1f} ms: threads in launch {busy / (workers * span):.3f} of it")
+    print(f"    {step_line('launch')}\n    {step_line('merge')}")
     threads = sorted({e[1] for e in launches})
     begins = np.array([min(e[2] for e in launches if e[1] == t) for t in threads]) - first
     ends = np.array([max(e[3] for e in launches if e[1] == t) for t in threads]) - first
