@@ -367,6 +367,33 @@ def test_bad_fleets_name_the_field(change, match):
         wt.evaluate(scene, fleet, device="cpu")
 
 
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("width", np.nan, "'width' must be finite"),
+        ("clearance", -0.5, "'clearance' must be >= 0"),
+        ("max_pitch_deg", 0.0, "'max_pitch_deg' must be > 0"),
+    ],
+)
+def test_long_fleets_are_checked_on_threads_alike(field, value, match):
+    """Fleets of PARALLEL_CHECK_MIN vehicles or more are checked on worker threads: the same
+    arrays and the same errors (field, rule, first bad vehicle) as one thread."""
+    from warp_terrain import fleet as fleet_module
+
+    n = fleet_module.PARALLEL_CHECK_MIN
+    scene = wt.Scene.load("flat_crater")
+    columns = dict(random_fleet(scene, n, seed=2), max_pitch_deg=np.full(n, 30.0))
+    threaded = wt.Fleet.from_any(columns, workers=3)
+    serial = wt.Fleet.from_any(columns, workers=1)
+    for name in fleet_module.REQUIRED + fleet_module.OPTIONAL:
+        np.testing.assert_array_equal(getattr(threaded, name), getattr(serial, name))
+    bad = dict(columns, **{field: np.array(columns.get(field, np.ones(n)), dtype=float)})
+    bad[field][[70_000, 90_000]] = value
+    for workers in (1, 3):
+        with pytest.raises(ValueError, match=match + r".*2 bad value\(s\), first vehicle 70000"):
+            wt.Fleet.from_any(bad, workers=workers)
+
+
 def test_limits_may_be_off():
     """+inf pitch/roll limits mean "no limit" (SPEC §9); only those two fields allow inf."""
     scene = wt.Scene.load("flat_crater")

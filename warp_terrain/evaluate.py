@@ -441,7 +441,7 @@ class Evaluator:
         progress: bool | Any = False,
     ) -> Result:
         """Host-array entry point: see :func:`evaluate`."""
-        fleet = Fleet.from_any(fleet)
+        fleet = Fleet.from_any(fleet, workers=_cpu_workers(workers))
         n = len(fleet)
         prev = _previous_heights(previous, n)
         result = Result.empty(n)
@@ -635,7 +635,7 @@ def evaluate(
     Returns:
         :class:`Result` with numpy arrays in the fleet's order.
     """
-    fleet = Fleet.from_any(fleet)
+    fleet = Fleet.from_any(fleet, workers=_cpu_workers(workers))
     if max_pitch_deg is not None or max_roll_deg is not None:
         cols = {k: getattr(fleet, k) for k in FLEET_FIELDS}
         cols["max_pitch_deg"] = fleet.max_pitch_deg if max_pitch_deg is None else max_pitch_deg

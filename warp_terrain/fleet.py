@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
+from .shards import worker_pool
+
 REQUIRED = ("cx", "cz", "heading_deg", "length", "width", "clearance")
 OPTIONAL = ("max_pitch_deg", "max_roll_deg")
+#: Fields this long or longer are checked on worker threads (NumPy releases the GIL).
+PARALLEL_CHECK_MIN = 1 << 17
 
 
 @dataclass(frozen=True)
@@ -53,10 +57,17 @@ class Fleet:
             length=length,
             width=width,
             clearance=clearance,
-            max_pitch_deg=math.inf if max_pitch_deg is None else max_pitch_deg,
-            max_roll_deg=math.inf if max_roll_deg is None else max_roll_deg,
+            max_pitch_deg=max_pitch_deg,
+            max_roll_deg=max_roll_deg,
         )
-        arrays = {name: numeric_field(name, v) for name, v in values.items()}
+        self._set_fields(values, map)
+
+    def _set_fields(self, values: dict[str, Any], parallel_map: Callable[..., Iterable]) -> None:
+        """Convert and check every field (``parallel_map`` over fields), then set them."""
+        for name in OPTIONAL:
+            values[name] = math.inf if values.get(name) is None else values[name]
+        names = list(values)
+        arrays = dict(zip(names, parallel_map(numeric_field, names, values.values()), strict=True))
         sizes = {name: len(a) for name, a in arrays.items() if len(a) != 1}
         if len(set(sizes.values())) > 1:
             raise ValueError(
@@ -64,11 +75,7 @@ class Fleet:
                 + ", ".join(f"{k}={n}" for k, n in sizes.items())
                 + " (each must have the fleet's length or length 1)"
             )
-        for name in ("length", "width"):
-            check_field(name, arrays[name], arrays[name] > 0, "must be > 0 m")
-        check_field("clearance", arrays["clearance"], arrays["clearance"] >= 0, "must be >= 0 m")
-        for name in OPTIONAL:
-            check_field(name, arrays[name], arrays[name] > 0, "must be > 0 deg (inf = off)")
+        list(parallel_map(check_rule, names, arrays.values()))
         for name, a in arrays.items():
             object.__setattr__(self, name, a)
 
@@ -76,8 +83,9 @@ class Fleet:
         return max(len(getattr(self, f.name)) for f in fields(self))
 
     @classmethod
-    def from_any(cls, fleet: Any) -> Fleet:
-        """A Fleet from a Fleet, a mapping of columns, or a pandas DataFrame."""
+    def from_any(cls, fleet: Any, workers: int = 1) -> Fleet:
+        """A Fleet from a Fleet, a mapping of columns, or a pandas DataFrame; long columns are
+        checked on up to ``workers`` threads."""
         if isinstance(fleet, Fleet):
             return fleet
         if hasattr(fleet, "columns") and hasattr(fleet, "to_numpy"):  # DataFrame
@@ -94,7 +102,11 @@ class Fleet:
             raise ValueError(
                 f"fleet has unknown column(s) {unknown}; allowed: {REQUIRED + OPTIONAL}"
             )
-        return cls(**{k: fleet[k] for k in REQUIRED + OPTIONAL if k in fleet})
+        values = {k: fleet[k] for k in REQUIRED + OPTIONAL if k in fleet}
+        long = any(np.size(v) >= PARALLEL_CHECK_MIN for v in values.values())
+        built = cls.__new__(cls)
+        built._set_fields(values, worker_pool(workers).map if workers > 1 and long else map)
+        return built
 
     def field(self, name: str, start: int, stop: int) -> np.ndarray:
         """Vehicles [start, stop) of field ``name``, or the shared length-1 value."""
@@ -148,6 +160,17 @@ def numeric_field(
         finite_ok |= np.isposinf(a)
     check_field(name, a, finite_ok, "must be finite (no NaN or inf)", owner)
     return a
+
+
+def check_rule(name: str, a: np.ndarray) -> None:
+    """The range rule of fleet field ``name`` (SPEC §1, §9): sizes > 0, clearance >= 0, limits
+    > 0 (inf = off); other fields have none beyond being finite."""
+    if name in ("length", "width"):
+        check_field(name, a, a > 0, "must be > 0 m")
+    elif name == "clearance":
+        check_field(name, a, a >= 0, "must be >= 0 m")
+    elif name in OPTIONAL:
+        check_field(name, a, a > 0, "must be > 0 deg (inf = off)")
 
 
 def check_field(name: str, a: np.ndarray, ok: np.ndarray, what: str, owner: str = "fleet") -> None:

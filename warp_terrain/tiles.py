@@ -7,14 +7,15 @@ compact patch as densely as one thread walking the whole batch.
 
 The cut is parallel sorting by regular sampling (PSRS), so no step is serial over the batch:
 
-1. each of ``runs`` input ranges is Morton-sorted on its own thread (Warp's CPU radix sort
-   releases the GIL);
+1. each of ``runs`` input ranges is Morton-sorted on its own thread (Warp's Morton-key kernel,
+   then NumPy's sort of ``key << 32 | index``, both without the GIL);
 2. evenly spaced samples of the sorted runs give ``tiles - 1`` splitters (tiny, serial);
 3. tile t is the union over runs of the vehicles between splitters t - 1 and t, re-sorted on the
    thread that evaluates it.
 
-Ties in the Morton key (many vehicles at one spot) are broken by input index, so a fleet of
-configurations at a single point still splits into equal tiles.
+Vehicles are sorted by the int64 rank ``key << 32 | index``: ties in the Morton key (many
+vehicles at one spot) are broken by input index, so a fleet of configurations at a single
+point still splits into equal tiles, and every rank is distinct (no stable sort needed).
 """
 
 from __future__ import annotations
@@ -38,46 +39,44 @@ class Tile:
     """The vehicles of one tile as pieces of the sorted runs.
 
     Attributes:
-        pieces: ``(keys, index)`` int32 pairs, one per run, each sorted by (key, index);
-            ``index`` counts from the batch's first vehicle.
+        pieces: one sorted int64 rank array ``key << 32 | index`` per run (``index`` counts
+            from the batch's first vehicle).
     """
 
-    pieces: list[tuple[np.ndarray, np.ndarray]]
+    pieces: list[np.ndarray]
 
     def __len__(self) -> int:
-        return sum(len(k) for k, _ in self.pieces)
+        return sum(len(p) for p in self.pieces)
 
     def order(self, device) -> wp.array:
-        """(m,) int32 Morton processing order of the tile's vehicles (merged on this thread:
-        the pieces are sorted runs, which NumPy's stable sort merges without the GIL)."""
-        keys = np.concatenate([k for k, _ in self.pieces])
-        index = np.concatenate([i for _, i in self.pieces])
-        merged = index[np.argsort(keys, kind="stable")]
-        return wp.array(merged, dtype=int, device=device, copy=False)
+        """(m,) int32 Morton processing order of the tile's vehicles, made on this thread
+        (NumPy's stable sort merges the pieces, which are sorted runs, without the GIL)."""
+        ranks = np.concatenate(self.pieces)
+        ranks.sort(kind="stable")
+        return wp.array(ranks.astype(np.int32), dtype=int, device=device, copy=False)
 
 
-def sorted_run(x: wp.array, z: wp.array, bounds, start: int, stop: int) -> tuple[np.ndarray, ...]:
+def sorted_run(x: wp.array, z: wp.array, bounds, start: int, stop: int) -> np.ndarray:
     """Step 1 for points [start, stop) of the CPU arrays ``x``, ``z`` (float32 [m]).
 
     Returns:
-        ``(keys, index, rank)``: int32 Morton keys and batch indices sorted by (key, index), and
-        the int64 ``key << 32 | index`` they are sorted by.
+        (stop - start,) sorted int64 ranks ``key << 32 | index`` (int32 Morton key, batch
+        index); the low 32 bits are the index.
     """
     m = stop - start
     x0, z0, inv_cell = morton_scale(bounds)
-    keys = wp.empty(2 * m, dtype=int, device=x.device)
-    index = wp.empty(2 * m, dtype=int, device=x.device)
+    keys = wp.empty(m, dtype=int, device=x.device)
+    identity = wp.empty(m, dtype=int, device=x.device)
     wp.launch(
         morton_keys_kernel,
         dim=m,
         inputs=[x[start:stop], z[start:stop], x0, z0, inv_cell],
-        outputs=[keys, index],
+        outputs=[keys, identity],
         device=x.device,
     )
-    wp.utils.radix_sort_pairs(keys, index, m)  # stable: equal keys keep index order
-    k = keys.numpy()[:m].copy()
-    i = index.numpy()[:m] + np.int32(start)
-    return k, i, (k.astype(np.int64) << 32) | i
+    ranks = (keys.numpy().astype(np.int64) << 32) | np.arange(start, stop, dtype=np.int64)
+    ranks.sort()
+    return ranks
 
 
 def guided_weights(workers: int, rounds: int = 4) -> np.ndarray:
@@ -117,8 +116,8 @@ def spatial_tiles(
     sample = np.sort(
         np.concatenate(
             [
-                rank[np.linspace(0, len(rank) - 1, SAMPLES_PER_RUN).round().astype(int)]
-                for _, _, rank in sorted_runs
+                ranks[np.linspace(0, len(ranks) - 1, SAMPLES_PER_RUN).round().astype(int)]
+                for ranks in sorted_runs
             ]
         )
     )
@@ -126,15 +125,10 @@ def spatial_tiles(
     quantiles = ends[:-1] / ends[-1]
     splitters = sample[np.minimum((quantiles * len(sample)).astype(int), len(sample) - 1)]  # 2
     cuts = [
-        np.concatenate([[0], np.searchsorted(rank, splitters), [len(rank)]])
-        for _, _, rank in sorted_runs
+        np.concatenate([[0], np.searchsorted(ranks, splitters), [len(ranks)]])
+        for ranks in sorted_runs
     ]
     return [
-        Tile(
-            [
-                (k[c[t] : c[t + 1]], i[c[t] : c[t + 1]])
-                for (k, i, _), c in zip(sorted_runs, cuts, strict=True)
-            ]
-        )
+        Tile([ranks[c[t] : c[t + 1]] for ranks, c in zip(sorted_runs, cuts, strict=True)])
         for t in range(len(weights))
     ]  # step 3's pieces
