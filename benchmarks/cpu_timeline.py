@@ -3,7 +3,7 @@
     python -m benchmarks.cpu_timeline --workers 16 [--vehicles 1000000] [--repeats 3]
 
 Wraps the host steps of :func:`warp_terrain.evaluate` (fleet validation, the spatial cut,
-each tile's order merge and kernel launch) with timers that note the thread, then prints for
+each tile's order merge and kernel launch, `Evaluator._launch_one_kernel`) with timers that note the thread, then prints for
 the median call: the serial prelude before the first kernel, the epilogue after the last, how
 busy the threads were in between, and when each thread started and finished. The wrappers
 cost a few microseconds a tile (64 tiles at 16 workers), so the call is timed bare too.
@@ -63,7 +63,7 @@ def traced_call(scene, fleet, workers: int) -> tuple[float, list]:
     tracer.wrap(evaluate_mod, "spatial_tiles", "cut")
     tracer.wrap(tiles_mod, "sorted_run", "sort run")
     tracer.wrap(tiles_mod.Tile, "order", "merge")
-    tracer.wrap(evaluate_mod.Evaluator, "launch", "launch")
+    tracer.wrap(evaluate_mod.Evaluator, "_launch_one_kernel", "launch")
     try:
         start = time.perf_counter()
         wt.evaluate(scene, fleet, device="cpu", workers=workers)

@@ -41,4 +41,5 @@ def test_cpu_timeline_traces_a_threaded_call(capsys):
     for step in ("prelude", "validate", "cut", "epilogue", "threads in launch"):
         assert step in printed
     # the wrappers are undone
-    assert importlib.import_module("warp_terrain.evaluate").Evaluator.launch.__name__ == "launch"
+    evaluator = importlib.import_module("warp_terrain.evaluate").Evaluator
+    assert evaluator._launch_one_kernel.__name__ == "_launch_one_kernel"

@@ -289,20 +289,24 @@ class Evaluator:
                 order = morton_order(
                     fleet["cx"], fleet["cz"], self.scene.bounds, (scratch.keys, scratch.order)
                 )
-        terrain, options, vehicles, prev, outputs = self._kernel_args(fleet, out, previous)
+        args = self._kernel_args(fleet, out, previous)
         if self.multipass:
-            self._launch_passes(
-                n, subset, scratch, terrain, options, vehicles, prev, order, outputs
-            )
+            self._launch_passes(n, subset, scratch, *args, order)
         else:
-            wp.launch(
-                evaluate_kernel,
-                dim=n,
-                inputs=[*terrain, *options, vehicles, prev, order],
-                outputs=outputs,
-                device=self.device,
-            )
+            self._launch_one_kernel(n, args, order)
         return out
+
+    def _launch_one_kernel(self, n: int, args: tuple, order: wp.array) -> None:
+        """The one kernel over n vehicles (``order``, or all in input order); ``args`` from
+        :meth:`_kernel_args`, made once for the many tiles of a CPU batch."""
+        terrain, options, vehicles, prev, outputs = args
+        wp.launch(
+            evaluate_kernel,
+            dim=n,
+            inputs=[*terrain, *options, vehicles, prev, order],
+            outputs=outputs,
+            device=self.device,
+        )
 
     def _kernel_args(self, fleet: dict[str, wp.array], out: DeviceResult, previous):
         """The kernels' shared arguments: terrain and option lists, the fleet and output
@@ -313,7 +317,7 @@ class Evaluator:
         prev = self._empty_vec4 if previous is None else previous
         return terrain, options, fleet_arrays(fleet), prev, [out.kernel_outputs()]
 
-    def _launch_passes(self, n, subset, scratch, terrain, options, vehicles, prev, order, outputs):
+    def _launch_passes(self, n, subset, scratch, terrain, options, vehicles, prev, outputs, order):
         """The passes of kernels/pipeline.py over the n vehicles of ``order`` (or all n).
 
         ``subset``: ``order`` lists only some of the vehicles, which pass 2 then visits in that
@@ -526,9 +530,11 @@ class Evaluator:
                 self._staged_passes(pool, cut, arrays, out, p, n_workers, report)
                 continue
 
-            def run(tile: Tile, arrays=arrays, out=out, p=p) -> None:
+            args = self._kernel_args(arrays, out, p)
+
+            def run(tile: Tile, args=args) -> None:
                 if len(tile):
-                    self.launch(arrays, out, p, order=tile.order(dev))
+                    self._launch_one_kernel(len(tile), args, tile.order(dev))
                     report(len(tile))
 
             list(pool.map(run, cut))
