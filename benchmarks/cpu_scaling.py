@@ -91,6 +91,13 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--ceiling", action="store_true", help="also time an arithmetic-only kernel's scaling"
     )
+    ap.add_argument(
+        "--tiles",
+        type=int,
+        nargs="*",
+        default=[],
+        help="also time evaluate with these tiles a worker (rounds of halving size)",
+    )
     a = ap.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
     if a.ceiling:
@@ -110,6 +117,8 @@ def main(argv=None) -> int:
         splits.append(("tiles, multi-pass", *default, True, False))
         splits.append(("tiles, one kernel", *default, False, False))
         splits.append(("input ranges / 1 shard a thread", 0, 1, False, True))
+    for tiles in a.tiles:
+        splits.append((f"{tiles} tiles a worker", tiles, default[1], None, False))
     print("| split | workers | evaluate vehicles/s | speed-up | sweep route-steps/s | speed-up |")
     print("|---|---|---|---|---|---|")
     base_eval = base_sweep = None

@@ -15,11 +15,13 @@ def test_cpu_scaling_compares_every_split(capsys):
     sweep_module = importlib.import_module("warp_terrain.sweep")
     defaults = (evaluate_module.TILES_PER_WORKER, sweep_module.SHARDS_PER_WORKER)
     argv = ["--workers", "1", "2", "--vehicles", "3000", "--routes", "40", "--steps", "5"]
+    argv += ["--tiles", "6"]
     assert (
         run_main("benchmarks.cpu_scaling", [*argv, "--repeats", "1", "--compare", "--ceiling"]) == 0
     )
     printed = capsys.readouterr().out
-    for label in ("default", "tiles, multi-pass", "tiles, one kernel", "input ranges", "ceiling"):
+    labels = ("default", "tiles, multi-pass", "tiles, one kernel", "input ranges", "6 tiles a")
+    for label in (*labels, "ceiling"):
         assert label in printed
     # the splits it tried are undone
     assert (evaluate_module.TILES_PER_WORKER, sweep_module.SHARDS_PER_WORKER) == defaults
