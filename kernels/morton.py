@@ -43,3 +43,22 @@ def morton_keys_kernel(
     i = wp.tid()
     keys_out[i] = morton_code(x[i], z[i], x0, z0, inv_cell)
     order_out[i] = i
+
+
+@wp.kernel
+def morton_ranks_kernel(
+    # In:
+    x: wp.array(dtype=float),
+    z: wp.array(dtype=float),
+    x0: float,
+    z0: float,
+    inv_cell: float,
+    first_index: int,
+    # Out:
+    ranks_out: wp.array(dtype=wp.int64),
+):
+    """``key << 32 | (first_index + i)`` of point ``i``: its Morton key, ties broken by index,
+    as one int64 a sort orders without a stable algorithm."""
+    i = wp.tid()
+    key = wp.int64(morton_code(x[i], z[i], x0, z0, inv_cell))
+    ranks_out[i] = (key << wp.int64(32)) | wp.int64(first_index + i)

@@ -42,8 +42,10 @@ MIN_SHARD = 4096
 
 #: Spatial tiles per CPU worker, in rounds of halving size (``tiles.guided_weights``): threads
 #: take them as they come free, so the small last ones balance the load; 0 cuts by input
-#: range instead (what benchmarks/cpu_scaling.py compares against).
-TILES_PER_WORKER = 4
+#: range instead (what benchmarks/cpu_scaling.py compares against). Six: the last round's
+#: tiles are 1/63 of a thread's share (four left ~10 ms between the first and last thread to
+#: finish a 1 M-vehicle batch on 16 threads); measured 4 / 6 / 8: 12.6 / 12.8 / 12.3x.
+TILES_PER_WORKER = 6
 
 
 def check_table_options(samples: Any, tol: Any, hull_check: bool, hull_grid: Any) -> None:

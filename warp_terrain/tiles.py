@@ -7,8 +7,9 @@ compact patch as densely as one thread walking the whole batch.
 
 The cut is parallel sorting by regular sampling (PSRS), so no step is serial over the batch:
 
-1. each of ``runs`` input ranges is Morton-sorted on its own thread (Warp's Morton-key kernel,
-   then NumPy's sort of ``key << 32 | index``, both without the GIL);
+1. each of ``runs`` input ranges is Morton-sorted on its own thread (a Warp kernel writes the
+   ranks ``key << 32 | index``, NumPy sorts them; both release the GIL, and few Python steps
+   a thread keep the GIL hand-offs few: on a 16-core VM they cost more than the work);
 2. evenly spaced samples of the sorted runs give ``tiles - 1`` splitters (tiny, serial);
 3. tile t is the union over runs of the vehicles between splitters t - 1 and t, re-sorted on the
    thread that evaluates it.
@@ -26,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .kernels.morton import morton_keys_kernel
+from .kernels.morton import morton_ranks_kernel
 from .ordering import morton_scale
 from .shards import shard_bounds
 
@@ -63,18 +64,16 @@ def sorted_run(x: wp.array, z: wp.array, bounds, start: int, stop: int) -> np.nd
         (stop - start,) sorted int64 ranks ``key << 32 | index`` (int32 Morton key, batch
         index); the low 32 bits are the index.
     """
-    m = stop - start
     x0, z0, inv_cell = morton_scale(bounds)
-    keys = wp.empty(m, dtype=int, device=x.device)
-    identity = wp.empty(m, dtype=int, device=x.device)
+    ranks = wp.empty(stop - start, dtype=wp.int64, device=x.device)
     wp.launch(
-        morton_keys_kernel,
-        dim=m,
-        inputs=[x[start:stop], z[start:stop], x0, z0, inv_cell],
-        outputs=[keys, identity],
+        morton_ranks_kernel,
+        dim=stop - start,
+        inputs=[x[start:stop], z[start:stop], x0, z0, inv_cell, start],
+        outputs=[ranks],
         device=x.device,
     )
-    ranks = (keys.numpy().astype(np.int64) << 32) | np.arange(start, stop, dtype=np.int64)
+    ranks = ranks.numpy()  # a view: two GIL round trips a run, the kernel and the sort
     ranks.sort()
     return ranks
 
