@@ -125,3 +125,22 @@ def test_tiles_are_used_only_where_they_pay(monkeypatch):
     assert not wt.Evaluator(scene, device="cpu", sort=False)._tiles_pay(100_000, 4)
     monkeypatch.setattr(evaluate_module, "TILES_PER_WORKER", 0)
     assert not ev._tiles_pay(100_000, 4)
+
+
+def test_a_forked_child_gets_its_own_worker_threads():
+    """The kept thread pool does not survive a fork: a child process evaluating with workers
+    after its parent did must start threads of its own, not wait on the parent's forever."""
+    import multiprocessing
+
+    scene = wt.Scene.load("ridge_and_crater")
+    fleet = fleet_with_limits(30_000, seed=6)
+    base = wt.evaluate(scene, fleet, device="cpu", workers=2)  # the parent's pool exists now
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(1) as pool:
+        child = pool.apply_async(_evaluate_heights, (fleet,)).get(timeout=60)
+    np.testing.assert_array_equal(child, base.heights)
+
+
+def _evaluate_heights(fleet) -> np.ndarray:
+    scene = wt.Scene.load("ridge_and_crater")
+    return wt.evaluate(scene, fleet, device="cpu", workers=2).heights

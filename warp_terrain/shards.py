@@ -4,6 +4,7 @@ the threads that run them."""
 from __future__ import annotations
 
 import math
+import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
@@ -11,6 +12,17 @@ import numpy as np
 
 _pools: dict[int, ThreadPoolExecutor] = {}
 _pools_lock = threading.Lock()
+
+
+def _forget_pools_in_child() -> None:
+    """A forked child has none of the parent's threads: its pools start afresh (a pool whose
+    threads were not forked would take work and never run it)."""
+    global _pools_lock
+    _pools.clear()
+    _pools_lock = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_forget_pools_in_child)
 
 
 def shard_bounds(n: int, chunk: int, workers: int, min_shard: int = 1) -> list[tuple[int, int]]:
