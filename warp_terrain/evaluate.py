@@ -42,10 +42,10 @@ MIN_SHARD = 4096
 
 #: Spatial tiles per CPU worker, in rounds of halving size (``tiles.guided_weights``): threads
 #: take them as they come free, so the small last ones balance the load; 0 cuts by input
-#: range instead (what benchmarks/cpu_scaling.py compares against). Six: the last round's
-#: tiles are 1/63 of a thread's share (four left ~10 ms between the first and last thread to
-#: finish a 1 M-vehicle batch on 16 threads); measured 4 / 6 / 8: 12.6 / 12.8 / 12.3x.
-TILES_PER_WORKER = 6
+#: range instead (what benchmarks/cpu_scaling.py compares against). Four against six on two
+#: 16-core hosts: 12.6x / 12.8x and 10.3x / 9.9x (the noise is ~3%); four makes fewer
+#: launches and merges, each a few GIL hand-offs (benchmarks/RESULTS.md, fourth session).
+TILES_PER_WORKER = 4
 
 
 def check_table_options(samples: Any, tol: Any, hull_check: bool, hull_grid: Any) -> None:
