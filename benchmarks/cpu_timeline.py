@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import statistics
+import inspect
 import threading
 import time
-from collections.abc import Callable
 
 import numpy as np
 import warp as wp
@@ -34,10 +33,11 @@ class Tracer:
 
     def __init__(self) -> None:
         self.events: list[tuple[str, int, float, float, float]] = []
-        self._undo: list[tuple[object, str, Callable]] = []
+        self._undo: list[tuple[object, str, object]] = []
 
     def wrap(self, owner: object, name: str, step: str) -> None:
         original = getattr(owner, name)
+        stored = inspect.getattr_static(owner, name)  # a classmethod stays one when restored
 
         def traced(*args, **kwargs):
             t0, cpu0 = time.perf_counter(), time.thread_time()
@@ -48,11 +48,11 @@ class Tracer:
                 self.events.append((step, threading.get_ident(), t0, time.perf_counter(), cpu))
 
         setattr(owner, name, traced)
-        self._undo.append((owner, name, original))
+        self._undo.append((owner, name, stored))
 
     def restore(self) -> None:
-        for owner, name, original in reversed(self._undo):
-            setattr(owner, name, original)
+        for owner, name, stored in reversed(self._undo):
+            setattr(owner, name, stored)
         self._undo.clear()
 
 
@@ -120,18 +120,15 @@ def main(argv=None) -> int:
     wp.config.log_level = wp.LOG_WARNING
     scene = wt.Scene.load(a.scene)
     fleet = bench.random_fleet(scene, a.vehicles)
-    wt.evaluate(scene, fleet, device="cpu", workers=a.workers)  # warm-up: compile, allocate
-    bare = []
-    for _ in range(a.repeats):
-        t = time.perf_counter()
-        wt.evaluate(scene, fleet, device="cpu", workers=a.workers)
-        bare.append(time.perf_counter() - t)
+    bare = bench.timed(
+        lambda: wt.evaluate(scene, fleet, device="cpu", workers=a.workers), "cpu", a.repeats
+    )  # after a warm-up call: compile, allocate
     traced = [traced_call(scene, fleet, a.workers) for _ in range(a.repeats)]
     totals = [next(e[3] for e in ev if e[0] == "call") - s for s, ev in traced]
     median = traced[int(np.argsort(totals)[len(totals) // 2])]
     print(
         f"{a.vehicles:,} vehicles, {a.workers} workers: bare call median "
-        f"{statistics.median(bare) * 1e3:.1f} ms; traced (median call):"
+        f"{bare * 1e3:.1f} ms; traced (median call):"
     )
     summarise(*median, a.workers)
     return 0

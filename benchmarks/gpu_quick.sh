@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # A short device-tool call (after .device/b/install.sh, PYTHONPATH=/tmp/site): the evaluate
 # paths with per-kernel GPU times and the bare bound, then the CUDA multipass test; logs in $OUT.
-# CPU_SCALING=1 adds benchmarks/cpu_scaling.py on the host's cores (~1 min; CPU_COMPARE=1 adds
-# the other splits) and benchmarks/cpu_timeline.py at 16 threads.
+# CPU_SCALING=1 adds benchmarks/cpu_host.sh (CPU scaling on the host's cores and a traced
+# 16-thread evaluate, ~1.5 min; CPU_COMPARE=1 adds the other splits).
 set -uo pipefail
 export PYTHONUNBUFFERED=1
 OUT=${OUT:-results/gpu}
@@ -12,7 +12,5 @@ timeout 60 python3 -m benchmarks.gpu_diagnose --device cuda:0 --repeats 7 --quic
 timeout 120 python3 -m pytest -q -p no:cacheprovider -k cuda tests/test_evaluate.py \
   tests/test_tables_hand.py tests/test_oracle_examples.py 2>&1 | tail -8 | tee "$OUT/tests.txt"
 if [ "${CPU_SCALING:-0}" = 1 ]; then
-  timeout 200 python3 -m benchmarks.cpu_scaling --workers 1 4 16 --vehicles 1000000 --routes 8000 \
-    --steps 200 --repeats 3 --ceiling ${CPU_COMPARE:+--compare} 2>&1 | tee "$OUT/cpu_scaling.txt"
-  timeout 60 python3 -m benchmarks.cpu_timeline --workers 16 --repeats 3 2>&1 | tee "$OUT/cpu_timeline.txt"
+  OUT="$OUT" bash benchmarks/cpu_host.sh
 fi

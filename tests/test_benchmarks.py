@@ -42,6 +42,7 @@ def test_cpu_timeline_traces_a_threaded_call(capsys):
     printed = capsys.readouterr().out
     for step in ("prelude", "validate", "cut", "epilogue", "threads in launch"):
         assert step in printed
-    # the wrappers are undone
-    evaluator = importlib.import_module("warp_terrain.evaluate").Evaluator
-    assert evaluator._launch_one_kernel.__name__ == "_launch_one_kernel"
+    # the wrappers are undone, a classmethod as a classmethod
+    evaluate_module = importlib.import_module("warp_terrain.evaluate")
+    assert evaluate_module.Evaluator._launch_one_kernel.__name__ == "_launch_one_kernel"
+    assert isinstance(vars(evaluate_module.Fleet)["from_any"], classmethod)

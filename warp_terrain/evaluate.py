@@ -643,12 +643,13 @@ def evaluate(
     Returns:
         :class:`Result` with numpy arrays in the fleet's order.
     """
-    fleet = Fleet.from_any(fleet, workers=_cpu_workers(workers))
+    n_workers = _cpu_workers(workers)
+    fleet = Fleet.from_any(fleet, workers=n_workers)
     if max_pitch_deg is not None or max_roll_deg is not None:
         cols = {k: getattr(fleet, k) for k in FLEET_FIELDS}
         cols["max_pitch_deg"] = fleet.max_pitch_deg if max_pitch_deg is None else max_pitch_deg
         cols["max_roll_deg"] = fleet.max_roll_deg if max_roll_deg is None else max_roll_deg
-        fleet = Fleet(**cols)
+        fleet = Fleet.from_any(cols, workers=n_workers)
     ev = _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh, multipass)
     return ev.evaluate(
         fleet, previous=previous, chunk_size=chunk_size, workers=workers, progress=progress
