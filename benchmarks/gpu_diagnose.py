@@ -30,7 +30,7 @@ import warp as wp
 from warp_terrain.kernels import pipeline
 from warp_terrain.kernels.evaluate import evaluate_kernel, vehicle_corners
 from warp_terrain.kernels.features import FeatureParams
-from warp_terrain.kernels.ground import make_ground, ray_height
+from warp_terrain.kernels.ground import Terrain, terrain_height
 
 import warp_terrain as wt
 from warp_terrain import bench
@@ -41,6 +41,7 @@ from warp_terrain.evaluate import (
     Evaluator,
     Scratch,
     fleet_arrays,
+    table_options,
 )
 from warp_terrain.ordering import morton_order
 
@@ -49,9 +50,7 @@ wp.set_module_options({"enable_backward": False})
 
 @wp.kernel
 def corner_rays_1thread(
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
+    terrain: Terrain,
     cx: wp.array(dtype=float),
     cz: wp.array(dtype=float),
     heading_deg: wp.array(dtype=float),
@@ -63,11 +62,10 @@ def corner_rays_1thread(
     """The four corner rays of vehicle ``order[t]`` one after another (compare pass 1)."""
     t = wp.tid()
     i = order[t]
-    ground = make_ground(mesh, top, depth, 0.0, 0)
     fp = vehicle_corners(wp.vec2(cx[i], cz[i]), heading_deg[i], length[i], width[i], 0.0)
     y = float(0.0)
     for k in range(4):
-        y += ray_height(ground, fp.px[k], fp.pz[k])
+        y += terrain_height(terrain, fp.px[k], fp.pz[k])
     y_out[i] = 0.25 * y
 
 
@@ -154,11 +152,13 @@ def main(argv=None) -> int:
         print(f"{name:58s} {1e3 * s:8.3f} ms  {n / s / 1e6:8.1f} M/s  {note}", flush=True)
 
     def kernel(features, block_dim=256):
+        terrain = Terrain()
+        terrain.mesh, terrain.top, terrain.depth = ds.mesh.id, ds.top, ds.depth
+        terrain.features, terrain.feature_grid = features, ds.feature_grid
         wp.launch(
             evaluate_kernel,
             dim=n,
-            inputs=[ds.mesh.id, ds.top, ds.depth, features, ds.feature_grid, 1e-4, 16, 0,
-                    vehicles, empty_vec4, order],
+            inputs=[terrain, table_options(16, 1e-4, 0), vehicles, empty_vec4, order],
             outputs=outputs,
             device=dev,
             block_dim=block_dim,
@@ -189,12 +189,13 @@ def main(argv=None) -> int:
         y1 = wp.empty(n, dtype=float, device=dev)
         fl = [arrays[k] for k in ("cx", "cz", "heading_deg", "length", "width")]
         add("corner rays only, 1 thread/vehicle", lambda: wp.launch(
-            corner_rays_1thread, dim=n, inputs=[ds.mesh.id, ds.top, ds.depth, *fl, order],
+            corner_rays_1thread, dim=n, inputs=[ds.terrain, *fl, order],
             outputs=[y1], device=dev))  # fmt: skip
         g4 = wp.empty((n, 4), dtype=float, device=dev)
+        gov = wp.empty(n, dtype=int, device=dev)
         add("corner rays only, 4 threads/vehicle (pass 1)", lambda: wp.launch(
-            pipeline.corner_rays_kernel, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth,
-            vehicles, order], outputs=[g4], device=dev))  # fmt: skip
+            pipeline.corner_rays_kernel, dim=4 * n, inputs=[ds.terrain, ev.options,
+            vehicles, order], outputs=[g4, gov], device=dev))  # fmt: skip
     bench_rows, rays_per_vehicle = bench.bench_evaluate(scene, n, dev, a.repeats)
     for r in bench_rows:
         rows.append({"variant": r.name, "median_ms": 1e3 * r.median_s,

@@ -14,14 +14,19 @@ import warp as wp
 from .features import (
     KIND_RIDGE,
     REGION_TOP,
-    FeatureGrid,
     FeatureParams,
     crater_inside,
-    governing_feature,
     ridge_face_angle,
     ridge_region,
 )
-from .ground import Ground, make_ground, ray_height
+from .ground import (
+    Ground,
+    TableOptions,
+    Terrain,
+    governing_at,
+    ground_height,
+    vehicle_ground,
+)
 from .tables import (
     BRANCH_CRATER_ALL_IN,
     BRANCH_CRATER_IN_0,
@@ -202,7 +207,7 @@ def hull_strikes(ground: Ground, fp: Footprint, h: wp.vec4, grid: int) -> bool:
             x = w0 * fp.px[0] + w1 * fp.px[1] + w2 * fp.px[2] + w3 * fp.px[3]
             z = w0 * fp.pz[0] + w1 * fp.pz[1] + w2 * fp.pz[2] + w3 * fp.pz[3]
             plane = w0 * h[0] + w1 * h[1] + w2 * h[2] + w3 * h[3]
-            g = ray_height(ground, x, z)
+            g = ground_height(ground, x, z)
             if not wp.isnan(g):
                 if g - plane > fp.clearance:
                     return True
@@ -244,13 +249,13 @@ def vehicle_corners(
 
 @wp.func
 def cast_corner_rays(ground: Ground, fp: Footprint) -> Footprint:
-    """SPEC §2 the four corner rays (NaN: a miss)."""
+    """SPEC §2 the four corner rays, as the vehicle sees the ground (§6; NaN: a miss)."""
     out = fp
     out.g = wp.vec4(
-        ray_height(ground, fp.px[0], fp.pz[0]),
-        ray_height(ground, fp.px[1], fp.pz[1]),
-        ray_height(ground, fp.px[2], fp.pz[2]),
-        ray_height(ground, fp.px[3], fp.pz[3]),
+        ground_height(ground, fp.px[0], fp.pz[0]),
+        ground_height(ground, fp.px[1], fp.pz[1]),
+        ground_height(ground, fp.px[2], fp.pz[2]),
+        ground_height(ground, fp.px[3], fp.pz[3]),
     )
     return out
 
@@ -300,100 +305,52 @@ def normal_table(fp: Footprint) -> TableState:
 
 
 @wp.func
-def special_table(
-    ground: Ground,
-    features: wp.array(dtype=FeatureParams),
-    fp: Footprint,
-    feature: int,
-    heading: float,
-):
-    """SPEC §5 or §6 for a vehicle governed by ``feature`` (>= 0). Returns (state, branch)."""
-    if features[feature].kind == KIND_RIDGE:
-        return ridge_table(ground, fp, start_state(), features[feature], heading)
-    return crater_table(ground, fp, start_state(), features[feature])
+def special_table(ground: Ground, fp: Footprint, heading: float):
+    """SPEC §5 or §6 for a vehicle governed by feature ``ground.governing`` (>= 0).
+    Returns (state, branch)."""
+    f = ground.terrain.features[ground.governing]
+    if f.kind == KIND_RIDGE:
+        return ridge_table(ground, fp, start_state(), f, heading)
+    return crater_table(ground, fp, start_state(), f)
 
 
 @wp.func
-def legality_extensions(
-    ground: Ground,
-    fp: Footprint,
-    st: TableState,
-    hull_grid: int,
-    length: float,
-    width: float,
-    max_pitch: float,
-    max_roll: float,
-):
+def legality_extensions(ground: Ground, fp: Footprint, st: TableState, v: Vehicle):
     """SPEC §9 on a position the table found legal: hull check, then the pitch/roll limits.
 
     Returns (state, angles) with ``angles = (pitch, roll)`` [rad] of the state's heights.
     """
     out = st
+    hull_grid = ground.options.hull_grid
     if out.status == STATUS_OK and hull_grid > 0:
         out.rays = out.rays + hull_grid * hull_grid
         if hull_strikes(ground, fp, out.h, hull_grid):
             out.status = STATUS_BELLY_STRIKE
-    angles = pitch_roll(out.h, length, width)
+    angles = pitch_roll(out.h, v.length, v.width)
     if out.status == STATUS_OK:
-        if wp.abs(angles[0]) > max_pitch or wp.abs(angles[1]) > max_roll:
+        if wp.abs(angles[0]) > v.max_pitch or wp.abs(angles[1]) > v.max_roll:
             out.status = STATUS_TOO_STEEP
     return out, angles
 
 
 @wp.func
-def match_footprint(
-    ground: Ground,
-    features: wp.array(dtype=FeatureParams),
-    feature_grid: FeatureGrid,
-    hull_grid: int,
-    fp: Footprint,
-    c: wp.vec2,
-    heading: float,
-    length: float,
-    width: float,
-    max_pitch: float,
-    max_roll: float,
-):
-    """SPEC §2-§9 for one vehicle whose footprint ``fp`` has its corner rays cast.
+def match_vehicle(terrain: Terrain, options: TableOptions, v: Vehicle):
+    """SPEC §1-§9 for one vehicle.
 
-    Returns ``(state, branch, feature, angles)`` with ``angles = (pitch, roll)`` [rad] of the
-    table's heights; the caller applies SPEC §8's previous-pose rule.
+    Returns ``(state, branch, feature, angles)``: the table's state, its ``BRANCH_*`` code,
+    the governing feature (-1: none) and ``angles = (pitch, roll)`` [rad] of the table's
+    heights; the caller applies SPEC §8's previous-pose rule.
     """
-    feature = governing_feature(features, feature_grid, c[0], c[1])  # §7
+    feature = governing_at(terrain, v.c)  # §7
+    ground = vehicle_ground(terrain, options, feature)  # §6: other craters filled back
+    fp = vehicle_footprint(ground, v.c, v.heading, v.length, v.width, v.clearance)  # §1, §2
     branch = BRANCH_NORMAL
     if runs_special_table(feature, fp.g):  # §5, §6
-        st, branch = special_table(ground, features, fp, feature, heading)
+        st, branch = special_table(ground, fp, v.heading)
     else:  # §2 NO_GROUND or §4 normal terrain
         st = normal_table(fp)
-    st, angles = legality_extensions(
-        ground, fp, st, hull_grid, length, width, max_pitch, max_roll
-    )  # §9
+    st, angles = legality_extensions(ground, fp, st, v)  # §9
     return st, branch, feature, angles
-
-
-@wp.func
-def match_vehicle(
-    ground: Ground,
-    features: wp.array(dtype=FeatureParams),
-    feature_grid: FeatureGrid,
-    hull_grid: int,
-    c: wp.vec2,
-    heading: float,
-    length: float,
-    width: float,
-    clearance: float,
-    max_pitch: float,
-    max_roll: float,
-):
-    """SPEC §1-§9 for one vehicle (centre ``c`` [m], heading [deg], sizes [m], limits [rad]).
-
-    Returns ``(state, branch, feature, angles)``: see :func:`match_footprint`.
-    """
-    fp = vehicle_footprint(ground, c, heading, length, width, clearance)  # §1, §2
-    return match_footprint(
-        ground, features, feature_grid, hull_grid, fp, c, heading, length, width, max_pitch,
-        max_roll,
-    )  # fmt: skip
 
 
 @wp.struct
@@ -449,16 +406,8 @@ def store_result(
 
 @wp.kernel
 def evaluate_kernel(
-    # Terrain:
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
-    features: wp.array(dtype=FeatureParams),
-    feature_grid: FeatureGrid,
-    # Options:
-    tol: float,
-    samples: int,
-    hull_grid: int,  # 0: hull check off
+    terrain: Terrain,
+    options: TableOptions,
     # Vehicles:
     fleet: FleetArrays,
     previous: wp.array(dtype=wp.vec4),  # (V,) previous heights, or empty
@@ -468,20 +417,6 @@ def evaluate_kernel(
 ):
     """SPEC §1-§9 for every vehicle, one thread each (thread t handles vehicle ``order[t]``)."""
     i = vehicle_index(order, wp.tid())
-    ground = make_ground(mesh, top, depth, tol, samples)
-    length = broadcast(fleet.length, i)
-    width = broadcast(fleet.width, i)
-    st, branch, feature, angles = match_vehicle(
-        ground,
-        features,
-        feature_grid,
-        hull_grid,
-        wp.vec2(broadcast(fleet.cx, i), broadcast(fleet.cz, i)),
-        broadcast(fleet.heading_deg, i),
-        length,
-        width,
-        broadcast(fleet.clearance, i),
-        broadcast(fleet.max_pitch, i),
-        broadcast(fleet.max_roll, i),
-    )
-    store_result(i, st, branch, feature, angles, length, width, previous, out)
+    v = vehicle_at(fleet, i)
+    st, branch, feature, angles = match_vehicle(terrain, options, v)
+    store_result(i, st, branch, feature, angles, v.length, v.width, previous, out)

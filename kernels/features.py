@@ -22,7 +22,7 @@ class FeatureParams:
         half_top_length, half_top_width: Lt/2, Wt/2 [m].
         side_run, end_run: Rs, Re [m].
         top_height: y_base + H [m].
-        radius: crater radius Rc [m].
+        radius: crater radius Rc [m]; depth: crater depth D [m].
     """
 
     kind: int
@@ -37,6 +37,7 @@ class FeatureParams:
     end_run: float
     top_height: float
     radius: float
+    depth: float
 
 
 @wp.func
@@ -112,6 +113,16 @@ class FeatureGrid:
 
 
 @wp.func
+def feature_cell(grid: FeatureGrid, x: float, z: float) -> int:
+    """The grid cell of (x, z), or -1 outside every feature's footprint box (or NaN)."""
+    fx = (x - grid.x0) * grid.inv_cell
+    fz = (z - grid.z0) * grid.inv_cell
+    if not (fx >= 0.0 and fz >= 0.0 and fx < float(grid.nx) and fz < float(grid.nz)):
+        return -1
+    return int(fz) * grid.nx + int(fx)
+
+
+@wp.func
 def governing_feature(
     features: wp.array(dtype=FeatureParams), grid: FeatureGrid, x: float, z: float
 ) -> int:
@@ -122,11 +133,9 @@ def governing_feature(
     """
     if features.shape[0] == 0:
         return -1
-    fx = (x - grid.x0) * grid.inv_cell
-    fz = (z - grid.z0) * grid.inv_cell
-    if not (fx >= 0.0 and fz >= 0.0 and fx < float(grid.nx) and fz < float(grid.nz)):
-        return -1  # outside every footprint box (or NaN)
-    cell = int(fz) * grid.nx + int(fx)
+    cell = feature_cell(grid, x, z)
+    if cell < 0:
+        return -1
     for j in range(grid.offsets[cell], grid.offsets[cell + 1]):
         k = grid.items[j]
         if feature_contains(features[k], x, z):

@@ -1,47 +1,82 @@
-"""Vertical rays against the terrain mesh (SPEC §2).
+"""The ground under a point, as a vehicle sees it (SPEC §2, §6).
 
-Every height in warp_terrain comes from :func:`ray_height`: a ray cast straight down from
-``top`` (the scene's highest point + 1 m) against the terrain's ``wp.Mesh`` BVH.
+Every height in warp_terrain comes from a vertical ray cast straight down from ``top`` (the
+scene's highest point + 1 m) against the terrain's ``wp.Mesh`` BVH: :func:`terrain_height` is
+that ray alone (``ray_heights``), :func:`ground_height` the ray as one vehicle sees it — the
+craters that do not govern the vehicle filled back (SPEC §6) — which every corner ray,
+obstruction sample and hull sample of the tables reads.
 """
 
 import warp as wp
+
+from .features import KIND_CRATER, FeatureGrid, FeatureParams, feature_cell, governing_feature
 
 wp.set_module_options({"enable_backward": False})
 
 
 @wp.struct
-class Ground:
-    """What a kernel needs to cast vertical rays; built inside kernels from scalar arguments.
+class Terrain:
+    """Everything a ray needs, built once per scene and device (host: ``device_scene``).
 
     Attributes:
         mesh: ``wp.Mesh.id`` of the terrain.
         top: ray origin height [m] (SPEC §2: highest point + 1 m).
         depth: ray length [m]: from ``top`` to 1 m below the lowest point.
+        features: (F,) the ridges and craters in governing order (SPEC §7).
+        feature_grid: the grid over their footprints (SPEC §7 lookup).
+    """
+
+    mesh: wp.uint64
+    top: float
+    depth: float
+    features: wp.array(dtype=FeatureParams)
+    feature_grid: FeatureGrid
+
+
+@wp.struct
+class TableOptions:
+    """The options of the tables, shared by every vehicle of a launch.
+
+    Attributes:
         tol: height tolerance [m] of every comparison (SPEC §2, default 1e-4).
         samples: K, obstruction samples per corner pair (SPEC §3, default 16).
+        hull_grid: SPEC §9 hull check lattice size (0: off).
+    """
+
+    tol: float
+    samples: int
+    hull_grid: int
+
+
+@wp.struct
+class Ground:
+    """The ground as one vehicle's tables read it.
+
+    Attributes:
+        terrain: the scene (:class:`Terrain`).
+        options: the table options (:class:`TableOptions`).
+        governing: the feature that governs the vehicle (SPEC §7), or -1; every other
+            crater is filled back (SPEC §6).
         sample_heights: (S, 4 K) ground heights at the obstruction samples, cast ahead by
             ``kernels/pipeline.py`` (row layout: ``tables.pair_sample_point``); unused when
             ``sample_row < 0``.
         sample_row: this vehicle's row of ``sample_heights``, or -1: cast the samples here.
     """
 
-    mesh: wp.uint64
-    top: float
-    depth: float
-    tol: float
-    samples: int
+    terrain: Terrain
+    options: TableOptions
+    governing: int
     sample_heights: wp.array2d(dtype=float)
     sample_row: int
 
 
 @wp.func
-def make_ground(mesh: wp.uint64, top: float, depth: float, tol: float, samples: int) -> Ground:
+def vehicle_ground(terrain: Terrain, options: TableOptions, governing: int) -> Ground:
+    """The ground of a vehicle governed by feature ``governing`` (-1: none)."""
     g = Ground()
-    g.mesh = mesh
-    g.top = top
-    g.depth = depth
-    g.tol = tol
-    g.samples = samples
+    g.terrain = terrain
+    g.options = options
+    g.governing = governing
     g.sample_row = -1
     return g
 
@@ -58,11 +93,53 @@ def with_sample_heights(
 
 
 @wp.func
-def ray_height(ground: Ground, x: float, z: float) -> float:
+def governing_at(terrain: Terrain, c: wp.vec2) -> int:
+    """SPEC §7: the feature that governs a vehicle centred at ``c``, or -1."""
+    return governing_feature(terrain.features, terrain.feature_grid, c[0], c[1])
+
+
+@wp.func
+def terrain_height(terrain: Terrain, x: float, z: float) -> float:
     """SPEC §2 ``ray(p)``: height [m] of the highest surface under (x, z); NaN on a miss."""
     q = wp.mesh_query_ray(
-        ground.mesh, wp.vec3(x, ground.top, z), wp.vec3(0.0, -1.0, 0.0), ground.depth
+        terrain.mesh, wp.vec3(x, terrain.top, z), wp.vec3(0.0, -1.0, 0.0), terrain.depth
     )
     if q.result:
-        return ground.top - q.t
+        return terrain.top - q.t
     return wp.nan
+
+
+@wp.func
+def crater_fill(terrain: Terrain, governing: int, x: float, z: float) -> float:
+    """SPEC §6 "a crater affects only the vehicles it governs": the height [m] that fills
+    back, at (x, z), the bowl of every crater whose open disc holds the point, except feature
+    ``governing``: the sum of ``D (1 - (d/Rc)^2)``. Zero outside every disc.
+
+    Only the features listed in the point's feature-grid cell are tested.
+    """
+    fill = float(0.0)
+    cell = feature_cell(terrain.feature_grid, x, z)
+    if cell < 0:
+        return fill
+    grid = terrain.feature_grid
+    for j in range(grid.offsets[cell], grid.offsets[cell + 1]):
+        k = grid.items[j]
+        if k != governing:
+            f = terrain.features[k]
+            if f.kind == KIND_CRATER:
+                dx = x - f.cx
+                dz = z - f.cz
+                d2 = dx * dx + dz * dz
+                r2 = f.radius * f.radius
+                if d2 < r2:
+                    fill += f.depth * (1.0 - d2 / r2)
+    return fill
+
+
+@wp.func
+def ground_height(ground: Ground, x: float, z: float) -> float:
+    """The ground under (x, z) as the vehicle sees it [m]: SPEC §2 ``ray(p)`` plus the SPEC §6
+    fill of the craters that do not govern it; NaN on a miss."""
+    return terrain_height(ground.terrain, x, z) + crater_fill(
+        ground.terrain, ground.governing, x, z
+    )

@@ -6,9 +6,10 @@ of the chip waits), and their table code makes every thread heavy. Measured on t
 (benchmarks/RESULTS.md): 2.2 ms per 1 M vehicles for the table kernel, 1.4 ms of it the special
 vehicles. So (host side: ``warp_terrain.evaluate.Evaluator``):
 
-1. :func:`corner_rays_kernel` — SPEC §1, §2: the four corner rays, four threads per vehicle,
-   in the Morton order ``order`` (neighbouring threads, neighbouring rays).
-2. :func:`ordinary_kernel` — SPEC §7 for every vehicle, in input order; the vehicles no feature
+1. :func:`corner_rays_kernel` — SPEC §7 the governing feature, and SPEC §1, §2 the four corner
+   rays as the vehicle sees the ground (§6), four threads per vehicle, in the Morton order
+   ``order`` (neighbouring threads, neighbouring rays).
+2. :func:`ordinary_kernel` — every vehicle, in input order; the vehicles no feature
    governs finish here (SPEC §2 NO_GROUND or §4, then §9, §8). No rays, so no need for spatial
    order, and every read and write is coalesced (on the H100 the same kernel in Morton order
    spent 0.72 ms per 1 M vehicles scattering its nine outputs). The flagged rest is listed in
@@ -42,8 +43,15 @@ from .evaluate import (
     vehicle_corners,
     vehicle_index,
 )
-from .features import FeatureGrid, FeatureParams, governing_feature
-from .ground import Ground, make_ground, ray_height, with_sample_heights
+from .ground import (
+    Ground,
+    TableOptions,
+    Terrain,
+    governing_at,
+    ground_height,
+    vehicle_ground,
+    with_sample_heights,
+)
 from .tables import BRANCH_NORMAL, Footprint, TableState, pair_sample_point
 
 wp.set_module_options({"enable_backward": False})
@@ -61,79 +69,71 @@ def finish_vehicle(
     fp: Footprint,
     st: TableState,
     branch: int,
-    feature: int,
-    hull_grid: int,
     v: Vehicle,
     i: int,
     previous: wp.array(dtype=wp.vec4),
     out: Outputs,
 ):
     """SPEC §9 on the table's state ``st``, then §8: vehicle i's outputs."""
-    final, angles = legality_extensions(
-        ground, fp, st, hull_grid, v.length, v.width, v.max_pitch, v.max_roll
-    )  # §9
-    store_result(i, final, branch, feature, angles, v.length, v.width, previous, out)  # §8
+    final, angles = legality_extensions(ground, fp, st, v)  # §9
+    # §8
+    store_result(i, final, branch, ground.governing, angles, v.length, v.width, previous, out)
 
 
 @wp.kernel
 def corner_rays_kernel(
-    # Terrain:
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
+    terrain: Terrain,
+    options: TableOptions,
     # Vehicles:
     fleet: FleetArrays,
     order: wp.array(dtype=int),  # processing order, or empty for identity
     # Out:
     corner_heights_out: wp.array2d(dtype=float),  # (V, 4), row i = vehicle i
+    governing_out: wp.array(dtype=int),  # (V,) SPEC §7 governing feature, or -1
 ):
-    """Pass 1: thread ``4 t + k`` casts corner k of vehicle ``order[t]``."""
+    """Pass 1: thread ``4 t + k`` casts corner k of vehicle ``order[t]`` (thread k = 0 also
+    writes the vehicle's governing feature)."""
     tid = wp.tid()
     t = tid >> 2
     k = tid & 3
     i = vehicle_index(order, t)
-    fp = corners_of(vehicle_at(fleet, i))
-    ground = make_ground(mesh, top, depth, 0.0, 0)
-    corner_heights_out[i, k] = ray_height(ground, fp.px[k], fp.pz[k])
+    v = vehicle_at(fleet, i)
+    feature = governing_at(terrain, v.c)  # §7
+    if k == 0:
+        governing_out[i] = feature
+    fp = corners_of(v)
+    ground = vehicle_ground(terrain, options, feature)
+    corner_heights_out[i, k] = ground_height(ground, fp.px[k], fp.pz[k])  # §2, §6
 
 
 @wp.kernel
 def ordinary_kernel(
-    # Terrain:
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
-    features: wp.array(dtype=FeatureParams),
-    feature_grid: FeatureGrid,
-    # Options:
-    tol: float,
-    samples: int,
-    hull_grid: int,
+    terrain: Terrain,
+    options: TableOptions,
     # Vehicles:
     fleet: FleetArrays,
     previous: wp.array(dtype=wp.vec4),
     visit: wp.array(dtype=int),  # the vehicles to run, or empty for all in input order
     corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
+    governing: wp.array(dtype=int),  # (V,) from pass 1
     # Out:
-    governing_out: wp.array(dtype=int),  # (V,) SPEC §7 governing feature, or -1
     special_out: wp.array(dtype=int),  # (V,) 1: left to pass 4
     out: Outputs,
 ):
-    """Pass 2: SPEC §7 for vehicle i; unless a feature governs it, SPEC §2 NO_GROUND or §4
-    normal terrain, then §9 and §8."""
+    """Pass 2: unless a feature governs vehicle i, SPEC §2 NO_GROUND or §4 normal terrain,
+    then §9 and §8."""
     i = vehicle_index(visit, wp.tid())
     v = vehicle_at(fleet, i)
-    feature = governing_feature(features, feature_grid, v.c[0], v.c[1])  # §7
+    feature = governing[i]
     fp = corners_of(v)
     fp.g = corner_heights[i]
-    governing_out[i] = feature
     if runs_special_table(feature, fp.g):  # §5, §6: pass 4
         special_out[i] = 1
         return
     special_out[i] = 0
-    ground = make_ground(mesh, top, depth, tol, samples)
+    ground = vehicle_ground(terrain, options, feature)
     st = normal_table(fp)  # §2 NO_GROUND or §4
-    finish_vehicle(ground, fp, st, BRANCH_NORMAL, feature, hull_grid, v, i, previous, out)
+    finish_vehicle(ground, fp, st, BRANCH_NORMAL, v, i, previous, out)
 
 
 @wp.kernel
@@ -171,13 +171,11 @@ def listed_rows_end(rows: wp.array(dtype=int), n: int, row_end: int) -> int:
 
 @wp.kernel
 def sample_rays_kernel(
-    # Terrain:
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
-    samples: int,  # K
+    terrain: Terrain,
+    options: TableOptions,
     # Vehicles:
     fleet: FleetArrays,
+    governing: wp.array(dtype=int),  # (V,) from pass 1
     special_list: wp.array(dtype=int),  # (S,) vehicle indices
     rows: wp.array(dtype=int),  # (n,) inclusive scan of the flags: rows[n - 1] = S
     n: int,
@@ -189,36 +187,31 @@ def sample_rays_kernel(
 ):
     """Pass 3: ray ``q = 4 K (r - row_begin) + K pair + (j - 1)`` casts sample j of ``pair``
     of listed vehicle r; thread tid casts rays q = tid, tid + threads, ..."""
+    samples = options.samples
     per_vehicle = 4 * samples
     total = (listed_rows_end(rows, n, row_end) - row_begin) * per_vehicle
-    ground = make_ground(mesh, top, depth, 0.0, 0)
     for q in range(wp.tid(), total, threads):
         local_row = q // per_vehicle
         column = q - local_row * per_vehicle
         pair = column // samples
         j = column - pair * samples + 1
         r = row_begin + local_row
-        fp = corners_of(vehicle_at(fleet, special_list[r]))
+        i = special_list[r]
+        fp = corners_of(vehicle_at(fleet, i))
         p = pair_sample_point(fp, pair, j, samples)
-        sample_heights_out[r, column] = ray_height(ground, p[0], p[1])
+        ground = vehicle_ground(terrain, options, governing[i])
+        sample_heights_out[r, column] = ground_height(ground, p[0], p[1])  # §3, §6
 
 
 @wp.kernel
 def special_kernel(
-    # Terrain:
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
-    features: wp.array(dtype=FeatureParams),
-    # Options:
-    tol: float,
-    samples: int,
-    hull_grid: int,
+    terrain: Terrain,
+    options: TableOptions,
     # Vehicles:
     fleet: FleetArrays,
     previous: wp.array(dtype=wp.vec4),
     corner_heights: wp.array(dtype=wp.vec4),  # (V,) from pass 1
-    governing: wp.array(dtype=int),  # (V,) from pass 2
+    governing: wp.array(dtype=int),  # (V,) from pass 1
     special_list: wp.array(dtype=int),  # (S,) from pass 2
     rows: wp.array(dtype=int),  # (n,) inclusive scan of the flags: rows[n - 1] = S
     n: int,
@@ -236,7 +229,8 @@ def special_kernel(
         v = vehicle_at(fleet, i)
         fp = corners_of(v)
         fp.g = corner_heights[i]
-        ground = with_sample_heights(make_ground(mesh, top, depth, tol, samples), sample_heights, r)
-        feature = governing[i]  # §7, pass 2
-        st, branch = special_table(ground, features, fp, feature, v.heading)  # §5, §6
-        finish_vehicle(ground, fp, st, branch, feature, hull_grid, v, i, previous, out)
+        ground = with_sample_heights(
+            vehicle_ground(terrain, options, governing[i]), sample_heights, r
+        )
+        st, branch = special_table(ground, fp, v.heading)  # §5, §6
+        finish_vehicle(ground, fp, st, branch, v, i, previous, out)

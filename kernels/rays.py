@@ -2,17 +2,14 @@
 
 import warp as wp
 
-from .ground import make_ground, ray_height
+from .ground import Terrain, terrain_height
 
 wp.set_module_options({"enable_backward": False})
 
 
 @wp.kernel
 def ray_heights_kernel(
-    # Terrain:
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
+    terrain: Terrain,
     # In:
     x: wp.array(dtype=float),
     z: wp.array(dtype=float),
@@ -25,5 +22,4 @@ def ray_heights_kernel(
     i = t
     if order.shape[0] > 0:
         i = order[t]
-    ground = make_ground(mesh, top, depth, 0.0, 0)
-    heights_out[i] = ray_height(ground, x[i], z[i])
+    heights_out[i] = terrain_height(terrain, x[i], z[i])

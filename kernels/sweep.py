@@ -27,9 +27,8 @@ One step (SPEC §10; the choices marked [gap] are this module's):
 
 import warp as wp
 
-from .evaluate import match_vehicle
-from .features import FeatureGrid, FeatureParams
-from .ground import make_ground
+from .evaluate import Vehicle, match_vehicle
+from .ground import TableOptions, Terrain
 from .tables import STATUS_OK, angle_mod360
 
 wp.set_module_options({"enable_backward": False})
@@ -115,17 +114,24 @@ def pass_waypoints(
     return j
 
 
+@wp.func
+def route_vehicle(p: RouteParams, c: wp.vec2, heading: float) -> Vehicle:
+    """The vehicle of route ``p`` centred at ``c`` [m] with ``heading`` [deg]."""
+    v = Vehicle()
+    v.c = c
+    v.heading = heading
+    v.length = p.length
+    v.width = p.width
+    v.clearance = p.clearance
+    v.max_pitch = p.max_pitch
+    v.max_roll = p.max_roll
+    return v
+
+
 @wp.kernel
 def init_kernel(
-    # Terrain:
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
-    features: wp.array(dtype=FeatureParams),
-    feature_grid: FeatureGrid,
-    tol: float,
-    samples: int,
-    hull_grid: int,
+    terrain: Terrain,
+    options: TableOptions,
     # Routes (length n):
     params: wp.array(dtype=RouteParams),
     start: wp.array(dtype=wp.vec3),  # (cx, cz, heading_deg)
@@ -137,22 +143,9 @@ def init_kernel(
     i = wp.tid()
     p = params[i]
     s0 = start[i]
-    ground = make_ground(mesh, top, depth, tol, samples)
     c = wp.vec2(s0[0], s0[1])
     heading = angle_mod360(s0[2])
-    st, branch, feature, angles = match_vehicle(
-        ground,
-        features,
-        feature_grid,
-        hull_grid,
-        c,
-        heading,
-        p.length,
-        p.width,
-        p.clearance,
-        p.max_pitch,
-        p.max_roll,
-    )
+    st, branch, feature, angles = match_vehicle(terrain, options, route_vehicle(p, c, heading))
     s = RouteState()
     s.cx = c[0]
     s.cz = c[1]
@@ -186,15 +179,8 @@ def init_kernel(
 
 @wp.kernel
 def sweep_kernel(
-    # Terrain:
-    mesh: wp.uint64,
-    top: float,
-    depth: float,
-    features: wp.array(dtype=FeatureParams),
-    feature_grid: FeatureGrid,
-    tol: float,
-    samples: int,
-    hull_grid: int,  # 0: hull check off
+    terrain: Terrain,
+    options: TableOptions,
     # Sweep:
     seed: int,
     steps: int,  # total steps of the sweep
@@ -214,7 +200,6 @@ def sweep_kernel(
     i = wp.tid()
     p = params[i]
     s = state[i]
-    ground = make_ground(mesh, top, depth, tol, samples)
     wp_row = i % waypoints.shape[0]
     route_key = int(wp.rand_init(seed, p.route_id))
     step_len = p.speed * dt
@@ -255,17 +240,7 @@ def sweep_kernel(
             rad = wp.radians(psi)
             c_new = wp.vec2(cx + step_len * wp.cos(rad), cz + step_len * wp.sin(rad))
             st, branch, feature, angles = match_vehicle(
-                ground,
-                features,
-                feature_grid,
-                hull_grid,
-                c_new,
-                psi,
-                p.length,
-                p.width,
-                p.clearance,
-                p.max_pitch,
-                p.max_roll,
+                terrain, options, route_vehicle(p, c_new, psi)
             )
             steps_taken = steps_taken + 1
             status = st.status

@@ -12,7 +12,7 @@ that finds an illegal position sets ``status`` and returns at once (SPEC §3 "st
 
 import warp as wp
 
-from .ground import Ground, ray_height
+from .ground import Ground, ground_height
 
 wp.set_module_options({"enable_backward": False})
 
@@ -95,7 +95,7 @@ def set_height(h: wp.vec4, k: int, value: float) -> wp.vec4:
 @wp.func
 def below_terrain(ground: Ground, fp: Footprint, h: wp.vec4, k: int) -> bool:
     """SPEC §2: corner k's computed height is below the terrain (h < ray(p) - tol)."""
-    return h[k] < fp.g[k] - ground.tol
+    return h[k] < fp.g[k] - ground.options.tol
 
 
 @wp.func
@@ -127,12 +127,12 @@ def sample_height(ground: Ground, fp: Footprint, a: int, b: int, k: int) -> floa
     """Ground height of SPEC §3 sample k (1..K) from corner a toward b; NaN on a miss."""
     j = k
     if a > b:
-        j = ground.samples + 1 - k
+        j = ground.options.samples + 1 - k
     pair = pair_index(a, b)
     if ground.sample_row >= 0:  # cast ahead (kernels/pipeline.py)
-        return ground.sample_heights[ground.sample_row, pair * ground.samples + j - 1]
-    p = pair_sample_point(fp, pair, j, ground.samples)
-    return ray_height(ground, p[0], p[1])
+        return ground.sample_heights[ground.sample_row, pair * ground.options.samples + j - 1]
+    p = pair_sample_point(fp, pair, j, ground.options.samples)
+    return ground_height(ground, p[0], p[1])
 
 
 @wp.func
@@ -145,8 +145,8 @@ def obstruction(ground: Ground, fp: Footprint, a: int, b: int, ha: float, hb: fl
     """
     o = float(-wp.inf)
     pivot_hb = float(-wp.inf)
-    k_plus_1 = float(ground.samples + 1)
-    for k in range(1, ground.samples + 1):
+    k_plus_1 = float(ground.options.samples + 1)
+    for k in range(1, ground.options.samples + 1):
         s = float(k) / k_plus_1
         g = sample_height(ground, fp, a, b, k)
         if not wp.isnan(g):
@@ -160,7 +160,7 @@ def sample_pair(ground: Ground, fp: Footprint, st: TableState, a: int, b: int):
     """SPEC §3 obstruction(a, b) with the current heights; returns (state, o, pivot height of b about a)."""
     o, pivot_hb = obstruction(ground, fp, a, b, st.h[a], st.h[b])
     out = st
-    out.rays = st.rays + ground.samples
+    out.rays = st.rays + ground.options.samples
     return out, o, pivot_hb
 
 
@@ -168,7 +168,7 @@ def sample_pair(ground: Ground, fp: Footprint, st: TableState, a: int, b: int):
 def lift_if_obstructed(ground: Ground, fp: Footprint, st: TableState, a: int, b: int) -> TableState:
     """SPEC §3 "if obstruction(a, b): lift a and b" by the obstruction height o."""
     out, o, pivot_hb = sample_pair(ground, fp, st, a, b)
-    if o > ground.tol:
+    if o > ground.options.tol:
         h = out.h
         h[a] = h[a] + o
         h[b] = h[b] + o
@@ -182,7 +182,7 @@ def pivot_if_obstructed(
 ) -> TableState:
     """SPEC §3 "if obstruction: pivot-raise ``moving`` about ``fixed``"."""
     out, o, pivot_h = sample_pair(ground, fp, st, fixed, moving)
-    if o > ground.tol:
+    if o > ground.options.tol:
         out.h = set_height(out.h, moving, wp.max(out.h[moving], pivot_h))
     return out
 
@@ -200,7 +200,7 @@ def strike_test(ground: Ground, fp: Footprint, st: TableState, a: int, b: int) -
 def obstructed(ground: Ground, fp: Footprint, st: TableState, a: int, b: int):
     """(state, whether the pair a-b has an obstruction: o > tol)."""
     out, o, pivot_hb = sample_pair(ground, fp, st, a, b)
-    return out, o > ground.tol
+    return out, o > ground.options.tol
 
 
 # ---------------------------------------------------------------------------------------------
@@ -465,7 +465,7 @@ def crater_three_inside(ground: Ground, fp: Footprint, st: TableState, p: int) -
     # 3. if obstruction(S, P): if h_S < h_X raise P and X by the amount pivot-raising P about
     #    S needs; otherwise lift P and S.
     out, o, pivot_hp = sample_pair(ground, fp, out, s, p)
-    if o > ground.tol:
+    if o > ground.options.tol:
         h = out.h
         if h[s] < h[x]:
             raise_by = wp.max(pivot_hp - h[p], 0.0)

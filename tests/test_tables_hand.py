@@ -887,18 +887,118 @@ def test_first_feature_in_scene_order_governs(device):
 
 
 def test_feature_must_hold_the_centre(device):
-    # Pads g = (.5, .25, .125, 0). Crater A (2.5, -1.5) Rc 1 holds p0 = (2, -1) (d = .707)
-    # but not the centre (d = 2.9): it does not govern -> normal terrain: keep 0, 3, keep 1,
-    # compute 2 = .5 + 0 - .25 = .25 -> (.5, .25, .25, 0), feature -1. With crater B (0, 0)
-    # Rc 1 after it, B governs (feature 1, |I| = 0 -> settle, the same heights).
+    # Pads g = (.5, .25, .125, 0). Crater A (2.5, -1.5) Rc 1 D 1 holds p0 = (2, -1) (d^2 = .5)
+    # but not the centre (d = 2.9): it does not govern -> normal terrain, and (SPEC §6) p0 reads
+    # A's bowl filled back: g0 = .5 + 1 (1 - .5/1) = 1. Settle: 1 >= .375 -> keep 0, 3; g1 >
+    # g2 -> keep 1, compute 2 = 1 + 0 - .25 = .75 -> (1, .25, .75, 0), feature -1. With crater
+    # B (0, 0) Rc 1 after it, B governs (feature 1, |I| = 0 -> settle); A still does not:
+    # the same heights. [Without the fill: (.5, .25, .25, 0).]
     st = [(0.0, (0.5, 0.25, 0.125, 0), (), ())]
     a = wt.Crater(2.5, -1.5, 1.0, 1.0)
     b = wt.Crater(0.0, 0.0, 1.0, 1.0)
-    h = (0.5, 0.25, 0.25, 0.0)
+    h = (1.0, 0.25, 0.75, 0.0)
     r = run(pad_scene(st, [a]), device, [tank()])
     check(r, 0, tank(), branch=Branch.NORMAL, feature=-1, heights=h)
     r = run(pad_scene(st, [a, b]), device, [tank()])
     check(r, 0, tank(), branch=Branch.CRATER_IN_0, feature=1, heights=h)
+
+
+# -------------------------------------------------------------------------------------------
+# SPEC §6 revised: a crater affects only the vehicles it governs. Every ray of a vehicle a
+# crater does not govern reads, inside that crater's disc, ray(p) + D (1 - (d/Rc)^2).
+# Craters are metadata here (the mesh is planar), so a ray inside a disc reads the plane plus
+# the fill, and a governing crater's own disc reads the plane.
+# -------------------------------------------------------------------------------------------
+
+
+def test_tank_beside_a_crater_is_level(device):
+    # The issue's tank: flat ground, one carved crater Rc 4, D 1.5; a 6.5 x 3.3 tank centred
+    # 0.6 m outside the rim, facing the crater (cx 4.6, heading 180): its front corners
+    # (1.35, +-1.65) are inside the disc (d = 2.13). The crater does not govern it, so it sees
+    # the ground as if the crater were not there: NORMAL, OK, level, heights 0 (to the
+    # triangulation of the carved bowl: the fill is the exact parabola, the mesh a piecewise
+    # linear one, ~3 mm apart here). [Before SPEC §6's revision: pitched -9.4° nose-down,
+    # front corners 1.07 m below the ground.]
+    h = np.zeros((61, 61))
+    sc = wt.Scene.from_heightmap(h, 0.5, origin=(-15.0, -15.0),
+                                 features=[wt.Crater(0.0, 0.0, 4.0, 1.5)])  # fmt: skip
+    veh = (4.6, 0.0, 180.0, 6.5, 3.3, 0.45)
+    for multipass in (False, True):
+        r = run(sc, device, [veh], samples=16, multipass=multipass)
+        check(r, 0, veh, branch=Branch.NORMAL, feature=-1, heights=(0, 0, 0, 0), atol=5e-3)
+        assert abs(r.pitch[0]) < 1e-3 and abs(r.roll[0]) < 1e-3
+    # a sweep step (the same tables) from 4.9 to 4.6 ends level too
+    routes = wt.Routes(cx=4.9, cz=0.0, heading_deg=180.0, speed=1.5, length=6.5, width=3.3)
+    res = wt.sweep(sc, routes, steps=1, dt=0.2, device=device, workers=1)
+    assert res.final_cx[0] == pytest.approx(4.6, abs=1e-5) and res.blocked_steps[0] == 0
+    assert abs(res.final_pitch[0]) < 1e-3 and abs(res.final_y[0]) < 5e-3
+    # a tank whose centre is inside the same crater still sees the bowl
+    inside = (2.0, 0.0, 180.0, 6.5, 3.3, 0.45)
+    r = run(sc, device, [inside], samples=16)
+    assert r.feature[0] == 0 and Branch(r.branch[0]).name.startswith("CRATER")
+    assert r.heights[0].min() < -0.5
+
+
+@pytest.mark.parametrize("multipass", [False, True])
+def test_sample_in_a_crater_inside_a_ridge_footprint(device, multipass):
+    # The face-1 plane with RIDGE_LONG (as in test_ridge_c_d_track_lifts_need_no_face_change)
+    # and, after it, a crater (19, 3) Rc .25 D .25 inside the ridge's footprint. Tank (20, 3),
+    # L 2, W 2: the ridge governs (first in scene order; the crater does not hold the centre).
+    # c, ψ 270: p0 = (19, 2), p1 = (21, 2), p2 = (19, 4), p3 = (21, 4) on face 1 (none in the
+    # disc): h0 = h1 = 1.5, h2 = .5, h3 = .5. 6. (0, 2) along x = 19: the s = 1/2 sample (19, 3)
+    # is the crater's centre: the plane 1.0 + its fill .25 (1 - 0) = 1.25, .25 over the line
+    # -> lift 0, 2: h0 = 1.75, h2 = .75. 7. (1, 3): plane, none. 8. (2, 3): OK.
+    #   -> (1.75, 1.5, .75, .5)   [the crater seen (no fill): the plane, (1.5, 1.5, .5, .5)]
+    # d, ψ 90: p0 = (21, 4), p1 = (19, 4), p2 = (21, 2), p3 = (19, 2); 6. (1, 3) along x = 19:
+    #   o = .25 -> h1 = .75, h3 = 1.75.   -> (.5, .75, 1.5, 1.75)
+    crater = wt.Crater(19.0, 3.0, 0.25, 0.25)
+    mb = MeshBuilder().plane(-40, 40, -2, 8, **FACE1)
+    sc = wt.Scene.from_arrays(*mb.build(), [RIDGE_LONG, crater])
+    vehicles = [(20.0, 3.0, 270.0, 2.0, 2.0, 0.5), (20.0, 3.0, 90.0, 2.0, 2.0, 0.5)]
+    r = run(sc, device, vehicles, multipass=multipass)
+    check(r, 0, vehicles[0], branch=Branch.RIDGE_C, feature=0, heights=(1.75, 1.5, 0.75, 0.5))
+    check(r, 1, vehicles[1], branch=Branch.RIDGE_D, feature=0, heights=(0.5, 0.75, 1.5, 1.75))
+
+
+@pytest.mark.parametrize("multipass", [False, True])
+def test_overlapping_craters(device, multipass):
+    # Flat ground y = 0; craters A (0, 0) and B (1, 0), both Rc 2, D 1, overlapping.
+    # V1 (.5, 3), ψ 270, L 4, W 1 (f = (0, -1), s = (1, 0)): p0 = (0, 1), p1 = (1, 1),
+    #   p2 = (0, 5), p3 = (1, 5); the centre is outside both discs (d = 3.04): no feature.
+    #   p0 is in both discs: d_A^2 = 1 -> .75, d_B^2 = 2 -> .5: g0 = 1.25; p1 likewise 1.25;
+    #   p2, p3 outside: 0. Settle (g0 + g3 = g1 + g2: planar) -> (1.25, 1.25, 0, 0).
+    # V2 (-1.5, 0), ψ 0, L 4, W 1: p0 = (.5, -.5), p1 = (.5, .5), p2 = (-3.5, -.5),
+    #   p3 = (-3.5, .5). A governs (d = 1.5 < 2); B does not (d = 2.5). p0, p1 are inside A
+    #   (d = .707): I = {0, 1}, the front pair -> §6.3 |I| = 2 other. A is seen (the plane);
+    #   p0, p1 are also in B: g = 0 + 1 (1 - .5/4) = .875. h0 = h1 = .875; o = 2: h2 = 0;
+    #   obstruction(0, 2) along z = -.5: x = -.5 (in B: 1 - 2.5/4 = .375), -1.5, -2.5 (0)
+    #   under the line .65625, .4375, .21875: none. compute 3 = .875 + 0 - .875 = 0;
+    #   obstruction(1, 3) likewise none.  -> (.875, .875, 0, 0)
+    #   [B seen: (0, 0, 0, 0); A filled too: g0 = 1.75]
+    mb = MeshBuilder().plane(-10, 10, -10, 10)
+    sc = wt.Scene.from_arrays(
+        *mb.build(), [wt.Crater(0.0, 0.0, 2.0, 1.0), wt.Crater(1.0, 0.0, 2.0, 1.0)]
+    )
+    vehicles = [(0.5, 3.0, 270.0, 4.0, 1.0, 0.5), (-1.5, 0.0, 0.0, 4.0, 1.0, 0.5)]
+    r = run(sc, device, vehicles, multipass=multipass)
+    check(r, 0, vehicles[0], branch=Branch.NORMAL, feature=-1, heights=(1.25, 1.25, 0, 0))
+    check(r, 1, vehicles[1], branch=Branch.CRATER_IN_2_OTHER, feature=0,
+          heights=(0.875, 0.875, 0, 0))  # fmt: skip
+
+
+@pytest.mark.parametrize("multipass", [False, True])
+@pytest.mark.parametrize("depth, status", [(1.0, STRIKE), (0.25, OK)])
+def test_hull_sample_in_a_crater_that_does_not_govern(device, multipass, depth, status):
+    # Flat ground; tank (0, 0), ψ 0, L 4, W 2, clearance .5, hull grid 3: samples at
+    # x = -1, 0, 1, z = -.5, 0, .5 under the contact plane y = 0. A crater (1, 0) Rc .8 does
+    # not hold the centre (d = 1) nor any corner (d = 1.41): it does not govern, and the
+    # sample (1, 0) at its centre reads 0 + D. D 1 > .5 -> BELLY_STRIKE; D .25 -> OK, level.
+    mb = MeshBuilder().plane(-10, 10, -10, 10)
+    sc = wt.Scene.from_arrays(*mb.build(), [wt.Crater(1.0, 0.0, 0.8, depth)])
+    veh = tank()
+    r = run(sc, device, [veh], hull_check=True, hull_grid=3, multipass=multipass)
+    check(r, 0, veh, branch=Branch.NORMAL, feature=-1, status=status,
+          heights=(0, 0, 0, 0) if status == OK else None)  # fmt: skip
 
 
 # -------------------------------------------------------------------------------------------

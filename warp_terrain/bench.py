@@ -123,7 +123,7 @@ def bench_rays(
         wp.launch(
             ray_heights_kernel,
             dim=n,
-            inputs=[ds.mesh.id, ds.top, ds.depth, p[:, 0], p[:, 1], empty],
+            inputs=[ds.terrain, p[:, 0], p[:, 1], empty],
             outputs=[out],
             device=dev,
         )
@@ -228,7 +228,7 @@ def bench_evaluate(
         wp.launch(
             ray_heights_kernel,
             dim=total,
-            inputs=[ds.mesh.id, ds.top, ds.depth, xz_sorted[:, 0], xz_sorted[:, 1], empty],
+            inputs=[ds.terrain, xz_sorted[:, 0], xz_sorted[:, 1], empty],
             outputs=[ray_out],
             device=dev,
         )

@@ -38,6 +38,7 @@ class DeviceScene:
         top: ray origin height [m]; depth: ray length [m].
         features: ``wp.array(dtype=FeatureParams)`` of length F (possibly 0).
         feature_grid: ``FeatureGrid`` over the feature footprints (SPEC §7 lookup).
+        terrain: the kernels' ``Terrain`` struct of all the above (what every kernel takes).
         build_seconds: wall time to build the mesh BVH and the feature tables [s].
     """
 
@@ -47,6 +48,7 @@ class DeviceScene:
     depth: float
     features: wp.array
     feature_grid: object  # kernels.features.FeatureGrid
+    terrain: object  # kernels.ground.Terrain
     build_seconds: float
 
 
@@ -80,6 +82,7 @@ def device_scene(
 
 def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     from warp_terrain.kernels.features import FeatureParams
+    from warp_terrain.kernels.ground import Terrain
 
     start = time.perf_counter()
     points = wp.array(scene.vertices, dtype=wp.vec3, device=dev)
@@ -107,11 +110,14 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
             p.top_height = float(f.y_base + f.height)
         elif isinstance(f, Crater):
             p.kind = int(FeatureKind.CRATER)
-            p.radius = float(f.radius)
+            p.radius, p.depth = float(f.radius), float(f.depth)
         params.append(p)
     features = wp.array(params, dtype=FeatureParams, device=dev)
     boxes = np.array([f.footprint_aabb() for f in scene.features], np.float64).reshape(-1, 4)
     feature_grid = build_feature_grid(boxes, dev)
+    terrain = Terrain()
+    terrain.mesh, terrain.top, terrain.depth = mesh.id, top, depth
+    terrain.features, terrain.feature_grid = features, feature_grid
     wp.synchronize_device(dev)
     return DeviceScene(
         device=dev,
@@ -120,6 +126,7 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
         depth=depth,
         features=features,
         feature_grid=feature_grid,
+        terrain=terrain,
         build_seconds=time.perf_counter() - start,
     )
 

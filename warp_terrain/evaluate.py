@@ -14,6 +14,7 @@ from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import Fleet
 from .kernels import pipeline
 from .kernels.evaluate import FleetArrays, Outputs, evaluate_kernel
+from .kernels.ground import TableOptions
 from .ordering import SORT_MIN_COUNT, morton_order
 from .progress import progress_reporter
 from .result import Result
@@ -56,6 +57,13 @@ def check_table_options(samples: Any, tol: Any, hull_check: bool, hull_grid: Any
         raise ValueError(f"tol must be a finite number >= 0 m, got {tol!r}")
     if hull_check and (not isinstance(hull_grid, int) or hull_grid < 1):
         raise ValueError(f"hull_grid must be an integer >= 1, got {hull_grid!r}")
+
+
+def table_options(samples: int, tol: float, hull_grid: int) -> TableOptions:
+    """The kernels' :class:`TableOptions` struct (``hull_grid`` 0: hull check off)."""
+    options = TableOptions()
+    options.tol, options.samples, options.hull_grid = float(tol), int(samples), int(hull_grid)
+    return options
 
 
 def fleet_arrays(fleet: dict[str, wp.array]) -> FleetArrays:
@@ -108,8 +116,8 @@ class PassBuffers:
     """Working arrays of the multi-pass launch (kernels/pipeline.py) for ``capacity`` vehicles.
 
     Attributes:
-        corner_heights: pass 1 output, float32 (capacity, 4), row i = vehicle i.
-        governing: pass 2 governing feature of vehicle i, int32 (capacity,).
+        corner_heights: pass 1 corner rays, float32 (capacity, 4), row i = vehicle i.
+        governing: pass 1 governing feature of vehicle i, int32 (capacity,).
         special: pass 2 flag of vehicle i, int32 (capacity,).
         flags, rows: the flags in processing order and their inclusive scan, int32 (capacity,).
         special_list: the flagged vehicles in processing order, int32 (capacity,).
@@ -246,6 +254,7 @@ class Evaluator:
         self.sort = sort
         self.multipass = self.device.is_cuda if multipass is None else bool(multipass)
         self.ds: DeviceScene = device_scene(scene, self.device, bvh)
+        self.options = table_options(self.samples, self.tol, self.hull_grid)
         # Multi-pass: read the flagged count before passes 3-4 (CPU) or after (CUDA, no wait).
         self._count_first = self.device.is_cpu
         self._empty_vec4 = wp.empty(0, dtype=wp.vec4, device=self.device)
@@ -301,25 +310,22 @@ class Evaluator:
     def _launch_one_kernel(self, n: int, args: tuple, order: wp.array) -> None:
         """The one kernel over n vehicles (``order``, or all in input order); ``args`` from
         :meth:`_kernel_args`, made once for the many tiles of a CPU batch."""
-        terrain, options, vehicles, prev, outputs = args
+        vehicles, prev, outputs = args
         wp.launch(
             evaluate_kernel,
             dim=n,
-            inputs=[*terrain, *options, vehicles, prev, order],
+            inputs=[self.ds.terrain, self.options, vehicles, prev, order],
             outputs=outputs,
             device=self.device,
         )
 
     def _kernel_args(self, fleet: dict[str, wp.array], out: DeviceResult, previous):
-        """The kernels' shared arguments: terrain and option lists, the fleet and output
-        structs, and the previous heights (empty when none)."""
-        ds = self.ds
-        terrain = [ds.mesh.id, ds.top, ds.depth, ds.features, ds.feature_grid]
-        options = [self.tol, self.samples, self.hull_grid]
+        """The kernels' per-batch arguments: the fleet and output structs and the previous
+        heights (empty when none)."""
         prev = self._empty_vec4 if previous is None else previous
-        return terrain, options, fleet_arrays(fleet), prev, [out.kernel_outputs()]
+        return fleet_arrays(fleet), prev, [out.kernel_outputs()]
 
-    def _launch_passes(self, n, subset, scratch, terrain, options, vehicles, prev, outputs, order):
+    def _launch_passes(self, n, subset, scratch, vehicles, prev, outputs, order):
         """The passes of kernels/pipeline.py over the n vehicles of ``order`` (or all n).
 
         ``subset``: ``order`` lists only some of the vehicles, which pass 2 then visits in that
@@ -331,38 +337,41 @@ class Evaluator:
         if scratch.passes is None or scratch.passes.capacity < n_vehicles:
             scratch.passes = PassBuffers.allocate(n_vehicles, self.device)
         buf = scratch.passes
-        corner_heights = self._corner_pass(n, terrain, vehicles, order, buf, n_vehicles)  # 1
+        corner_heights = self._corner_pass(n, vehicles, order, buf, n_vehicles)  # 1
         visit = order if subset else self._empty_int
-        self._ordinary_pass(n, terrain, options, vehicles, prev, visit, corner_heights, buf,
-                            outputs)  # fmt: skip  # 2
-        self._listed_passes(n, terrain, options, vehicles, prev, order, corner_heights, buf, buf,
+        self._ordinary_pass(n, vehicles, prev, visit, corner_heights, buf, outputs)  # 2
+        self._listed_passes(n, vehicles, prev, order, corner_heights, buf, buf,
                             outputs)  # fmt: skip  # 2b-4
 
-    def _corner_pass(self, n, terrain, vehicles, order, buf, n_vehicles) -> wp.array:
-        """Pass 1 for the n vehicles of ``order`` into ``buf``; returns the (V,) vec4 view."""
+    def _corner_pass(self, n, vehicles, order, buf, n_vehicles) -> wp.array:
+        """Pass 1 for the n vehicles of ``order`` into ``buf`` (corner heights and governing
+        features); returns the (V,) vec4 view of the corner heights."""
         corner_rows = buf.prefix("corner_heights", n_vehicles)
         wp.launch(
             pipeline.corner_rays_kernel,
             dim=4 * n,
-            inputs=[*terrain[:3], vehicles, order],
-            outputs=[corner_rows],
+            inputs=[self.ds.terrain, self.options, vehicles, order],
+            outputs=[corner_rows, buf.governing],
             device=self.device,
         )
         return buf.prefix("corner_heights", n_vehicles, wp.vec4)
 
-    def _ordinary_pass(self, n, terrain, options, vehicles, prev, visit, corner_heights, buf,
-                       outputs):  # fmt: skip
-        """Pass 2 for n vehicles (``visit``, or all in input order)."""
+    def _ordinary_pass(self, n, vehicles, prev, visit, corner_heights, buf, outputs):
+        """Pass 2 for n vehicles (``visit``, or all in input order); ``buf`` holds their
+        governing features (pass 1) and takes their flags."""
         wp.launch(
             pipeline.ordinary_kernel,
             dim=n,
-            inputs=[*terrain, *options, vehicles, prev, visit, corner_heights],
-            outputs=[buf.governing, buf.special, *outputs],
+            inputs=[
+                *(self.ds.terrain, self.options, vehicles, prev, visit),
+                *(corner_heights, buf.governing),
+            ],
+            outputs=[buf.special, *outputs],
             device=self.device,
         )
 
-    def _listed_passes(self, n, terrain, options, vehicles, prev, order, corner_heights, vbuf,
-                       lbuf, outputs):  # fmt: skip
+    def _listed_passes(self, n, vehicles, prev, order, corner_heights, vbuf, lbuf,
+                       outputs):  # fmt: skip
         """Passes 2b-4 for the n vehicles of ``order``: list the flagged ones (per-vehicle
         arrays of ``vbuf``, list arrays of ``lbuf``), cast their samples, run their tables."""
         dev = self.device
@@ -386,8 +395,7 @@ class Evaluator:
             outputs=[lbuf.special_list],
             device=dev,
         )
-        mesh, features = terrain[:3], terrain[3]
-        special = (mesh, features, options, vehicles, prev, corner_heights, rows, n, outputs)
+        special = (vehicles, prev, corner_heights, rows, n, outputs)
         if self._count_first:  # the CPU: reading the count costs nothing, launch exactly
             count = lbuf.read_count(rows, n)
             lbuf.grow_samples(count, self.samples)
@@ -404,8 +412,7 @@ class Evaluator:
             self._special_passes(*special, vbuf, lbuf, capacity, count, exact=False)
 
     def _special_passes(
-        self, mesh, features, options, vehicles, prev, corner_heights, rows, n, outputs, vbuf,
-        lbuf, begin, end, exact,
+        self, vehicles, prev, corner_heights, rows, n, outputs, vbuf, lbuf, begin, end, exact,
     ):  # fmt: skip
         """Passes 3-4 for listed rows [begin, min(end, count)). ``exact``: ``end`` is the count,
         so launch one thread per ray and per row; else a fixed number that stride."""
@@ -421,8 +428,8 @@ class Evaluator:
             wp.launch(
                 pipeline.sample_rays_kernel,
                 dim=threads,
-                inputs=[*mesh, samples, vehicles, lbuf.special_list, rows, n, first, last,
-                        threads],
+                inputs=[self.ds.terrain, self.options, vehicles, vbuf.governing,
+                        lbuf.special_list, rows, n, first, last, threads],
                 outputs=[lbuf.sample_heights],
                 device=dev,
             )  # fmt: skip  # pass 3
@@ -431,8 +438,9 @@ class Evaluator:
             wp.launch(
                 pipeline.special_kernel,
                 dim=threads,
-                inputs=[*mesh, features, *options, vehicles, prev, corner_heights, vbuf.governing,
-                        lbuf.special_list, rows, n, begin, end, threads, lbuf.sample_heights],
+                inputs=[self.ds.terrain, self.options, vehicles, prev, corner_heights,
+                        vbuf.governing, lbuf.special_list, rows, n, begin, end, threads,
+                        lbuf.sample_heights],
                 outputs=outputs,
                 device=dev,
             )  # fmt: skip  # pass 4
@@ -547,27 +555,26 @@ class Evaluator:
         dev = self.device
         n = out.y.shape[0]
         shared = PassBuffers.allocate(n, dev)
-        terrain, options, vehicles, prev, outputs = self._kernel_args(arrays, out, prev)
+        vehicles, prev, outputs = self._kernel_args(arrays, out, prev)
         orders = [tile.order(dev) for tile in cut if len(tile)]
         corner_heights = shared.corner_heights.view(wp.vec4)
 
         def corners(order: wp.array) -> None:
-            self._corner_pass(order.shape[0], terrain, vehicles, order, shared, n)
+            self._corner_pass(order.shape[0], vehicles, order, shared, n)
 
         def ordinary(bounds: tuple[int, int]) -> None:
             a, b = bounds
             view = {k: v if v.shape[0] == 1 else v[a:b] for k, v in arrays.items()}
             part = shared.view(a, b)
             self._ordinary_pass(
-                b - a, terrain, options, fleet_arrays(view),
-                prev if prev.shape[0] == 0 else prev[a:b], self._empty_int,
-                corner_heights[a:b], part, [out.view(a, b).kernel_outputs()],
+                b - a, fleet_arrays(view), prev if prev.shape[0] == 0 else prev[a:b],
+                self._empty_int, corner_heights[a:b], part, [out.view(a, b).kernel_outputs()],
             )  # fmt: skip
 
         def listed(order: wp.array) -> None:
             m = order.shape[0]
-            self._listed_passes(m, terrain, options, vehicles, prev, order, corner_heights,
-                                shared, PassBuffers.allocate(m, dev), outputs)  # fmt: skip
+            self._listed_passes(m, vehicles, prev, order, corner_heights, shared,
+                                PassBuffers.allocate(m, dev), outputs)  # fmt: skip
             report(m)
 
         list(pool.map(corners, orders))

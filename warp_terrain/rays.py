@@ -80,7 +80,7 @@ def ray_heights_device(
     wp.launch(
         ray_heights_kernel,
         dim=n,
-        inputs=[ds.mesh.id, ds.top, ds.depth, x, z, order],
+        inputs=[ds.terrain, x, z, order],
         outputs=[out],
         device=dev,
     )

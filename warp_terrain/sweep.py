@@ -23,7 +23,7 @@ import warp as wp
 
 from .device_scene import device_scene, resolve_device
 from .enums import Status
-from .evaluate import _cpu_workers, check_table_options
+from .evaluate import _cpu_workers, check_table_options, table_options
 from .fleet import check_field, numeric_field
 from .kernels.sweep import (
     TRAJ_VALUES,
@@ -745,17 +745,7 @@ class _Runner:
         if self.per_route_waypoints:
             wps = self.waypoints[:m]
             wp.copy(wps, wp.array(host.waypoints[start:stop], dtype=wp.vec2, device="cpu"))
-        ds = self.ds
-        terrain = [
-            ds.mesh.id,
-            ds.top,
-            ds.depth,
-            ds.features,
-            ds.feature_grid,
-            plan.tol,
-            plan.samples,
-            plan.hull_grid,
-        ]
+        terrain = [self.ds.terrain, table_options(plan.samples, plan.tol, plan.hull_grid)]
         wp.launch(
             init_kernel,
             dim=m,
