@@ -40,6 +40,12 @@ from .tables import (
     BRANCH_RIDGE_C,
     BRANCH_RIDGE_TOP_ALONG,
     BRANCH_RIDGE_TOP_FLAT,
+    FRONT_LEFT,
+    FRONT_RIGHT,
+    LEFT_TRACK,
+    REAR_LEFT,
+    REAR_RIGHT,
+    RIGHT_TRACK,
     STATUS_BELLY_STRIKE,
     STATUS_NO_GROUND,
     STATUS_OK,
@@ -146,14 +152,27 @@ def ridge_table(
         out.h = wp.vec4(f.top_height)
         return out, BRANCH_RIDGE_TOP_FLAT
     branch = ridge_case(ridge_face_angle(f, face), heading_deg)
+    # ridge_side_case(..., uphill track front, rear, downhill track front, rear)
     if branch == BRANCH_RIDGE_A:  # right track {1, 3} uphill
-        return ridge_side_case(ground, fp, out, region, face, 1, 3, 0, 2), branch
+        return ridge_side_case(
+            ground, fp, out, region, face, FRONT_RIGHT, REAR_RIGHT, FRONT_LEFT, REAR_LEFT
+        ), branch
     if branch == BRANCH_RIDGE_B:  # left track {0, 2} uphill
-        return ridge_side_case(ground, fp, out, region, face, 0, 2, 1, 3), branch
-    if branch == BRANCH_RIDGE_C:  # front {0, 1} uphill
-        return ridge_edge_case(ground, fp, out, region, 0, 1, 2, 3, 0, 1), branch
-    # case d: rear {2, 3} uphill
-    return ridge_edge_case(ground, fp, out, region, 2, 3, 0, 1, 1, 0), branch
+        return ridge_side_case(
+            ground, fp, out, region, face, FRONT_LEFT, REAR_LEFT, FRONT_RIGHT, REAR_RIGHT
+        ), branch
+    # ridge_edge_case(..., uphill edge left, right, downhill corner by ray, downhill corner
+    # computed, track lifted first, track lifted second)
+    if branch == BRANCH_RIDGE_C:  # front edge {0, 1} uphill; ray 2, compute 3
+        return ridge_edge_case(
+            ground, fp, out, region, FRONT_LEFT, FRONT_RIGHT, REAR_LEFT, REAR_RIGHT,
+            LEFT_TRACK, RIGHT_TRACK,
+        ), branch  # fmt: skip
+    # case d: rear edge {2, 3} uphill; ray 0, compute 1
+    return ridge_edge_case(
+        ground, fp, out, region, REAR_LEFT, REAR_RIGHT, FRONT_LEFT, FRONT_RIGHT,
+        RIGHT_TRACK, LEFT_TRACK,
+    ), branch  # fmt: skip
 
 
 @wp.func

@@ -2,10 +2,12 @@
 
 import warp as wp
 
+from ..enums import FeatureKind
+
 wp.set_module_options({"enable_backward": False})
 
-KIND_RIDGE = wp.constant(0)
-KIND_CRATER = wp.constant(1)
+KIND_RIDGE = wp.constant(int(FeatureKind.RIDGE))  # warp_terrain/enums.py
+KIND_CRATER = wp.constant(int(FeatureKind.CRATER))
 REGION_OUTSIDE = wp.constant(-1)
 REGION_TOP = wp.constant(0)
 

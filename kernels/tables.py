@@ -12,31 +12,39 @@ that finds an illegal position sets ``status`` and returns at once (SPEC §3 "st
 
 import warp as wp
 
+from ..enums import Branch, Flags, Status
 from .ground import Ground, ground_height
 
 wp.set_module_options({"enable_backward": False})
 
-# Status codes (warp_terrain.Status) and flag bits (warp_terrain.Flags).
-STATUS_OK = wp.constant(0)
-STATUS_BELLY_STRIKE = wp.constant(1)
-STATUS_NO_GROUND = wp.constant(2)
-STATUS_TOO_STEEP = wp.constant(3)
-FLAG_UNRESOLVED = wp.constant(1)
+# Outcome codes: warp_terrain/enums.py is their one definition (SPEC §8).
+STATUS_OK = wp.constant(int(Status.OK))
+STATUS_BELLY_STRIKE = wp.constant(int(Status.BELLY_STRIKE))
+STATUS_NO_GROUND = wp.constant(int(Status.NO_GROUND))
+STATUS_TOO_STEEP = wp.constant(int(Status.TOO_STEEP))
+FLAG_UNRESOLVED = wp.constant(int(Flags.UNRESOLVED))
 
-# Branch codes (warp_terrain.Branch).
-BRANCH_NORMAL = wp.constant(0)
-BRANCH_RIDGE_TOP_FLAT = wp.constant(1)
-BRANCH_RIDGE_TOP_ALONG = wp.constant(2)
-BRANCH_RIDGE_A = wp.constant(3)
-BRANCH_RIDGE_B = wp.constant(4)
-BRANCH_RIDGE_C = wp.constant(5)
-BRANCH_RIDGE_D = wp.constant(6)
-BRANCH_CRATER_ALL_IN = wp.constant(7)
-BRANCH_CRATER_IN_0 = wp.constant(8)
-BRANCH_CRATER_IN_1 = wp.constant(9)
-BRANCH_CRATER_IN_2_SAME_TRACK = wp.constant(10)
-BRANCH_CRATER_IN_2_OTHER = wp.constant(11)
-BRANCH_CRATER_IN_3 = wp.constant(12)
+BRANCH_NORMAL = wp.constant(int(Branch.NORMAL))
+BRANCH_RIDGE_TOP_FLAT = wp.constant(int(Branch.RIDGE_TOP_FLAT))
+BRANCH_RIDGE_TOP_ALONG = wp.constant(int(Branch.RIDGE_TOP_ALONG))
+BRANCH_RIDGE_A = wp.constant(int(Branch.RIDGE_A))
+BRANCH_RIDGE_B = wp.constant(int(Branch.RIDGE_B))
+BRANCH_RIDGE_C = wp.constant(int(Branch.RIDGE_C))
+BRANCH_RIDGE_D = wp.constant(int(Branch.RIDGE_D))
+BRANCH_CRATER_ALL_IN = wp.constant(int(Branch.CRATER_ALL_IN))
+BRANCH_CRATER_IN_0 = wp.constant(int(Branch.CRATER_IN_0))
+BRANCH_CRATER_IN_1 = wp.constant(int(Branch.CRATER_IN_1))
+BRANCH_CRATER_IN_2_SAME_TRACK = wp.constant(int(Branch.CRATER_IN_2_SAME_TRACK))
+BRANCH_CRATER_IN_2_OTHER = wp.constant(int(Branch.CRATER_IN_2_OTHER))
+BRANCH_CRATER_IN_3 = wp.constant(int(Branch.CRATER_IN_3))
+
+# Corner ids (SPEC §1) and the tracks, by the corner of each track at the front.
+FRONT_LEFT = wp.constant(0)
+FRONT_RIGHT = wp.constant(1)
+REAR_LEFT = wp.constant(2)
+REAR_RIGHT = wp.constant(3)
+LEFT_TRACK = wp.constant(0)  # {0, 2}
+RIGHT_TRACK = wp.constant(1)  # {1, 3}
 
 
 @wp.struct
