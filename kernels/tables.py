@@ -163,9 +163,15 @@ def obstruction(ground: Ground, fp: Footprint, a: int, b: int, ha: float, hb: fl
     return o, pivot_hb
 
 
-@wp.func
+@wp.func(inline=False)
 def sample_pair(ground: Ground, fp: Footprint, st: TableState, a: int, b: int):
-    """SPEC §3 obstruction(a, b) with the current heights; returns (state, o, pivot height of b about a)."""
+    """SPEC §3 obstruction(a, b) with the current heights; returns (state, o, pivot height of b about a).
+
+    Kept out of line (CUDA ``__noinline__``): the tables call it from nine places, and each
+    inlined copy of its K rays and their SPEC §6 crater fills made ptxas spill (sm_90, Warp
+    1.20: evaluate_kernel 255 registers + 1440 B stack inlined, 180 + 1024 B out of line; one
+    call's K rays dwarf its cost). benchmarks/README.md: ``registers``.
+    """
     o, pivot_hb = obstruction(ground, fp, a, b, st.h[a], st.h[b])
     out = st
     out.rays = st.rays + ground.options.samples
