@@ -1,1 +1,1 @@
-"""Benchmark scripts (run from the repository root: python -m benchmarks.NAME)."""
+"""warp_terrain's benchmark suite: ``python -m benchmarks --list`` (see benchmarks/README.md)."""

@@ -1,44 +1,22 @@
-"""CPU scaling: evaluate vehicles/s and sweep route-steps/s with 1, 2, 4, ... worker threads.
-
-    python benchmarks/cpu_scaling.py --workers 1 2 [--vehicles 1000000] [--routes 4000]
+"""``cpu-scaling``: evaluate vehicles/s and sweep route-steps/s over CPU worker threads.
 
 Warp's CPU backend runs a launch on one thread (and releases the GIL); warp_terrain shards a
 batch across ``workers`` threads: evaluate by spatial tiles (warp_terrain/tiles.py), sweep by
-route shards taken from a queue. ``--compare`` also times, in the same run, evaluate's
-multi-pass and one-kernel paths on tiles and the earlier splits (input ranges; one sweep
-shard a thread). Median of repeats after a warm-up; results are
-checked to be identical to the first row's (speed-ups are against it: 1 worker). ``--ceiling``
-first times an arithmetic-only kernel on the same thread counts: the machine's own limit.
+route shards taken from a queue. For each split and thread count: vehicles/s, route-steps/s
+and the speed-up over the first row (the default split, first ``workers`` value). Results are
+asserted identical to the first row's. ``compare`` adds, in the same run, evaluate's
+multi-pass and one-kernel paths on tiles and the earlier splits (input ranges; one sweep shard
+a thread); ``tiles`` other tile counts a worker. ``ceiling`` first times an arithmetic-only
+kernel on the same thread counts: the machine's own limit (all-core clocks, SMT, tenants).
 """
 
 from __future__ import annotations
 
-import argparse
 import importlib
-import os
-import statistics
-import time
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import warp as wp
-
-import warp_terrain as wt
-from warp_terrain import bench
-
-# The modules, not the functions of the same name that warp_terrain exports.
-evaluate_mod = importlib.import_module("warp_terrain.evaluate")
-sweep_mod = importlib.import_module("warp_terrain.sweep")
-
-
-def median_time(fn, repeats: int):
-    out = fn()
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), out
 
 
 @wp.kernel
@@ -51,9 +29,27 @@ def busy_kernel(iterations: int, out: wp.array(dtype=float)):
     out[i] = x
 
 
-def arithmetic_ceiling(workers: list[int], repeats: int) -> None:
-    """Speed-up of a kernel that shares nothing between cores but the clock: what the machine
-    itself allows W threads (all-core clocks, SMT, other tenants)."""
+def defaults(device, quick: bool) -> dict:
+    from .suite import available_threads
+
+    cores = available_threads()
+    return {
+        "scene": "proving_ground",
+        "workers": sorted({1, min(4, cores), cores}),
+        "vehicles": 100_000 if quick else 1_000_000,
+        "routes": 500 if quick else 4_000,
+        "steps": 50 if quick else 200,
+        "repeats": 3,
+        "ceiling": True,
+        "compare": False,
+        "tiles": [],
+    }
+
+
+def arithmetic_ceiling(ctx) -> None:
+    """Speed-up of a kernel that shares nothing between cores but the clock."""
+    from warp_terrain import bench
+
     n, iterations = 1 << 20, 400
     out = wp.empty(n, dtype=float, device="cpu")
 
@@ -67,102 +63,72 @@ def arithmetic_ceiling(workers: list[int], repeats: int) -> None:
         with ThreadPoolExecutor(w) as pool:
             list(pool.map(shard, range(w)))
 
-    print("\n| workers | arithmetic-only kernel speed-up (the machine's ceiling) |\n|---|---|")
     base = None
-    for w in workers:
-        t, _ = median_time(lambda w=w: run(w), repeats)
+    for w in ctx.workers():
+        t = bench.timed(lambda w=w: run(w), "cpu", ctx.params["repeats"])
         base = base or t
-        print(f"| {w} | {base / t:.2f} |", flush=True)
+        ctx.record("arithmetic-only kernel speed-up (the machine's ceiling)", base / t, "x",
+                   workers=w)  # fmt: skip
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scene", default="proving_ground")
-    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--vehicles", type=int, default=1_000_000)
-    ap.add_argument("--routes", type=int, default=4000)
-    ap.add_argument("--steps", type=int, default=200)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument(
-        "--compare",
-        action="store_true",
-        help="also time the earlier splits: evaluate by input range, one sweep shard a thread",
-    )
-    ap.add_argument(
-        "--ceiling", action="store_true", help="also time an arithmetic-only kernel's scaling"
-    )
-    ap.add_argument(
-        "--tiles",
-        type=int,
-        nargs="*",
-        default=[],
-        help="also time evaluate with these tiles a worker (rounds of halving size)",
-    )
-    a = ap.parse_args(argv)
-    wp.config.log_level = wp.LOG_WARNING
-    if a.ceiling:
-        arithmetic_ceiling(a.workers, a.repeats)
-    scene = wt.Scene.load(a.scene)
-    fleet = bench.random_fleet(scene, a.vehicles)
-    routes = wt.Routes.random(scene, a.routes, seed=0)
-    print(
-        f"cpu cores: {os.cpu_count()}, scene {a.scene}, {a.vehicles:,} vehicles, "
-        f"{a.routes:,} routes x {a.steps} steps\n"
-    )
-    # (label, evaluate tiles per worker, sweep shards per worker, evaluate multipass, time the
+def run(ctx) -> None:
+    import warp_terrain as wt
+    from warp_terrain import bench
+
+    # The modules, not the functions of the same name that warp_terrain exports.
+    evaluate_mod = importlib.import_module("warp_terrain.evaluate")
+    sweep_mod = importlib.import_module("warp_terrain.sweep")
+    p = ctx.params
+    if p["ceiling"]:
+        arithmetic_ceiling(ctx)
+    scene = wt.Scene.load(p["scene"])
+    fleet = bench.random_fleet(scene, p["vehicles"])
+    routes = wt.Routes.random(scene, p["routes"], seed=0)
+    # (label, evaluate tiles a worker, sweep shards a worker, evaluate multipass, time the
     # sweep); the first row is the default and the speed-ups' base.
     default = (evaluate_mod.TILES_PER_WORKER, sweep_mod.SHARDS_PER_WORKER)
     splits = [("default", *default, None, True)]
-    if a.compare:
+    if p["compare"]:
         splits.append(("tiles, multi-pass", *default, True, False))
         splits.append(("tiles, one kernel", *default, False, False))
         splits.append(("input ranges / 1 shard a thread", 0, 1, False, True))
-    for tiles in a.tiles:
-        splits.append((f"{tiles} tiles a worker", tiles, default[1], None, False))
-    print("| split | workers | evaluate vehicles/s | speed-up | sweep route-steps/s | speed-up |")
-    print("|---|---|---|---|---|---|")
-    base_eval = base_sweep = None
-    ref_eval = ref_sweep = None
+    for tiles in p["tiles"]:
+        splits.append((f"{tiles} tiles a worker", int(tiles), default[1], None, False))
+    base: dict[str, float] = {}
+    ref: dict[str, object] = {}
+    last: dict[str, object] = {}  # the latest result of each timed call
     try:
-        for row in splits:
-            base_eval, base_sweep, ref_eval, ref_sweep = time_split(
-                a, scene, fleet, routes, row, base_eval, base_sweep, ref_eval, ref_sweep
-            )
-    finally:  # the module defaults back, for whoever imports this next
+        for label, tiles, shards, multipass, with_sweep in splits:
+            evaluate_mod.TILES_PER_WORKER, sweep_mod.SHARDS_PER_WORKER = tiles, shards
+            for w in ctx.workers():
+
+                def call(w=w, mp=multipass):
+                    last["r"] = wt.evaluate(scene, fleet, device="cpu", workers=w, multipass=mp)
+
+                t = bench.timed(call, "cpu", p["repeats"])
+                ref.setdefault("evaluate", last["r"])
+                base.setdefault("evaluate", t)
+                assert np.array_equal(last["r"].heights, ref["evaluate"].heights, equal_nan=True), (
+                    f"evaluate differs: split {label!r}, workers={w}"
+                )
+                ctx.record("evaluate", p["vehicles"] / t, "vehicles/s", split=label, workers=w)
+                ctx.record("evaluate speed-up", base["evaluate"] / t, "x", split=label, workers=w)
+                if not with_sweep:
+                    continue
+
+                def call_sweep(w=w):
+                    last["s"] = wt.sweep(
+                        scene, routes, steps=p["steps"], dt=0.2, device="cpu", workers=w
+                    )
+
+                t = bench.timed(call_sweep, "cpu", p["repeats"])
+                ref.setdefault("sweep", last["s"])
+                base.setdefault("sweep", t)
+                assert np.array_equal(last["s"].distance, ref["sweep"].distance), (
+                    f"sweep differs: split {label!r}, workers={w}"
+                )
+                rate = p["routes"] * p["steps"] / t
+                ctx.record("sweep", rate, "route-steps/s", split=label, workers=w)
+                ctx.record("sweep speed-up", base["sweep"] / t, "x", split=label, workers=w)
+    finally:  # the module defaults back, for whoever imports them next
         evaluate_mod.TILES_PER_WORKER, sweep_mod.SHARDS_PER_WORKER = default
-    return 0
-
-
-def time_split(a, scene, fleet, routes, row, base_eval, base_sweep, ref_eval, ref_sweep):
-    """Print one split's rows; returns the (first row's) bases and reference results."""
-    label, tiles, shards, multipass, with_sweep = row
-    evaluate_mod.TILES_PER_WORKER, sweep_mod.SHARDS_PER_WORKER = tiles, shards
-    for w in a.workers:
-        te, r = median_time(
-            lambda w=w, mp=multipass: wt.evaluate(
-                scene, fleet, device="cpu", workers=w, multipass=mp
-            ),
-            a.repeats,
-        )
-        if ref_eval is None:
-            ref_eval, base_eval = r, te
-        assert np.array_equal(r.heights, ref_eval.heights, equal_nan=True), "evaluate differs"
-        sweep_cols = "— | —"
-        if with_sweep:
-            ts, sw = median_time(
-                lambda w=w: wt.sweep(scene, routes, steps=a.steps, dt=0.2, device="cpu", workers=w),
-                a.repeats,
-            )
-            if ref_sweep is None:
-                ref_sweep, base_sweep = sw, ts
-            assert np.array_equal(sw.distance, ref_sweep.distance), "sweep differs"
-            sweep_cols = f"{a.routes * a.steps / ts:.3g} | {base_sweep / ts:.2f}"
-        print(
-            f"| {label} | {w} | {a.vehicles / te:.3g} | {base_eval / te:.2f} | {sweep_cols} |",
-            flush=True,
-        )
-    return base_eval, base_sweep, ref_eval, ref_sweep
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,24 +1,23 @@
-"""Where a multi-threaded CPU ``evaluate`` spends its wall time: one call, traced per thread.
+"""``cpu-timeline``: where a multi-threaded CPU ``evaluate`` spends its wall time.
 
-    python -m benchmarks.cpu_timeline --workers 16 [--vehicles 1000000] [--repeats 3]
-
-Wraps the host steps of :func:`warp_terrain.evaluate` (fleet validation, the spatial cut,
-each tile's order merge and kernel launch, `Evaluator._launch_one_kernel`) with timers that note the thread, then prints for
-the median call: the serial prelude before the first kernel, the epilogue after the last, how
-busy the threads were in between, and when each thread started and finished. The wrappers
-cost a few microseconds a tile (64 tiles at 16 workers), so the call is timed bare too.
+Wraps the host steps of :func:`warp_terrain.evaluate` (fleet validation, the spatial cut and
+its sorted runs, each tile's order merge and kernel launch, ``Evaluator._launch_one_kernel``)
+with timers that note the thread, and reports for the median of ``repeats`` traced calls [ms]:
+the serial prelude before the first kernel, the epilogue after the last, each step's summed
+wall and thread CPU time (wall well above CPU is waiting: for the GIL, or for a core), how
+busy the threads were in between, and when the threads' first kernels started and last ones
+ended. The wrappers cost a few microseconds a tile, so the call is also timed bare
+(``bench.timed``). The wrappers are private names: they follow the evaluator's layout.
 """
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import inspect
 import threading
 import time
 
 import numpy as np
-import warp as wp
 
 import warp_terrain as wt
 from warp_terrain import bench
@@ -73,66 +72,60 @@ def traced_call(scene, fleet, workers: int) -> tuple[float, list]:
     return start, tracer.events
 
 
-def summarise(start: float, events: list, workers: int) -> None:
+def summarise(ctx, start: float, events: list) -> None:
+    ms = 1e3
     call = next(e for e in events if e[0] == "call")
-    total = call[3] - start
     launches = [e for e in events if e[0] == "launch"]
     first, last = min(e[2] for e in launches), max(e[3] for e in launches)
-    ms = 1e3
 
-    def step_total(step: str) -> float:
-        return sum(e[3] - e[2] for e in events if e[0] == step)
+    def steps(step: str) -> list:
+        return [e for e in events if e[0] == step]
 
-    def step_line(step: str) -> str:
-        steps = [e for e in events if e[0] == step]
-        wall, cpu = step_total(step), sum(e[4] for e in steps)
-        return f"{step:9s} {wall * ms:7.1f} ms wall, {cpu * ms:7.1f} ms thread CPU ({len(steps)}x)"
+    def wall(step: str) -> float:
+        return sum(e[3] - e[2] for e in steps(step))
 
-    print(f"call {total * ms:.1f} ms; tiles launched {len(launches)}")
-    print(f"  prelude (call start -> first kernel) {(first - start) * ms:.1f} ms:")
-    for step in ("validate", "cut"):
-        print(f"    {step_line(step)}")
-    runs = [e for e in events if e[0] == "sort run"]
-    cut = next(e for e in events if e[0] == "cut")
-    print(
-        f"    cut: sorted runs from {(min(e[2] for e in runs) - cut[2]) * ms:.1f} to "
-        f"{(max(e[3] for e in runs) - cut[2]) * ms:.1f} ms; {step_line('sort run')}"
-    )
-    print(f"  epilogue (last kernel -> return)     {(call[3] - last) * ms:.1f} ms")
+    ctx.record("traced call", (call[3] - start) * ms, "ms")
+    ctx.record("tiles launched", len(launches), "tiles")
+    ctx.record("prelude: call start to first kernel", (first - start) * ms, "ms")
+    for step in ("validate", "cut", "sort run", "merge", "launch"):
+        ctx.record(f"{step}: wall, summed over threads", wall(step) * ms, "ms")
+        ctx.record(f"{step}: thread CPU", sum(e[4] for e in steps(step)) * ms, "ms")
+        ctx.record(f"{step}: calls", len(steps(step)), "calls")
+    runs, cut = steps("sort run"), steps("cut")[0]
+    ctx.record("cut: first sorted run starts after", (min(e[2] for e in runs) - cut[2]) * ms, "ms")
+    ctx.record("cut: last sorted run ends after", (max(e[3] for e in runs) - cut[2]) * ms, "ms")
+    ctx.record("epilogue: last kernel end to return", (call[3] - last) * ms, "ms")
     span = last - first
-    busy = step_total("launch")
-    print(f"  in between {span * ms:.1f} ms: threads in launch {busy / (workers * span):.3f} of it")
-    print(f"    {step_line('launch')}\n    {step_line('merge')}")
+    ctx.record("first kernel to last kernel end", span * ms, "ms")
+    workers = ctx.params["workers"]
+    ctx.record("threads in launch, of that span", wall("launch") / (workers * span), "fraction")
     threads = sorted({e[1] for e in launches})
     begins = np.array([min(e[2] for e in launches if e[1] == t) for t in threads]) - first
     ends = np.array([max(e[3] for e in launches if e[1] == t) for t in threads]) - first
-    print(f"  threads' first kernel at [ms]: {np.round(np.sort(begins) * ms, 1).tolist()}")
-    print(f"  threads' last kernel end [ms]: {np.round(np.sort(ends) * ms, 1).tolist()}")
+    for label, values in (("first kernel start", begins), ("last kernel end", ends)):
+        ctx.record(f"threads' {label}, earliest", values.min() * ms, "ms")
+        ctx.record(f"threads' {label}, latest", values.max() * ms, "ms")
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scene", default="proving_ground")
-    ap.add_argument("--workers", type=int, default=16)
-    ap.add_argument("--vehicles", type=int, default=1_000_000)
-    ap.add_argument("--repeats", type=int, default=3)
-    a = ap.parse_args(argv)
-    wp.config.log_level = wp.LOG_WARNING
-    scene = wt.Scene.load(a.scene)
-    fleet = bench.random_fleet(scene, a.vehicles)
+def defaults(device, quick: bool) -> dict:
+    from .suite import available_threads
+
+    return {
+        "scene": "proving_ground",
+        "workers": available_threads(),
+        "vehicles": 100_000 if quick else 1_000_000,
+        "repeats": 3,
+    }
+
+
+def run(ctx) -> None:
+    p = ctx.params
+    scene = wt.Scene.load(p["scene"])
+    fleet = bench.random_fleet(scene, p["vehicles"])
     bare = bench.timed(
-        lambda: wt.evaluate(scene, fleet, device="cpu", workers=a.workers), "cpu", a.repeats
+        lambda: wt.evaluate(scene, fleet, device="cpu", workers=p["workers"]), "cpu", p["repeats"]
     )  # after a warm-up call: compile, allocate
-    traced = [traced_call(scene, fleet, a.workers) for _ in range(a.repeats)]
+    ctx.record("bare call (median)", bare * 1e3, "ms")
+    traced = [traced_call(scene, fleet, p["workers"]) for _ in range(p["repeats"])]
     totals = [next(e[3] for e in ev if e[0] == "call") - s for s, ev in traced]
-    median = traced[int(np.argsort(totals)[len(totals) // 2])]
-    print(
-        f"{a.vehicles:,} vehicles, {a.workers} workers: bare call median "
-        f"{bare * 1e3:.1f} ms; traced (median call):"
-    )
-    summarise(*median, a.workers)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    summarise(ctx, *traced[int(np.argsort(totals)[len(totals) // 2])])

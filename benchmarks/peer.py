@@ -1,31 +1,24 @@
-"""The CPU pipeline a user would otherwise write, against warp_terrain's CPU evaluate.
+"""``peer``: the CPU pipeline a user would otherwise write, against warp_terrain's evaluate.
 
 Peer: Open3D ``RaycastingScene`` (all threads) casts the rays, numpy (vectorised) runs the
 tables. A vectorised table cannot cast rays lazily per branch, so the peer casts the 4 corner
 rays of every vehicle plus the 6 x K obstruction samples of every vehicle whose centre lies in
 a feature's bounding box, then applies the settle rule (SPEC §4) to all vehicles. It skips the
 ridge/crater case logic entirely, so its time is a *lower bound* on a full peer: the ratio
-reported here flatters the peer.
-
-    python benchmarks/peer_cpu.py --vehicles 1000000 [--scene proving_ground]
+reported here flatters the peer. Records the median [s] and vehicles/s of each pipeline on
+``vehicles`` random vehicles and warp_terrain's speed-up over the peer, per ``workers``
+value. Needs Open3D (``pip install "warp-terrain[bench]"``); skipped without it.
 """
 
 from __future__ import annotations
 
-import argparse
-import statistics
-import time
-
 import numpy as np
-import warp as wp
 
-import warp_terrain as wt
-from warp_terrain import bench
-from warp_terrain.fleet import corner_points
+from .suite import Skip
 
 
 class Open3DPeer:
-    def __init__(self, scene: wt.Scene, samples: int = 16) -> None:
+    def __init__(self, scene, samples: int = 16) -> None:
         import open3d as o3d
 
         self.o3d = o3d
@@ -47,6 +40,8 @@ class Open3DPeer:
         return np.where(np.isfinite(t), self.top - t, np.nan)
 
     def evaluate(self, f: dict[str, np.ndarray]) -> np.ndarray:
+        from warp_terrain.fleet import corner_points
+
         p = corner_points(f["cx"], f["cz"], f["heading_deg"], f["length"], f["width"])
         g = self.rays(p.reshape(-1, 2)).reshape(-1, 4)
         # obstruction samples for vehicles near a feature (all 6 pairs x K)
@@ -81,49 +76,35 @@ class Open3DPeer:
         return h
 
 
-def median_time(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+def defaults(device, quick: bool) -> dict:
+    return {
+        "scene": "proving_ground",
+        "vehicles": 100_000 if quick else 1_000_000,
+        "workers": [1, 2],
+        "repeats": 3,
+    }
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scene", default="proving_ground")
-    ap.add_argument("--vehicles", type=int, default=1_000_000)
-    ap.add_argument("--repeats", type=int, default=3)
-    a = ap.parse_args(argv)
-    wp.config.log_level = wp.LOG_WARNING
-    scene = wt.Scene.load(a.scene)
-    fleet = bench.random_fleet(scene, a.vehicles)
+def run(ctx) -> None:
+    try:
+        import open3d  # noqa: F401
+    except ImportError as e:
+        raise Skip('open3d not installed: pip install "warp-terrain[bench]"') from e
+    import warp_terrain as wt
+    from warp_terrain import bench
+
+    p = ctx.params
+    scene = wt.Scene.load(p["scene"])
+    fleet = bench.random_fleet(scene, p["vehicles"])
     peer = Open3DPeer(scene)
-    t_peer = median_time(lambda: peer.evaluate(fleet), a.repeats)
-    rows = []
-    for workers in (1, 2):
-        t = median_time(
-            lambda w=workers: wt.evaluate(scene, fleet, device="cpu", workers=w), a.repeats
+    t_peer = bench.timed(lambda: peer.evaluate(fleet), "cpu", p["repeats"])
+    label = "Open3D rays (all threads) + numpy settle (peer lower bound)"
+    ctx.record(label, t_peer, "s")
+    ctx.record(label, p["vehicles"] / t_peer, "vehicles/s")
+    for w in ctx.workers():
+        t = bench.timed(
+            lambda w=w: wt.evaluate(scene, fleet, device="cpu", workers=w), "cpu", p["repeats"]
         )
-        rows.append((workers, t))
-    print(
-        f"| pipeline ({a.vehicles:,} random vehicles on {a.scene}, CPU) | median [s] | "
-        "vehicles/s | warp_terrain / peer |"
-    )
-    print("|---|---|---|---|")
-    print(
-        f"| Open3D rays (all threads) + numpy settle (peer lower bound) | {t_peer:.3f} | "
-        f"{a.vehicles / t_peer:.3g} | 1 |"
-    )
-    for workers, t in rows:
-        print(
-            f"| warp_terrain evaluate, workers={workers} | {t:.3f} | {a.vehicles / t:.3g} | "
-            f"{t_peer / t:.2f} |"
-        )
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+        ctx.record("warp_terrain evaluate()", t, "s", workers=w)
+        ctx.record("warp_terrain evaluate()", p["vehicles"] / t, "vehicles/s", workers=w)
+        ctx.record("warp_terrain evaluate() over the peer", t_peer / t, "x", workers=w)

@@ -1,0 +1,101 @@
+"""``breakdown``: where the one kernel's time goes, on ``vehicles`` random vehicles (K = 16).
+
+The median [ms] of ``repeats`` synchronised runs after a warm-up, Morton order computed once:
+the Morton sort alone (keys + radix sort), ``evaluate_kernel`` alone at block sizes 64 / 128 /
+256 and without the scene's features, and only the four corner rays of every vehicle cast one
+after another in one thread against four threads a vehicle (the multi-pass launch's pass 1).
+These call kernels directly, so they follow the kernels' signatures. (The prototypes behind
+the first breakdown in RESULTS.md, a table kernel reading corner heights and a gathered fleet,
+are in benchmarks/gpu_diagnose.py at commit c49edc7.)
+"""
+
+from __future__ import annotations
+
+import warp as wp
+from warp_terrain.kernels.evaluate import vehicle_corners
+from warp_terrain.kernels.ground import make_ground, ray_height
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def corner_rays_1thread(
+    mesh: wp.uint64,
+    top: float,
+    depth: float,
+    cx: wp.array(dtype=float),
+    cz: wp.array(dtype=float),
+    heading_deg: wp.array(dtype=float),
+    length: wp.array(dtype=float),
+    width: wp.array(dtype=float),
+    order: wp.array(dtype=int),
+    y_out: wp.array(dtype=float),
+):
+    """The four corner rays of vehicle ``order[t]`` one after another (compare pass 1)."""
+    t = wp.tid()
+    i = order[t]
+    ground = make_ground(mesh, top, depth, 0.0, 0)
+    fp = vehicle_corners(wp.vec2(cx[i], cz[i]), heading_deg[i], length[i], width[i], 0.0)
+    y = float(0.0)
+    for k in range(4):
+        y += ray_height(ground, fp.px[k], fp.pz[k])
+    y_out[i] = 0.25 * y
+
+
+def defaults(device, quick: bool) -> dict:
+    if device.is_cuda:
+        return {"vehicles": 100_000 if quick else 1_000_000, "repeats": 7}
+    return {"vehicles": 50_000 if quick else 1_000_000, "repeats": 3}
+
+
+def run(ctx) -> None:
+    from warp_terrain.kernels import pipeline
+    from warp_terrain.kernels.evaluate import evaluate_kernel
+    from warp_terrain.kernels.features import FeatureParams
+
+    import warp_terrain as wt
+    from warp_terrain import bench
+    from warp_terrain.device_scene import device_scene
+    from warp_terrain.evaluate import DeviceResult, Scratch, fleet_arrays
+    from warp_terrain.ordering import morton_order
+
+    dev, n, repeats = ctx.device, ctx.params["vehicles"], ctx.params["repeats"]
+    scene = wt.Scene.load("proving_ground")
+    ds = device_scene(scene, dev)
+    arrays = bench.device_fleet(bench.random_fleet(scene, n), dev)
+    out = DeviceResult.allocate(n, dev)
+    scratch = Scratch.allocate(n, dev)
+    order = wp.clone(morton_order(arrays["cx"], arrays["cz"], scene.bounds))
+    empty_vec4 = wp.empty(0, dtype=wp.vec4, device=dev)
+    no_features = wp.empty(0, dtype=FeatureParams, device=dev)
+    vehicles = fleet_arrays(arrays)
+    outputs = [out.kernel_outputs()]
+
+    def add(label: str, fn) -> None:
+        ctx.record(label, 1e3 * bench.timed(fn, dev, repeats), "ms")
+
+    def kernel(features, block_dim=256):
+        wp.launch(
+            evaluate_kernel,
+            dim=n,
+            inputs=[ds.mesh.id, ds.top, ds.depth, features, ds.feature_grid, 1e-4, 16, 0,
+                    vehicles, empty_vec4, order],
+            outputs=outputs,
+            device=dev,
+            block_dim=block_dim,
+        )  # fmt: skip
+
+    add("morton_order alone", lambda: morton_order(arrays["cx"], arrays["cz"], scene.bounds,
+                                                    (scratch.keys, scratch.order)))  # fmt: skip
+    for bd in (64, 128, 256):
+        add(f"evaluate_kernel alone, block_dim={bd}", lambda bd=bd: kernel(ds.features, bd))
+    add("evaluate_kernel alone, no features", lambda: kernel(no_features))
+    y1 = wp.empty(n, dtype=float, device=dev)
+    columns = [arrays[k] for k in ("cx", "cz", "heading_deg", "length", "width")]
+    add("corner rays only, 1 thread a vehicle", lambda: wp.launch(
+        corner_rays_1thread, dim=n, inputs=[ds.mesh.id, ds.top, ds.depth, *columns, order],
+        outputs=[y1], device=dev))  # fmt: skip
+    g4 = wp.empty((n, 4), dtype=float, device=dev)
+    add("corner rays only, 4 threads a vehicle (pass 1)", lambda: wp.launch(
+        pipeline.corner_rays_kernel, dim=4 * n, inputs=[ds.mesh.id, ds.top, ds.depth,
+        vehicles, order], outputs=[g4], device=dev))  # fmt: skip

@@ -1,0 +1,35 @@
+"""``rays``: vertical rays/s against the scene's ``wp.Mesh``, per BVH constructor.
+
+``bench.bench_rays`` on ``rays`` uniform random points: ``ray_heights_device`` (Morton sort
+inside: what users call), the bare ``mesh_query_ray`` kernel on the same points in random order
+and pre-sorted (no sort cost: the bound). Median of ``repeats`` synchronised runs after a
+warm-up; the BVH build is in ``setup``, not here.
+"""
+
+from __future__ import annotations
+
+import sys
+
+
+def defaults(device, quick: bool) -> dict:
+    bvh = ["cubql", "sah", "lbvh"] if device.is_cuda else ["sah", "median"]
+    if quick:
+        return {"scene": "proving_ground", "rays": 200_000, "bvh": bvh[:1], "repeats": 3}
+    rays = 16_000_000 if device.is_cuda else 2_000_000
+    return {"scene": "proving_ground", "rays": rays, "bvh": bvh, "repeats": 5}
+
+
+def run(ctx) -> None:
+    import warp_terrain as wt
+    from warp_terrain import bench
+
+    p = ctx.params
+    scene = wt.Scene.load(p["scene"])
+    for bvh in p["bvh"]:
+        try:
+            rows = bench.bench_rays(scene, p["rays"], ctx.device, p["repeats"], bvh)
+        except Exception as e:  # noqa: BLE001 - a constructor this Warp build or device lacks
+            print(f"rays: bvh={bvh}: {e}", file=sys.stderr)
+            continue
+        for row in rows:
+            ctx.record(row.name, row.rate, "rays/s", bvh=bvh)
