@@ -20,7 +20,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .suite import REPO_ROOT, Record, append_jsonl, format_params, markdown_table, read_jsonl
+from .suite import (
+    REPO_ROOT,
+    Record,
+    append_jsonl,
+    format_params,
+    format_value,
+    markdown_table,
+    read_jsonl,
+)
 
 #: Runs one side: (checkout root, runner arguments) -> that child's records as dicts.
 SideRunner = Callable[[Path, list[str]], list[dict[str, Any]]]
@@ -163,8 +171,10 @@ def print_comparison(ratios: list[Record], file=None) -> None:
                 r.benchmark,
                 r.metric.removesuffix(": working / baseline"),
                 e["unit_compared"],
-                f"{e['baseline']:.4g} (±{e['baseline_spread']:.1%})",
-                f"{e['working']:.4g} (±{e['working_spread']:.1%})",
+                f"{format_value(e['baseline'], r.extra['unit_compared'])} "
+                f"(±{e['baseline_spread']:.1%})",
+                f"{format_value(e['working'], r.extra['unit_compared'])} "
+                f"(±{e['working_spread']:.1%})",
                 f"{r.value:.3f}",
                 format_params(r.params),
             ]

@@ -17,7 +17,7 @@ def defaults(device, quick: bool) -> dict:
         vehicles = 2_000_000 if quick else 100_000_000
     else:
         vehicles = 500_000 if quick else 10_000_000
-    return {"vehicles": vehicles, "workers": ["all"], "repeats": 1}
+    return {"scene": "proving_ground", "vehicles": vehicles, "workers": ["all"], "repeats": 1}
 
 
 def run(ctx) -> None:
@@ -25,7 +25,7 @@ def run(ctx) -> None:
     from warp_terrain import bench
 
     p = ctx.params
-    scene = wt.Scene.load("proving_ground")
+    scene = wt.Scene.load(ctx.params["scene"])
     fleet = bench.random_fleet(scene, p["vehicles"])
     last = {}
     for w in ctx.workers():

@@ -44,8 +44,12 @@ def corner_rays_1thread(
 
 def defaults(device, quick: bool) -> dict:
     if device.is_cuda:
-        return {"vehicles": 100_000 if quick else 1_000_000, "repeats": 7}
-    return {"vehicles": 50_000 if quick else 1_000_000, "repeats": 3}
+        return {
+            "scene": "proving_ground",
+            "vehicles": 100_000 if quick else 1_000_000,
+            "repeats": 7,
+        }
+    return {"scene": "proving_ground", "vehicles": 50_000 if quick else 1_000_000, "repeats": 3}
 
 
 def run(ctx) -> None:
@@ -60,7 +64,7 @@ def run(ctx) -> None:
     from warp_terrain.ordering import morton_order
 
     dev, n, repeats = ctx.device, ctx.params["vehicles"], ctx.params["repeats"]
-    scene = wt.Scene.load("proving_ground")
+    scene = wt.Scene.load(ctx.params["scene"])
     ds = device_scene(scene, dev)
     arrays = bench.device_fleet(bench.random_fleet(scene, n), dev)
     out = DeviceResult.allocate(n, dev)

@@ -13,9 +13,9 @@ from __future__ import annotations
 def defaults(device, quick: bool) -> dict:
     return {
         "scene": "proving_ground",
-        "vehicles": 250_000 if quick else 1_000_000,
+        "vehicles": 500_000 if quick else 1_000_000,
         "workers": ["all"],
-        "repeats": 3 if quick else 5,
+        "repeats": 5,
     }
 
 

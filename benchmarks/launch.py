@@ -1,6 +1,6 @@
 """``launch``: evaluate on device arrays, the launch schedules against the bare-ray bound.
 
-``vehicles`` random vehicles on proving_ground, K = 16, Morton-sorted inside the launch; the
+``vehicles`` random vehicles on ``scene`` (proving_ground), K = 16, Morton-sorted inside the launch; the
 median of ``repeats`` synchronised runs after a warm-up, each as ms, vehicles/s and the
 fraction of the bound:
 
@@ -23,8 +23,12 @@ import numpy as np
 
 def defaults(device, quick: bool) -> dict:
     if device.is_cuda:
-        return {"vehicles": 100_000 if quick else 1_000_000, "repeats": 7}
-    return {"vehicles": 50_000 if quick else 1_000_000, "repeats": 3}
+        return {
+            "scene": "proving_ground",
+            "vehicles": 100_000 if quick else 1_000_000,
+            "repeats": 7,
+        }
+    return {"scene": "proving_ground", "vehicles": 50_000 if quick else 1_000_000, "repeats": 3}
 
 
 def run(ctx) -> None:
@@ -35,7 +39,7 @@ def run(ctx) -> None:
     from warp_terrain.evaluate import OUTPUT_FIELDS, DeviceResult, Evaluator, Scratch
 
     dev, n, repeats = ctx.device, ctx.params["vehicles"], ctx.params["repeats"]
-    scene = wt.Scene.load("proving_ground")
+    scene = wt.Scene.load(ctx.params["scene"])
     fleet = bench.random_fleet(scene, n)
     arrays = bench.device_fleet(fleet, dev)
     out = DeviceResult.allocate(n, dev)

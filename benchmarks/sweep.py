@@ -14,13 +14,13 @@ def defaults(device, quick: bool) -> dict:
     if device.is_cuda:
         routes, steps = (100_000, 200) if quick else (1_000_000, 500)
     else:
-        routes, steps = (2_000, 100) if quick else (4_000, 200)
+        routes, steps = (2_000, 200) if quick else (4_000, 200)
     return {
         "scene": "proving_ground",
         "routes": routes,
         "steps": steps,
         "workers": ["all"],
-        "repeats": 3,
+        "repeats": 5,
     }
 
 
