@@ -37,7 +37,7 @@ def defaults(device, quick: bool) -> dict:
         "scene": "proving_ground",
         "workers": sorted({1, min(4, cores), cores}),
         "vehicles": 100_000 if quick else 1_000_000,
-        "routes": 500 if quick else 4_000,
+        "routes": 500 if quick else (8_000 if cores >= 8 else 4_000),  # as in RESULTS.md
         "steps": 50 if quick else 200,
         "repeats": 3,
         "ceiling": True,
