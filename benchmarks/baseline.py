@@ -187,6 +187,18 @@ def print_comparison(ratios: list[Record], file=None) -> None:
         file=file,
         flush=True,
     )
+    noisy = [r for r in ratios if noisy_ratio(r)]
+    for r in noisy:
+        print(
+            f"NOISE: {r.benchmark} {r.metric}: a side's range over rounds exceeds the "
+            "difference; more --rounds, or a quieter machine",
+            file=file,
+        )
+
+
+def noisy_ratio(r: Record) -> bool:
+    """True when either side's spread over rounds is larger than the change measured."""
+    return max(r.extra["baseline_spread"], r.extra["working_spread"]) > abs(r.value - 1.0)
 
 
 def run_baseline(

@@ -147,6 +147,7 @@ def test_baseline_mode_interleaves_and_reports_ratios(tmp_path, monkeypatch):
     assert rate.extra["baseline"] == 100.0 and rate.extra["rounds"] == 3
     assert baseline.worse_by("route-steps/s", rate.value) == pytest.approx(0.05)
     assert baseline.worse_by("s", ratios["time: working / baseline"].value) > 0
+    assert baseline.noisy_ratio(rate)  # the rounds spread 90-110 against a 5% change
     # --max-slowdown: 5% slower passes 0.06, fails 0.04
     monkeypatch.setattr(baseline, "export_revision", lambda rev: base)
     monkeypatch.setattr(baseline, "REPO_ROOT", work)
