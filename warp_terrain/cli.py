@@ -42,15 +42,24 @@ def main() -> None:
     wp.config.log_level = wp.LOG_WARNING  # no init banner or module-load lines
 
 
+def fail(message: object, code: int = 2) -> None:
+    """Print a one-line error and exit: code 2 for bad input, 1 for a failure while working
+    (an I/O error, a full disk, out of memory)."""
+    console.print(f"[red]error:[/red] {message}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code)
+
+
 def load_or_exit(name_or_path: str):
-    """``Scene.load`` with bad input reported as a one-line error and exit code 2."""
+    """``Scene.load`` with bad input (or an unreadable file) reported as a one-line error and
+    exit code 2; running out of memory while building it, exit code 1."""
     from .scene import Scene
 
     try:
         return Scene.load(name_or_path)
-    except (FileNotFoundError, ValueError, TypeError) as e:
-        console.print(f"[red]error:[/red] {e}", highlight=False, soft_wrap=True)
-        raise typer.Exit(2) from None
+    except (OSError, ValueError, TypeError) as e:
+        fail(e)
+    except MemoryError as e:
+        fail(f"out of memory building scene {name_or_path!r}: {e}", code=1)
 
 
 def _fmt(v: object) -> str:
@@ -137,9 +146,15 @@ def show(
     if scene.features:
         console.print(features)
     if png is not None:
+        from .checks import atomic_path, check_output_file
         from .plot import scene_png
 
-        scene_png(scene, png, resolution=resolution)
+        try:
+            check_output_file(png, "--png")
+            with atomic_path(png) as tmp:
+                scene_png(scene, tmp, resolution=resolution)
+        except (OSError, ValueError) as e:
+            fail(e, code=1 if isinstance(e, OSError) else 2)
         console.print(f"wrote {png}")
 
 
@@ -151,12 +166,19 @@ def export(
     ],
 ) -> None:
     """Write a scene's mesh in any format trimesh writes (Y up)."""
+    from .checks import check_output_file
+
+    try:
+        check_output_file(out, "OUT")
+    except OSError as e:
+        fail(e)
     scene = load_or_exit(name_or_path)
     try:
         scene.export(out)
     except ValueError as e:
-        console.print(f"[red]error:[/red] {e}", highlight=False, soft_wrap=True)
-        raise typer.Exit(2) from None
+        fail(e)
+    except OSError as e:
+        fail(e, code=1)
     console.print(f"wrote {out} ({len(scene.faces):,} triangles)")
 
 

@@ -9,10 +9,30 @@ merges the chunks in route order; since every random draw comes from (seed, rout
 the merged result equals the single-process one bit for bit on the same device kind.
 
 Fault tolerance: a task whose worker dies is run again (``max_retries``). With
-``checkpoint_dir`` the driver writes every finished chunk to ``DIR/chunks/chunk_NNNNN.npz``
-(atomically) next to ``DIR/chunks/manifest.json``, which records the sweep's parameters and
-fingerprints of the scene and routes; ``resume=True`` loads the finished chunks and runs only
-the missing ones, and refuses a checkpoint written by a sweep with other parameters.
+``checkpoint_dir`` the driver saves every finished chunk; ``resume=True`` loads the chunks that
+prove to be this sweep's and runs only the others.
+
+Checkpoint layout (format 2), in ``checkpoint_dir/chunks/``:
+
+* ``manifest.json``: ``{"format": 2, "sweep_id": ..., "params": {...}}``. ``params`` is every
+  input a chunk's numbers depend on: the scene's SHA-256 (mesh, features, crater refinement),
+  the routes' SHA-256 and each route field (its value when shared by all routes, else its
+  SHA-256), steps, dt, seed, record_every, samples, tol, hull_check, hull_grid, the device kind,
+  chunk_routes and the warp_terrain and Warp versions. ``sweep_id`` is the SHA-256 of
+  ``params``. (``chunk_steps``, ``workers`` and ``max_record_bytes`` never change a result.)
+* ``chunk_NNNNN.npz`` (NumPy, no pickles): the chunk's ``SweepResult`` columns and trajectory
+  arrays, plus an ``identity`` JSON string: format, sweep_id, chunk index, route range
+  [start, stop), the result's steps/dt/seed/device and the SHA-256 of every array in it.
+
+Every file is written to a temporary file in the same folder, fsynced, renamed into place and
+the folder fsynced, so a crash leaves the old file or the whole new one; temporaries of a
+killed writer are removed when the folder is next opened. On resume a chunk is loaded only if
+it can be read and its identity matches this sweep, this chunk and this route range, its route
+ids match and its checksum matches its arrays; any other chunk (truncated, zero bytes, another
+sweep's, edited) is run again and a :class:`CheckpointWarning` says which and why. A resume with
+other parameters is refused with a ValueError naming every one that changed; a fresh
+(non-resume) sweep into a folder holding the checkpoint of a different sweep is refused before
+any work (its chunks are not deleted).
 
 Ray is an optional dependency (``pip install "warp-terrain[ray]"``), imported only here.
 """
@@ -22,14 +42,23 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .checks import (
+    MAX_CHUNK_ROUTES,
+    MAX_RETRIES,
+    atomic_path,
+    check_output_dir,
+    int_option,
+    remove_temporaries,
+)
+from .evaluate import check_scene
 from .progress import progress_reporter as _progress
 from .scene import Scene
 from .sweep import (
@@ -42,17 +71,25 @@ from .sweep import (
     Routes,
     SweepResult,
     Trajectory,
-    _count,
     _seed_value,
+    check_record_memory,
     merge_results,
+    sweep_options,
 )
 
 #: Version of the checkpoint layout (manifest + chunk files).
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = 2
 CHUNK_DIR = "chunks"
 MANIFEST = "manifest.json"
 #: Chunks per task slot when ``chunk_routes`` is not given (load balance vs overhead).
 CHUNKS_PER_SLOT = 4
+#: Damaged chunks named one by one in a :class:`CheckpointWarning` (the rest are counted).
+WARN_NAMES = 10
+
+
+class CheckpointWarning(UserWarning):
+    """Part of a sweep checkpoint could not be used (a damaged or foreign chunk, a damaged
+    manifest): that part is run again."""
 
 
 def import_ray():
@@ -121,35 +158,44 @@ def sweep_ray(
         ``chunks_run``.
     """
     ray = import_ray()
+    # every input checked before Ray starts or anything is written (the local engine's checks)
+    check_scene(scene)
     if not isinstance(routes, Routes):
         raise TypeError(f"routes must be a warp_terrain.Routes, got {type(routes).__name__}")
-    if not isinstance(scene, Scene):
-        raise TypeError(f"scene must be a warp_terrain.Scene, got {type(scene).__name__}")
-    steps = _count("steps", steps)
-    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating)):
-        raise TypeError(f"dt must be a number of seconds, got {dt!r}")
-    _seed_value(seed)  # an integer; the tasks check the other options
-    max_retries = _count("max_retries", max_retries)
-    cpus = 1 if workers is None else _count("workers", workers, minimum=1)
-    if resume and checkpoint_dir is None:
-        raise ValueError("resume=True needs checkpoint_dir (the folder of an earlier sweep)")
-    kwargs = dict(
+    opts = sweep_options(
         steps=steps,
         dt=dt,
         seed=seed,
         record_every=record_every,
+        workers=workers,
         chunk_steps=chunk_steps,
+        chunk_routes=chunk_routes,
         samples=samples,
         tol=tol,
         hull_check=hull_check,
         hull_grid=hull_grid,
         max_record_bytes=max_record_bytes,
     )
+    check_record_memory(len(routes), opts)
+    max_retries = int_option("max_retries", max_retries, 0, MAX_RETRIES)
+    cpus = opts.pop("workers") or 1
+    chunk_routes = opts.pop("chunk_routes")
+    if device is not None:
+        _device_kind(device, {})  # a bad name fails here, before Ray starts
+    if resume and checkpoint_dir is None:
+        raise ValueError("resume=True needs checkpoint_dir (the folder of an earlier sweep)")
+    kwargs = opts  # what every task passes to the local engine
+    steps = opts["steps"]
     n = len(routes)
-    if n == 0:  # nothing to distribute
-        from .sweep import sweep
 
-        return sweep(scene, routes, device=device, workers=cpus, **kwargs)
+    ckpt = manifest = None
+    if checkpoint_dir is not None:
+        ckpt = check_output_dir(Path(checkpoint_dir) / CHUNK_DIR, "checkpoint_dir")
+        remove_temporaries(ckpt)  # left by a writer that was killed mid-write
+        core = _sweep_params(scene, routes, kwargs)
+        manifest = _read_manifest(ckpt, resume)
+        if manifest is not None:  # refused here, before any work, if another sweep's
+            _check_params(manifest["params"], core, ckpt, resume)
 
     start_time = time.perf_counter()
     if not ray.is_initialized():
@@ -164,25 +210,26 @@ def sweep_ray(
             f"{resources.get('CPU', 0):g} CPUs"
         )
 
-    ckpt = None if checkpoint_dir is None else Path(checkpoint_dir) / CHUNK_DIR
-    manifest = _read_manifest(ckpt) if (ckpt is not None and resume) else None
-    if chunk_routes is None and manifest is not None:
+    if chunk_routes is None and resume and manifest is not None:
         chunk_routes = manifest["params"].get("chunk_routes")
     if chunk_routes is None:
         slots = resources.get("GPU", 1) if kind == "cuda" else resources.get("CPU", 1) // cpus
         chunk_routes = math.ceil(n / (CHUNKS_PER_SLOT * max(int(slots), 1)))
         chunk_routes = min(max(chunk_routes, 1), DEFAULT_CHUNK_ROUTES[kind])
-    chunk_routes = _count("chunk_routes", chunk_routes, minimum=1)
+    chunk_routes = int_option("chunk_routes", chunk_routes, 1, MAX_CHUNK_ROUTES)
     bounds = [(a, min(a + chunk_routes, n)) for a in range(0, n, chunk_routes)]
 
     done: dict[int, SweepResult] = {}
+    sweep_id = None
     if ckpt is not None:
-        params = _params(scene, routes, kind, chunk_routes, len(bounds), kwargs)
-        if manifest is not None:
-            _check_manifest(manifest, params, ckpt)
-            done = _load_chunks(ckpt, routes, bounds, params)
-        else:
-            _start_checkpoint(ckpt, params)
+        params = dict(core, device_kind=kind, chunk_routes=chunk_routes, chunks=len(bounds))
+        sweep_id = _digest_json(params)
+        if resume and manifest is not None:
+            _check_params(manifest["params"], params, ckpt, resume)
+        else:  # a fresh checkpoint (on resume without one: keep the chunks, they may verify)
+            _start_checkpoint(ckpt, params, sweep_id, keep_chunks=resume)
+        if resume:
+            done = _load_chunks(ckpt, sweep_id, routes, bounds, kwargs)
     loaded = len(done)
 
     bar, report = _progress(progress, n * int(steps))
@@ -213,7 +260,7 @@ def sweep_ray(
                 part = ray.get(ref)
                 done[i] = part
                 if ckpt is not None:
-                    _save_chunk(ckpt, i, part)
+                    _save_chunk(ckpt, sweep_id, i, bounds[i], part)
                 report(steps * len(part))
                 if on_chunk is not None:
                     on_chunk(i, part)
@@ -282,14 +329,15 @@ def _device_kind(device: Any, resources: dict) -> str:
 # -- checkpoints -------------------------------------------------------------------------------
 
 
-def _params(scene: Scene, routes: Routes, kind: str, chunk_routes: int, chunks: int, kw) -> dict:
-    """Everything a chunk's result depends on (chunk_steps and workers never change one)."""
+def _sweep_params(scene: Scene, routes: Routes, kw: dict) -> dict:
+    """Everything a chunk's numbers depend on but the chunking and the device kind (known only
+    once Ray is up): compared before any work, so a changed parameter is named up front."""
+    import warp as wp
+
     from . import __version__
 
-    return {
+    params = {
         "routes": len(routes),
-        "chunk_routes": chunk_routes,
-        "chunks": chunks,
         "steps": int(kw["steps"]),
         "dt": float(kw["dt"]),
         "seed": _seed_value(kw["seed"]),
@@ -298,11 +346,33 @@ def _params(scene: Scene, routes: Routes, kind: str, chunk_routes: int, chunks: 
         "tol": float(kw["tol"]),
         "hull_check": bool(kw["hull_check"]),
         "hull_grid": int(kw["hull_grid"]) if kw["hull_check"] else 0,
-        "device_kind": kind,
         "scene_sha256": _scene_digest(scene),
         "routes_sha256": _routes_digest(routes),
         "warp_terrain": __version__,
+        "warp": wp.config.version,
     }
+    for name in (*ROUTE_FIELDS, "waypoints", "waypoint_count"):
+        a = getattr(routes, name)
+        if a is None:
+            value = None
+        elif name in ROUTE_FIELDS and len(a) == 1:
+            value = float(a[0])  # a shared value, shown as is when it changed
+        else:
+            value = "sha256:" + _array_digest(a)
+        params[f"route {name}"] = value
+    return params
+
+
+def _array_digest(*arrays: np.ndarray) -> str:
+    h = hashlib.sha256()
+    for a in arrays:
+        h.update(str((a.dtype.str, a.shape)).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def _digest_json(value: Any) -> str:
+    return hashlib.sha256(json.dumps(value, sort_keys=True).encode()).hexdigest()
 
 
 def _scene_digest(scene: Scene) -> str:
@@ -326,91 +396,177 @@ def _routes_digest(routes: Routes) -> str:
     return h.hexdigest()
 
 
-def _read_manifest(ckpt: Path) -> dict | None:
+def _read_manifest(ckpt: Path, resume: bool) -> dict | None:
+    """The folder's manifest, or ``None`` when it has none or a damaged one (a
+    :class:`CheckpointWarning` says so). One of another checkpoint format is refused on resume
+    and replaced otherwise."""
     path = ckpt / MANIFEST
-    if not path.is_file():
+    if not path.exists():
         return None
     try:
-        manifest = json.loads(path.read_text())
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(manifest, dict) or not isinstance(manifest.get("params"), dict):
+            raise ValueError("not a JSON object with a 'params' object")
     except (OSError, ValueError) as e:
-        raise ValueError(f"cannot resume: {path} is unreadable ({e}); run without resume") from e
-    if manifest.get("format") != CHECKPOINT_FORMAT or "params" not in manifest:
-        raise ValueError(
-            f"cannot resume: {path} has checkpoint format {manifest.get('format')!r}, "
-            f"this warp_terrain writes format {CHECKPOINT_FORMAT}; run without resume"
+        what = "its chunks are checked one by one" if resume else "starting over"
+        warnings.warn(
+            f"checkpoint manifest {path} is damaged ({e}); {what}",
+            CheckpointWarning,
+            stacklevel=3,
         )
+        return None
+    if manifest.get("format") != CHECKPOINT_FORMAT:
+        if resume:
+            raise ValueError(
+                f"cannot resume: {path} has checkpoint format {manifest.get('format')!r}, "
+                f"this warp_terrain writes format {CHECKPOINT_FORMAT}; run without resume"
+            )
+        warnings.warn(
+            f"{path} is a checkpoint of format {manifest.get('format')!r}, which this "
+            f"warp_terrain cannot resume (format {CHECKPOINT_FORMAT}); starting over",
+            CheckpointWarning,
+            stacklevel=3,
+        )
+        return None
     return manifest
 
 
-def _check_manifest(manifest: dict, params: dict, ckpt: Path) -> None:
-    old = manifest["params"]
-    diff = [k for k in params if old.get(k) != params[k]]
-    if diff:
-        what = "; ".join(f"{k}: checkpoint {old.get(k)!r}, now {params[k]!r}" for k in diff)
+def _check_params(old: dict, new: dict, ckpt: Path, resume: bool) -> None:
+    """Refuse a checkpoint written by a sweep with other parameters (those in ``new``),
+    naming every one that differs."""
+    diff = [k for k in new if old.get(k) != new[k]]
+    if not diff:
+        return
+    what = "; ".join(f"{k}: checkpoint {old.get(k)!r}, now {new[k]!r}" for k in diff)
+    if resume:
         raise ValueError(
             f"cannot resume the sweep checkpointed in {ckpt}: it was written by a sweep with "
             f"other parameters ({what}). Resume with the same scene, routes and parameters, "
             "or run without resume (--resume) to start over."
         )
+    raise ValueError(
+        f"{ckpt} holds the checkpoint of another sweep, with other parameters ({what}). "
+        "Give this sweep another checkpoint folder (--out), resume that sweep with its own "
+        f"parameters, or delete {ckpt} to start over."
+    )
 
 
-def _start_checkpoint(ckpt: Path, params: dict) -> None:
-    """A fresh checkpoint: old chunk files removed, the manifest written."""
-    ckpt.mkdir(parents=True, exist_ok=True)
-    for old in ckpt.glob("chunk_*.npz"):
-        old.unlink()
-    _atomic_write(ckpt / MANIFEST, json.dumps({"format": CHECKPOINT_FORMAT, "params": params}))
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+def _start_checkpoint(ckpt: Path, params: dict, sweep_id: str, keep_chunks: bool) -> None:
+    """A fresh checkpoint: the manifest written (and, unless ``keep_chunks``, old chunks
+    removed first, so a crash in between leaves no chunks beside a new manifest)."""
+    if not keep_chunks:
+        for old in ckpt.glob("chunk_*.npz"):
+            old.unlink()
+    manifest = {"format": CHECKPOINT_FORMAT, "sweep_id": sweep_id, "params": params}
+    with atomic_path(ckpt / MANIFEST) as tmp:
+        tmp.write_text(json.dumps(manifest, indent=1, sort_keys=True), encoding="utf-8")
 
 
 def _chunk_path(ckpt: Path, index: int) -> Path:
     return ckpt / f"chunk_{index:05d}.npz"
 
 
-def _save_chunk(ckpt: Path, index: int, part: SweepResult) -> None:
+def _chunk_arrays(part: SweepResult) -> dict[str, np.ndarray]:
     arrays = {k: getattr(part, k) for k in RESULT_COLUMNS}
     if part.trajectory is not None:
         t = part.trajectory
         arrays.update({f"traj_{k}": getattr(t, k) for k in TRAJ_FIELDS})
         arrays["traj_step"] = t.step
         arrays["traj_record_every"] = np.int64(t.record_every)
-    meta = {"steps": part.steps, "dt": part.dt, "seed": part.seed, "device": part.device}
-    arrays["meta"] = np.array(json.dumps(meta))
+    return arrays
+
+
+def _checksum(arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.asarray(arrays[name])
+        h.update(name.encode())
+        h.update(str((a.dtype.str, a.shape)).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def _save_chunk(ckpt: Path, sweep_id: str, index: int, bounds, part: SweepResult) -> None:
+    """Chunk ``index`` (routes [start, stop)) with its identity and checksum, atomically."""
+    arrays = _chunk_arrays(part)
+    identity = {
+        "format": CHECKPOINT_FORMAT,
+        "sweep_id": sweep_id,
+        "index": index,
+        "start": int(bounds[0]),
+        "stop": int(bounds[1]),
+        "meta": {"steps": part.steps, "dt": part.dt, "seed": part.seed, "device": part.device},
+        "checksum": _checksum(arrays),
+    }
     path = _chunk_path(ckpt, index)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.npz")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-    os.replace(tmp, path)
+    try:
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
+            np.savez(f, identity=np.array(json.dumps(identity)), **arrays)
+    except OSError as e:
+        raise type(e)(e.errno, f"cannot save checkpoint chunk {path}: {e.strerror or e}") from None
 
 
-def _load_chunks(ckpt: Path, routes: Routes, bounds, params: dict) -> dict[int, SweepResult]:
-    """Finished chunks of this sweep; a missing or damaged chunk file is simply run again."""
-    done = {}
+def _load_chunk(path: Path, sweep_id: str, index: int, route_ids, n_rec: int) -> SweepResult:
+    """Chunk ``index`` if it proves to be this sweep's; ValueError saying why not otherwise."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except Exception as e:  # BadZipFile, EOFError (zero bytes), OSError, a pickle, ...
+        raise ValueError(f"is unreadable ({type(e).__name__}: {e})") from None
+    try:
+        identity = json.loads(str(arrays.pop("identity")))
+        if not isinstance(identity, dict):
+            raise ValueError
+    except (KeyError, ValueError):
+        raise ValueError("has no identity (not written by this warp_terrain)") from None
+    if identity.get("sweep_id") != sweep_id:
+        raise ValueError("belongs to another sweep")
+    m = len(route_ids)
+    start, stop = int(route_ids[0]), int(route_ids[-1])  # for the message only
+    if identity.get("index") != index or identity.get("stop", 0) - identity.get("start", 0) != m:
+        raise ValueError(f"holds another route range (expected {m} routes, ids {start}..{stop})")
+    if identity.get("checksum") != _checksum(arrays):
+        raise ValueError("does not match its checksum (damaged)")
+    missing = [k for k in RESULT_COLUMNS if k not in arrays or len(arrays[k]) != m]
+    if missing or not np.array_equal(arrays["route_id"], route_ids):
+        raise ValueError(f"has other routes or columns ({missing or 'route_id'})")
+    traj = None
+    if n_rec:
+        try:
+            traj = Trajectory(
+                record_every=int(arrays["traj_record_every"]),
+                step=arrays["traj_step"],
+                **{k: arrays[f"traj_{k}"] for k in TRAJ_FIELDS},
+            )
+        except KeyError:
+            raise ValueError("has no trajectory") from None
+        if any(getattr(traj, k).shape != (m, n_rec) for k in TRAJ_FIELDS):
+            raise ValueError("has a trajectory of another shape")
+    meta = identity.get("meta", {})
+    return SweepResult(**{k: arrays[k] for k in RESULT_COLUMNS}, trajectory=traj, **meta)
+
+
+def _load_chunks(ckpt: Path, sweep_id: str, routes: Routes, bounds, kw: dict):
+    """The finished chunks that prove to be this sweep's; every other chunk file is run again
+    and one :class:`CheckpointWarning` names them (and why)."""
+    n_rec = kw["steps"] // kw["record_every"] if kw["record_every"] else 0
+    done: dict[int, SweepResult] = {}
+    bad: list[str] = []
     for i, (a, b) in enumerate(bounds):
         path = _chunk_path(ckpt, i)
-        if not path.is_file():
+        if not path.exists():
             continue
         try:
-            with np.load(path, allow_pickle=False) as z:
-                meta = json.loads(str(z["meta"]))
-                traj = None
-                if "traj_step" in z:
-                    traj = Trajectory(
-                        record_every=int(z["traj_record_every"]),
-                        step=z["traj_step"],
-                        **{k: z[f"traj_{k}"] for k in TRAJ_FIELDS},
-                    )
-                part = SweepResult(**{k: z[k] for k in RESULT_COLUMNS}, trajectory=traj, **meta)
-        except (OSError, ValueError, KeyError):
-            continue
-        if not np.array_equal(part.route_id, routes.route_id[a:b]):
-            continue
-        if (traj is None) != (params["record_every"] == 0):
-            continue
-        done[i] = part
+            done[i] = _load_chunk(path, sweep_id, i, routes.route_id[a:b], n_rec)
+        except ValueError as e:
+            bad.append(f"{path.name} {e}")
+    if bad:
+        names = "; ".join(bad[:WARN_NAMES]) + (
+            f"; and {len(bad) - WARN_NAMES} more" if len(bad) > WARN_NAMES else ""
+        )
+        warnings.warn(
+            f"{len(bad)} checkpoint chunk(s) in {ckpt} not loaded, run again: {names}",
+            CheckpointWarning,
+            stacklevel=3,
+        )
     return done

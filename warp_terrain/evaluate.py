@@ -4,12 +4,22 @@ from __future__ import annotations
 
 import math
 import os
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import warp as wp
 
+from .checks import (
+    MAX_CHUNK_VEHICLES,
+    MAX_HULL_GRID,
+    MAX_SAMPLES,
+    MAX_WORKERS,
+    bool_option,
+    int_option,
+)
 from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import Fleet
 from .kernels import pipeline
@@ -48,14 +58,40 @@ MIN_SHARD = 4096
 TILES_PER_WORKER = 4
 
 
-def check_table_options(samples: Any, tol: Any, hull_check: bool, hull_grid: Any) -> None:
-    """Raise ``ValueError`` naming the option when K, tol or the hull grid is unusable."""
-    if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
-        raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
-    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 0):
+def check_table_options(
+    samples: Any, tol: Any, hull_check: Any, hull_grid: Any
+) -> tuple[int, float, bool, int]:
+    """The one check of the table options, shared by :func:`evaluate`, :class:`Evaluator`,
+    :func:`warp_terrain.sweep`, the Ray engine and the CLI.
+
+    ``samples`` in [1, ``MAX_SAMPLES``] (4096), ``tol`` a finite number >= 0 m (a bool is not
+    a number; numpy scalars are), ``hull_check`` a bool, ``hull_grid`` in [1, ``MAX_HULL_GRID``]
+    (64). Raises TypeError (wrong type) or ValueError (out of range, naming the bound).
+
+    Returns:
+        ``(samples, tol, hull_check, hull_grid)`` as int, float, bool, int.
+    """
+    samples = int_option("samples", samples, 1, MAX_SAMPLES)
+    if isinstance(tol, (bool, np.bool_)) or not isinstance(
+        tol, (int, float, np.integer, np.floating)
+    ):
+        raise TypeError(f"tol must be a number of metres, got {tol!r}")
+    if not (math.isfinite(tol) and tol >= 0):
         raise ValueError(f"tol must be a finite number >= 0 m, got {tol!r}")
-    if hull_check and (not isinstance(hull_grid, int) or hull_grid < 1):
-        raise ValueError(f"hull_grid must be an integer >= 1, got {hull_grid!r}")
+    hull_check = bool_option("hull_check", hull_check)
+    hull_grid = int_option("hull_grid", hull_grid, 1, MAX_HULL_GRID)
+    return samples, float(tol), hull_check, hull_grid
+
+
+def check_scene(scene: Any) -> Scene:
+    """``scene`` if it is a :class:`Scene`; a TypeError that says how to load one otherwise
+    (a name or path is not loaded here: that would rebuild the scene and its BVH every call)."""
+    if isinstance(scene, Scene):
+        return scene
+    hint = ""
+    if isinstance(scene, (str, os.PathLike)):
+        hint = f"; load it once with wt.Scene.load({str(scene)!r}) and pass the Scene"
+    raise TypeError(f"scene must be a warp_terrain.Scene, got {type(scene).__name__}{hint}")
 
 
 def fleet_arrays(fleet: dict[str, wp.array]) -> FleetArrays:
@@ -237,14 +273,17 @@ class Evaluator:
         bvh: str | None = None,
         multipass: bool | None = None,
     ) -> None:
-        check_table_options(samples, tol, hull_check, hull_grid)
-        self.scene = scene
+        samples, tol, hull_check, hull_grid = check_table_options(
+            samples, tol, hull_check, hull_grid
+        )
+        self.scene = check_scene(scene)
         self.device = resolve_device(device)
-        self.samples = int(samples)
-        self.tol = float(tol)
-        self.hull_grid = int(hull_grid) if hull_check else 0
-        self.sort = sort
-        self.multipass = self.device.is_cuda if multipass is None else bool(multipass)
+        self.samples = samples
+        self.tol = tol
+        self.hull_grid = hull_grid if hull_check else 0
+        self.sort = bool_option("sort", sort, none_ok=True)
+        multipass = bool_option("multipass", multipass, none_ok=True)
+        self.multipass = self.device.is_cuda if multipass is None else multipass
         self.ds: DeviceScene = device_scene(scene, self.device, bvh)
         # Multi-pass: read the flagged count before passes 3-4 (CPU) or after (CUDA, no wait).
         self._count_first = self.device.is_cpu
@@ -447,14 +486,14 @@ class Evaluator:
         progress: bool | Any = False,
     ) -> Result:
         """Host-array entry point: see :func:`evaluate`."""
+        dev = self.device
+        chunk = DEFAULT_CHUNK["cuda" if dev.is_cuda else "cpu"]
+        if chunk_size is not None:
+            chunk = int_option("chunk_size", chunk_size, 1, MAX_CHUNK_VEHICLES)
         fleet = Fleet.from_any(fleet, workers=_cpu_workers(workers))
         n = len(fleet)
         prev = _previous_heights(previous, n)
         result = Result.empty(n)
-        dev = self.device
-        chunk = int(chunk_size or DEFAULT_CHUNK["cuda" if dev.is_cuda else "cpu"])
-        if chunk < 1:
-            raise ValueError(f"chunk_size must be >= 1, got {chunk_size!r}")
         bar, report = progress_reporter(progress, n, unit="vehicle", desc="evaluate")
         try:
             if dev.is_cuda:
@@ -643,6 +682,10 @@ def evaluate(
     Returns:
         :class:`Result` with numpy arrays in the fleet's order.
     """
+    check_scene(scene)
+    samples, tol, hull_check, hull_grid = check_table_options(samples, tol, hull_check, hull_grid)
+    if chunk_size is not None:
+        int_option("chunk_size", chunk_size, 1, MAX_CHUNK_VEHICLES)
     n_workers = _cpu_workers(workers)
     fleet = Fleet.from_any(fleet, workers=n_workers)
     if max_pitch_deg is not None or max_roll_deg is not None:
@@ -723,34 +766,53 @@ def _as_warp(name: str, a: Any) -> wp.array:
     )
 
 
+#: Key of the per-scene LRU of cached evaluators in ``scene._device_cache``.
+EVALUATOR_CACHE = "evaluators"
+#: Evaluators kept per scene (one per distinct device and option set, e.g. each ``tol``): the
+#: least recently used is dropped first. Each holds a few small device arrays.
+MAX_CACHED_EVALUATORS = 8
+_evaluators_lock = threading.Lock()
+
+
 def _cached_evaluator(
     scene, device, samples, tol, hull_check, hull_grid, sort, bvh, multipass
 ) -> Evaluator:
+    """The scene's :class:`Evaluator` for these options, from a bounded LRU
+    (``MAX_CACHED_EVALUATORS`` a scene) kept in ``scene._device_cache``."""
+    check_scene(scene)
+    samples, tol, hull_check, hull_grid = check_table_options(samples, tol, hull_check, hull_grid)
     key = (
-        "evaluator",
         resolve_device(device).alias,
         samples,
         tol,
         hull_check,
-        hull_grid,
+        hull_grid if hull_check else 0,
         sort,
         bvh,
         multipass,
     )
-    ev = scene._device_cache.get(key)
-    if ev is None:
-        ev = Evaluator(
-            scene,
-            device=device,
-            samples=samples,
-            tol=tol,
-            hull_check=hull_check,
-            hull_grid=hull_grid,
-            sort=sort,
-            bvh=bvh,
-            multipass=multipass,
-        )
-        scene._device_cache[key] = ev
+    with _evaluators_lock:
+        cache = scene._device_cache.setdefault(EVALUATOR_CACHE, OrderedDict())
+        ev = cache.get(key)
+        if ev is not None:
+            cache.move_to_end(key)
+            return ev
+    ev = Evaluator(
+        scene,
+        device=device,
+        samples=samples,
+        tol=tol,
+        hull_check=hull_check,
+        hull_grid=hull_grid,
+        sort=sort,
+        bvh=bvh,
+        multipass=multipass,
+    )
+    with _evaluators_lock:
+        ev = cache.setdefault(key, ev)  # a concurrent caller may have made one first
+        cache.move_to_end(key)
+        while len(cache) > MAX_CACHED_EVALUATORS:
+            cache.popitem(last=False)
     return ev
 
 
@@ -774,14 +836,17 @@ def _previous_heights(previous, n: int) -> np.ndarray | None:
     if previous is None:
         return None
     h = previous.heights if isinstance(previous, Result) else np.asarray(previous)
+    if not (np.issubdtype(h.dtype, np.floating) or np.issubdtype(h.dtype, np.integer)):
+        raise TypeError(
+            f"previous must be a Result or ({n}, 4) numeric heights [m], got dtype {h.dtype}"
+        )
     if h.shape != (n, 4):
         raise ValueError(f"previous must be a Result or ({n}, 4) heights, got shape {h.shape}")
     return np.ascontiguousarray(h, np.float32)
 
 
 def _cpu_workers(workers: int | None) -> int:
+    """CPU threads: ``workers`` in [1, ``MAX_WORKERS``], or every core for ``None``."""
     if workers is None:
         return os.cpu_count() or 1
-    if not isinstance(workers, (int, np.integer)) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    return int(workers)
+    return int_option("workers", workers, 1, MAX_WORKERS)

@@ -13,22 +13,11 @@ from rich.table import Table
 console = Console()
 
 
-def _fail(message: str) -> None:
-    console.print(f"[red]error:[/red] {message}", highlight=False, soft_wrap=True)
-    raise typer.Exit(2)
+def _fail(message: str, code: int = 2) -> None:
+    """One-line error and exit (see :func:`warp_terrain.cli.fail`)."""
+    from .cli import fail
 
-
-def _read_fleet(path: Path):
-    import pandas as pd
-
-    if not path.exists():
-        _fail(f"fleet file {str(path)!r} does not exist")
-    suffix = path.suffix.lower()
-    if suffix == ".csv":
-        return pd.read_csv(path)
-    if suffix in (".parquet", ".pq"):
-        return pd.read_parquet(path)
-    _fail(f"fleet file must be .csv or .parquet, got {path.name!r}")
+    fail(message, code)
 
 
 def evaluate_command(
@@ -58,17 +47,37 @@ def evaluate_command(
     import warp_terrain as wt
     from warp_terrain.bench import random_fleet
 
+    from .checks import (
+        BYTES_PER_VEHICLE,
+        MAX_VEHICLES,
+        atomic_path,
+        check_memory,
+        check_output_file,
+        int_option,
+    )
     from .cli import load_or_exit
+    from .evaluate import _cpu_workers, check_table_options
+    from .fleet import read_fleet_table
 
+    # every option checked before the scene is built or anything runs
     if (fleet is None) == (random is None):
         _fail("give either a FLEET file or --random N (not both)")
-    if random is not None and random < 1:
-        _fail(f"--random must be >= 1, got {random}")
     if output.suffix.lower() not in (".parquet", ".csv"):
         _fail(f"--output must end in .parquet or .csv, got {output.name!r}")
+    try:
+        if random is not None:
+            int_option("--random", random, 1, MAX_VEHICLES)
+            check_memory(
+                f"--random {random:,} vehicles", random * BYTES_PER_VEHICLE, "evaluate fewer"
+            )
+        check_table_options(samples, tol, hull_check, 4)
+        _cpu_workers(workers)
+        check_output_file(output, "--output")
+    except (ValueError, TypeError, OSError) as e:
+        _fail(str(e))
     sc = load_or_exit(scene)
     try:
-        table = random_fleet(sc, random, seed) if random is not None else _read_fleet(fleet)
+        table = random_fleet(sc, random, seed) if random is not None else read_fleet_table(fleet)
         fl = wt.Fleet.from_any(table)
         start = time.perf_counter()
         result = wt.evaluate(
@@ -82,12 +91,18 @@ def evaluate_command(
             progress=len(fl) >= 4_000_000,  # a bar for batches that take seconds
         )
         seconds = time.perf_counter() - start
-    except (ValueError, TypeError) as e:
+    except (ValueError, TypeError, OSError) as e:
         _fail(str(e))
-    if output.suffix.lower() == ".csv":
-        result.to_csv(output, fl)
-    else:
-        result.to_parquet(output, fl)
+    except MemoryError as e:
+        _fail(f"out of memory: {e}", code=1)
+    try:
+        with atomic_path(output) as tmp:
+            if output.suffix.lower() == ".csv":
+                result.to_csv(tmp, fl)
+            else:
+                result.to_parquet(tmp, fl)
+    except OSError as e:
+        _fail(f"cannot write --output {output}: {e}", code=1)
     counts = result.counts()
     t = Table(
         title=f"{len(result):,} vehicles on {sc.name} in {seconds:.2f} s (first call "
@@ -120,15 +135,19 @@ def bench_command(
 
     wp.config.log_level = wp.LOG_WARNING  # no init banner or module-load lines
     from . import bench
+    from .checks import BYTES_PER_VEHICLE, MAX_VEHICLES, check_memory, int_option
     from .cli import load_or_exit
     from .device_scene import resolve_device
+    from .evaluate import _cpu_workers
 
-    for name, v in (("rays", rays), ("vehicles", vehicles), ("repeats", repeats)):
-        if v < 1:
-            _fail(f"--{name} must be >= 1, got {v}")
     try:
+        for name, v in (("rays", rays), ("vehicles", vehicles), ("repeats", repeats)):
+            int_option(f"--{name}", v, 1, MAX_VEHICLES)
+        check_memory(f"--rays {rays:,}", rays * 32, "cast fewer")
+        check_memory(f"--vehicles {vehicles:,}", vehicles * BYTES_PER_VEHICLE, "use fewer")
+        _cpu_workers(workers)
         dev = resolve_device(device)
-    except ValueError as e:
+    except (ValueError, TypeError) as e:
         _fail(str(e))
     sc = load_or_exit(scene)
     setup = bench.setup_times(sc, dev)

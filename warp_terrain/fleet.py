@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import csv
 import math
+import os
+import warnings
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -117,6 +121,56 @@ class Fleet:
         """Columns broadcast to the fleet's length."""
         n = len(self)
         return {f.name: np.broadcast_to(getattr(self, f.name), (n,)) for f in fields(self)}
+
+
+def read_fleet_table(path: str | os.PathLike):
+    """A fleet table file (``.csv``, or ``.parquet`` / ``.pq``) as a pandas DataFrame, for
+    :meth:`Fleet.from_any`.
+
+    A CSV row with more or fewer fields than its header is refused with its line number (pandas
+    would take a longer first row's extra fields as an index and shift every column, so a
+    length became a width without a word). Raises FileNotFoundError for a missing file and
+    ValueError, naming the file, for one that cannot be read as a table.
+    """
+    import pandas as pd
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"fleet file {str(path)!r} does not exist or is not a file")
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".parquet", ".pq"):
+        raise ValueError(f"fleet file must be .csv or .parquet, got {path.name!r}")
+    try:
+        if suffix != ".csv":
+            return pd.read_parquet(path)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", pd.errors.ParserWarning)
+            table = pd.read_csv(path, index_col=False)
+        if caught or table.isna().to_numpy().any():
+            _check_csv_rows(path)  # say which line is ragged, if one is
+        return table
+    except pd.errors.EmptyDataError:
+        raise ValueError(f"fleet file {str(path)!r} is empty (no header row)") from None
+    except pd.errors.ParserError:
+        _check_csv_rows(path)
+        raise
+    except Exception as e:  # pyarrow's errors (not a Parquet file, ...), bad bytes, I/O
+        if str(path) in str(e):  # ours, from _check_csv_rows
+            raise
+        raise ValueError(f"fleet file {str(path)!r} cannot be read: {e}") from None
+
+
+def _check_csv_rows(path: Path) -> None:
+    """ValueError at the first CSV row whose field count differs from the header's."""
+    with open(path, newline="", encoding="utf-8") as f:
+        reader = csv.reader(f)
+        header = next(reader, [])
+        for row in reader:
+            if row and len(row) != len(header):
+                raise ValueError(
+                    f"fleet file {str(path)!r} line {reader.line_num} has {len(row)} fields, "
+                    f"the header has {len(header)} ({','.join(header)})"
+                )
 
 
 def corner_points(cx, cz, heading_deg, length, width) -> np.ndarray:

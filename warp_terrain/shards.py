@@ -6,11 +6,16 @@ from __future__ import annotations
 import math
 import os
 import threading
+from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-_pools: dict[int, ThreadPoolExecutor] = {}
+#: Thread pools kept (one per distinct ``workers`` value, least recently used dropped first):
+#: a process that calls with workers=1..64 keeps the threads of four pools, not of 64.
+MAX_POOLS = 4
+
+_pools: OrderedDict[int, ThreadPoolExecutor] = OrderedDict()
 _pools_lock = threading.Lock()
 
 
@@ -36,11 +41,18 @@ def shard_bounds(n: int, chunk: int, workers: int, min_shard: int = 1) -> list[t
 
 
 def worker_pool(workers: int) -> ThreadPoolExecutor:
-    """A pool of ``workers`` threads kept for the process's life (one per size), so a batch
-    does not start its threads anew (~0.1 ms a thread). Tasks must not wait on tasks of the
-    same pool; concurrent callers share its threads."""
+    """A pool of ``workers`` threads kept for later calls, so a batch does not start its
+    threads anew (~0.1 ms a thread). At most ``MAX_POOLS`` pools (one per size) are kept, the
+    least recently used dropped first; a dropped pool's threads end once no caller holds it
+    (a caller using it meanwhile is not disturbed). Tasks must not wait on tasks of the same
+    pool; concurrent callers share its threads."""
     with _pools_lock:
         pool = _pools.get(workers)
         if pool is None:
             pool = _pools[workers] = ThreadPoolExecutor(workers, thread_name_prefix="warp_terrain")
+        _pools.move_to_end(workers)
+        while len(_pools) > MAX_POOLS:
+            # no shutdown(): a caller may still be mapping on it. Its threads hold only a weak
+            # reference to it and exit when it is collected.
+            _pools.popitem(last=False)
         return pool

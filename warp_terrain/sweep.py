@@ -21,9 +21,17 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from .checks import (
+    BYTES_PER_ROUTE,
+    MAX_CHUNK_ROUTES,
+    MAX_ROUTES,
+    MAX_STEPS,
+    check_memory,
+    int_option,
+)
 from .device_scene import device_scene, resolve_device
 from .enums import Status
-from .evaluate import _cpu_workers, check_table_options
+from .evaluate import _cpu_workers, check_scene, check_table_options
 from .fleet import check_field, numeric_field
 from .kernels.sweep import (
     TRAJ_VALUES,
@@ -244,7 +252,8 @@ class Routes:
     ) -> Routes:
         """``n`` routes with starts uniform in the scene bounds shrunk by ``margin`` [m] and
         headings uniform in [0, 360), drawn with ``numpy.random.default_rng(seed)``."""
-        n = _count("n", n)
+        n = int_option("n", n, 1, MAX_ROUTES)
+        check_memory(f"{n:,} routes", n * BYTES_PER_ROUTE, "sweep fewer routes")
         if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 0):
             raise ValueError(f"margin must be a finite number >= 0 m, got {margin!r}")
         (x0, z0), (x1, z1) = scene.bounds
@@ -423,6 +432,80 @@ class SweepResult:
         return out
 
 
+def sweep_options(
+    *,
+    steps: Any,
+    dt: Any,
+    seed: Any = 0,
+    record_every: Any = 0,
+    workers: Any = None,
+    chunk_steps: Any = DEFAULT_CHUNK_STEPS,
+    chunk_routes: Any = None,
+    samples: Any = 16,
+    tol: Any = 1e-4,
+    hull_check: Any = False,
+    hull_grid: Any = 4,
+    max_record_bytes: Any = DEFAULT_MAX_RECORD_BYTES,
+) -> dict[str, Any]:
+    """Every option of :func:`sweep` checked and normalised: the one check that ``sweep``, the
+    Ray engine and ``warp-terrain sweep`` share (before any scene is built or task started).
+
+    Bounds: ``steps`` and ``chunk_steps`` in [0 / 1, ``MAX_STEPS`` = 2**30] (the kernel's
+    step counter is int32), ``record_every`` in [0, steps], ``chunk_routes`` in
+    [1, 2**31 - 1], ``workers`` in [1, 1024], ``max_record_bytes`` >= 0, the table options as
+    :func:`warp_terrain.evaluate.check_table_options`. TypeError for a wrong type, ValueError
+    naming the bound otherwise.
+
+    Returns:
+        The options as keyword arguments of :func:`sweep` (``seed`` kept as given).
+    """
+    steps = int_option("steps", steps, 0, MAX_STEPS)
+    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.integer, np.floating)):
+        raise TypeError(f"dt must be a number of seconds, got {dt!r}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a finite number > 0 s, got {dt!r}")
+    _seed_value(seed)
+    record_every = int_option("record_every", record_every, 0, MAX_STEPS)
+    if record_every > steps:
+        raise ValueError(
+            f"record_every={record_every} is more than steps={steps}: nothing to record"
+        )
+    if workers is not None:
+        workers = _cpu_workers(workers)
+    if chunk_routes is not None:
+        chunk_routes = int_option("chunk_routes", chunk_routes, 1, MAX_CHUNK_ROUTES)
+    samples, tol, hull_check, hull_grid = check_table_options(samples, tol, hull_check, hull_grid)
+    return dict(
+        steps=steps,
+        dt=float(dt),
+        seed=seed if isinstance(seed, int) else int(seed),
+        record_every=record_every,
+        workers=workers,
+        chunk_steps=int_option("chunk_steps", chunk_steps, 1, MAX_STEPS),
+        chunk_routes=chunk_routes,
+        samples=samples,
+        tol=tol,
+        hull_check=hull_check,
+        hull_grid=hull_grid,
+        max_record_bytes=int_option("max_record_bytes", max_record_bytes, 0),
+    )
+
+
+def check_record_memory(n: int, options: dict[str, Any]) -> None:
+    """ValueError when recording ``n`` routes' trajectories needs more than
+    ``max_record_bytes`` (checked before anything runs)."""
+    record_every, steps = options["record_every"], options["steps"]
+    n_rec = steps // record_every if record_every else 0
+    need = n * n_rec * RECORD_BYTES
+    if record_every and need > options["max_record_bytes"]:
+        raise ValueError(
+            f"record_every={record_every} records {n_rec} points for each of {n} routes: "
+            f"{need:,} bytes ({need / 2**30:.2f} GiB) needed, more than max_record_bytes="
+            f"{options['max_record_bytes']:,}; record less often (larger record_every), sweep "
+            "fewer routes, or raise max_record_bytes"
+        )
+
+
 def sweep(
     scene: Scene,
     routes: Routes,
@@ -482,48 +565,27 @@ def sweep(
     Returns:
         :class:`SweepResult` with numpy arrays in the routes' order.
     """
+    check_scene(scene)
     if not isinstance(routes, Routes):
         raise TypeError(f"routes must be a warp_terrain.Routes, got {type(routes).__name__}")
     if engine not in ("local", "ray"):
         raise ValueError(f'engine must be "local" or "ray", got {engine!r}')
-    steps = _count("steps", steps)
-    if not (isinstance(dt, (int, float, np.floating)) and not isinstance(dt, bool)):
-        raise TypeError(f"dt must be a number of seconds, got {dt!r}")
-    if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be a finite number > 0 s, got {dt!r}")
-    seed_i32 = _seed_i32(seed)
-    record_every = _count("record_every", record_every)
-    if record_every > steps:
-        raise ValueError(
-            f"record_every={record_every} is more than steps={steps}: nothing to record"
-        )
-    chunk_steps = _count("chunk_steps", chunk_steps, minimum=1)
-    check_table_options(samples, tol, hull_check, hull_grid)
-    n = len(routes)
-    n_rec = steps // record_every if record_every else 0
-    need = n * n_rec * RECORD_BYTES
-    if record_every and need > max_record_bytes:
-        raise ValueError(
-            f"record_every={record_every} records {n_rec} points for each of {n} routes: "
-            f"{need:,} bytes ({need / 2**30:.2f} GiB) needed, more than max_record_bytes="
-            f"{max_record_bytes:,}; record less often (larger record_every), sweep fewer routes, "
-            "or raise max_record_bytes"
-        )
     # the options every engine and device shard passes on unchanged
-    options = dict(
+    options = sweep_options(
         steps=steps,
-        dt=float(dt),
+        dt=dt,
         seed=seed,
         record_every=record_every,
         workers=workers,
         chunk_steps=chunk_steps,
         chunk_routes=chunk_routes,
-        samples=int(samples),
-        tol=float(tol),
+        samples=samples,
+        tol=tol,
         hull_check=hull_check,
         hull_grid=hull_grid,
         max_record_bytes=max_record_bytes,
     )
+    check_record_memory(len(routes), options)
     if engine == "ray":
         from .distributed import sweep_ray
 
@@ -544,13 +606,12 @@ def sweep(
     if len(devices) > 1:
         return _sweep_devices(scene, routes, devices, progress, options)
     dev = devices[0]
-    chunk = _count(
-        "chunk_routes",
-        DEFAULT_CHUNK_ROUTES["cuda" if dev.is_cuda else "cpu"]
-        if chunk_routes is None
-        else chunk_routes,
-        minimum=1,
-    )
+    steps, record_every = options["steps"], options["record_every"]
+    chunk_steps = min(options["chunk_steps"], max(steps, 1))  # step + chunk stays in int32
+    n = len(routes)
+    n_rec = steps // record_every if record_every else 0
+    seed_i32 = _seed_i32(seed)
+    chunk = options["chunk_routes"] or DEFAULT_CHUNK_ROUTES["cuda" if dev.is_cuda else "cpu"]
     n_workers = 1 if dev.is_cuda else _cpu_workers(workers)
 
     host = _HostRoutes(routes, n_rec)
@@ -563,9 +624,9 @@ def sweep(
         record_every=record_every,
         n_rec=n_rec,
         chunk_steps=chunk_steps,
-        samples=int(samples),
-        tol=float(tol),
-        hull_grid=int(hull_grid) if hull_check else 0,
+        samples=options["samples"],
+        tol=options["tol"],
+        hull_grid=options["hull_grid"] if options["hull_check"] else 0,
     )
     device_scene(scene, dev)  # build the scene's BVHs before threads or capture
     for kernel in (init_kernel, sweep_kernel, advance_kernel):
@@ -835,6 +896,8 @@ def _sweep_devices(scene, routes: Routes, devices: list, progress, kw: dict) -> 
     from concurrent.futures import ThreadPoolExecutor
 
     n = len(routes)
+    if n < len(devices):  # fewer routes than devices: one route a device, the rest idle
+        devices = devices[: max(n, 1)]
     edges = np.linspace(0, n, len(devices) + 1).round().astype(int)
     n_cpu = len({d.alias for d in devices if not d.is_cuda})
     cpu_workers = max(1, _cpu_workers(kw["workers"]) // max(n_cpu, 1))
@@ -871,14 +934,6 @@ def _sweep_devices(scene, routes: Routes, devices: list, progress, kw: dict) -> 
     result = merge_results(parts, time.perf_counter() - start)
     result.device = ",".join(d.alias for d in devices)
     return result
-
-
-def _count(name: str, value: Any, minimum: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an integer, got {value!r}")
-    if value < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def _seed_value(seed: Any) -> int:

@@ -87,27 +87,44 @@ def sweep_command(
     progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
 ) -> None:
     """Sweep random routes across a scene; write OUT/sweep.parquet and OUT/sweep.png."""
-    from .cli import load_or_exit
-    from .sweep import Routes, sweep
+    import warnings
 
-    def fail(msg: str) -> None:
-        console.print(f"[red]error:[/red] {msg}", highlight=False, soft_wrap=True)
-        raise typer.Exit(2)
+    from .checks import (
+        BYTES_PER_ROUTE,
+        MAX_ROUTES,
+        atomic_path,
+        check_memory,
+        check_output_dir,
+        int_option,
+    )
+    from .cli import fail, load_or_exit
+    from .sweep import Routes, sweep, sweep_options
 
-    if routes < 1:
-        fail(f"--routes must be >= 1, got {routes}")
-    if steps < 1:
-        fail(f"--steps must be >= 1, got {steps}")
-    if record_every < 0:
-        fail(f"--record-every must be >= 0, got {record_every}")
-    if out.exists() and not out.is_dir():
-        fail(f"--out {out} exists and is not a folder")
+    def show_warning(message, category, *args, **kwargs) -> None:
+        console.print(f"[yellow]warning:[/yellow] {message}", highlight=False, soft_wrap=True)
+
+    # every option checked (the same checks as the API's) before the scene is built
     if engine not in ("local", "ray"):
         fail(f"--engine must be local or ray, got {engine!r}")
     if engine == "local" and (address is not None or resume):
         fail("--address and --resume need --engine ray")
-    if chunk_routes is not None and chunk_routes < 1:
-        fail(f"--chunk-routes must be >= 1, got {chunk_routes}")
+    try:
+        int_option("--routes", routes, 1, MAX_ROUTES)
+        check_memory(f"--routes {routes:,}", routes * BYTES_PER_ROUTE, "sweep fewer routes")
+        int_option("--steps", steps, 1)
+        int_option("--record-every", record_every, 0)
+        options = sweep_options(
+            steps=steps,
+            dt=dt,
+            seed=seed,
+            record_every=min(record_every, steps),
+            workers=workers,
+            chunk_steps=chunk_steps,
+            chunk_routes=chunk_routes,
+        )
+        check_output_dir(out, "--out")
+    except (ValueError, TypeError, OSError) as e:
+        fail(str(e))
     t0 = time.perf_counter()
     sc = load_or_exit(scene)
     load_s = time.perf_counter() - t0
@@ -124,36 +141,38 @@ def sweep_command(
             max_roll_deg=max_roll,
         )
         t1 = time.perf_counter()
-        result = sweep(
-            sc,
-            rt,
-            steps=steps,
-            dt=dt,
-            device=device,
-            seed=seed,
-            record_every=min(record_every, steps),
-            workers=workers,
-            chunk_steps=chunk_steps,
-            chunk_routes=chunk_routes,
-            progress=progress,
-            **(
-                dict(engine="ray", address=address, checkpoint_dir=out, resume=resume)
-                if engine == "ray"
-                else {}
-            ),
-        )
+        with warnings.catch_warnings():
+            warnings.showwarning = show_warning  # damaged checkpoint chunks, one line each
+            result = sweep(
+                sc,
+                rt,
+                device=device,
+                progress=progress,
+                **options,
+                **(
+                    dict(engine="ray", address=address, checkpoint_dir=out, resume=resume)
+                    if engine == "ray"
+                    else {}
+                ),
+            )
         total_s = time.perf_counter() - t1
     except (ValueError, TypeError, ImportError, ConnectionError) as e:
         fail(str(e))
-    out.mkdir(parents=True, exist_ok=True)
+    except (OSError, MemoryError) as e:  # a full disk while checkpointing, ...
+        fail(str(e), code=1)
     parquet = out / "sweep.parquet"
-    result.to_parquet(parquet)
-    t2 = time.perf_counter()
-    if png:
-        from .sweep_plot import sweep_png
+    try:
+        with atomic_path(parquet) as tmp:
+            result.to_parquet(tmp)
+        t2 = time.perf_counter()
+        if png:
+            from .sweep_plot import sweep_png
 
-        sweep_png(sc, result, out / "sweep.png")
-    plot_s = time.perf_counter() - t2
+            with atomic_path(out / "sweep.png") as tmp:
+                sweep_png(sc, result, tmp)
+        plot_s = time.perf_counter() - t2
+    except OSError as e:
+        fail(f"cannot write to --out {out}: {e}", code=1)
 
     s = result.summary()
     t = Table(title=f"sweep on {sc.name} ({result.device})", show_header=False)
