@@ -178,3 +178,72 @@ def test_options_and_cli(cluster, tmp_path):
     assert res.exit_code == 2 and "other parameters" in res.output
     res = CliRunner().invoke(app, [*args[:-4], "--resume"])
     assert res.exit_code == 2 and "--engine ray" in res.output
+
+
+def test_checkpoints_are_trusted_only_when_they_prove_it(cluster, scene, routes, tmp_path):
+    """Issue #13: two sweeps sharing a folder, damaged chunks, a damaged manifest, changed
+    route parameters. Nothing of another sweep is ever loaded; everything unusable is run again
+    and said so."""
+    import shutil
+
+    from typer.testing import CliRunner
+
+    from warp_terrain.cli import app
+    from warp_terrain.distributed import CheckpointWarning
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    kw8 = KW | {"seed": 8}
+    sweep_ray(scene, routes, chunk_routes=CHUNK, checkpoint_dir=a, **KW)
+    ran: list[int] = []
+    with pytest.raises(ValueError, match="holds the checkpoint of another sweep.*seed"):
+        sweep_ray(scene, routes, chunk_routes=CHUNK, checkpoint_dir=a,
+                  on_chunk=lambda i, part: ran.append(i), **kw8)  # fmt: skip
+    assert ran == [] and len(list((a / "chunks").glob("chunk_*.npz"))) == 6  # nothing touched
+
+    class Stop(Exception):
+        pass
+
+    def stop_after_2(index: int, part) -> None:
+        ran.append(index)
+        if len(ran) == 2:
+            raise Stop
+
+    with pytest.raises(Stop):
+        sweep_ray(scene, routes, chunk_routes=CHUNK, checkpoint_dir=b, on_chunk=stop_after_2, **kw8)
+    # what two sweeps writing one folder left: the other sweep's chunks where ours are missing
+    for path in (a / "chunks").glob("chunk_*.npz"):
+        if not (b / "chunks" / path.name).exists():
+            shutil.copy(path, b / "chunks" / path.name)
+    (b / "chunks" / f"chunk_{ran[0]:05d}.npz").write_bytes(b"")  # a power loss's zero bytes
+    (b / "chunks" / ".chunk_00009.npz.dead.tmp.npz").write_bytes(b"half")  # a killed writer's
+    with pytest.warns(CheckpointWarning, match="5 checkpoint chunk.*another sweep"):
+        got = sweep_ray(scene, routes, checkpoint_dir=b, resume=True, **kw8)
+    assert_same(wt.sweep(scene, routes, **kw8), got)
+    assert got.extra["chunks_loaded"] == 1 and got.extra["chunks_run"] == 5
+    assert not list((b / "chunks").glob(".*"))  # no temporaries left
+
+    (b / "chunks" / "manifest.json").write_text("[1, 2, 3]")  # valid JSON, not an object
+    with pytest.warns(CheckpointWarning, match="manifest .* is damaged"):
+        again = sweep_ray(scene, routes, chunk_routes=CHUNK, checkpoint_dir=b, resume=True, **kw8)
+    assert again.extra["chunks_loaded"] == 6
+    assert_same(got, again)
+
+    changed = wt.Routes(**{k: routes.field(k) for k in ("cx", "cz", "heading_deg", "speed")},
+                        clearance=0.5, max_pitch_deg=20.0, heading_noise_deg=6.0,
+                        block_turn_deg=90.0, route_id=routes.route_id)  # fmt: skip
+    with pytest.raises(ValueError, match="route clearance.*route max_pitch_deg"):
+        sweep_ray(scene, changed, checkpoint_dir=b, resume=True, **kw8)
+
+    # the command line: a truncated chunk is one warning line, rerun, rc 0
+    out = tmp_path / "cli"
+    args = ["sweep", "--scene", "flat_crater", "--routes", "20", "--steps", "10", "--no-png",
+            "--out", str(out), "--no-progress", "--device", "cpu", "--engine", "ray",
+            "--chunk-routes", "8"]  # fmt: skip
+    assert CliRunner().invoke(app, args).exit_code == 0
+    chunk = out / "chunks" / "chunk_00001.npz"
+    chunk.write_bytes(chunk.read_bytes()[:100])
+    res = CliRunner().invoke(app, [*args, "--resume"])
+    assert res.exit_code == 0, res.output
+    assert "warning" in res.output and "chunk_00001.npz is unreadable" in res.output
+    res = CliRunner().invoke(app, [*args, "--seed", "5"])  # a new sweep into a used folder
+    assert res.exit_code == 2 and "another sweep" in res.output, res.output

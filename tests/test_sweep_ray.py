@@ -35,4 +35,4 @@ def test_ray_engine_cases():
     if proc.returncode != 0 and not has_summary(proc):  # the driver quit: retry once
         proc = run_cases()
     assert proc.returncode == 0, proc.stdout[-6000:] + proc.stderr[-3000:]
-    assert "4 passed" in proc.stdout, proc.stdout[-2000:]
+    assert "5 passed" in proc.stdout, proc.stdout[-2000:]

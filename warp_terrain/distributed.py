@@ -356,7 +356,7 @@ def _sweep_params(scene: Scene, routes: Routes, kw: dict) -> dict:
         if a is None:
             value = None
         elif name in ROUTE_FIELDS and len(a) == 1:
-            value = float(a[0])  # a shared value, shown as is when it changed
+            value = float(str(a[0]))  # a shared value: float32's shortest repr (unique)
         else:
             value = "sha256:" + _array_digest(a)
         params[f"route {name}"] = value
@@ -509,7 +509,7 @@ def _save_chunk(ckpt: Path, sweep_id: str, index: int, bounds, part: SweepResult
 def _load_chunk(path: Path, sweep_id: str, index: int, route_ids, n_rec: int) -> SweepResult:
     """Chunk ``index`` if it proves to be this sweep's; ValueError saying why not otherwise."""
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
     except Exception as e:  # BadZipFile, EOFError (zero bytes), OSError, a pickle, ...
         raise ValueError(f"is unreadable ({type(e).__name__}: {e})") from None

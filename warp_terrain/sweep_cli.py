@@ -98,6 +98,7 @@ def sweep_command(
         int_option,
     )
     from .cli import fail, load_or_exit
+    from .distributed import CheckpointWarning
     from .sweep import Routes, sweep, sweep_options
 
     def show_warning(message, category, *args, **kwargs) -> None:
@@ -142,7 +143,9 @@ def sweep_command(
         )
         t1 = time.perf_counter()
         with warnings.catch_warnings():
-            warnings.showwarning = show_warning  # damaged checkpoint chunks, one line each
+            # damaged or foreign checkpoint chunks: one line each, every time
+            warnings.simplefilter("always", CheckpointWarning)
+            warnings.showwarning = show_warning
             result = sweep(
                 sc,
                 rt,
