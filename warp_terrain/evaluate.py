@@ -248,9 +248,9 @@ class Evaluator:
     Args:
         scene: the terrain.
         device: Warp device; ``None`` = CUDA if present, else CPU.
-        samples: K obstruction samples per corner pair (SPEC §3).
+        samples: K obstruction samples per corner pair (SPEC §3), 1..4096.
         tol: height tolerance [m] (SPEC §2).
-        hull_check: SPEC §9 hull check on a ``hull_grid`` x ``hull_grid`` lattice.
+        hull_check: SPEC §9 hull check on a ``hull_grid`` x ``hull_grid`` lattice (1..64).
         sort: process vehicles in Morton order of their centres (``None``: for large batches).
         bvh: terrain BVH constructor (see :func:`warp_terrain.device_scene.device_scene`).
         multipass: run the tables as the four passes of kernels/pipeline.py (corner rays four
@@ -660,20 +660,28 @@ def evaluate(
 ) -> Result:
     """Fit every vehicle of ``fleet`` to the terrain (SPEC §1-§9), all in parallel.
 
+    Every argument is checked here, before anything runs (TypeError for a wrong type,
+    ValueError naming the value and the bound).
+
     Args:
-        scene: the terrain and its features.
+        scene: the terrain and its features, a :class:`Scene` (a name or path is a TypeError:
+            load it once with ``Scene.load`` and pass the Scene).
         fleet: a :class:`Fleet`, a dict of columns or a DataFrame with ``cx, cz, heading_deg,
             length, width, clearance`` (optional ``max_pitch_deg, max_roll_deg``); a scalar or
             length-1 column is shared by all vehicles.
         device: ``"cpu"``, ``"cuda:N"`` or ``None`` (CUDA if present, else CPU).
-        samples: K obstruction samples per corner pair. tol: height tolerance [m].
+        samples: K obstruction samples per corner pair, 1..4096. tol: height tolerance [m],
+            a finite number >= 0 (not a bool).
         previous: an earlier :class:`Result` or (V, 4) heights; illegal vehicles report it.
-        hull_check: SPEC §9 hull-strike check on a ``hull_grid`` x ``hull_grid`` lattice.
+        hull_check: SPEC §9 hull-strike check on a ``hull_grid`` x ``hull_grid`` lattice
+            (``hull_grid`` 1..64).
         max_pitch_deg, max_roll_deg: fleet-wide limits [deg] (SPEC §9), unless the fleet has
             its own columns.
         sort: Morton-order processing (``None``: automatic). Results are in input order.
-        chunk_size: vehicles per launch (bounds memory; default 1M on CPU, 16M on CUDA).
-        workers: CPU threads (default: all cores; 1 = one thread). Results never depend on it.
+        chunk_size: vehicles per launch, 1..2**29 (bounds memory; default 1M on CPU, 16M on
+            CUDA).
+        workers: CPU threads, 1..1024 (default: all cores; 1 = one thread). Results never
+            depend on it.
         bvh: terrain BVH constructor.
         progress: ``True`` for a progress bar over the chunks, or a callable given the number
             of vehicles done so far.

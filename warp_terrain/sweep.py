@@ -542,7 +542,8 @@ def sweep(
     Args:
         scene: the terrain.
         routes: :class:`Routes` (starts, vehicles, steering).
-        steps: steps per route, >= 0. dt: step duration [s], > 0.
+        steps: steps per route, 0..2**30. dt: step duration [s], > 0. Every option is
+            checked by :func:`sweep_options` before anything runs.
         device: ``"cpu"``, ``"cuda:N"`` or ``None`` (CUDA if present, else CPU).
         seed: the sweep's seed (any int; taken mod 2**32). With the route ids it fixes every
             random draw.
