@@ -4,12 +4,22 @@ from __future__ import annotations
 
 import math
 import os
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import warp as wp
 
+from .checks import (
+    MAX_CHUNK_VEHICLES,
+    MAX_HULL_GRID,
+    MAX_SAMPLES,
+    MAX_WORKERS,
+    bool_option,
+    int_option,
+)
 from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import Fleet
 from .kernels import pipeline
@@ -49,14 +59,40 @@ MIN_SHARD = 4096
 TILES_PER_WORKER = 4
 
 
-def check_table_options(samples: Any, tol: Any, hull_check: bool, hull_grid: Any) -> None:
-    """Raise ``ValueError`` naming the option when K, tol or the hull grid is unusable."""
-    if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
-        raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
-    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 0):
+def check_table_options(
+    samples: Any, tol: Any, hull_check: Any, hull_grid: Any
+) -> tuple[int, float, bool, int]:
+    """The one check of the table options, shared by :func:`evaluate`, :class:`Evaluator`,
+    :func:`warp_terrain.sweep`, the Ray engine and the CLI.
+
+    ``samples`` in [1, ``MAX_SAMPLES``] (4096), ``tol`` a finite number >= 0 m (a bool is not
+    a number; numpy scalars are), ``hull_check`` a bool, ``hull_grid`` in [1, ``MAX_HULL_GRID``]
+    (64). Raises TypeError (wrong type) or ValueError (out of range, naming the bound).
+
+    Returns:
+        ``(samples, tol, hull_check, hull_grid)`` as int, float, bool, int.
+    """
+    samples = int_option("samples", samples, 1, MAX_SAMPLES)
+    if isinstance(tol, (bool, np.bool_)) or not isinstance(
+        tol, (int, float, np.integer, np.floating)
+    ):
+        raise TypeError(f"tol must be a number of metres, got {tol!r}")
+    if not (math.isfinite(tol) and tol >= 0):
         raise ValueError(f"tol must be a finite number >= 0 m, got {tol!r}")
-    if hull_check and (not isinstance(hull_grid, int) or hull_grid < 1):
-        raise ValueError(f"hull_grid must be an integer >= 1, got {hull_grid!r}")
+    hull_check = bool_option("hull_check", hull_check)
+    hull_grid = int_option("hull_grid", hull_grid, 1, MAX_HULL_GRID)
+    return samples, float(tol), hull_check, hull_grid
+
+
+def check_scene(scene: Any) -> Scene:
+    """``scene`` if it is a :class:`Scene`; a TypeError that says how to load one otherwise
+    (a name or path is not loaded here: that would rebuild the scene and its BVH every call)."""
+    if isinstance(scene, Scene):
+        return scene
+    hint = ""
+    if isinstance(scene, (str, os.PathLike)):
+        hint = f"; load it once with wt.Scene.load({str(scene)!r}) and pass the Scene"
+    raise TypeError(f"scene must be a warp_terrain.Scene, got {type(scene).__name__}{hint}")
 
 
 def table_options(samples: int, tol: float, hull_grid: int) -> TableOptions:
@@ -220,9 +256,9 @@ class Evaluator:
     Args:
         scene: the terrain.
         device: Warp device; ``None`` = CUDA if present, else CPU.
-        samples: K obstruction samples per corner pair (SPEC §3).
+        samples: K obstruction samples per corner pair (SPEC §3), 1..4096.
         tol: height tolerance [m] (SPEC §2).
-        hull_check: SPEC §9 hull check on a ``hull_grid`` x ``hull_grid`` lattice.
+        hull_check: SPEC §9 hull check on a ``hull_grid`` x ``hull_grid`` lattice (1..64).
         sort: process vehicles in Morton order of their centres (``None``: for large batches).
         bvh: terrain BVH constructor (see :func:`warp_terrain.device_scene.device_scene`).
         multipass: run the tables as the four passes of kernels/pipeline.py (corner rays four
@@ -245,14 +281,17 @@ class Evaluator:
         bvh: str | None = None,
         multipass: bool | None = None,
     ) -> None:
-        check_table_options(samples, tol, hull_check, hull_grid)
-        self.scene = scene
+        samples, tol, hull_check, hull_grid = check_table_options(
+            samples, tol, hull_check, hull_grid
+        )
+        self.scene = check_scene(scene)
         self.device = resolve_device(device)
-        self.samples = int(samples)
-        self.tol = float(tol)
-        self.hull_grid = int(hull_grid) if hull_check else 0
-        self.sort = sort
-        self.multipass = self.device.is_cuda if multipass is None else bool(multipass)
+        self.samples = samples
+        self.tol = tol
+        self.hull_grid = hull_grid if hull_check else 0
+        self.sort = bool_option("sort", sort, none_ok=True)
+        multipass = bool_option("multipass", multipass, none_ok=True)
+        self.multipass = self.device.is_cuda if multipass is None else multipass
         self.ds: DeviceScene = device_scene(scene, self.device, bvh)
         self.options = table_options(self.samples, self.tol, self.hull_grid)
         # Multi-pass: read the flagged count before passes 3-4 (CPU) or after (CUDA, no wait).
@@ -455,14 +494,14 @@ class Evaluator:
         progress: bool | Any = False,
     ) -> Result:
         """Host-array entry point: see :func:`evaluate`."""
+        dev = self.device
+        chunk = DEFAULT_CHUNK["cuda" if dev.is_cuda else "cpu"]
+        if chunk_size is not None:
+            chunk = int_option("chunk_size", chunk_size, 1, MAX_CHUNK_VEHICLES)
         fleet = Fleet.from_any(fleet, workers=_cpu_workers(workers))
         n = len(fleet)
         prev = _previous_heights(previous, n)
         result = Result.empty(n)
-        dev = self.device
-        chunk = int(chunk_size or DEFAULT_CHUNK["cuda" if dev.is_cuda else "cpu"])
-        if chunk < 1:
-            raise ValueError(f"chunk_size must be >= 1, got {chunk_size!r}")
         bar, report = progress_reporter(progress, n, unit="vehicle", desc="evaluate")
         try:
             if dev.is_cuda:
@@ -628,20 +667,28 @@ def evaluate(
 ) -> Result:
     """Fit every vehicle of ``fleet`` to the terrain (SPEC §1-§9), all in parallel.
 
+    Every argument is checked here, before anything runs (TypeError for a wrong type,
+    ValueError naming the value and the bound).
+
     Args:
-        scene: the terrain and its features.
+        scene: the terrain and its features, a :class:`Scene` (a name or path is a TypeError:
+            load it once with ``Scene.load`` and pass the Scene).
         fleet: a :class:`Fleet`, a dict of columns or a DataFrame with ``cx, cz, heading_deg,
             length, width, clearance`` (optional ``max_pitch_deg, max_roll_deg``); a scalar or
             length-1 column is shared by all vehicles.
         device: ``"cpu"``, ``"cuda:N"`` or ``None`` (CUDA if present, else CPU).
-        samples: K obstruction samples per corner pair. tol: height tolerance [m].
+        samples: K obstruction samples per corner pair, 1..4096. tol: height tolerance [m],
+            a finite number >= 0 (not a bool).
         previous: an earlier :class:`Result` or (V, 4) heights; illegal vehicles report it.
-        hull_check: SPEC §9 hull-strike check on a ``hull_grid`` x ``hull_grid`` lattice.
+        hull_check: SPEC §9 hull-strike check on a ``hull_grid`` x ``hull_grid`` lattice
+            (``hull_grid`` 1..64).
         max_pitch_deg, max_roll_deg: fleet-wide limits [deg] (SPEC §9), unless the fleet has
             its own columns.
         sort: Morton-order processing (``None``: automatic). Results are in input order.
-        chunk_size: vehicles per launch (bounds memory; default 1M on CPU, 16M on CUDA).
-        workers: CPU threads (default: all cores; 1 = one thread). Results never depend on it.
+        chunk_size: vehicles per launch, 1..2**29 (bounds memory; default 1M on CPU, 16M on
+            CUDA).
+        workers: CPU threads, 1..1024 (default: all cores; 1 = one thread). Results never
+            depend on it.
         bvh: terrain BVH constructor.
         progress: ``True`` for a progress bar over the chunks, or a callable given the number
             of vehicles done so far.
@@ -650,6 +697,10 @@ def evaluate(
     Returns:
         :class:`Result` with numpy arrays in the fleet's order.
     """
+    check_scene(scene)
+    samples, tol, hull_check, hull_grid = check_table_options(samples, tol, hull_check, hull_grid)
+    if chunk_size is not None:
+        int_option("chunk_size", chunk_size, 1, MAX_CHUNK_VEHICLES)
     n_workers = _cpu_workers(workers)
     fleet = Fleet.from_any(fleet, workers=n_workers)
     if max_pitch_deg is not None or max_roll_deg is not None:
@@ -730,34 +781,53 @@ def _as_warp(name: str, a: Any) -> wp.array:
     )
 
 
+#: Key of the per-scene LRU of cached evaluators in ``scene._device_cache``.
+EVALUATOR_CACHE = "evaluators"
+#: Evaluators kept per scene (one per distinct device and option set, e.g. each ``tol``): the
+#: least recently used is dropped first. Each holds a few small device arrays.
+MAX_CACHED_EVALUATORS = 8
+_evaluators_lock = threading.Lock()
+
+
 def _cached_evaluator(
     scene, device, samples, tol, hull_check, hull_grid, sort, bvh, multipass
 ) -> Evaluator:
+    """The scene's :class:`Evaluator` for these options, from a bounded LRU
+    (``MAX_CACHED_EVALUATORS`` a scene) kept in ``scene._device_cache``."""
+    check_scene(scene)
+    samples, tol, hull_check, hull_grid = check_table_options(samples, tol, hull_check, hull_grid)
     key = (
-        "evaluator",
         resolve_device(device).alias,
         samples,
         tol,
         hull_check,
-        hull_grid,
+        hull_grid if hull_check else 0,
         sort,
         bvh,
         multipass,
     )
-    ev = scene._device_cache.get(key)
-    if ev is None:
-        ev = Evaluator(
-            scene,
-            device=device,
-            samples=samples,
-            tol=tol,
-            hull_check=hull_check,
-            hull_grid=hull_grid,
-            sort=sort,
-            bvh=bvh,
-            multipass=multipass,
-        )
-        scene._device_cache[key] = ev
+    with _evaluators_lock:
+        cache = scene._device_cache.setdefault(EVALUATOR_CACHE, OrderedDict())
+        ev = cache.get(key)
+        if ev is not None:
+            cache.move_to_end(key)
+            return ev
+    ev = Evaluator(
+        scene,
+        device=device,
+        samples=samples,
+        tol=tol,
+        hull_check=hull_check,
+        hull_grid=hull_grid,
+        sort=sort,
+        bvh=bvh,
+        multipass=multipass,
+    )
+    with _evaluators_lock:
+        ev = cache.setdefault(key, ev)  # a concurrent caller may have made one first
+        cache.move_to_end(key)
+        while len(cache) > MAX_CACHED_EVALUATORS:
+            cache.popitem(last=False)
     return ev
 
 
@@ -781,14 +851,17 @@ def _previous_heights(previous, n: int) -> np.ndarray | None:
     if previous is None:
         return None
     h = previous.heights if isinstance(previous, Result) else np.asarray(previous)
+    if not (np.issubdtype(h.dtype, np.floating) or np.issubdtype(h.dtype, np.integer)):
+        raise TypeError(
+            f"previous must be a Result or ({n}, 4) numeric heights [m], got dtype {h.dtype}"
+        )
     if h.shape != (n, 4):
         raise ValueError(f"previous must be a Result or ({n}, 4) heights, got shape {h.shape}")
     return np.ascontiguousarray(h, np.float32)
 
 
 def _cpu_workers(workers: int | None) -> int:
+    """CPU threads: ``workers`` in [1, ``MAX_WORKERS``], or every core for ``None``."""
     if workers is None:
         return os.cpu_count() or 1
-    if not isinstance(workers, (int, np.integer)) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    return int(workers)
+    return int_option("workers", workers, 1, MAX_WORKERS)
