@@ -289,7 +289,7 @@ class Evaluator:
             order = self._empty_int
             if sort_here:
                 order = morton_order(
-                    fleet["cx"], fleet["cz"], self.scene.bounds, (scratch.keys, scratch.order)
+                    fleet["cx"], fleet["cz"], self.scene.local_bounds, (scratch.keys, scratch.order)
                 )
         args = self._kernel_args(fleet, out, previous)
         if self.multipass:
@@ -450,6 +450,8 @@ class Evaluator:
         fleet = Fleet.from_any(fleet, workers=_cpu_workers(workers))
         n = len(fleet)
         prev = _previous_heights(previous, n)
+        if prev is not None:  # world -> local heights (#15)
+            prev = self.scene.height_to_local(prev)
         result = Result.empty(n)
         dev = self.device
         chunk = int(chunk_size or DEFAULT_CHUNK["cuda" if dev.is_cuda else "cpu"])
@@ -463,7 +465,7 @@ class Evaluator:
                 n_workers = _cpu_workers(workers)
                 if n_workers > 1 and self._tiles_pay(n, n_workers):
                     self._run_cpu_tiles(fleet, prev, result, chunk, n_workers, report)
-                    return result
+                    return self._heights_to_world(result)
                 # Shards: at most one per worker and chunk; every vehicle is computed on its
                 # own, so the split never changes a result (bit for bit).
                 bounds = shard_bounds(n, chunk, n_workers, min_shard=MIN_SHARD)
@@ -481,6 +483,13 @@ class Evaluator:
         finally:
             if bar is not None:
                 bar.close()
+        return self._heights_to_world(result)
+
+    def _heights_to_world(self, result: Result) -> Result:
+        """The kernels' local heights of ``result`` -> world, in place (#15)."""
+        if self.scene.local_origin[1] != 0:
+            result.heights[:] = self.scene.height_to_world(result.heights)
+            result.y[:] = self.scene.height_to_world(result.y)
         return result
 
     # -- host <-> device -----------------------------------------------------------------------
@@ -489,6 +498,8 @@ class Evaluator:
         """Arrays of vehicles [start, stop) on ``device``: on the CPU views of the fleet's
         float32 columns (no copies), elsewhere uploads; the pitch/roll limits in radians."""
         cols = {k: fleet.field(k, start, stop) for k in FLEET_FIELDS}
+        # world -> the scene's local float32 frame (#15), in float64
+        cols["cx"], cols["cz"] = self.scene.to_local(cols["cx"], cols["cz"])
         for k in ("max_pitch", "max_roll"):
             cols[k] = np.radians(fleet.field(k + "_deg", start, stop)).astype(np.float32)
         return {k: wp.array(v, dtype=float, device=device, copy=False) for k, v in cols.items()}
@@ -523,7 +534,7 @@ class Evaluator:
             out = _wrap_result(result, start, stop, dev)
             p = None if prev is None else wp.array(prev[start:stop], dtype=wp.vec4, device=dev)
             cut = spatial_tiles(
-                arrays["cx"], arrays["cz"], self.scene.bounds,
+                arrays["cx"], arrays["cz"], self.scene.local_bounds,
                 weights=guided_weights(n_workers, TILES_PER_WORKER), runs=n_workers,
                 parallel_map=pool.map,
             )  # fmt: skip
@@ -678,6 +689,11 @@ def evaluate_device(
             ``max_roll`` [rad] — float32 1-D ``wp.array`` or DLPack tensors (torch, JAX) of
             length V or 1, all on one device (which the call runs on). No value is checked on
             this path (no host copy is made); use :func:`evaluate` for validated input.
+            Device arrays are in the scene's **local** coordinates: ``cx - x0``, ``cz - z0``
+            with ``(x0, y0, z0) = scene.local_origin`` (float32 cannot hold UTM-size world
+            coordinates; ``scene.to_local`` converts), and so are the heights returned
+            (``scene.height_to_world`` adds ``y0``) and ``previous``. With the default
+            ``local_origin`` a scene near the world origin has ``(0, 0, 0)``: no change.
         previous: optional (V, 4) float32 tensor / (V,) vec4 array of previous heights.
         out: optional preallocated :class:`DeviceResult` of length V.
         multipass: the multi-pass launch (``None``: on CUDA); see :class:`Evaluator`.

@@ -13,16 +13,19 @@ from .shards import worker_pool
 
 REQUIRED = ("cx", "cz", "heading_deg", "length", "width", "clearance")
 OPTIONAL = ("max_pitch_deg", "max_roll_deg")
+#: World positions stay float64 (UTM-size coordinates); scenes convert them to their local
+#: float32 frame (``Scene.to_local``, #15). Every other field is float32.
+POSITION_FIELDS = ("cx", "cz")
 #: Fields this long or longer are checked on worker threads (NumPy releases the GIL).
 PARALLEL_CHECK_MIN = 1 << 17
 
 
 @dataclass(frozen=True)
 class Fleet:
-    """V tank configurations; each field is float32, shape (V,) or (1,) (shared by all).
+    """V tank configurations; each field has shape (V,) or (1,) (shared by all).
 
     Attributes:
-        cx, cz: hull footprint centre [m].
+        cx, cz: hull footprint centre [m], world coordinates, float64.
         heading_deg: heading ψ [deg], from +X toward +Z.
         length: hull length along the heading [m], > 0.
         width: hull width [m], > 0.
@@ -139,7 +142,8 @@ def corner_points(cx, cz, heading_deg, length, width) -> np.ndarray:
 def numeric_field(
     name: str, value: Any, owner: str = "fleet", inf_ok: tuple[str, ...] = OPTIONAL
 ) -> np.ndarray:
-    """A scalar or 1-D numeric column as contiguous float32 (length >= 1), all finite.
+    """A scalar or 1-D numeric column as contiguous float32 (float64 for ``POSITION_FIELDS``),
+    length >= 1, all finite.
 
     ``owner`` ("fleet", "route") names the container in errors; fields in ``inf_ok`` may be +inf.
     """
@@ -154,7 +158,7 @@ def numeric_field(
         raise TypeError(f"{owner} field {name!r} must be numeric, got dtype {a.dtype}")
     if len(a) == 0:
         raise ValueError(f"{owner} field {name!r} is empty")
-    a = np.ascontiguousarray(a, np.float32)
+    a = np.ascontiguousarray(a, np.float64 if name in POSITION_FIELDS else np.float32)
     finite_ok = np.isfinite(a)
     if name in inf_ok:
         finite_ok |= np.isposinf(a)

@@ -25,7 +25,8 @@ def ray_heights(
 
     Args:
         scene: the terrain.
-        xz: (Q, 2) float, query points (x, z) [m].
+        xz: (Q, 2) float, query points (x, z) [m], world coordinates (float64 kept until
+            ``scene.to_local``).
         device: Warp device (``"cpu"``, ``"cuda:0"``); ``None`` = CUDA if present, else CPU.
         sort: process queries in Morton order (``None``: when Q >= ``SORT_MIN_COUNT``).
             Results always come back in input order.
@@ -33,14 +34,15 @@ def ray_heights(
             CUDA-only ``"lbvh"``, ``"cubql"``).
 
     Returns:
-        (Q,) float32 heights [m]; NaN where the ray misses the terrain.
+        (Q,) float32 world heights [m]; NaN where the ray misses the terrain.
     """
     pts = _as_points(xz)
     dev = resolve_device(device)
     if len(pts) == 0:
         return np.zeros(0, np.float32)
-    arr = wp.array(pts, dtype=float, device=dev)
-    return ray_heights_device(scene, arr, sort=sort, bvh=bvh).numpy()
+    local = np.stack(scene.to_local(pts[:, 0], pts[:, 1]), axis=1)  # world -> local (#15)
+    arr = wp.array(local, dtype=float, device=dev)
+    return scene.height_to_world(ray_heights_device(scene, arr, sort=sort, bvh=bvh).numpy())
 
 
 def ray_heights_device(
@@ -55,7 +57,8 @@ def ray_heights_device(
 
     Args:
         xz: (Q, 2) float32 ``wp.array``, or any DLPack tensor (torch, JAX) of that shape;
-            the device is the array's own.
+            the device is the array's own. In the scene's local coordinates (world minus
+            ``scene.local_origin``), as are the heights returned.
         out: optional (Q,) float32 ``wp.array`` on the same device to write into.
 
     Returns:
@@ -76,7 +79,7 @@ def ray_heights_device(
     ds = device_scene(scene, dev, bvh)
     x, z = xz[:, 0], xz[:, 1]
     use_sort = n >= SORT_MIN_COUNT if sort is None else sort
-    order = morton_order(x, z, scene.bounds) if use_sort and n > 1 else _no_order(dev)
+    order = morton_order(x, z, scene.local_bounds) if use_sort and n > 1 else _no_order(dev)
     wp.launch(
         ray_heights_kernel,
         dim=n,
@@ -97,7 +100,7 @@ def _as_points(xz: np.ndarray) -> np.ndarray:
         raise ValueError(f"xz must have shape (Q, 2), got {pts.shape}")
     if not np.issubdtype(pts.dtype, np.number):
         raise TypeError(f"xz must be numeric, got dtype {pts.dtype}")
-    pts = np.ascontiguousarray(pts, np.float32)
+    pts = np.ascontiguousarray(pts, np.float64)
     bad = ~np.isfinite(pts).all(axis=1)
     if bad.any():
         raise ValueError(

@@ -2,13 +2,23 @@
 
 Build one from arrays (:meth:`Scene.from_arrays`, mesh used as given), from a heightfield
 (:meth:`Scene.from_heightmap`: ridges laid as frusta, craters carved with local refinement), from
-a base mesh (:meth:`Scene.from_mesh`: ridges only), or from a TOML scene file / bundled scene
-name (:meth:`Scene.load`, format in ``docs/scene_format.md``).
+a base mesh (:meth:`Scene.from_mesh`: ridges only), from a ``trimesh`` mesh
+(:meth:`Scene.from_trimesh`), or from a file (:meth:`Scene.load`: a TOML scene file, a mesh
+file, a DEM raster, or a bundled scene name; format in ``docs/scene_format.md``).
+
+World and local coordinates: every scene has a float64 world origin ``local_origin``; the mesh
+is stored in float32 *local* coordinates (``vertex = world - local_origin``), which is what the
+kernels and device arrays see. Everything public takes and returns world coordinates,
+converted in float64 by :meth:`Scene.to_local` / :meth:`Scene.to_world` (and the height
+pair), so a DEM in UTM coordinates (x ~ 5e5 m, z ~ -4e6 m) keeps millimetres.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -17,21 +27,53 @@ import numpy as np
 from . import terrain
 from .features import Crater, Feature, Ridge
 
+#: Largest float32 rounding error [m] of a local vertex coordinate before a Scene warns.
+FLOAT32_TOLERANCE = 1e-3
+#: ``local_origin="auto"`` rounds the centre of the mesh's bounding box to this step [m].
+AUTO_ORIGIN_STEP = 1000.0
+
+#: A local origin: ``"auto"`` or world ``(x0, y0, z0)`` [m].
+OriginSpec = str | Sequence[float]
+
+
+class CoordinatePrecisionWarning(UserWarning):
+    """A scene's local coordinates are too large for float32 to hold to ``FLOAT32_TOLERANCE``."""
+
 
 class Scene:
     """A terrain mesh and its special-terrain features.
 
-    Attributes:
-        vertices: (N, 3) float32, vertex positions [m], Y up.
-        faces: (M, 3) int32, triangle vertex indices.
-        features: list of ``Ridge`` / ``Crater`` in governing order (SPEC §7).
-        bounds: ``((xmin, zmin), (xmax, zmax))`` of the mesh's ground footprint [m].
-        top: origin height of every vertical ray [m]: highest vertex + 1 m (SPEC §2).
-        name: a label (the bundled scene's name or the file stem), for pictures and tables.
+    World attributes (what users read and pass; float64 where it matters):
+        local_origin: ``(x0, y0, z0)`` world position [m] of the local frame's origin.
+        bounds: ``((xmin, zmin), (xmax, zmax))`` of the mesh's ground footprint [m], world.
+        features: list of ``Ridge`` / ``Crater`` in governing order (SPEC §7), world.
         heightfield: ``(heights (nz, nx) float64, cell [m], (origin_x, origin_z) [m])`` of the
-            base ground before any feature, for heightfield scenes; ``None`` otherwise.
+            base ground before any feature, for heightfield scenes (NaN = nodata); else ``None``.
+        crs: a DEM scene's coordinate reference system (``"EPSG:32633"``, or WKT when it has
+            no EPSG code), or ``None``. World ``x`` is the easting, ``z`` the *negated*
+            northing (right-handed, Y up; SPEC §1), ``y`` the raster's height.
+        transform: a DEM scene's affine pixel -> map transform ``(a, b, c, d, e, f)`` as
+            rasterio/GDAL give it (of the raster as read, after resampling), or ``None``.
+        name: a label (the bundled scene's name or the file stem), for pictures and tables.
         terrain: the ``[terrain]`` table the scene was loaded from (paths absolute), or ``None``.
         crater_cells: fine cells per crater radius used by the crater refinement.
+
+    Local attributes (what kernels see; see :meth:`to_local`):
+        vertices: (N, 3) float32 vertex positions [m], ``world - local_origin``, Y up.
+        faces: (M, 3) int32 triangle vertex indices.
+        top: origin height of every vertical ray [m], local: highest vertex + 1 m (SPEC §2).
+        local_bounds, local_features: ``bounds`` and ``features`` in local coordinates.
+
+    Args:
+        vertices: (N, 3) float, world positions [m], Y up.
+        faces: (M, 3) int.
+        features: ``Ridge`` / ``Crater`` in governing order, world coordinates.
+        local_origin: ``"auto"`` (default): per axis 0 where float32 holds the world
+            coordinates to ``FLOAT32_TOLERANCE``, else the centre of the mesh's bounding box
+            rounded to ``AUTO_ORIGIN_STEP``; or a world point ``(x0, y0, z0)``. A
+            :class:`CoordinatePrecisionWarning` says when the local coordinates still lose
+            more than ``FLOAT32_TOLERANCE`` (an origin far from the terrain, or a terrain more
+            than ~32 km across).
     """
 
     def __init__(
@@ -40,13 +82,18 @@ class Scene:
         faces: np.ndarray,
         features: Sequence[Feature] = (),
         name: str = "scene",
+        *,
+        local_origin: OriginSpec = "auto",
     ) -> None:
-        self.vertices = _as_vertices(vertices)
-        self.faces = _as_faces(faces, len(self.vertices))
-        _check_not_degenerate(self.vertices, self.faces)
+        world = _as_vertices(vertices)
+        self.faces = _as_faces(faces, len(world))
+        _check_not_degenerate(world, self.faces)
         self.features: list[Feature] = _as_features(features)
         self.name = name
-        xz = self.vertices[:, [0, 2]]
+        self.local_origin = resolve_origin(local_origin, world)
+        self.vertices = _local_vertices(world, self.local_origin)
+        _check_precision(name, world, self.vertices, self.local_origin)
+        xz = world[:, [0, 2]]
         lo, hi = xz.min(axis=0), xz.max(axis=0)
         self.bounds = ((float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1])))
         self.top = float(self.vertices[:, 1].max()) + 1.0
@@ -56,6 +103,56 @@ class Scene:
         self.heightfield: tuple[np.ndarray, float, tuple[float, float]] | None = None
         self.terrain: dict | None = None
         self.crater_cells: int = terrain.DEFAULT_CRATER_CELLS
+        self.crs: str | None = None
+        self.transform: tuple[float, float, float, float, float, float] | None = None
+
+    # -- world <-> local: the one place coordinates change frame -------------------------------
+
+    def to_local(self, x: Any, z: Any) -> tuple[np.ndarray, np.ndarray]:
+        """World ``(x, z)`` [m] (any float dtype, same shapes) -> local float32 arrays, the
+        subtraction done in float64."""
+        x0, _, z0 = self.local_origin
+        return _shifted(x, -x0, np.float32), _shifted(z, -z0, np.float32)
+
+    def to_world(self, x: Any, z: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Local ``(x, z)`` [m] -> world float64 arrays."""
+        x0, _, z0 = self.local_origin
+        return _shifted(x, x0, np.float64), _shifted(z, z0, np.float64)
+
+    def height_to_local(self, y: Any) -> np.ndarray:
+        """World heights [m] -> local float32 (``y - y0`` in float64); NaN stays NaN."""
+        return _shifted(y, -self.local_origin[1], np.float32)
+
+    def height_to_world(self, y: Any) -> np.ndarray:
+        """Local heights [m] -> world float32 (``y + y0`` in float64; a height float32 holds
+        to 1 mm up to 16 km); NaN stays NaN."""
+        return _shifted(y, self.local_origin[1], np.float32)
+
+    @property
+    def local_bounds(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """``bounds`` in local coordinates (for Morton order and tiles of local arrays)."""
+        x0, _, z0 = self.local_origin
+        (a, b), (c, d) = self.bounds
+        return (a - x0, b - z0), (c - x0, d - z0)
+
+    @property
+    def local_features(self) -> list[Feature]:
+        """``features`` with ``cx``, ``cz`` and a ridge's ``y_base`` in local coordinates (what
+        the device feature tables hold)."""
+        x0, y0, z0 = self.local_origin
+        if x0 == 0 and y0 == 0 and z0 == 0:
+            return list(self.features)
+        out = []
+        for f in self.features:
+            kw: dict[str, float] = {"cx": f.cx - x0, "cz": f.cz - z0}
+            if isinstance(f, Ridge) and f.y_base is not None:
+                kw["y_base"] = f.y_base - y0
+            out.append(dataclasses.replace(f, **kw))
+        return out
+
+    def world_vertices(self) -> np.ndarray:
+        """(N, 3) float64 vertex positions in world coordinates [m]."""
+        return self.vertices.astype(np.float64) + np.asarray(self.local_origin)
 
     @classmethod
     def from_arrays(
@@ -64,9 +161,12 @@ class Scene:
         faces: np.ndarray,
         features: Sequence[Feature] = (),
         name: str = "scene",
+        *,
+        local_origin: OriginSpec = "auto",
     ) -> Scene:
-        """A scene from a mesh used as given; ``features`` are metadata for the tables."""
-        return cls(vertices, faces, features, name=name)
+        """A scene from a mesh used as given (world coordinates); ``features`` are metadata for
+        the tables. ``local_origin``: see :class:`Scene`."""
+        return cls(vertices, faces, features, name=name, local_origin=local_origin)
 
     @classmethod
     def from_heightmap(
@@ -78,6 +178,8 @@ class Scene:
         *,
         name: str = "heightmap",
         crater_cells: int = terrain.DEFAULT_CRATER_CELLS,
+        holes: bool = False,
+        local_origin: OriginSpec = "auto",
     ) -> Scene:
         """A scene from a base heightfield with ridges laid on and craters carved in.
 
@@ -99,8 +201,17 @@ class Scene:
             <= ``2 wr / crater_cells`` with a rim) whose edge vertices lie on the coarse edges.
         crater_cells : int
             Fine cells per crater radius, >= 1.
+        holes : bool
+            NaN heights are nodata: a cell with a NaN corner gets no triangles (rays there
+            miss: ``NO_GROUND``); features may not touch them. Default: NaN is an error.
+        local_origin : "auto" or (3,) float
+            World origin of the local frame (see :class:`Scene`).
+
+        The mesh size (grid, crater patches, ridges) is checked against
+        ``terrain.MAX_VERTICES`` and feature heights against the scene's extent before
+        anything is built (``ValueError`` saying the numbers).
         """
-        h = terrain.check_heights(heights)
+        h = terrain.check_heights(heights, holes=holes)
         cell = terrain.check_positive("cell", cell)
         origin = terrain.check_pair("origin", origin)
         if isinstance(crater_cells, bool) or not isinstance(crater_cells, (int, np.integer)):
@@ -109,7 +220,7 @@ class Scene:
             raise ValueError(f"crater_cells must be >= 1, got {crater_cells!r}")
         feats = _as_features(features)
         v, f, feats = terrain.heightfield_arrays(h, cell, origin, feats, crater_cells=crater_cells)
-        scene = cls(v, f, feats, name=name)
+        scene = cls(v, f, feats, name=name, local_origin=local_origin)
         scene.heightfield = (h, cell, origin)
         scene.crater_cells = int(crater_cells)
         return scene
@@ -122,39 +233,82 @@ class Scene:
         features: Sequence[Feature] = (),
         *,
         name: str = "mesh",
+        local_origin: OriginSpec = "auto",
     ) -> Scene:
-        """A scene from a base terrain mesh (Y up) with ridges appended as frusta (SPEC §5).
+        """A scene from a base terrain mesh (Y up, world) with ridges appended as frusta (SPEC §5).
 
         Craters cannot be carved into an arbitrary mesh: pass a heightfield
         (:meth:`from_heightmap`), or resample the mesh first (``resample`` in a scene file).
         ``y_base=None`` becomes the base mesh's highest surface at the ridge centre.
         """
-        base = cls(vertices, faces, (), name=name)  # validates the base mesh
+        v, f = validate_mesh(vertices, faces)
         feats = _as_features(features)
         for i, ft in enumerate(feats):
             if isinstance(ft, Crater):
                 raise ValueError(
                     f"features[{i}]: craters need a heightfield base (flat, noise, heightmap, "
-                    "or a mesh with 'resample = CELL'); a mesh base takes ridges only"
+                    "dem, or a mesh with 'resample = CELL'); a mesh base takes ridges only"
                 )
-        terrain.check_inside(feats, base.bounds)
-        v64 = base.vertices.astype(np.float64)
-        feats = terrain.resolve_ridges(
-            feats, lambda x, z: terrain.raycast_down(v64, base.faces, x, z)
-        )
-        v, f = terrain.append_ridges(v64, base.faces.astype(np.int64), feats)
-        return cls(v, f, feats, name=name)
+        lo, hi = v[:, [0, 2]].min(axis=0), v[:, [0, 2]].max(axis=0)
+        bounds = ((float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1])))
+        terrain.check_inside(feats, bounds)
+        terrain.check_feature_heights(feats, bounds, (float(v[:, 1].min()), float(v[:, 1].max())))
+        n_ridges = sum(isinstance(ft, Ridge) for ft in feats)
+        terrain.check_vertex_count(
+            name, len(v) + 8 * n_ridges,
+            f"base mesh {len(v):,}, {n_ridges} ridge(s) {8 * n_ridges:,}",
+            "simplify or crop the mesh",
+        )  # fmt: skip
+        feats = terrain.resolve_ridges(feats, lambda x, z: terrain.raycast_down(v, f, x, z))
+        v, f = terrain.append_ridges(v, f.astype(np.int64), feats)
+        return cls(v, f, feats, name=name, local_origin=local_origin)
 
     @classmethod
-    def load(cls, path_or_name: str | os.PathLike) -> Scene:
-        """A scene from a TOML scene file path or a bundled scene name (``warp_terrain.scenes``).
+    def from_trimesh(
+        cls,
+        mesh: Any,
+        features: Sequence[Feature] = (),
+        *,
+        up: str = "y",
+        resample: float | None = None,
+        name: str = "mesh",
+        crater_cells: int = terrain.DEFAULT_CRATER_CELLS,
+        local_origin: OriginSpec = "auto",
+    ) -> Scene:
+        """A scene from a ``trimesh.Trimesh`` (or a ``trimesh.Scene``, its geometry joined), as
+        a scene file's ``mesh`` base: ``up="z"`` maps a Z-up mesh ``(x, y, z)`` to
+        ``(x, z, -y)``; ``resample=CELL`` samples it on a heightfield grid (then craters may
+        be carved); otherwise ridges only (:meth:`from_mesh`)."""
+        from .scene_file import mesh_base_scene, trimesh_arrays
 
-        See ``docs/scene_format.md``. Unknown names raise ``FileNotFoundError`` listing the
-        bundled scenes; bad content raises ``ValueError``/``TypeError`` naming the field.
+        v, f = trimesh_arrays("mesh", mesh)
+        return mesh_base_scene(
+            v, f, features, up=up, resample=resample, name=name, crater_cells=crater_cells,
+            local_origin=local_origin,
+        )  # fmt: skip
+
+    @classmethod
+    def load(cls, path_or_name: str | os.PathLike, **options: Any) -> Scene:
+        """A scene from a file or a bundled scene name (``warp_terrain.scenes``), by suffix:
+
+        * ``.toml``: a scene file (``docs/scene_format.md``);
+        * a mesh file trimesh reads (``.obj .ply .stl .glb .gltf .off`` ...): a ``mesh`` base;
+        * a raster (``.tif .tiff .asc .img .vrt``): a ``dem`` base (``pip install
+          "warp-terrain[geo]"``);
+        * ``.npy`` / ``.npz``: a ``heightmap`` base (``cell=`` required).
+
+        ``options`` (not for ``.toml``) are that base's scene-file keys (``up="z"``,
+        ``resample=2.0``, ``cell=2.0``, ``resampling="cubic"``, ``band=1``, ``origin=[x, z]``,
+        ``key=``) and the top-level ones: ``name``, ``crater_cells``, ``local_origin`` and
+        ``features`` (a sequence of ``Ridge``/``Crater``, world coordinates).
+
+        Unknown names raise ``FileNotFoundError`` listing the bundled scenes; an unknown suffix
+        or unreadable file ``ValueError``; bad content ``ValueError``/``TypeError`` naming the
+        field.
         """
         from .scene_file import load_scene
 
-        return load_scene(path_or_name)
+        return load_scene(path_or_name, **options)
 
     def to_toml(self, path: str | os.PathLike | None = None) -> str:
         """The scene as TOML text (terrain table + features in order), see ``save_toml``."""
@@ -174,10 +328,11 @@ class Scene:
         save_scene(self, path)
 
     def export(self, path: str | os.PathLike) -> None:
-        """Write the mesh in any format trimesh writes, chosen by the extension (Y up)."""
+        """Write the mesh in any format trimesh writes, chosen by the extension (Y up, world
+        coordinates)."""
         import trimesh
 
-        mesh = trimesh.Trimesh(self.vertices, self.faces, process=False)
+        mesh = trimesh.Trimesh(self.world_vertices(), self.faces, process=False)
         ext = os.path.splitext(os.fspath(path))[1].lower().lstrip(".")
         if not ext:
             raise ValueError(f"export path {os.fspath(path)!r} needs an extension (obj, ply, ...)")
@@ -197,13 +352,104 @@ class Scene:
 
     def __repr__(self) -> str:
         (x0, z0), (x1, z1) = self.bounds
+        extra = ""
+        if any(self.local_origin):
+            extra += ", local origin ({:.9g}, {:.9g}, {:.9g})".format(*self.local_origin)
+        if self.crs is not None:
+            crs = self.crs if len(self.crs) <= 40 else self.crs[:37] + "..."
+            extra += f", crs {crs}"
         return (
             f"Scene({self.name!r}, {len(self.vertices)} vertices, {len(self.faces)} triangles, "
-            f"{len(self.features)} features, x [{x0:g}, {x1:g}] z [{z0:g}, {z1:g}] m)"
+            f"{len(self.features)} features, x [{x0:.10g}, {x1:.10g}] z [{z0:.10g}, {z1:.10g}] "
+            f"m{extra})"
         )
 
 
+def validate_mesh(vertices: Any, faces: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Checked ``(vertices (N, 3) float64, faces (M, 3) int32)`` of a world mesh (the checks
+    :class:`Scene` makes), without building one."""
+    v = _as_vertices(vertices)
+    f = _as_faces(faces, len(v))
+    _check_not_degenerate(v, f)
+    return v, f
+
+
+def resolve_origin(spec: OriginSpec, world: np.ndarray) -> tuple[float, float, float]:
+    """The world origin ``(x0, y0, z0)`` for ``local_origin=spec`` of (N, 3) float64 ``world``
+    vertices (see :class:`Scene`)."""
+    if isinstance(spec, str):
+        if spec != "auto":
+            raise ValueError(f'local_origin must be "auto" or (x0, y0, z0) [m], got {spec!r}')
+        lo, hi = world.min(axis=0), world.max(axis=0)
+        out = []
+        for a, b in zip(lo.tolist(), hi.tolist(), strict=True):
+            if float32_error(max(abs(a), abs(b))) <= FLOAT32_TOLERANCE:
+                out.append(0.0)
+            else:
+                out.append(round((a + b) / 2 / AUTO_ORIGIN_STEP) * AUTO_ORIGIN_STEP)
+        return out[0], out[1], out[2]
+    try:
+        vals = [float(c) for c in spec]
+    except (TypeError, ValueError):
+        raise TypeError(f'local_origin must be "auto" or (x0, y0, z0) [m], got {spec!r}') from None
+    if len(vals) != 3 or any(isinstance(c, bool) for c in spec):
+        raise TypeError(f'local_origin must be "auto" or (x0, y0, z0) [m], got {spec!r}')
+    if not all(math.isfinite(c) for c in vals):
+        raise ValueError(f"local_origin must be finite, got {spec!r}")
+    return vals[0], vals[1], vals[2]
+
+
+def float32_error(magnitude: float) -> float:
+    """Largest float32 rounding error [m] of a coordinate of this magnitude (half a step)."""
+    return float(np.spacing(np.float32(min(magnitude, 3e38)))) / 2
+
+
+def _local_vertices(world: np.ndarray, origin: tuple[float, float, float]) -> np.ndarray:
+    """float32 ``world - origin``, subtracted in float64 (no float64 temporary)."""
+    out = np.empty(world.shape, np.float32)
+    np.subtract(world, np.asarray(origin, np.float64), out=out, casting="same_kind")
+    return out
+
+
+def _shifted(a: Any, d: float, dtype: type) -> np.ndarray:
+    """``a + d`` computed in float64, as a contiguous ``dtype`` array (``a`` itself when it
+    already is one and ``d == 0``)."""
+    a = np.asarray(a)
+    if d == 0 and a.dtype == dtype:
+        return np.ascontiguousarray(a)
+    out = np.empty(a.shape, dtype)
+    np.add(a, d, out=out, dtype=np.float64, casting="same_kind")
+    return out
+
+
+def _check_precision(name: str, world: np.ndarray, local: np.ndarray, origin) -> None:
+    """CoordinatePrecisionWarning when float32 local coordinates lose > FLOAT32_TOLERANCE."""
+    biggest = float(np.abs(local).max())
+    err = float32_error(biggest)
+    if err <= FLOAT32_TOLERANCE:
+        return
+    auto = resolve_origin("auto", world)
+    span = float((world.max(axis=0) - world.min(axis=0)).max())
+    if float32_error(span / 2 + AUTO_ORIGIN_STEP) > FLOAT32_TOLERANCE:
+        fix = (
+            f"the terrain is {span:.4g} m across, too large for float32 from any origin; "
+            "cut it into tiles"
+        )
+    else:
+        fix = 'pass local_origin="auto" (here ({:.9g}, {:.9g}, {:.9g})) or a world point near the terrain'.format(
+            *auto
+        )
+    warnings.warn(
+        f"scene {name!r}: local coordinates up to {biggest:.4g} m (local origin "
+        "({:.9g}, {:.9g}, {:.9g})) round to float32 with errors up to ".format(*origin)
+        + f"{err:.3g} m, more than {FLOAT32_TOLERANCE:g} m; {fix}",
+        CoordinatePrecisionWarning,
+        stacklevel=3,
+    )
+
+
 def _as_vertices(vertices: np.ndarray) -> np.ndarray:
+    """(N, 3) float64 world vertices, checked."""
     v = np.asarray(vertices)
     if v.ndim != 2 or v.shape[1] != 3:
         raise ValueError(f"vertices must have shape (N, 3), got {v.shape}")
@@ -211,7 +457,7 @@ def _as_vertices(vertices: np.ndarray) -> np.ndarray:
         raise ValueError(f"vertices: a mesh needs at least 3 vertices, got {len(v)}")
     if not np.issubdtype(v.dtype, np.number):
         raise TypeError(f"vertices must be numeric, got dtype {v.dtype}")
-    v = np.ascontiguousarray(v, np.float32)
+    v = np.ascontiguousarray(v, np.float64)
     if not np.isfinite(v).all():
         raise ValueError("vertices contain NaN or inf")
     return v

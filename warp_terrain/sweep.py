@@ -76,7 +76,7 @@ class Routes:
     """R routes as a struct of arrays; a field of length 1 is shared by all routes.
 
     Attributes:
-        cx, cz: start centre [m].
+        cx, cz: start centre [m], world coordinates, float64.
         heading_deg: start heading ψ [deg], from +X toward +Z.
         speed: v [m/s], >= 0; each step moves v·dt.
         length, width: hull sizes [m], > 0. clearance: belly height [m], >= 0.
@@ -84,7 +84,7 @@ class Routes:
         heading_noise_deg: std of the seeded heading change of every step [deg], >= 0.
         block_turn_deg: after a blocked step turn by U(-b, b) [deg], 0 <= b <= 180; 0 = no turn.
         waypoint_radius: a waypoint counts as passed within this distance [m], > 0.
-        waypoints: (R or 1, W, 2) float32 waypoint (x, z) [m], or ``None``.
+        waypoints: (R or 1, W, 2) float64 waypoint (x, z) [m], world, or ``None``.
         waypoint_count: (R,) or (1,) int32 waypoints used per route (<= W; 0 = none).
         route_id: (R,) int64 ids seeding each route's random stream (default 0..R-1). Slices
             (``routes[a:b]``) keep them, so a slice run elsewhere gives the same results.
@@ -152,7 +152,7 @@ class Routes:
                 )
             if not np.issubdtype(wps.dtype, np.number):
                 raise TypeError(f"waypoints must be numeric, got dtype {wps.dtype}")
-            wps = np.ascontiguousarray(wps, np.float32)
+            wps = np.ascontiguousarray(wps, np.float64)  # world coordinates (#15)
             if not np.isfinite(wps).all():
                 raise ValueError("waypoints contain NaN or inf")
             if len(wps) != 1:
@@ -279,7 +279,8 @@ class Trajectory:
 
     Attributes:
         record_every: steps between points. step: (T,) int step count at each point.
-        cx, cz, y: (R, T) float32 centre [m] and its height (NaN before any legal pose).
+        cx, cz: (R, T) float64 centre [m], world. y: (R, T) float32 its height [m] (NaN
+            before any legal pose).
         pitch, roll: (R, T) float32 [rad].
         blocked: (R, T) bool, the step just recorded was blocked.
     """
@@ -324,12 +325,14 @@ class SweepResult:
     """Per-route outcomes of :func:`sweep`, in the routes' order.
 
     Attributes:
-        route_id: (R,) int64. start_cx, start_cz, start_heading_deg: (R,) float32 start pose.
+        route_id: (R,) int64. start_cx, start_cz: (R,) float64 start centre [m], world;
+            start_heading_deg: (R,) float32.
         distance: (R,) float32 path length of accepted steps [m].
         blocked_steps: (R,) int32 illegal proposals. steps_taken: (R,) int32 steps tried
             (< steps for routes that reached their goal).
         max_abs_pitch, max_abs_roll: (R,) float32 over accepted poses and a legal start [rad].
-        final_cx, final_cz, final_heading_deg: (R,) float32 final state [m, m, deg].
+        final_cx, final_cz: (R,) float64 final centre [m], world; final_heading_deg: (R,)
+            float32 [deg].
         final_y, final_pitch, final_roll: (R,) float32 pose of the last accepted position
             [m, rad, rad]; NaN if the route never stood legally.
         last_status: (R,) int32 :class:`Status` of the last try (the start, with no step).
@@ -553,7 +556,7 @@ def sweep(
     )
     n_workers = 1 if dev.is_cuda else _cpu_workers(workers)
 
-    host = _HostRoutes(routes, n_rec)
+    host = _HostRoutes(routes, n_rec, scene)
     plan = _Plan(
         scene=scene,
         device=dev,
@@ -624,8 +627,9 @@ class _Plan:
 class _HostRoutes:
     """Kernel inputs broadcast to R routes, and host result buffers the runners fill."""
 
-    def __init__(self, routes: Routes, n_rec: int) -> None:
+    def __init__(self, routes: Routes, n_rec: int, scene: Scene) -> None:
         n = len(routes)
+        self.scene = scene
         params = np.zeros(n, dtype=RouteParams.numpy_dtype())
         params["route_id"] = routes.route_id.astype(np.int32)
         for k, name in (
@@ -642,46 +646,53 @@ class _HostRoutes:
         params["max_roll"] = np.radians(routes.field("max_roll_deg"))
         params["waypoint_count"] = routes.field("waypoint_count")
         self.params = params
+        # world -> the scene's local float32 frame (#15): starts and waypoints
+        start_x, start_z = scene.to_local(routes.field("cx"), routes.field("cz"))
         self.start = np.ascontiguousarray(
-            np.stack([routes.field(k) for k in ("cx", "cz", "heading_deg")], axis=1), np.float32
+            np.stack([start_x, start_z, routes.field("heading_deg")], axis=1), np.float32
         )
-        self.waypoints = (
-            np.zeros((1, 1, 2), np.float32) if routes.waypoints is None else routes.waypoints
-        )
+        self.waypoints = np.zeros((1, 1, 2), np.float32)
+        if routes.waypoints is not None:
+            self.waypoints = np.ascontiguousarray(
+                np.stack(scene.to_local(routes.waypoints[..., 0], routes.waypoints[..., 1]), -1)
+            )
         self.state = np.zeros(n, dtype=RouteState.numpy_dtype())
         self.traj = np.zeros((n, n_rec, TRAJ_VALUES), np.float32)
         self.traj_blocked = np.zeros((n, n_rec), np.uint8)
 
     def result(self, routes: Routes, plan: _Plan, seed: int, device: str, seconds: float):
         s = self.state
+        to_world, height_to_world = self.scene.to_world, self.scene.height_to_world  # (#15)
         traj = None
         if plan.record_every:
             t = self.traj
+            traj_x, traj_z = to_world(t[:, :, 0], t[:, :, 1])
             traj = Trajectory(
                 record_every=plan.record_every,
                 step=plan.record_every * np.arange(1, plan.n_rec + 1),
-                cx=np.ascontiguousarray(t[:, :, 0]),
-                cz=np.ascontiguousarray(t[:, :, 1]),
-                y=np.ascontiguousarray(t[:, :, 2]),
+                cx=traj_x,
+                cz=traj_z,
+                y=height_to_world(t[:, :, 2]),
                 pitch=np.ascontiguousarray(t[:, :, 3]),
                 roll=np.ascontiguousarray(t[:, :, 4]),
                 blocked=self.traj_blocked.astype(bool),
             )
         f32 = np.float32
+        final_x, final_z = to_world(s["cx"], s["cz"])
         return SweepResult(
             route_id=routes.route_id.copy(),
-            start_cx=self.start[:, 0].copy(),
-            start_cz=self.start[:, 1].copy(),
+            start_cx=routes.field("cx").copy(),
+            start_cz=routes.field("cz").copy(),
             start_heading_deg=self.start[:, 2].copy(),
             distance=s["distance"].astype(f32),
             blocked_steps=s["blocked"].astype(np.int32),
             steps_taken=s["steps_taken"].astype(np.int32),
             max_abs_pitch=s["max_pitch"].astype(f32),
             max_abs_roll=s["max_roll"].astype(f32),
-            final_cx=s["cx"].astype(f32),
-            final_cz=s["cz"].astype(f32),
+            final_cx=final_x,
+            final_cz=final_z,
             final_heading_deg=s["heading"].astype(f32),
-            final_y=s["y"].astype(f32),
+            final_y=height_to_world(s["y"]),
             final_pitch=s["pitch"].astype(f32),
             final_roll=s["roll"].astype(f32),
             last_status=s["status"].astype(np.int32),

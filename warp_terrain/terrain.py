@@ -24,12 +24,39 @@ from .features import Crater, Ridge
 #: Default fine cells per crater radius in the refined patches (fine cell <= Rc / 16).
 DEFAULT_CRATER_CELLS = 16
 
+#: Most vertices a built scene mesh may have (grid + crater patches + ridge frusta), for every
+#: base (flat, noise, heightmap, dem, mesh); checked from the sizes alone, before anything is
+#: allocated. Building takes about 100 bytes of host memory a vertex; raise it if you have that.
+MAX_VERTICES = 40_000_000
+
+#: Bytes of host memory a vertex costs while a scene is built (float64 + float32 vertices,
+#: int64 + int32 faces, the BVH), for the size messages.
+BUILD_BYTES_PER_VERTEX = 100
+
+
+def check_vertex_count(where: str, count: int, detail: str, advice: str) -> None:
+    """ValueError when a mesh of ``count`` vertices would exceed :data:`MAX_VERTICES`.
+
+    ``detail`` says where the vertices come from, ``advice`` how to make fewer.
+    """
+    if count > MAX_VERTICES:
+        gib = count * BUILD_BYTES_PER_VERTEX / 2**30
+        raise ValueError(
+            f"{where}: scene too large: the mesh would have {count:,} vertices ({detail}), more than "
+            f"warp_terrain.terrain.MAX_VERTICES = {MAX_VERTICES:,} (building it would take about "
+            f"{gib:,.1f} GiB); {advice}, or raise that limit if the memory is there"
+        )
+
 
 # ----------------------------------------------------------------------------- heightfields
 
 
-def check_heights(heights: np.ndarray, name: str = "heights") -> np.ndarray:
-    """Validate a heightfield: 2-D, real numeric, at least 2x2, finite. Returns float64."""
+def check_heights(heights: np.ndarray, name: str = "heights", holes: bool = False) -> np.ndarray:
+    """Validate a heightfield: 2-D, real numeric, at least 2x2, finite. Returns float64.
+
+    ``holes``: NaN marks a missing sample (nodata), allowed as long as one grid cell has four
+    valid corners; inf is an error either way.
+    """
     h = np.asarray(heights)
     if h.dtype == object or not (
         np.issubdtype(h.dtype, np.floating) or np.issubdtype(h.dtype, np.integer)
@@ -42,9 +69,20 @@ def check_heights(heights: np.ndarray, name: str = "heights") -> np.ndarray:
     if h.shape[0] < 2 or h.shape[1] < 2:
         raise ValueError(f"{name} needs at least 2x2 samples, got shape {h.shape}")
     h = np.asarray(h, np.float64)
-    if not np.isfinite(h).all():
+    if holes:
+        if np.isinf(h).any():
+            raise ValueError(f"{name} contain inf (NaN marks nodata; inf is not allowed)")
+        if not valid_cells(h).any():
+            raise ValueError(f"{name}: no grid cell has four valid (non-NaN) samples")
+    elif not np.isfinite(h).all():
         raise ValueError(f"{name} contain NaN or inf")
     return h
+
+
+def valid_cells(heights: np.ndarray) -> np.ndarray:
+    """(nz-1, nx-1) bool: the grid cells whose four corner samples are all finite."""
+    ok = np.isfinite(heights)
+    return ok[:-1, :-1] & ok[1:, :-1] & ok[:-1, 1:] & ok[1:, 1:]
 
 
 def check_positive(name: str, value: object) -> float:
@@ -236,26 +274,64 @@ def _crater_patches(
         ix1 = min(int(math.ceil((cr.cx + r - origin[0]) / cell)), nx - 1)
         iz1 = min(int(math.ceil((cr.cz + r - origin[1]) / cell)), nz - 1)
         rects.append([ix0, iz0, ix1, iz1, [cr]])
-    merged = True
-    while merged:  # a few rectangles; merge any two that overlap in area
+    return _merge_overlapping(rects)
+
+
+def _merge_overlapping(rects: list[list]) -> list[tuple[int, int, int, int, list[Crater]]]:
+    """Merge rectangles ``[ix0, iz0, ix1, iz1, craters]`` that overlap in area into their
+    bounding rectangle, until none overlap. Each round finds every overlapping pair by a sweep
+    along x and merges connected groups at once (O(R log R) a round, not O(R^2) Python steps);
+    the result is the unique coarsest-needed grouping, ordered by each group's first rectangle,
+    as merging pair by pair would give."""
+    while True:
+        n = len(rects)
+        box = np.array([r[:4] for r in rects], np.int64).reshape(-1, 4)
+        order = np.argsort(box[:, 0], kind="stable")
+        x0_sorted = box[order, 0]
+        parent = np.arange(n)
+
+        def root(i: int, parent: np.ndarray = parent) -> int:
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
         merged = False
-        for i in range(len(rects)):
-            for j in range(i + 1, len(rects)):
-                a, b = rects[i], rects[j]
-                if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
-                    rects[i] = [
-                        min(a[0], b[0]),
-                        min(a[1], b[1]),
-                        max(a[2], b[2]),
-                        max(a[3], b[3]),
-                        a[4] + b[4],
-                    ]
-                    del rects[j]
+        for pos in range(n):
+            i = order[pos]
+            end = int(np.searchsorted(x0_sorted, box[i, 2], side="left"))
+            cand = order[pos + 1 : end]  # x0 in [x0_i, x1_i)
+            if len(cand) == 0:
+                continue
+            c = box[cand]
+            hit = cand[(c[:, 1] < box[i, 3]) & (box[i, 1] < c[:, 3]) & (box[i, 0] < c[:, 2])]
+            for j in hit:
+                a, b = root(int(i)), root(int(j))
+                if a != b:
+                    parent[max(a, b)] = min(a, b)
                     merged = True
-                    break
-            if merged:
-                break
-    return [tuple(r) for r in rects]
+        if not merged:
+            return [tuple(r) for r in rects]
+        groups: dict[int, list] = {}
+        for k in range(n):  # ascending: each group keeps its first rectangle's place
+            g = groups.setdefault(root(k), [])
+            g.append(k)
+        rects = [
+            [
+                int(box[g, 0].min()),
+                int(box[g, 1].min()),
+                int(box[g, 2].max()),
+                int(box[g, 3].max()),
+                [cr for k in g for cr in rects[k][4]],
+            ]
+            for g in groups.values()
+        ]
+
+
+def _subdivision(craters: Sequence[Crater], cell: float, crater_cells: int) -> int:
+    """Fine cells per coarse cell of a patch holding ``craters`` (a Python int, any size)."""
+    ratio = cell / fine_cell(craters, cell, crater_cells)
+    return max(1, int(math.ceil(min(ratio, 1e30) - 1e-9)))
 
 
 def _patch_mesh(
@@ -269,8 +345,7 @@ def _patch_mesh(
     """Fine grid over one patch; boundary vertices on the coarse edges, linearly interpolated."""
     ix0, iz0, ix1, iz1, crs = rect
     nz_c, nx_c = heights.shape
-    fine = fine_cell(crs, cell, crater_cells)
-    n = max(1, int(math.ceil(cell / fine - 1e-9)))  # fine cells per coarse cell
+    n = _subdivision(crs, cell, crater_cells)  # fine cells per coarse cell
     nx_f, nz_f = n * (ix1 - ix0) + 1, n * (iz1 - iz0) + 1
     xs = origin[0] + cell * (ix0 + np.arange(nx_f) / n)
     zs = origin[1] + cell * (iz0 + np.arange(nz_f) / n)
@@ -318,6 +393,77 @@ def check_inside(features: Sequence[Ridge | Crater], bounds, tol: float = 1e-9) 
             )
 
 
+def check_feature_heights(
+    features: Sequence[Ridge | Crater], bounds, ground_range: tuple[float, float]
+) -> None:
+    """ValueError when a feature's heights are absurd against the scene's extent.
+
+    With ``E`` the larger side of ``bounds`` and ``[g0, g1]`` the base ground's height range
+    (``ground_range``): a ridge's ``height``, a crater's ``depth`` and ``rim_height`` must be
+    <= E, and an explicit ridge ``y_base`` must keep the frustum within ``[g0 - E, g1 + E]``.
+    (A ridge 1e20 m high would put every ray's origin so high that float32 loses the ground.)
+    """
+    (x0, z0), (x1, z1) = bounds
+    extent = max(x1 - x0, z1 - z0)
+    g0, g1 = ground_range
+    for i, f in enumerate(features):
+        where = f"features[{i}] ({f.kind} at cx={f.cx:g}, cz={f.cz:g})"
+        names = ("height",) if isinstance(f, Ridge) else ("depth", "rim_height")
+        for name in names:
+            h = getattr(f, name)
+            if h > extent:
+                raise ValueError(
+                    f"{where}: {name} {h:g} m is more than the scene's extent ({extent:g} m, "
+                    f"the larger side of its bounds); feature heights must be <= {extent:g} m"
+                )
+        if isinstance(f, Ridge) and f.y_base is not None:
+            lo, hi = g0 - extent, g1 + extent
+            if f.y_base < lo or f.y_base + f.height > hi:
+                raise ValueError(
+                    f"{where}: y_base {f.y_base:g} m puts the ridge at [{f.y_base:g}, "
+                    f"{f.y_base + f.height:g}] m, outside [{lo:g}, {hi:g}] m (the ground's "
+                    f"heights [{g0:g}, {g1:g}] m widened by the scene's extent {extent:g} m)"
+                )
+
+
+def heightfield_size(
+    shape: tuple[int, int],
+    cell: float,
+    origin: tuple[float, float],
+    features: Sequence[Ridge | Crater],
+    crater_cells: int = DEFAULT_CRATER_CELLS,
+    where: str = "scene",
+) -> tuple[int, list[tuple[int, int, int, int, list[Crater]]]]:
+    """Vertices the heightfield scene's mesh will have, from sizes alone (nothing allocated),
+    and its crater patches; ValueError (see :func:`check_vertex_count`) above the cap."""
+    nz, nx = shape
+    craters = [f for f in features if isinstance(f, Crater)]
+    n_ridges = sum(isinstance(f, Ridge) for f in features)
+    rects = _crater_patches(craters, cell, origin, nz, nx)
+    sizes = []
+    for ix0, iz0, ix1, iz1, crs in rects:
+        n = _subdivision(crs, cell, crater_cells)
+        sizes.append(((n * (ix1 - ix0) + 1) * (n * (iz1 - iz0) + 1), n, crs))
+    patch_total = sum(c for c, _, _ in sizes)
+    total = nz * nx + patch_total + 8 * n_ridges
+    detail = f"a {nx} x {nz} grid: {nz * nx:,}"
+    advice = "use a coarser cell"
+    if sizes:
+        count, n, crs = max(sizes, key=lambda t: t[0])
+        small = min(crs, key=lambda cr: cr.radius)
+        k = next(i for i, f in enumerate(features) if f is small)
+        detail += (
+            f"; {len(rects)} crater patch(es): {patch_total:,}, the largest {count:,} with "
+            f"{n:,} fine cells per {cell:g} m cell for features[{k}] (crater radius "
+            f"{small.radius:g} m, fine cell <= radius / crater_cells = {crater_cells})"
+        )
+        advice += ", a smaller crater_cells, larger craters or fewer of them"
+    if n_ridges:
+        detail += f"; {n_ridges} ridge(s): {8 * n_ridges:,}"
+    check_vertex_count(where, total, detail, advice)
+    return total, rects
+
+
 def resolve_ridges(features, ground) -> list:
     """Features with every ridge's ``y_base=None`` replaced by ``ground(cx, cz)``."""
     out = []
@@ -350,12 +496,18 @@ def heightfield_arrays(
     features: Sequence[Ridge | Crater],
     *,
     crater_cells: int = DEFAULT_CRATER_CELLS,
+    where: str = "scene",
 ) -> tuple[np.ndarray, np.ndarray, list]:
     """Build the mesh of a heightfield scene: ground, refined crater patches, ridge frusta.
 
     Returns ``(vertices (N, 3) float64, faces (M, 3) int64, features)`` with ridge ``y_base``
     resolved. Craters are carved into fine patches that replace the coarse cells of a square
     (crater + rim + one cell); ridges are appended as closed frusta.
+
+    Samples that are NaN (nodata, see :func:`check_heights` ``holes``) leave holes: a cell
+    gets triangles only when its four corners are valid, vertices no triangle uses are
+    dropped, and a feature may not touch a hole. The size is checked against
+    :data:`MAX_VERTICES` before anything is allocated.
     """
     nz, nx = heights.shape
     bounds = (
@@ -363,13 +515,19 @@ def heightfield_arrays(
         (origin[0] + cell * (nx - 1), origin[1] + cell * (nz - 1)),
     )
     check_inside(features, bounds)
+    valid = valid_cells(heights)
+    holes = not valid.all()
+    ground = (float(np.nanmin(heights)), float(np.nanmax(heights)))
+    check_feature_heights(features, bounds, ground)
+    _, rects = heightfield_size(heights.shape, cell, origin, features, crater_cells, where)
+    if holes:
+        _check_no_holes_under(features, valid, cell, origin, rects)
     features = resolve_ridges(features, lambda x, z: grid_height(heights, cell, origin, x, z))
     craters = [f for f in features if isinstance(f, Crater)]
-    rects = _crater_patches(craters, cell, origin, nz, nx)
-    keep = np.ones((nz - 1, nx - 1), bool)
+    keep = valid.copy()
     for ix0, iz0, ix1, iz1, _ in rects:
         keep[iz0:iz1, ix0:ix1] = False
-    vs = [grid_vertices(heights, cell, origin)]
+    vs = [grid_vertices(np.nan_to_num(heights) if holes else heights, cell, origin)]
     fs = [grid_faces(nz, nx, keep)]
     n = len(vs[0])
     for rect in rects:
@@ -378,7 +536,37 @@ def heightfield_arrays(
         fs.append(f + n)
         n += len(v)
     v, f = append_ridges(np.concatenate(vs), np.concatenate(fs), features)
+    if holes:  # drop the vertices of nodata samples (unused), so bounds and top ignore them
+        used = np.zeros(len(v), bool)
+        used[f.ravel()] = True
+        remap = np.cumsum(used) - 1
+        v, f = v[used], remap[f]
     return v, f, features
+
+
+def _check_no_holes_under(features, valid: np.ndarray, cell: float, origin, rects) -> None:
+    """ValueError naming the first feature whose footprint (or crater patch) touches a nodata
+    cell."""
+    for ix0, iz0, ix1, iz1, crs in rects:
+        if not valid[iz0:iz1, ix0:ix1].all():
+            k = next(i for i, f in enumerate(features) if f is crs[0])
+            raise ValueError(
+                f"features[{k}] (crater at cx={crs[0].cx:g}, cz={crs[0].cz:g}): its refined "
+                "patch (crater, rim and one cell around) touches nodata samples of the terrain "
+                "(holes); move it onto valid ground"
+            )
+    nz1, nx1 = valid.shape
+    for i, ft in enumerate(features):
+        a = ft.footprint_aabb()
+        ix0 = max(int(math.floor((a[0] - origin[0]) / cell)), 0)
+        iz0 = max(int(math.floor((a[1] - origin[1]) / cell)), 0)
+        ix1 = min(int(math.ceil((a[2] - origin[0]) / cell)), nx1)
+        iz1 = min(int(math.ceil((a[3] - origin[1]) / cell)), nz1)
+        if not valid[iz0:iz1, ix0:ix1].all():
+            raise ValueError(
+                f"features[{i}] ({ft.kind} at cx={ft.cx:g}, cz={ft.cz:g}): its footprint "
+                "touches nodata samples of the terrain (holes); move it onto valid ground"
+            )
 
 
 # ----------------------------------------------------------------------------- numpy ray
