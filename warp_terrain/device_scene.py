@@ -90,7 +90,7 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     depth = top - y_min + 1.0
 
     params = []
-    for k, f in enumerate(scene.features):
+    for k, f in enumerate(scene.local_features):
         p = FeatureParams()
         p.cx, p.cz = float(f.cx), float(f.cz)
         if isinstance(f, Ridge):
@@ -110,7 +110,7 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
             p.radius = float(f.radius)
         params.append(p)
     features = wp.array(params, dtype=FeatureParams, device=dev)
-    boxes = np.array([f.footprint_aabb() for f in scene.features], np.float64).reshape(-1, 4)
+    boxes = np.array([f.footprint_aabb() for f in scene.local_features], np.float64).reshape(-1, 4)
     feature_grid = build_feature_grid(boxes, dev)
     wp.synchronize_device(dev)
     return DeviceScene(
