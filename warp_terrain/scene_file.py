@@ -1,8 +1,10 @@
 """TOML scene files: load, validate, save (format: ``docs/scene_format.md``).
 
-A scene file has a ``[terrain]`` table (the base ground: ``flat``, ``noise``, ``heightmap`` or
-``mesh``) and a ``[[feature]]`` array whose order is the governing order (SPEC §7). Bundled
-scenes live in ``warp_terrain.scenes`` and are loaded by name.
+A scene file has a ``[terrain]`` table (the base ground: ``flat``, ``noise``, ``heightmap``,
+``mesh`` or ``dem``) and a ``[[feature]]`` array whose order is the governing order (SPEC §7).
+Bundled scenes live in ``warp_terrain.scenes`` and are loaded by name. :func:`load_scene` also
+reads a mesh file, a DEM raster or a heightmap array directly (by suffix), as the one-base
+scene file it stands for.
 """
 
 from __future__ import annotations
@@ -26,14 +28,20 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-TOP_KEYS = {"name", "description", "crater_cells", "terrain", "feature"}
+TOP_KEYS = {"name", "description", "crater_cells", "local_origin", "terrain", "feature"}
 TERRAIN_KEYS = {
     "flat": ({"kind", "size", "cell"}, {"origin", "height"}),
     "noise": ({"kind", "size", "cell", "amplitude", "wavelength", "seed"}, {"origin", "height"}),
-    "heightmap": ({"kind", "path", "cell"}, {"origin", "key"}),
+    "heightmap": ({"kind", "path", "cell"}, {"origin", "key", "holes"}),
     "mesh": ({"kind", "path"}, {"up", "resample"}),
+    "dem": ({"kind", "path"}, {"cell", "resampling", "band"}),
 }
-MAX_GRID_VERTICES = 40_000_000
+#: File suffixes :func:`load_scene` reads as a DEM raster (through rasterio) / a heightmap.
+RASTER_SUFFIXES = (".tif", ".tiff", ".asc", ".img", ".vrt")
+ARRAY_SUFFIXES = (".npy", ".npz")
+#: trimesh formats that are not triangle meshes (archives, point clouds, 2-D drawings).
+_NOT_MESH_FORMATS = {"bz2", "zip", "tar.gz", "tar.bz2", "xyz", "dxf", "stl_ascii"}
+GEO_EXTRA = 'pip install "warp-terrain[geo]"'
 
 
 # ----------------------------------------------------------------------------- lookup
@@ -125,11 +133,20 @@ def _grid_shape(where: str, size: tuple[float, float], cell: float) -> tuple[int
                 f"{where}.size: {axis} size {s:g} m is not a multiple of cell {cell:g}"
             )
         n.append(round(k) + 1)
-    if n[0] * n[1] > MAX_GRID_VERTICES:
-        raise ValueError(
-            f"{where}: a {n[0]} x {n[1]} grid is too large (> {MAX_GRID_VERTICES} vertices)"
-        )
+    _check_grid(where, n[1], n[0], "use a coarser cell or a smaller size")
     return n[1], n[0]  # (nz, nx)
+
+
+def _check_grid(where: str, nz: int, nx: int, advice: str) -> None:
+    """The vertex cap on a base grid, from its shape alone (before it is allocated)."""
+    terrain.check_vertex_count(where, nz * nx, f"a {nx} x {nz} grid", advice)
+
+
+def mesh_suffixes() -> list[str]:
+    """Suffixes of the triangle-mesh formats this trimesh reads (``.obj``, ``.ply`` ...)."""
+    import trimesh
+
+    return sorted("." + f for f in trimesh.available_formats() if f not in _NOT_MESH_FORMATS)
 
 
 # ----------------------------------------------------------------------------- load
@@ -142,16 +159,75 @@ def parse_toml(text: str, source: str = "<string>") -> dict:
         raise ValueError(f"{source}: malformed TOML: {e}") from None
 
 
-def load_scene(path_or_name: str | os.PathLike):
-    """A :class:`Scene` from a TOML scene file path or a bundled scene name."""
+def load_scene(path_or_name: str | os.PathLike, **options: Any):
+    """A :class:`Scene` from a file or a bundled scene name, chosen by suffix (see
+    :meth:`Scene.load`): ``.toml`` scene files, mesh files, DEM rasters, heightmap arrays."""
     path = resolve(path_or_name)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as e:
-        raise ValueError(f"{path}: not UTF-8 text: {e}") from None
+    suffix = path.suffix.lower()
+    if suffix == ".toml":
+        if options:
+            raise TypeError(
+                f"{path.name}: keyword options {sorted(options)} are for mesh, raster and "
+                "array files; a .toml scene file holds its own"
+            )
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as e:
+            raise ValueError(f"{path}: not UTF-8 text: {e}") from None
+        return scene_from_dict(
+            parse_toml(text, str(path)), base_dir=path.parent, default_name=path.stem
+        )
+    if suffix in RASTER_SUFFIXES:
+        kind = "dem"
+    elif suffix in ARRAY_SUFFIXES:
+        kind = "heightmap"
+    elif suffix in mesh_suffixes():
+        kind = "mesh"
+    else:
+        raise ValueError(
+            f"{str(path)!r}: unknown scene file type {suffix or '(no suffix)'!r}; Scene.load "
+            f"reads .toml scene files, meshes ({' '.join(mesh_suffixes())}), DEM rasters "
+            f"({' '.join(RASTER_SUFFIXES)}) and heightmaps ({' '.join(ARRAY_SUFFIXES)})"
+        )
     return scene_from_dict(
-        parse_toml(text, str(path)), base_dir=path.parent, default_name=path.stem
+        file_document(path, kind, options), base_dir=path.parent, default_name=path.stem
     )
+
+
+def file_document(path: Path, kind: str, options: dict[str, Any]) -> dict:
+    """The scene document a mesh/raster/array file loaded with ``options`` stands for: the
+    top-level keys (``name``, ``crater_cells``, ``local_origin``, ``features`` as Ridge/Crater
+    objects or tables) and a ``[terrain]`` table of ``kind`` with the rest."""
+    doc: dict[str, Any] = {}
+    table: dict[str, Any] = {"kind": kind, "path": path.name}
+    for key, value in options.items():
+        if key == "features":
+            doc["feature"] = [_feature_table(i, f) for i, f in enumerate(value)]
+        elif key in TOP_KEYS - {"terrain", "feature"}:
+            doc[key] = (
+                list(value) if key == "local_origin" and not isinstance(value, str) else value
+            )
+        elif key in ("kind", "path"):
+            raise TypeError(f"Scene.load: {key!r} is given by the file itself")
+        else:
+            required, optional = TERRAIN_KEYS[kind]
+            if key not in required | optional:
+                raise TypeError(
+                    f"Scene.load: unknown option {key!r} for a {kind} file; options: "
+                    f"{sorted((required | optional) - {'kind', 'path'})} and "
+                    "name, crater_cells, local_origin, features"
+                )
+            table[key] = list(value) if isinstance(value, tuple) else value
+    doc["terrain"] = table
+    return doc
+
+
+def _feature_table(i: int, f: Any) -> dict:
+    if isinstance(f, (Ridge, Crater)):
+        return {k: v for k, v in f.to_dict().items() if v is not None}
+    if isinstance(f, dict):
+        return f
+    raise TypeError(f"features[{i}] must be a Ridge, a Crater or a table, got {type(f).__name__}")
 
 
 def parse_features(items: Any) -> list:
@@ -186,9 +262,12 @@ def _load_array(where: str, path: Path, key: str | None) -> np.ndarray:
     if not path.is_file():
         raise FileNotFoundError(f"{where}.path: heightmap file not found: {str(path)!r}")
     try:
-        data = np.load(path, allow_pickle=False)
+        data = np.load(path, allow_pickle=False, mmap_mode="r")  # .npy: nothing read yet
     except Exception as e:  # numpy raises several kinds for bad files
         raise ValueError(f"{where}.path: cannot read {str(path)!r} as .npy/.npz: {e}") from None
+    if isinstance(data, np.ndarray):
+        _check_array_size(where, path.name, data.shape)
+        return np.array(data)
     if isinstance(data, np.lib.npyio.NpzFile):
         with data:
             names = list(data.keys())
@@ -203,14 +282,36 @@ def _load_array(where: str, path: Path, key: str | None) -> np.ndarray:
                     )
             if key not in names:
                 raise ValueError(f"{where}.key: {key!r} not in {path.name} (holds {names})")
+            _check_array_size(where, f"{path.name}[{key!r}]", _npz_shape(data, key))
             return data[key]
     if key is not None:
         raise ValueError(f"{where}.key: only for .npz files, {path.name} is a single array")
     return data
 
 
-def load_mesh_file(where: str, path: Path, up: str = "y") -> tuple[np.ndarray, np.ndarray]:
-    """(vertices float64 (N, 3) Y up, faces int64 (M, 3)) of a file trimesh reads."""
+def _npz_shape(data: Any, key: str) -> tuple[int, ...] | None:
+    """The shape of array ``key`` of an open .npz from its header (nothing read), or None."""
+    try:
+        with data.zip.open(key + ".npy") as f:
+            version = np.lib.format.read_magic(f)
+            read = {(1, 0): np.lib.format.read_array_header_1_0}.get(
+                version, np.lib.format.read_array_header_2_0
+            )
+            return tuple(read(f)[0])
+    except Exception:  # an odd member: numpy's own load reports it
+        return None
+
+
+def _check_array_size(where: str, name: str, shape: tuple[int, ...] | None) -> None:
+    if shape is not None and len(shape) == 2:
+        _check_grid(
+            f"{where}.path {name}", shape[0], shape[1],
+            "downsample the array (e.g. heights[::2, ::2] with twice the cell)",
+        )  # fmt: skip
+
+
+def load_mesh_file(where: str, path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices float64 (N, 3) as stored, faces int64 (M, 3)) of a file trimesh reads."""
     import trimesh
 
     if not path.is_file():
@@ -219,12 +320,58 @@ def load_mesh_file(where: str, path: Path, up: str = "y") -> tuple[np.ndarray, n
         mesh = trimesh.load(str(path), force="mesh", process=False)
     except Exception as e:  # trimesh raises many kinds for bad files
         raise ValueError(f"{where}.path: cannot read {str(path)!r} as a mesh: {e}") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise ValueError(f"{where}.path: {str(path)!r} holds no triangles")
-    v = np.asarray(mesh.vertices, np.float64)
-    if up == "z":  # Z-up right-handed -> Y-up right-handed: (x, y, z) -> (x, z, -y)
-        v = np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1)
-    return v, np.asarray(mesh.faces, np.int64)
+    return trimesh_arrays(f"{where}.path {str(path)!r}", mesh)
+
+
+def trimesh_arrays(where: str, mesh: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices float64 (N, 3), faces int64 (M, 3)) of a ``trimesh.Trimesh`` or of a
+    ``trimesh.Scene``'s geometry joined into one mesh."""
+    import trimesh
+
+    if isinstance(mesh, trimesh.Scene):
+        mesh = mesh.to_geometry() if hasattr(mesh, "to_geometry") else mesh.dump(concatenate=True)
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise TypeError(f"{where}: expected a trimesh.Trimesh, got {type(mesh).__name__}")
+    if len(mesh.faces) == 0:
+        raise ValueError(f"{where}: holds no triangles")
+    return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)
+
+
+def check_up(up: Any) -> str:
+    """``up`` if it is "y" or "z", else ValueError."""
+    if up not in ("y", "z"):
+        raise ValueError(f'terrain.up must be "y" or "z", got {up!r}')
+    return up
+
+
+def y_up(vertices: np.ndarray, up: str) -> np.ndarray:
+    """Vertices of a mesh whose up axis is ``up`` ("y" or "z") in the Y-up frame: a Z-up
+    right-handed ``(x, y, z)`` becomes ``(x, z, -y)`` (still right-handed)."""
+    v = vertices
+    return np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1) if up == "z" else v
+
+
+def mesh_base_scene(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    features,
+    *,
+    up: str = "y",
+    resample: float | None = None,
+    name: str = "mesh",
+    crater_cells: int = terrain.DEFAULT_CRATER_CELLS,
+    local_origin: Any = "auto",
+):
+    """A scene on a mesh base (what ``kind = "mesh"`` and ``Scene.from_trimesh`` build):
+    ``up`` mapped, then resampled to a heightfield (``resample`` = cell [m]) or used as given
+    with ridges appended."""
+    from .scene import Scene
+
+    v = y_up(np.asarray(vertices, np.float64), check_up(up))
+    if resample is not None:
+        cell = _positive("terrain.resample", resample)
+        return _resampled(v, faces, cell, features, name, crater_cells, local_origin)
+    return Scene.from_mesh(v, faces, features, name=name, local_origin=local_origin)
 
 
 def scene_from_dict(doc: dict, base_dir: Path | str = ".", default_name: str = "scene"):
@@ -242,7 +389,9 @@ def scene_from_dict(doc: dict, base_dir: Path | str = ".", default_name: str = "
     if "description" in doc:
         _str("description", doc["description"])
     crater_cells = _int("crater_cells", doc.get("crater_cells", terrain.DEFAULT_CRATER_CELLS), 1)
+    local_origin = _origin("local_origin", doc.get("local_origin", "auto"))
     features = parse_features(doc.get("feature", []))
+    common = dict(name=name, crater_cells=crater_cells, local_origin=local_origin)
 
     t = doc["terrain"]
     if not isinstance(t, dict):
@@ -255,6 +404,7 @@ def scene_from_dict(doc: dict, base_dir: Path | str = ".", default_name: str = "
     _keys(where, t, required, optional)
     spec = dict(t)
     origin = _pair("terrain.origin", t.get("origin", [0.0, 0.0]))
+    georef = None
 
     if kind in ("flat", "noise"):
         size = _pair("terrain.size", t["size"], positive=True)
@@ -276,60 +426,167 @@ def scene_from_dict(doc: dict, base_dir: Path | str = ".", default_name: str = "
                 seed=_int("terrain.seed", t["seed"]),
                 height=height,
             )
-        scene = Scene.from_heightmap(
-            heights, cell, origin, features, name=name, crater_cells=crater_cells
-        )
+        scene = Scene.from_heightmap(heights, cell, origin, features, **common)
     elif kind == "heightmap":
         cell = _positive("terrain.cell", t["cell"])
         path = (base_dir / _str("terrain.path", t["path"])).resolve()
         key = _str("terrain.key", t["key"]) if "key" in t else None
+        holes = t.get("holes", False)
+        if not isinstance(holes, bool):
+            raise TypeError(f"terrain.holes must be true or false, got {holes!r}")
         arr = _load_array("terrain", path, key)
         try:
-            heights = terrain.check_heights(arr, f"terrain.path {path.name}")
+            heights = terrain.check_heights(arr, f"terrain.path {path.name}", holes=holes)
         except (TypeError, ValueError) as e:
             raise type(e)(str(e)) from None
         spec["path"] = str(path)
-        scene = Scene.from_heightmap(
-            heights, cell, origin, features, name=name, crater_cells=crater_cells
-        )
-    else:  # mesh
-        up = _str("terrain.up", t.get("up", "y"))
-        if up not in ("y", "z"):
-            raise ValueError(f'terrain.up must be "y" or "z", got {up!r}')
+        scene = Scene.from_heightmap(heights, cell, origin, features, holes=holes, **common)
+    elif kind == "mesh":
+        up = check_up(_str("terrain.up", t.get("up", "y")))
         path = (base_dir / _str("terrain.path", t["path"])).resolve()
         spec["path"] = str(path)
-        v, f = load_mesh_file("terrain", path, up)
-        if "resample" in t:
-            cell = _positive("terrain.resample", t["resample"])
-            scene = _resampled(v, f, cell, features, name, crater_cells)
-        else:
-            scene = Scene.from_mesh(v, f, features, name=name)
+        v, f = load_mesh_file("terrain", path)
+        resample = _positive("terrain.resample", t["resample"]) if "resample" in t else None
+        scene = mesh_base_scene(v, f, features, up=up, resample=resample, **common)
+    else:  # dem
+        path = (base_dir / _str("terrain.path", t["path"])).resolve()
+        spec["path"] = str(path)
+        cell = _positive("terrain.cell", t["cell"]) if "cell" in t else None
+        resampling = _str("terrain.resampling", t.get("resampling", "bilinear"))
+        band = _int("terrain.band", t.get("band", 1), 1)
+        heights, cell, origin, georef = read_dem("terrain", path, cell, resampling, band)
+        scene = Scene.from_heightmap(heights, cell, origin, features, holes=True, **common)
     scene.terrain = spec
     scene.crater_cells = crater_cells
+    if georef is not None:
+        scene.crs, scene.transform = georef
     return scene
 
 
-def _resampled(v, f, cell, features, name, crater_cells):
-    """A heightfield scene sampled from a mesh by vertical rays on a ``cell`` grid."""
-    from .scene import Scene
+def _origin(where: str, v: Any) -> Any:
+    """``local_origin``: "auto" or [x0, y0, z0] (checked again by Scene)."""
+    if v == "auto":
+        return v
+    if not isinstance(v, list) or len(v) != 3:
+        raise TypeError(
+            f'{where} must be "auto" or a list of three numbers [x0, y0, z0], got {v!r}'
+        )
+    return [_num(f"{where}[{i}]", c) for i, c in enumerate(v)]
 
-    base = Scene(v, f, name=name)  # validates the mesh
-    (x0, z0), (x1, z1) = base.bounds
+
+def _resampled(v, f, cell, features, name, crater_cells, local_origin="auto"):
+    """A heightfield scene sampled from a (world, float64) mesh by vertical rays on a ``cell``
+    grid."""
+    from .scene import Scene, validate_mesh
+
+    v, f = validate_mesh(v, f)
+    (x0, z0), (x1, z1) = v[:, [0, 2]].min(axis=0), v[:, [0, 2]].max(axis=0)
     nx, nz = int((x1 - x0) / cell + 1e-9) + 1, int((z1 - z0) / cell + 1e-9) + 1
     if nx < 2 or nz < 2:
         raise ValueError(f"terrain.resample: cell {cell:g} m is larger than the mesh")
-    if nx * nz > MAX_GRID_VERTICES:
-        raise ValueError(f"terrain.resample: a {nx} x {nz} grid is too large")
+    _check_grid("terrain.resample", nz, nx, "use a larger resample cell")
     xs, zs = x0 + cell * np.arange(nx), z0 + cell * np.arange(nz)
     X, Z = np.meshgrid(xs, zs)
-    H = terrain.raycast_down(base.vertices, base.faces, X, Z)
+    H = terrain.raycast_down(v, f, X, Z)
     miss = np.isnan(H)
     if miss.any():
         raise ValueError(
             f"terrain.resample: the mesh does not cover its bounding rectangle "
             f"({int(miss.sum())} of {miss.size} grid points miss); use it without resample"
         )
-    return Scene.from_heightmap(H, cell, (x0, z0), features, name=name, crater_cells=crater_cells)
+    return Scene.from_heightmap(
+        H, cell, (float(x0), float(z0)), features, name=name, crater_cells=crater_cells,
+        local_origin=local_origin,
+    )  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- DEM rasters
+
+
+def read_dem(
+    where: str,
+    path: Path,
+    cell: float | None = None,
+    resampling: str = "bilinear",
+    band: int = 1,
+) -> tuple[np.ndarray, float, tuple[float, float], tuple[str | None, tuple]]:
+    """A DEM raster (GeoTIFF, ASCII grid, ... anything GDAL reads) as a heightfield, via rasterio.
+
+    Each pixel's value is the height at its centre. World ``x`` = easting, ``z`` = -northing
+    (right-handed, Y up), so ``heights[iz, ix]`` is row ``iz`` of a north-up raster.
+
+    Args:
+        cell: resample to square cells of this size [the CRS's unit, m] on read (rasterio's
+            ``out_shape``); ``None`` keeps the raster's pixels, which must then be square.
+        resampling: a ``rasterio.enums.Resampling`` name ("bilinear", "cubic", "average"...).
+        band: the 1-based band holding the heights.
+
+    Returns:
+        ``(heights (nz, nx) float64, NaN at nodata; cell [m]; (x, z) of heights[0, 0] [m];
+        (crs string or None, affine (a, b, c, d, e, f) of the raster as read))``.
+    """
+    try:
+        import rasterio
+        from rasterio.enums import Resampling
+    except ImportError:
+        raise ImportError(
+            f"{where}: reading DEM rasters needs rasterio, an optional extra: {GEO_EXTRA}"
+        ) from None
+    if not path.is_file():
+        raise FileNotFoundError(f"{where}.path: raster file not found: {str(path)!r}")
+    try:
+        method = Resampling[resampling]
+    except KeyError:
+        names = ", ".join(m.name for m in Resampling)
+        raise ValueError(f"{where}.resampling must be one of {names}; got {resampling!r}") from None
+    try:
+        src = rasterio.open(path)
+    except Exception as e:  # rasterio raises RasterioIOError and others for bad files
+        raise ValueError(f"{where}.path: cannot read {str(path)!r} as a raster: {e}") from None
+    with src:
+        if band > src.count:
+            raise ValueError(f"{where}.band {band}: {path.name} has {src.count} band(s)")
+        crs = src.crs.to_string() if src.crs else None
+        if src.crs is not None and src.crs.is_geographic:
+            raise ValueError(
+                f"{where}.path: {path.name} is in a geographic CRS ({crs}, degrees); reproject "
+                "it to a projected CRS in metres first (e.g. gdalwarp -t_srs EPSG:326NN for "
+                "UTM zone NN)"
+            )
+        t = src.transform
+        if t.b != 0 or t.d != 0:
+            raise ValueError(
+                f"{where}.path: {path.name} has a rotated or sheared transform {tuple(t)[:6]}; "
+                "warp it north-up first (gdalwarp)"
+            )
+        px, py = abs(t.a), abs(t.e)
+        if cell is None:
+            if not math.isclose(px, py, rel_tol=1e-9):
+                raise ValueError(
+                    f"{where}: {path.name} has non-square pixels {px:g} x {py:g}; give cell "
+                    "= a square cell size to resample to"
+                )
+            cell, shape = px, (src.height, src.width)
+        else:
+            shape = (
+                max(2, round(src.height * py / cell)),
+                max(2, round(src.width * px / cell)),
+            )
+        _check_grid(f"{where}.path {path.name}", shape[0], shape[1], "pass a larger cell")
+        data = src.read(band, out_shape=shape, resampling=method, masked=True)
+        # the transform of the raster as read (pixels scaled by the resampling)
+        t = t * t.scale(src.width / shape[1], src.height / shape[0])
+    heights = np.asarray(np.ma.filled(data.astype(np.float64), np.nan))
+    heights[~np.isfinite(heights)] = np.nan
+    # pixel centres: easting c + (col + 0.5) a, northing f + (row + 0.5) e; z = -northing
+    if t.a < 0:
+        heights = heights[:, ::-1]
+    if t.e > 0:
+        heights = heights[::-1, :]
+    nz, nx = heights.shape
+    west = t.c + (0.5 * t.a if t.a > 0 else (nx - 0.5) * t.a)
+    north = t.f + (0.5 * t.e if t.e < 0 else (nz - 0.5) * t.e)
+    return heights, float(cell), (float(west), float(-north)), (crs, tuple(t)[:6])
 
 
 # ----------------------------------------------------------------------------- save
@@ -368,14 +625,23 @@ def scene_to_toml(scene, path: str | os.PathLike | None = None) -> str:
             t["path"] = Path(os.path.relpath(t["path"], here)).as_posix()
         except ValueError:  # another drive
             pass
-    head = {"name": scene.name}
+    head: dict[str, Any] = {"name": scene.name}
     if scene.crater_cells != terrain.DEFAULT_CRATER_CELLS:
         head["crater_cells"] = scene.crater_cells
+    if tuple(scene.local_origin) != _auto_origin(scene):
+        head["local_origin"] = [float(c) for c in scene.local_origin]
     parts = [_table(head), "\n[terrain]\n", _table(t)]
     for f in scene.features:
         d = f.to_dict()
         parts += ["\n[[feature]]\n", _table(d)]
     return "".join(parts)
+
+
+def _auto_origin(scene) -> tuple[float, float, float]:
+    """The origin ``local_origin = "auto"`` would pick for ``scene``'s mesh."""
+    from .scene import resolve_origin
+
+    return resolve_origin("auto", scene.world_vertices())
 
 
 def save_scene(scene, path: str | os.PathLike) -> None:
@@ -391,4 +657,6 @@ def save_scene(scene, path: str | os.PathLike) -> None:
             "cell": float(cell),
             "origin": [float(origin[0]), float(origin[1])],
         }
+        if np.isnan(heights).any():
+            scene.terrain["holes"] = True
     path.write_text(scene_to_toml(scene, path), encoding="utf-8")
