@@ -574,19 +574,21 @@ def read_dem(
             )
         _check_grid(f"{where}.path {path.name}", shape[0], shape[1], "pass a larger cell")
         data = src.read(band, out_shape=shape, resampling=method, masked=True)
-        # the transform of the raster as read (pixels scaled by the resampling)
-        t = t * t.scale(src.width / shape[1], src.height / shape[0])
+        # the transform of the raster as read: pixels scaled by the resampling (b = d = 0)
+        a, c = t.a * src.width / shape[1], t.c
+        e, f = t.e * src.height / shape[0], t.f
     heights = np.asarray(np.ma.filled(data.astype(np.float64), np.nan))
     heights[~np.isfinite(heights)] = np.nan
     # pixel centres: easting c + (col + 0.5) a, northing f + (row + 0.5) e; z = -northing
-    if t.a < 0:
+    if a < 0:
         heights = heights[:, ::-1]
-    if t.e > 0:
+    if e > 0:
         heights = heights[::-1, :]
     nz, nx = heights.shape
-    west = t.c + (0.5 * t.a if t.a > 0 else (nx - 0.5) * t.a)
-    north = t.f + (0.5 * t.e if t.e < 0 else (nz - 0.5) * t.e)
-    return heights, float(cell), (float(west), float(-north)), (crs, tuple(t)[:6])
+    west = c + (0.5 * a if a > 0 else (nx - 0.5) * a)
+    north = f + (0.5 * e if e < 0 else (nz - 0.5) * e)
+    transform = (float(a), 0.0, float(c), 0.0, float(e), float(f))
+    return heights, float(cell), (float(west), float(-north)), (crs, transform)
 
 
 # ----------------------------------------------------------------------------- save
