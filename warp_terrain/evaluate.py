@@ -496,7 +496,8 @@ class Evaluator:
 
     def _fleet_arrays(self, fleet: Fleet, start: int, stop: int, device) -> dict[str, wp.array]:
         """Arrays of vehicles [start, stop) on ``device``: on the CPU views of the fleet's
-        float32 columns (no copies), elsewhere uploads; the pitch/roll limits in radians."""
+        float32 columns (no copies; cx, cz are the float64 world columns made local float32),
+        elsewhere uploads; the pitch/roll limits in radians."""
         cols = {k: fleet.field(k, start, stop) for k in FLEET_FIELDS}
         # world -> the scene's local float32 frame (#15), in float64
         cols["cx"], cols["cz"] = self.scene.to_local(cols["cx"], cols["cz"])
