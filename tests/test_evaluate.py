@@ -443,8 +443,8 @@ def test_evaluate_device_matches_host(device):
     out = wt.evaluate_device(scene, arrays, previous=wp.array(previous, device=device))
     np.testing.assert_array_equal(out.heights.numpy(), host.heights)
     np.testing.assert_array_equal(out.branch.numpy(), host.branch)
-    with pytest.raises(ValueError, match="float32"):
-        bad = dict(arrays, cx=wp.array(np.zeros(2000), dtype=wp.float64, device=device))
+    with pytest.raises(ValueError, match="'cx' must be a 1-D array of length 2000 or 1"):
+        bad = dict(arrays, cx=wp.array(np.zeros((2000, 2)), dtype=float, device=device))
         wt.evaluate_device(scene, bad)
 
 

@@ -4,19 +4,22 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import warp as wp
 
+from .device_arrays import DEG_TO_RAD, as_float32, device_array, host_array, is_scalar
 from .device_scene import DeviceScene, device_scene, resolve_device
-from .fleet import Fleet
+from .fleet import OPTIONAL as LIMIT_FIELDS
+from .fleet import Fleet, check_rule, numeric_field
 from .kernels import pipeline
 from .kernels.evaluate import FleetArrays, Outputs, evaluate_kernel
 from .ordering import SORT_MIN_COUNT, morton_order
 from .progress import progress_reporter
-from .result import Result
+from .result import Result, provenance
 from .scene import Scene
 from .shards import shard_bounds, worker_pool
 from .tiles import Tile, guided_weights, spatial_tiles
@@ -67,9 +70,16 @@ def fleet_arrays(fleet: dict[str, wp.array]) -> FleetArrays:
     return arrays
 
 
-@dataclass
+@dataclass(repr=False)
 class DeviceResult:
     """Device output arrays of one launch, each of length n (see :class:`Result`)."""
+
+    #: dtype of each array: the kernels' ``Outputs``.
+    DTYPES = {
+        "heights": wp.vec4,
+        **dict.fromkeys(("y", "pitch", "roll"), wp.float32),
+        **dict.fromkeys(("status", "branch", "flags", "feature", "rays"), wp.int32),
+    }
 
     heights: wp.array  # vec4
     y: wp.array
@@ -83,14 +93,29 @@ class DeviceResult:
 
     @classmethod
     def allocate(cls, n: int, device) -> DeviceResult:
-        return cls(
-            heights=wp.empty(n, dtype=wp.vec4, device=device),
-            **{k: wp.empty(n, dtype=float, device=device) for k in ("y", "pitch", "roll")},
-            **{
-                k: wp.empty(n, dtype=int, device=device)
-                for k in ("status", "branch", "flags", "feature", "rays")
-            },
-        )
+        return cls(**{k: wp.empty(n, dtype=t, device=device) for k, t in cls.DTYPES.items()})
+
+    def check(self, n: int, device) -> None:
+        """Raise ``ValueError`` naming the first array that is not (n,) of its dtype on
+        ``device`` (a longer one would be read and written past the fleet's end)."""
+        for k, t in self.DTYPES.items():
+            a = getattr(self, k)
+            if not isinstance(a, wp.array) or a.shape != (n,) or a.dtype != t or a.device != device:
+                got = (
+                    f"shape {a.shape} {wp.types.type_repr(a.dtype)} on {a.device}"
+                    if isinstance(a, wp.array)
+                    else type(a).__name__
+                )
+                raise ValueError(
+                    f"out.{k} must be a ({n},) {wp.types.type_repr(t)} array on {device} "
+                    f"(the fleet's length and device), got {got}"
+                )
+
+    def __len__(self) -> int:
+        return self.y.shape[0]
+
+    def __repr__(self) -> str:
+        return f"DeviceResult({len(self):,} vehicles on {self.y.device})"
 
     def view(self, start: int, stop: int) -> DeviceResult:
         return DeviceResult(**{k: getattr(self, k)[start:stop] for k in OUTPUT_FIELDS})
@@ -250,6 +275,17 @@ class Evaluator:
         self._count_first = self.device.is_cpu
         self._empty_vec4 = wp.empty(0, dtype=wp.vec4, device=self.device)
         self._empty_int = wp.empty(0, dtype=int, device=self.device)
+
+    def provenance(self) -> dict[str, Any]:
+        """Scene, options and device of this evaluator's results (``result.provenance``)."""
+        options = dict(
+            samples=self.samples,
+            tol=self.tol,
+            hull_check=self.hull_grid > 0,
+            hull_grid=self.hull_grid,
+            multipass=self.multipass,
+        )
+        return provenance(self.scene, self.device.alias, options)
 
     def launch(
         self,
@@ -451,6 +487,7 @@ class Evaluator:
         n = len(fleet)
         prev = _previous_heights(previous, n)
         result = Result.empty(n)
+        result.provenance = self.provenance()
         dev = self.device
         chunk = int(chunk_size or DEFAULT_CHUNK["cuda" if dev.is_cuda else "cpu"])
         if chunk < 1:
@@ -489,8 +526,8 @@ class Evaluator:
         """Arrays of vehicles [start, stop) on ``device``: on the CPU views of the fleet's
         float32 columns (no copies), elsewhere uploads; the pitch/roll limits in radians."""
         cols = {k: fleet.field(k, start, stop) for k in FLEET_FIELDS}
-        for k in ("max_pitch", "max_roll"):
-            cols[k] = np.radians(fleet.field(k + "_deg", start, stop)).astype(np.float32)
+        for k in LIMIT_FIELDS:  # the float32 product evaluate_device's kernel makes
+            cols[k.removesuffix("_deg")] = fleet.field(k, start, stop) * DEG_TO_RAD
         return {k: wp.array(v, dtype=float, device=device, copy=False) for k, v in cols.items()}
 
     def _run_cpu(self, fleet: Fleet, prev, result: Result, start: int, stop: int) -> None:
@@ -644,12 +681,17 @@ def evaluate(
         :class:`Result` with numpy arrays in the fleet's order.
     """
     n_workers = _cpu_workers(workers)
+    if isinstance(fleet, Mapping):  # torch / JAX / wp.array columns: NumPy on the host
+        fleet = {k: host_array(v) for k, v in fleet.items()}
+    if previous is not None and not isinstance(previous, Result):
+        previous = host_array(previous)
     fleet = Fleet.from_any(fleet, workers=n_workers)
     if max_pitch_deg is not None or max_roll_deg is not None:
         cols = {k: getattr(fleet, k) for k in FLEET_FIELDS}
         cols["max_pitch_deg"] = fleet.max_pitch_deg if max_pitch_deg is None else max_pitch_deg
         cols["max_roll_deg"] = fleet.max_roll_deg if max_roll_deg is None else max_roll_deg
-        fleet = Fleet.from_any(cols, workers=n_workers)
+        extra, fleet = fleet.extra, Fleet.from_any(cols, workers=n_workers)
+        fleet._set_extra(extra)
     ev = _cached_evaluator(scene, device, samples, tol, hull_check, hull_grid, sort, bvh, multipass)
     return ev.evaluate(
         fleet, previous=previous, chunk_size=chunk_size, workers=workers, progress=progress
@@ -658,7 +700,7 @@ def evaluate(
 
 def evaluate_device(
     scene: Scene,
-    fleet: dict[str, Any],
+    fleet: Mapping[str, Any],
     *,
     previous: Any | None = None,
     out: DeviceResult | None = None,
@@ -673,54 +715,90 @@ def evaluate_device(
     """:func:`evaluate` on device arrays, without host copies of the fleet or the results
     (see :meth:`Evaluator.launch` for the one count the CUDA launch reads back).
 
+    Works as the first Warp call of a process (Warp is initialised here).
+
     Args:
-        fleet: ``cx, cz, heading_deg, length, width, clearance`` and optional ``max_pitch``,
-            ``max_roll`` [rad] — float32 1-D ``wp.array`` or DLPack tensors (torch, JAX) of
-            length V or 1, all on one device (which the call runs on). No value is checked on
-            this path (no host copy is made); use :func:`evaluate` for validated input.
-        previous: optional (V, 4) float32 tensor / (V,) vec4 array of previous heights.
-        out: optional preallocated :class:`DeviceResult` of length V.
+        fleet: ``cx, cz, heading_deg, length, width, clearance`` and optional
+            ``max_pitch_deg, max_roll_deg`` [deg] (SPEC §9; inf = off), the same fields and
+            units as :func:`evaluate`; any other key is an error. Each is a 1-D ``wp.array``
+            or DLPack tensor (torch, JAX, CuPy, NumPy) of length V or 1, all on one device
+            (which the call runs on), or a Python/NumPy number (shared by all vehicles, put on
+            that device). float32 arrays are used in place; other numeric dtypes (float64,
+            integers) are cast to a float32 copy on the device, as the limits are converted to
+            radians. Numbers are checked like :func:`evaluate`'s; array values are not (that
+            would need a host copy): use :func:`evaluate` for validated input.
+        previous: optional (V, 4) float tensor / (V,) vec4 array of previous heights [m].
+        out: optional preallocated :class:`DeviceResult` whose arrays are exactly V long,
+            of :attr:`DeviceResult.DTYPES` and on the fleet's device.
         multipass: the multi-pass launch (``None``: on CUDA); see :class:`Evaluator`.
 
     Returns:
         :class:`DeviceResult` of ``wp.array`` on the fleet's device (``wp.to_torch`` /
         ``wp.to_jax`` or DLPack to hand them back).
     """
-    arrays = {k: _as_warp(k, v) for k, v in fleet.items()}
-    missing = [k for k in FLEET_FIELDS if k not in arrays]
-    if missing:
-        raise ValueError(f"fleet is missing column(s) {missing}")
+    arrays = _device_fleet(fleet)
     dev = arrays["cx"].device
     n = max(a.shape[0] for a in arrays.values())
-    for k, a in arrays.items():
-        if a.ndim != 1 or a.dtype != wp.float32 or a.shape[0] not in (1, n) or a.device != dev:
-            raise ValueError(
-                f"fleet field {k!r} must be a 1-D float32 array of length {n} or 1 on {dev}, "
-                f"got shape {a.shape} {a.dtype} on {a.device}"
-            )
-    for k in ("max_pitch", "max_roll"):
-        if k not in arrays:
-            arrays[k] = wp.array([np.inf], dtype=float, device=dev)
     prev = None
     if previous is not None:
-        prev = previous if isinstance(previous, wp.array) else wp.from_dlpack(previous)
-        if prev.dtype == wp.float32 and prev.ndim == 2 and prev.shape[1] == 4:
-            prev = prev.view(wp.vec4)  # (V, 4) float32 -> (V,) vec4, no copy
-        if prev.dtype != wp.vec4 or prev.shape[0] != n:
-            raise ValueError(f"previous must hold {n} poses, got shape {prev.shape}")
+        prev = device_array("previous", previous)
+        if prev.dtype != wp.vec4:
+            if prev.ndim != 2 or prev.shape[1] != 4:
+                raise ValueError(f"previous must hold {n} poses (V, 4), got shape {prev.shape}")
+            prev = as_float32("previous", prev).view(wp.vec4)  # (V, 4) -> (V,) vec4, no copy
+        if prev.shape[0] != n or prev.device != dev:
+            raise ValueError(
+                f"previous must hold {n} poses on {dev}, got shape {prev.shape} on {prev.device}"
+            )
+    if out is None:
+        out = DeviceResult.allocate(n, dev)
+    else:
+        out.check(n, dev)
     ev = _cached_evaluator(scene, dev, samples, tol, hull_check, hull_grid, sort, bvh, multipass)
-    out = out if out is not None else DeviceResult.allocate(n, dev)
     return ev.launch(arrays, out, prev)
 
 
-def _as_warp(name: str, a: Any) -> wp.array:
-    if isinstance(a, wp.array):
-        return a
-    if hasattr(a, "__dlpack__"):
-        return wp.from_dlpack(a)
-    raise TypeError(
-        f"fleet field {name!r} must be a wp.array or a DLPack tensor, got {type(a).__name__}"
-    )
+#: Fields of a device fleet (:func:`evaluate_device`): those of :func:`evaluate`.
+DEVICE_FLEET_FIELDS = (*FLEET_FIELDS, *LIMIT_FIELDS)
+
+
+def _device_fleet(fleet: Mapping[str, Any]) -> dict[str, wp.array]:
+    """The kernels' fleet arrays (``FLEET_FIELDS`` + ``max_pitch``/``max_roll`` [rad], float32,
+    length V or 1, one device) of a :func:`evaluate_device` fleet."""
+    if not isinstance(fleet, Mapping):
+        raise TypeError(f"fleet must be a dict of device arrays, got {type(fleet).__name__}")
+    unknown = [k for k in fleet if k not in DEVICE_FLEET_FIELDS]
+    if unknown:
+        raise ValueError(
+            f"fleet has unknown field(s) {unknown}; allowed: {list(DEVICE_FLEET_FIELDS)} "
+            "(the limits are in degrees, inf = off)"
+        )
+    missing = [k for k in FLEET_FIELDS if k not in fleet]
+    if missing:
+        raise ValueError(f"fleet is missing field(s) {missing}; required: {list(FLEET_FIELDS)}")
+    given = {k: device_array(f"fleet field {k!r}", v) for k, v in fleet.items() if not is_scalar(v)}
+    if not given:
+        raise ValueError("fleet has no array field: the call runs on the device of its arrays")
+    dev = next(iter(given.values())).device
+    n = max(a.shape[0] for a in given.values())
+    arrays = {}
+    for k, a in given.items():
+        if a.ndim != 1 or a.shape[0] not in (1, n) or a.device != dev:
+            raise ValueError(
+                f"fleet field {k!r} must be a 1-D array of length {n} or 1 on {dev}, "
+                f"got shape {a.shape} on {a.device}"
+            )
+        scale = DEG_TO_RAD if k in LIMIT_FIELDS else 1.0
+        arrays[k] = as_float32(f"fleet field {k!r}", a, scale)
+    for k, v in fleet.items():
+        if k not in given:  # a number: checked, then one float32 on the device
+            a = numeric_field(k, v)
+            check_rule(k, a)
+            arrays[k] = wp.array(a * DEG_TO_RAD if k in LIMIT_FIELDS else a, device=dev)
+    for k in LIMIT_FIELDS:
+        arrays.setdefault(k, wp.array([np.inf], dtype=float, device=dev))
+        arrays[k.removesuffix("_deg")] = arrays.pop(k)
+    return arrays
 
 
 def _cached_evaluator(

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -13,6 +14,11 @@ from .shards import worker_pool
 
 REQUIRED = ("cx", "cz", "heading_deg", "length", "width", "clearance")
 OPTIONAL = ("max_pitch_deg", "max_roll_deg")
+#: Unit of each vehicle field, in tables and files.
+UNITS = {
+    **dict.fromkeys(("cx", "cz", "length", "width", "clearance"), "m"),
+    **dict.fromkeys(("heading_deg", "max_pitch_deg", "max_roll_deg"), "deg"),
+}
 #: Fields this long or longer are checked on worker threads (NumPy releases the GIL).
 PARALLEL_CHECK_MIN = 1 << 17
 
@@ -28,6 +34,8 @@ class Fleet:
         width: hull width [m], > 0.
         clearance: belly height above the track contact plane [m], >= 0.
         max_pitch_deg, max_roll_deg: trafficability limits [deg] (SPEC §9); inf = off.
+        extra: other columns (ids, labels: any dtype, shape (V,) or (1,)), carried through
+            to result tables and files unchanged.
     """
 
     cx: np.ndarray
@@ -38,6 +46,7 @@ class Fleet:
     clearance: np.ndarray
     max_pitch_deg: np.ndarray
     max_roll_deg: np.ndarray
+    extra: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     def __init__(
         self,
@@ -49,6 +58,8 @@ class Fleet:
         clearance: Any,
         max_pitch_deg: Any = math.inf,
         max_roll_deg: Any = math.inf,
+        *,
+        extra: Mapping[str, Any] | None = None,
     ) -> None:
         values = dict(
             cx=cx,
@@ -61,6 +72,7 @@ class Fleet:
             max_roll_deg=max_roll_deg,
         )
         self._set_fields(values, map)
+        self._set_extra(extra or {})
 
     def _set_fields(self, values: dict[str, Any], parallel_map: Callable[..., Iterable]) -> None:
         """Convert and check every field (``parallel_map`` over fields), then set them."""
@@ -79,8 +91,30 @@ class Fleet:
         for name, a in arrays.items():
             object.__setattr__(self, name, a)
 
+    def _set_extra(self, extra: Mapping[str, Any]) -> None:
+        """Check and set the pass-through columns: 1-D, the fleet's length (or 1), and not
+        named like a result column."""
+        from .result import RESULT_UNITS
+
+        n = len(self)
+        columns = {}
+        for name, value in extra.items():
+            a = np.asarray(value)
+            a = a.reshape(1) if a.ndim == 0 else a
+            if a.ndim != 1 or len(a) not in (1, n):
+                raise ValueError(
+                    f"fleet column {name!r} must be 1-D of the fleet's length {n} (or 1), "
+                    f"got shape {a.shape}"
+                )
+            if name in RESULT_UNITS or name in UNITS:
+                raise ValueError(
+                    f"fleet column {name!r} has the name of a result or vehicle column"
+                )
+            columns[str(name)] = a
+        object.__setattr__(self, "extra", columns)
+
     def __len__(self) -> int:
-        return max(len(getattr(self, f.name)) for f in fields(self))
+        return max(len(getattr(self, name)) for name in UNITS)
 
     @classmethod
     def from_any(cls, fleet: Any, workers: int = 1) -> Fleet:
@@ -89,7 +123,13 @@ class Fleet:
         if isinstance(fleet, Fleet):
             return fleet
         if hasattr(fleet, "columns") and hasattr(fleet, "to_numpy"):  # DataFrame
-            fleet = {c: fleet[c].to_numpy() for c in fleet.columns}
+            # an empty (null) limit is off, as result files write it (``Result.to_pandas``)
+            fleet = {
+                c: fleet[c].to_numpy(np.float64, na_value=math.inf)
+                if c in OPTIONAL
+                else fleet[c].to_numpy()
+                for c in fleet.columns
+            }
         if not isinstance(fleet, Mapping):
             raise TypeError(
                 f"fleet must be a Fleet, a dict of columns or a DataFrame, got {type(fleet).__name__}"
@@ -97,15 +137,20 @@ class Fleet:
         missing = [k for k in REQUIRED if k not in fleet]
         if missing:
             raise ValueError(f"fleet is missing column(s) {missing}; required: {list(REQUIRED)}")
-        unknown = sorted(set(fleet) - set(REQUIRED) - set(OPTIONAL))
-        if unknown:
-            raise ValueError(
-                f"fleet has unknown column(s) {unknown}; allowed: {REQUIRED + OPTIONAL}"
-            )
+        extra = {k: v for k, v in fleet.items() if k not in UNITS}
+        for name in extra:  # a misspelt vehicle field would silently be ignored
+            near = difflib.get_close_matches(str(name).lower(), UNITS, n=1, cutoff=0.75)
+            if near:
+                raise ValueError(
+                    f"fleet column {name!r} is not a vehicle field; did you mean {near[0]!r} "
+                    f"[{UNITS[near[0]]}]? (other columns, such as ids or labels, are carried "
+                    f"through; vehicle fields: {list(UNITS)})"
+                )
         values = {k: fleet[k] for k in REQUIRED + OPTIONAL if k in fleet}
-        long = any(np.size(v) >= PARALLEL_CHECK_MIN for v in values.values())
+        long = any(np.size(np.asarray(v)) >= PARALLEL_CHECK_MIN for v in values.values())
         built = cls.__new__(cls)
         built._set_fields(values, worker_pool(workers).map if workers > 1 and long else map)
+        built._set_extra(extra)
         return built
 
     def field(self, name: str, start: int, stop: int) -> np.ndarray:
@@ -114,9 +159,10 @@ class Fleet:
         return a if len(a) == 1 else a[start:stop]
 
     def to_dict(self) -> dict[str, np.ndarray]:
-        """Columns broadcast to the fleet's length."""
+        """Columns broadcast to the fleet's length: the ``extra`` ones, then the vehicle's."""
         n = len(self)
-        return {f.name: np.broadcast_to(getattr(self, f.name), (n,)) for f in fields(self)}
+        cols = {**self.extra, **{name: getattr(self, name) for name in UNITS}}
+        return {k: np.broadcast_to(v, (n,)) for k, v in cols.items()}
 
 
 def corner_points(cx, cz, heading_deg, length, width) -> np.ndarray:

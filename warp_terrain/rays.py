@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from .device_arrays import as_float32, device_array
 from .device_scene import device_scene, resolve_device
 from .kernels.rays import ray_heights_kernel
 from .ordering import SORT_MIN_COUNT, morton_order
@@ -54,19 +55,19 @@ def ray_heights_device(
     """:func:`ray_heights` on device arrays, without host copies.
 
     Args:
-        xz: (Q, 2) float32 ``wp.array``, or any DLPack tensor (torch, JAX) of that shape;
-            the device is the array's own.
+        xz: (Q, 2) ``wp.array``, or any DLPack tensor (torch, JAX, NumPy) of that shape;
+            the device is the array's own. float32 is read in place; another numeric dtype
+            (float64) is cast to a float32 copy on that device. Works as the first Warp call
+            of a process.
         out: optional (Q,) float32 ``wp.array`` on the same device to write into.
 
     Returns:
         (Q,) float32 ``wp.array`` of heights [m] (``out`` if given), NaN on a miss.
     """
-    if not isinstance(xz, wp.array):
-        if not hasattr(xz, "__dlpack__"):
-            raise TypeError(f"xz must be a wp.array or a DLPack tensor, got {type(xz).__name__}")
-        xz = wp.from_dlpack(xz)
-    if xz.ndim != 2 or xz.shape[1] != 2 or xz.dtype != wp.float32:
-        raise ValueError(f"xz must be a (Q, 2) float32 array, got shape {xz.shape} {xz.dtype}")
+    xz = device_array("xz", xz)
+    if xz.ndim != 2 or xz.shape[1] != 2:
+        raise ValueError(f"xz must be a (Q, 2) array, got shape {xz.shape}")
+    xz = as_float32("xz", xz)
     dev = xz.device
     n = xz.shape[0]
     if out is None:

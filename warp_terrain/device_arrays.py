@@ -1,0 +1,84 @@
+"""Arrays handed to the device path (``evaluate_device``, ``ray_heights_device``) and tensors
+handed to the host path: ``wp.array``, or anything with ``__dlpack__`` (torch, JAX, CuPy, NumPy).
+
+* :func:`device_array`: zero-copy ``wp.array`` of a device array (initialising Warp first, so
+  it works as the first call of a process).
+* :func:`as_float32`: that array as float32, cast (and scaled) on its device by one kernel when
+  it holds another numeric dtype — a copy, made only then.
+* :func:`host_array`: a tensor as a NumPy array (zero-copy on the CPU, else one download), for
+  the host path.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any
+
+import numpy as np
+import warp as wp
+
+#: Degrees to radians as the float32 both paths multiply by (``np.radians`` rounds alike).
+DEG_TO_RAD = np.float32(math.pi / 180.0)
+
+
+def is_scalar(value: Any) -> bool:
+    """A Python/NumPy number (or 0-d NumPy array): broadcast as a length-1 column."""
+    return isinstance(value, (numbers.Number, np.generic)) or (
+        isinstance(value, np.ndarray) and value.ndim == 0
+    )
+
+
+def device_array(name: str, value: Any) -> wp.array:
+    """``value`` as a ``wp.array`` without a copy: a ``wp.array`` as is, else through DLPack.
+
+    Raises ``TypeError`` naming ``name`` for anything else.
+    """
+    if isinstance(value, wp.array):
+        return value
+    if hasattr(value, "__dlpack__"):
+        wp.init()  # wp.from_dlpack needs the runtime (no-op once initialised)
+        return wp.from_dlpack(value)
+    raise TypeError(
+        f"{name} must be a wp.array, a DLPack tensor (torch, JAX, NumPy) or a number, "
+        f"got {type(value).__name__}"
+    )
+
+
+def as_float32(name: str, a: wp.array, scale: float = 1.0) -> wp.array:
+    """``a`` (any numeric dtype, any shape) as float32 times ``scale``, on ``a``'s device.
+
+    float32 with ``scale == 1`` is returned as is; anything else is a new array written by
+    ``kernels/convert.py`` (strided input is read in place; nothing goes through the host).
+    """
+    if not (wp.types.type_is_float(a.dtype) or wp.types.type_is_int(a.dtype)):
+        raise ValueError(f"{name} must hold numbers, got dtype {wp.types.type_repr(a.dtype)}")
+    if a.dtype == wp.float32 and scale == 1.0:
+        return a
+    from .kernels.convert import scale_to_float32_kernel
+
+    flat = a if a.ndim == 1 else a.flatten()  # flatten needs a contiguous array
+    out = wp.empty(flat.shape[0], dtype=float, device=a.device)
+    wp.launch(
+        scale_to_float32_kernel,
+        dim=flat.shape[0],
+        inputs=[flat, float(np.float32(scale))],
+        outputs=[out],
+        device=a.device,
+    )
+    return out if a.ndim == 1 else out.reshape(a.shape)
+
+
+def host_array(value: Any) -> Any:
+    """A tensor (``__dlpack__``) or ``wp.array`` as a NumPy array; anything else unchanged.
+
+    CPU tensors are viewed without a copy; device tensors are downloaded once.
+    """
+    if isinstance(value, np.ndarray) or not hasattr(value, "__dlpack__"):
+        return value
+    if isinstance(value, wp.array):
+        return value.numpy()
+    try:
+        return np.from_dlpack(value)
+    except (BufferError, RuntimeError, TypeError, ValueError):
+        return device_array("array", value).numpy()  # on a GPU: one copy to the host
