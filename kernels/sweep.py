@@ -30,7 +30,7 @@ import warp as wp
 from .evaluate import match_vehicle
 from .features import FeatureGrid, FeatureParams
 from .ground import make_ground
-from .tables import STATUS_OK, angle_mod360
+from .tables import STATUS_BELLY_STRIKE, STATUS_OK, STATUS_TOO_STEEP, angle_mod360
 
 wp.set_module_options({"enable_backward": False})
 
@@ -83,6 +83,9 @@ class RouteState:
         distance: path length of accepted steps [m]. blocked: blocked steps.
         steps_taken: steps tried (fewer than ``steps`` once done).
         max_pitch, max_roll: max |pitch|, |roll| over accepted poses (and a legal start) [rad].
+        blocked_belly, blocked_steep, blocked_no_ground: blocked steps by cause (their
+            ``Status``: BELLY_STRIKE, TOO_STEEP, NO_GROUND — a corner off the map or over a
+            hole); they sum to ``blocked``. Zero from ``RouteState()``.
     """
 
     cx: float
@@ -100,6 +103,9 @@ class RouteState:
     steps_taken: int
     max_pitch: float
     max_roll: float
+    blocked_belly: int
+    blocked_steep: int
+    blocked_no_ground: int
 
 
 @wp.func
@@ -291,6 +297,12 @@ def sweep_kernel(
                 # 5. blocked: keep the previous state, optionally turn before the next try
                 blocked = blocked + 1
                 was_blocked = 1
+                if st.status == STATUS_BELLY_STRIKE:
+                    s.blocked_belly = s.blocked_belly + 1
+                elif st.status == STATUS_TOO_STEEP:
+                    s.blocked_steep = s.blocked_steep + 1
+                else:
+                    s.blocked_no_ground = s.blocked_no_ground + 1
                 if p.block_turn > 0.0:
                     heading = angle_mod360(heading + p.block_turn * turn)
                     turned = 1

@@ -20,11 +20,17 @@ from rich.table import Table
 from .evaluate_cli import bench_command, evaluate_command
 from .sweep_cli import sweep_command
 
+# rich_markup_mode=None: help text is plain text, so units such as [m] and [deg] (and
+# typer's own [default: ...]) are printed, not read as rich markup tags.
 app = typer.Typer(
-    help="GPU-parallel batch terrain matching for tracked vehicles.", no_args_is_help=True
+    help="GPU-parallel batch terrain matching for tracked vehicles.",
+    no_args_is_help=True,
+    rich_markup_mode=None,
 )
 scene_app = typer.Typer(
-    help="Scenes: list the bundled ones, show or export one.", no_args_is_help=True
+    help="Scenes: list the bundled ones, show or export one.",
+    no_args_is_help=True,
+    rich_markup_mode=None,
 )
 app.add_typer(scene_app, name="scene")
 app.command("sweep")(sweep_command)
@@ -34,12 +40,56 @@ app.command("bench")(bench_command)
 console = Console()
 
 
+def _version(value: bool) -> None:
+    if value:
+        import warp as wp
+
+        from . import __version__
+
+        typer.echo(f"warp-terrain {__version__} (warp-lang {wp.__version__})")
+        raise typer.Exit()
+
+
 @app.callback()
-def main() -> None:
+def main(
+    verbose: Annotated[
+        bool,
+        typer.Option("--verbose", "-v", help="show Warp's init banner and module-load lines"),
+    ] = False,
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_version, is_eager=True, help="print the version and exit"
+        ),
+    ] = False,
+) -> None:
     """warp_terrain command line."""
+    quiet_warp(verbose)
+
+
+def quiet_warp(verbose: bool = False) -> None:
+    """Initialise Warp; unless ``verbose``, without its banner, module-load lines or the CUDA
+    driver warning of machines without a GPU (a C-level write to stderr, silenced here)."""
+    import os
+    import sys
+
     import warp as wp
 
-    wp.config.log_level = wp.LOG_WARNING  # no init banner or module-load lines
+    wp.config.log_level = wp.LOG_INFO if verbose else wp.LOG_WARNING
+    if verbose:
+        wp.init()
+        return
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            try:
+                wp.init()
+            finally:
+                os.dup2(saved, 2)
+    finally:
+        os.close(saved)
 
 
 def load_or_exit(name_or_path: str):

@@ -37,7 +37,8 @@ def evaluate_command(
         Path | None,
         typer.Argument(
             help="Fleet table (.csv or .parquet) with cx, cz, heading_deg, length, "
-            "width, clearance [, max_pitch_deg, max_roll_deg]."
+            "width, clearance [, max_pitch_deg, max_roll_deg; empty = off]; other columns "
+            "(ids, labels) are copied to the output."
         ),
     ] = None,
     random: Annotated[int | None, typer.Option(help="Evaluate N random vehicles instead.")] = None,
@@ -52,9 +53,7 @@ def evaluate_command(
     ] = Path("results/evaluate.parquet"),
 ) -> None:
     """Fit every vehicle of a fleet to a scene; write one row per vehicle."""
-    import warp as wp
 
-    wp.config.log_level = wp.LOG_WARNING  # no init banner or module-load lines
     import warp_terrain as wt
     from warp_terrain.bench import random_fleet
 
@@ -87,7 +86,7 @@ def evaluate_command(
     if output.suffix.lower() == ".csv":
         result.to_csv(output, fl)
     else:
-        result.to_parquet(output, fl)
+        result.to_parquet(output, fl, seed=seed if random is not None else None)
     counts = result.counts()
     t = Table(
         title=f"{len(result):,} vehicles on {sc.name} in {seconds:.2f} s (first call "
@@ -116,9 +115,7 @@ def bench_command(
     workers: Annotated[int | None, typer.Option(help="CPU threads for evaluate().")] = None,
 ) -> None:
     """Measure rays/s and vehicles/s on this machine (median of repeats, after warm-up)."""
-    import warp as wp
 
-    wp.config.log_level = wp.LOG_WARNING  # no init banner or module-load lines
     from . import bench
     from .cli import load_or_exit
     from .device_scene import resolve_device

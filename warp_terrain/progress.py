@@ -2,19 +2,30 @@
 
 from __future__ import annotations
 
+import sys
 import threading
 
 
+def on_terminal() -> bool:
+    """Both stdout and stderr are terminals (a bar in a log file or pipe is only noise)."""
+    return all(getattr(f, "isatty", lambda: False)() for f in (sys.stdout, sys.stderr))
+
+
 def progress_reporter(progress, total: int, unit: str = "route-step", desc: str = "sweep"):
-    """(tqdm bar or None, thread-safe report(n) callback)."""
+    """(tqdm bar or None, thread-safe report(n) callback).
+
+    ``progress=True`` shows a bar only on a terminal (:func:`on_terminal`); otherwise the bar
+    is left out and nothing is written.
+    """
     lock = threading.Lock()
     done = [0]
     bar = None
     callback = None
     if progress is True:
-        from tqdm.auto import tqdm
+        if on_terminal():
+            from tqdm.auto import tqdm
 
-        bar = tqdm(total=total, unit=unit, unit_scale=True, desc=desc)
+            bar = tqdm(total=total, unit=unit, unit_scale=True, desc=desc)
     elif callable(progress):
         callback = progress
     elif progress not in (False, None):

@@ -143,8 +143,9 @@ def scene_sha256(scene) -> str:
 
 
 def provenance(scene, device, options: Mapping[str, Any], **more: Any) -> dict[str, Any]:
-    """What made a result: scene name and :func:`scene_sha256`, ``options``, device, the
-    warp_terrain and Warp versions, and ``more`` (e.g. ``seed``)."""
+    """What made a result: ``scene`` (name), ``scene_sha256`` (:func:`scene_sha256`),
+    ``options``, ``device``, ``version`` (warp_terrain's), ``warp_version`` and ``more``
+    (e.g. ``seed``)."""
     import warp as wp
 
     from . import __version__
@@ -154,8 +155,8 @@ def provenance(scene, device, options: Mapping[str, Any], **more: Any) -> dict[s
         "scene_sha256": scene_sha256(scene),
         "options": dict(options),
         "device": str(device),
-        "warp_terrain": __version__,
-        "warp": wp.__version__,
+        "version": __version__,
+        "warp_version": wp.__version__,
         **more,
     }
 

@@ -294,29 +294,40 @@ class Trajectory:
     blocked: np.ndarray
 
 
-#: Per-route columns of :class:`SweepResult`, in table order.
 #: Per-step trajectory fields of :class:`Trajectory`.
 TRAJ_FIELDS = ("cx", "cz", "y", "pitch", "roll", "blocked")
 
-RESULT_COLUMNS = (
-    "route_id",
-    "start_cx",
-    "start_cz",
-    "start_heading_deg",
-    "distance",
-    "blocked_steps",
-    "steps_taken",
-    "max_abs_pitch",
-    "max_abs_roll",
-    "final_cx",
-    "final_cz",
-    "final_heading_deg",
-    "final_y",
-    "final_pitch",
-    "final_roll",
-    "last_status",
-    "reached_goal",
-)
+#: Per-route columns of :class:`SweepResult`, in table order, with their units (``None``: an
+#: id, a count, a code or a flag); Parquet files carry them as Arrow field metadata ``unit``.
+RESULT_COLUMNS: dict[str, str | None] = {
+    "route_id": None,
+    "start_cx": "m",
+    "start_cz": "m",
+    "start_heading_deg": "deg",
+    "distance": "m",
+    "blocked_steps": None,
+    "blocked_belly_strike": None,
+    "blocked_too_steep": None,
+    "blocked_no_ground": None,
+    "steps_taken": None,
+    "max_abs_pitch": "rad",
+    "max_abs_roll": "rad",
+    "final_cx": "m",
+    "final_cz": "m",
+    "final_heading_deg": "deg",
+    "final_y": "m",
+    "final_pitch": "rad",
+    "final_roll": "rad",
+    "last_status": None,
+    "reached_goal": None,
+}
+
+#: Blocked-step counters by cause (their :class:`Status`), summing to ``blocked_steps``.
+BLOCKED_BY_CAUSE = {
+    "blocked_belly_strike": Status.BELLY_STRIKE,
+    "blocked_too_steep": Status.TOO_STEEP,
+    "blocked_no_ground": Status.NO_GROUND,
+}
 
 
 @dataclass
@@ -326,8 +337,10 @@ class SweepResult:
     Attributes:
         route_id: (R,) int64. start_cx, start_cz, start_heading_deg: (R,) float32 start pose.
         distance: (R,) float32 path length of accepted steps [m].
-        blocked_steps: (R,) int32 illegal proposals. steps_taken: (R,) int32 steps tried
-            (< steps for routes that reached their goal).
+        blocked_steps: (R,) int32 illegal proposals; by cause (``BLOCKED_BY_CAUSE``):
+            blocked_belly_strike, blocked_too_steep, blocked_no_ground (a corner off the map
+            or over a hole), (R,) int32 each. steps_taken: (R,) int32 steps tried (< steps for
+            routes that reached their goal).
         max_abs_pitch, max_abs_roll: (R,) float32 over accepted poses and a legal start [rad].
         final_cx, final_cz, final_heading_deg: (R,) float32 final state [m, m, deg].
         final_y, final_pitch, final_roll: (R,) float32 pose of the last accepted position
@@ -336,6 +349,8 @@ class SweepResult:
         reached_goal: (R,) bool, the last waypoint was passed.
         trajectory: :class:`Trajectory` or ``None``.
         steps, dt, seed, device: the sweep's settings. seconds: wall time of the stepping [s].
+        provenance: what made it (``result.provenance``: scene name and hash, options, device,
+            version, seed), written into Parquet files.
     """
 
     route_id: np.ndarray
@@ -344,6 +359,9 @@ class SweepResult:
     start_heading_deg: np.ndarray
     distance: np.ndarray
     blocked_steps: np.ndarray
+    blocked_belly_strike: np.ndarray
+    blocked_too_steep: np.ndarray
+    blocked_no_ground: np.ndarray
     steps_taken: np.ndarray
     max_abs_pitch: np.ndarray
     max_abs_roll: np.ndarray
@@ -362,9 +380,34 @@ class SweepResult:
     device: str = ""
     seconds: float = 0.0
     extra: dict = field(default_factory=dict)
+    provenance: dict = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.route_id)
+
+    def __repr__(self) -> str:
+        return (
+            f"SweepResult({len(self):,} routes x {self.steps} steps (dt {self.dt:g} s, seed "
+            f"{self.seed}) on {self.device or '?'}: blocked {100 * self.blocked_fraction:.2f} %, "
+            f"{self.seconds:.2f} s"
+            + (
+                f", trajectory every {self.trajectory.record_every} steps"
+                if self.trajectory
+                else ""
+            )
+            + ")"
+        )
+
+    def blocked_pct_by_cause(self) -> dict[str, float]:
+        """Blocked steps of each cause (``BLOCKED_BY_CAUSE``'s status names) as % of the steps
+        tried."""
+        total = self.route_steps
+        return {
+            status.name: 100.0 * float(getattr(self, k).sum(dtype=np.int64)) / total
+            if total
+            else 0.0
+            for k, status in BLOCKED_BY_CAUSE.items()
+        }
 
     @property
     def route_steps(self) -> int:
@@ -390,36 +433,40 @@ class SweepResult:
         return pd.DataFrame(cols)
 
     def to_parquet(self, path: str | Path) -> None:
-        """Write :meth:`to_pandas` to a Parquet file (settings in the file's metadata)."""
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        """Write :meth:`to_pandas` to a Parquet file: units in the Arrow field metadata
+        (``RESULT_COLUMNS``), :attr:`provenance` and steps, dt, seed in the schema metadata
+        (``warp_terrain.<key>``, JSON)."""
+        from .result import write_parquet
 
-        table = pa.Table.from_pandas(self.to_pandas(), preserve_index=False)
-        meta = dict(table.schema.metadata or {})
-        meta.update(
-            {
-                b"warp_terrain.steps": str(self.steps).encode(),
-                b"warp_terrain.dt": repr(self.dt).encode(),
-                b"warp_terrain.seed": str(self.seed).encode(),
-            }
-        )
-        pq.write_table(table.replace_schema_metadata(meta), str(path))
+        meta = {**self.provenance, "steps": self.steps, "dt": self.dt, "seed": self.seed}
+        write_parquet(self.to_pandas(), path, RESULT_COLUMNS, meta)
 
     def summary(self) -> dict[str, float]:
-        """Headline numbers: routes, route-steps, rate, blocked %, pitch/roll percentiles [deg]."""
+        """Headline numbers, rounded, each key naming its unit: routes, route-steps, stepping
+        seconds, rate, blocked % (all, and by cause: ``blocked_<cause>_pct``), goals %, mean
+        distance [m], pitch/roll percentiles [deg]."""
         out: dict[str, float] = {
             "routes": len(self),
             "route_steps": self.route_steps,
-            "seconds": self.seconds,
-            "route_steps_per_s": self.route_steps / self.seconds if self.seconds > 0 else math.nan,
-            "blocked_pct": 100.0 * self.blocked_fraction,
-            "reached_goal_pct": 100.0 * float(np.mean(self.reached_goal)) if len(self) else 0.0,
-            "mean_distance_m": float(np.mean(self.distance)) if len(self) else 0.0,
+            "seconds": round(self.seconds, 3),
+            "route_steps_per_s": round(self.route_steps / self.seconds)
+            if self.seconds > 0
+            else math.nan,
+            "blocked_pct": round(100.0 * self.blocked_fraction, 2),
+            **{
+                f"blocked_{name.lower()}_pct": round(pct, 2)
+                for name, pct in self.blocked_pct_by_cause().items()
+            },
+            "reached_goal_pct": round(100.0 * float(np.mean(self.reached_goal)), 2)
+            if len(self)
+            else 0.0,
+            "mean_distance_m": round(float(np.mean(self.distance)), 2) if len(self) else 0.0,
         }
         for name, a in (("max_pitch", self.max_abs_pitch), ("max_roll", self.max_abs_roll)):
             deg = np.degrees(a.astype(np.float64))
             for q in (50, 90, 99, 100):
-                out[f"{name}_p{q}_deg"] = float(np.percentile(deg, q)) if len(deg) else math.nan
+                p = round(float(np.percentile(deg, q)), 2) if len(deg) else math.nan
+                out[f"{name}_p{q}_deg"] = p
         return out
 
 
@@ -527,7 +574,7 @@ def sweep(
     if engine == "ray":
         from .distributed import sweep_ray
 
-        return sweep_ray(
+        result = sweep_ray(
             scene,
             routes,
             device=device,
@@ -538,11 +585,14 @@ def sweep(
             max_retries=max_retries,
             **options,
         )
+        return _traced(result, scene, routes, options, engine)
     if address is not None or checkpoint_dir is not None or resume:
         raise ValueError('address, checkpoint_dir and resume need engine="ray"')
     devices = _device_list(device)
     if len(devices) > 1:
-        return _sweep_devices(scene, routes, devices, progress, options)
+        return _traced(
+            _sweep_devices(scene, routes, devices, progress, options), scene, routes, options
+        )
     dev = devices[0]
     chunk = _count(
         "chunk_routes",
@@ -592,10 +642,32 @@ def sweep(
         if bar is not None:
             bar.close()
     seconds = time.perf_counter() - start_time
-    return host.result(routes, plan, seed, dev.alias, seconds)
+    return _traced(host.result(routes, plan, seed, dev.alias, seconds), scene, routes, options)
 
 
 # -- implementation ----------------------------------------------------------------------------
+
+
+def _traced(
+    result: SweepResult, scene: Scene, routes: Routes, options: dict, engine: str = "local"
+) -> SweepResult:
+    """``result`` with its :attr:`~SweepResult.provenance`: scene, options (with the routes'
+    shared settings, or ``"per route"``), device, versions, seed."""
+    from .result import provenance
+
+    shared = {
+        k: float(getattr(routes, k)[0]) if len(getattr(routes, k)) == 1 else "per route"
+        for k in ROUTE_FIELDS
+        if k not in ("cx", "cz", "heading_deg")
+    }
+    opts = {
+        k: v
+        for k, v in options.items()
+        if k not in ("seed", "workers", "max_record_bytes", "chunk_steps", "chunk_routes")
+    }
+    opts.update(engine=engine, routes=len(routes), **shared)
+    result.provenance = provenance(scene, result.device, opts, seed=options["seed"])
+    return result
 
 
 def _shards_per_worker(route_steps: int, n_workers: int) -> int:
@@ -675,6 +747,9 @@ class _HostRoutes:
             start_heading_deg=self.start[:, 2].copy(),
             distance=s["distance"].astype(f32),
             blocked_steps=s["blocked"].astype(np.int32),
+            blocked_belly_strike=s["blocked_belly"].astype(np.int32),
+            blocked_too_steep=s["blocked_steep"].astype(np.int32),
+            blocked_no_ground=s["blocked_no_ground"].astype(np.int32),
             steps_taken=s["steps_taken"].astype(np.int32),
             max_abs_pitch=s["max_pitch"].astype(f32),
             max_abs_roll=s["max_roll"].astype(f32),

@@ -20,6 +20,13 @@ from rich.table import Table
 
 console = Console()
 
+#: Blocked steps by cause: table label -> ``SweepResult.summary()`` key.
+CAUSE_LABELS = {
+    "belly strike": "blocked_belly_strike_pct",
+    "too steep": "blocked_too_steep_pct",
+    "no ground (off the map)": "blocked_no_ground_pct",
+}
+
 
 def sweep_command(
     routes: Annotated[
@@ -169,7 +176,9 @@ def sweep_command(
     t.add_row("route-steps", f"{s['route_steps']:,}")
     t.add_row("stepping \\[s]", f"{result.seconds:.2f}")
     t.add_row("route-steps/s", f"{s['route_steps_per_s']:,.0f}")
-    t.add_row("blocked", f"{s['blocked_pct']:.2f} %")
+    t.add_row("blocked steps", f"{s['blocked_pct']:.2f} %")
+    for label, key in CAUSE_LABELS.items():
+        t.add_row(f"  {label}", f"{s[key]:.2f} %")
     t.add_row("mean distance \\[m]", f"{s['mean_distance_m']:.1f}")
     for name in ("max_pitch", "max_roll"):
         t.add_row(
