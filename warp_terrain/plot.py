@@ -1,14 +1,20 @@
 """Pictures of scenes: a shaded top view of the terrain with the features outlined.
 
+Every picture is a true top view of the right-handed Y-up frame: x to the right, **z down the
+page** (+Y toward the viewer), so headings (from +X toward +Z) turn clockwise on the page.
+:func:`top_view` sets that up on an ``Axes``.
+
 The drawing functions take a matplotlib ``Axes`` so later pictures (sweeps, trajectories) can
 draw the terrain underneath their own layers::
 
-    fig, ax = plt.subplots()
-    draw_terrain(ax, scene)          # shaded heights, axes in metres
+    fig = Figure(); FigureCanvasAgg(fig); ax = fig.add_subplot()
+    draw_terrain(ax, scene)          # shaded heights, axes in metres, z down the page
     draw_features(ax, scene.features)
     ax.plot(route_x, route_z)
 
-matplotlib is imported only inside the functions; files are drawn with the Agg canvas.
+Heights come from the project's own vertical rays (:func:`warp_terrain.ray_heights`), shading
+from matplotlib's ``LightSource``. matplotlib is imported only inside the functions; files are
+drawn with the Agg canvas (no pyplot).
 """
 
 from __future__ import annotations
@@ -20,17 +26,19 @@ from collections.abc import Sequence
 import numpy as np
 
 from .features import Crater, Ridge
-from .terrain import DownRays
 
 
 def sample_heights(
-    scene, *, resolution: int = 800, bounds=None
+    scene, *, resolution: int = 800, bounds=None, device: str | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Heights on a regular grid by numpy vertical rays (highest surface, NaN off the mesh).
+    """Heights on a regular grid by the project's vertical rays (highest surface, NaN off the
+    mesh), on ``device`` (default: CUDA if present, else CPU).
 
     Returns ``(xs (nx,), zs (nz,), H (nz, nx))``; the longer side of ``bounds`` (default: the
     scene's) gets ``resolution`` samples, pixel centres.
     """
+    from .rays import ray_heights
+
     if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)):
         raise TypeError(f"resolution must be an integer, got {resolution!r}")
     if resolution < 2:
@@ -40,25 +48,20 @@ def sample_heights(
     nx, nz = max(2, round((x1 - x0) / step)), max(2, round((z1 - z0) / step))
     xs = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
     zs = z0 + (np.arange(nz) + 0.5) * (z1 - z0) / nz
-    H = DownRays(scene.vertices, scene.faces).heights(xs[None, :], zs[:, None])
-    return xs, zs, H
+    gx, gz = np.meshgrid(xs, zs)
+    H = ray_heights(scene, np.stack([gx.ravel(), gz.ravel()], 1), device=device)
+    return xs, zs, H.reshape(nz, nx).astype(np.float64)
 
 
-def hillshade(
-    H: np.ndarray, dx: float, dz: float, *, azimuth_deg: float = 135.0, altitude_deg: float = 45.0
-) -> np.ndarray:
-    """Lambertian shade in [0, 1] of a height grid ``H[iz, ix]`` (spacings ``dx``, ``dz`` [m]).
-
-    The light comes from the planar angle ``azimuth_deg`` (SPEC §1 θ: 0 = from +X, 90 = from +Z;
-    the default 135 is the picture's upper left with z up) at ``altitude_deg`` above the ground.
-    """
-    Hf = np.where(np.isnan(H), np.nanmean(H) if np.isfinite(H).any() else 0.0, H)
-    gz, gx = np.gradient(Hf, dz, dx)
-    n = np.stack([-gx, np.ones_like(gx), -gz])
-    n /= np.linalg.norm(n, axis=0)
-    az, alt = math.radians(azimuth_deg), math.radians(altitude_deg)
-    light = np.array([math.cos(alt) * math.cos(az), math.sin(alt), math.cos(alt) * math.sin(az)])
-    return np.clip(np.tensordot(light, n, axes=1), 0.0, 1.0)
+def top_view(ax, bounds) -> None:
+    """Limits, labels and aspect of a true top view of the Y-up frame on ``ax``: x right, z
+    down the page, metres."""
+    (x0, z0), (x1, z1) = bounds
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(z1, z0)  # z grows down the page
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m] (down the page: top view, Y up)")
+    ax.set_aspect("equal")
 
 
 def draw_terrain(
@@ -70,33 +73,35 @@ def draw_terrain(
     cmap: str = "terrain",
     exaggeration: float = 3.0,
     colorbar: bool = True,
+    device: str | None = None,
 ):
-    """Draw the scene's shaded heights on ``ax`` (x right, z up, metres). Returns the image.
+    """Draw the scene's heights on ``ax`` as a top view (:func:`top_view`). Returns the image.
 
-    Colour is height (``cmap``), darkened by a hillshade of the surface with heights scaled by
-    ``exaggeration``; off-mesh samples are left blank.
+    Colour is height (``cmap``), shaded by ``matplotlib.colors.LightSource`` (light from the
+    upper left of the page, heights scaled by ``exaggeration``); off-mesh samples are left
+    blank. ``colorbar``: a height colour bar beside ``ax``.
     """
     import matplotlib
     import matplotlib.cm as cm
-    from matplotlib.colors import Normalize
+    from matplotlib.colors import LightSource, Normalize
 
-    xs, zs, H = sample_heights(scene, resolution=resolution, bounds=bounds)
+    xs, zs, H = sample_heights(scene, resolution=resolution, bounds=bounds, device=device)
     dx, dz = xs[1] - xs[0], zs[1] - zs[0]
-    shade = hillshade(H * exaggeration, dx, dz)
     finite = np.isfinite(H)
-    lo, hi = (np.nanmin(H), np.nanmax(H)) if finite.any() else (0.0, 1.0)
+    lo, hi = (float(np.nanmin(H)), float(np.nanmax(H))) if finite.any() else (0.0, 1.0)
     norm = Normalize(lo, hi if hi > lo else lo + 1.0)
-    rgba = matplotlib.colormaps[cmap](norm(np.where(finite, H, lo)))
-    rgba[..., :3] *= (0.35 + 0.65 * shade)[..., None]
+    # Row 0 (the smallest z) is the top of the page, as LightSource assumes.
+    rgba = LightSource(azdeg=315, altdeg=45).shade(
+        np.where(finite, H, lo), cmap=matplotlib.colormaps[cmap], norm=norm,
+        vert_exag=exaggeration, dx=dx, dy=dz, blend_mode="soft",
+    )  # fmt: skip
     rgba[..., 3] = finite
-    extent = (xs[0] - dx / 2, xs[-1] + dx / 2, zs[0] - dz / 2, zs[-1] + dz / 2)
-    im = ax.imshow(rgba, origin="lower", extent=extent, interpolation="nearest")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("z [m]")
-    ax.set_aspect("equal")
+    extent = (xs[0] - dx / 2, xs[-1] + dx / 2, zs[-1] + dz / 2, zs[0] - dz / 2)
+    im = ax.imshow(rgba, origin="upper", extent=extent, interpolation="nearest")
+    top_view(ax, ((extent[0], extent[3]), (extent[1], extent[2])))
     if colorbar:
         sm = cm.ScalarMappable(norm=norm, cmap=cmap)
-        ax.figure.colorbar(sm, ax=ax, label="height y [m]", shrink=0.8)
+        ax.figure.colorbar(sm, ax=ax, label="height y [m]", shrink=0.75, pad=0.02)
     return im
 
 
@@ -167,9 +172,7 @@ def scene_png(
     ax = fig.add_subplot()
     draw_terrain(ax, scene, resolution=resolution, bounds=bounds)
     draw_features(ax, scene.features, labels=labels)
-    (x0, z0), (x1, z1) = bounds if bounds is not None else scene.bounds
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(z0, z1)
+    top_view(ax, bounds if bounds is not None else scene.bounds)
     ax.set_title(
         title
         if title is not None

@@ -443,8 +443,9 @@ class SweepResult:
 
     def summary(self) -> dict[str, float]:
         """Headline numbers, rounded, each key naming its unit: routes, route-steps, stepping
-        seconds, rate, blocked % (all, and by cause: ``blocked_<cause>_pct``), goals %, mean
-        distance [m], pitch/roll percentiles [deg]."""
+        seconds, rate, blocked % of the steps tried (3 significant digits; all, and by cause:
+        ``blocked_<status>_pct``), goals %, mean distance [m], pitch/roll percentiles [deg]
+        (2 decimals)."""
         out: dict[str, float] = {
             "routes": len(self),
             "route_steps": self.route_steps,
@@ -452,9 +453,9 @@ class SweepResult:
             "route_steps_per_s": round(self.route_steps / self.seconds)
             if self.seconds > 0
             else math.nan,
-            "blocked_pct": round(100.0 * self.blocked_fraction, 2),
+            "blocked_pct": _sig(100.0 * self.blocked_fraction),
             **{
-                f"blocked_{name.lower()}_pct": round(pct, 2)
+                f"blocked_{name.lower()}_pct": _sig(pct)
                 for name, pct in self.blocked_pct_by_cause().items()
             },
             "reached_goal_pct": round(100.0 * float(np.mean(self.reached_goal)), 2)
@@ -946,6 +947,11 @@ def _sweep_devices(scene, routes: Routes, devices: list, progress, kw: dict) -> 
     result = merge_results(parts, time.perf_counter() - start)
     result.device = ",".join(d.alias for d in devices)
     return result
+
+
+def _sig(x: float, digits: int = 3) -> float:
+    """``x`` rounded to ``digits`` significant digits."""
+    return float(f"{x:.{digits}g}")
 
 
 def _count(name: str, value: Any, minimum: int = 0) -> int:

@@ -178,7 +178,7 @@ def sweep_command(
     t.add_row("route-steps/s", f"{s['route_steps_per_s']:,.0f}")
     t.add_row("blocked steps", f"{s['blocked_pct']:.2f} %")
     for label, key in CAUSE_LABELS.items():
-        t.add_row(f"  {label}", f"{s[key]:.2f} %")
+        t.add_row(f"  {label}", f"{s[key]:.3g} %")
     t.add_row("mean distance \\[m]", f"{s['mean_distance_m']:.1f}")
     for name in ("max_pitch", "max_roll"):
         t.add_row(
