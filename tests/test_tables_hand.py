@@ -1033,7 +1033,7 @@ def _without(name):
         (_with(clearance=[-0.01]), "clearance"),
         (_with(cx=[0.0, 1.0], cz=[0.0, 1.0, 2.0]), "mismatched"),
         (_without("clearance"), "missing"),
-        (_with(speed=[1.0]), "unknown"),
+        (_with(max_pitch=[1.0]), "did you mean .max_pitch_deg."),  # other columns pass through
     ],
 )
 def test_bad_fleet_raises(device, fleet_cols, match):
