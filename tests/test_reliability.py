@@ -232,7 +232,10 @@ def test_cli_full_disk_is_one_line_and_nothing_claimed(tmp_path, monkeypatch):
     def full(*args, **kwargs):
         raise OSError(errno.ENOSPC, "No space left on device")
 
+    import pyarrow.parquet as pq
+
     monkeypatch.setattr(pd.DataFrame, "to_parquet", full)
+    monkeypatch.setattr(pq, "write_table", full)  # result files are written through pyarrow
     out = tmp_path / "r.parquet"
     res = runner.invoke(app, ["evaluate", "flat_crater", "--random", "5", "--device", "cpu",
                               "-o", str(out)])  # fmt: skip
@@ -240,9 +243,6 @@ def test_cli_full_disk_is_one_line_and_nothing_claimed(tmp_path, monkeypatch):
     assert "No space left" in res.output and "wrote" not in res.output
     assert not out.exists() and not list(tmp_path.iterdir())  # no partial or temporary file
 
-    import pyarrow.parquet as pq
-
-    monkeypatch.setattr(pq, "write_table", full)
     res = runner.invoke(app, ["sweep", "--scene", "flat_crater", "--routes", "3", "--steps", "2",
                               "--no-png", "--no-progress", "--device", "cpu",
                               "--out", str(tmp_path / "s")])  # fmt: skip

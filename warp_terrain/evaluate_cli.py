@@ -26,7 +26,8 @@ def evaluate_command(
         Path | None,
         typer.Argument(
             help="Fleet table (.csv or .parquet) with cx, cz, heading_deg, length, "
-            "width, clearance [, max_pitch_deg, max_roll_deg]."
+            "width, clearance [, max_pitch_deg, max_roll_deg; empty = off]; other columns "
+            "(ids, labels) are copied to the output."
         ),
     ] = None,
     random: Annotated[int | None, typer.Option(help="Evaluate N random vehicles instead.")] = None,
@@ -41,9 +42,7 @@ def evaluate_command(
     ] = Path("results/evaluate.parquet"),
 ) -> None:
     """Fit every vehicle of a fleet to a scene; write one row per vehicle."""
-    import warp as wp
 
-    wp.config.log_level = wp.LOG_WARNING  # no init banner or module-load lines
     import warp_terrain as wt
     from warp_terrain.bench import random_fleet
 
@@ -100,7 +99,7 @@ def evaluate_command(
             if output.suffix.lower() == ".csv":
                 result.to_csv(tmp, fl)
             else:
-                result.to_parquet(tmp, fl)
+                result.to_parquet(tmp, fl, seed=seed if random is not None else None)
     except OSError as e:
         _fail(f"cannot write --output {output}: {e}", code=1)
     counts = result.counts()
@@ -131,9 +130,7 @@ def bench_command(
     workers: Annotated[int | None, typer.Option(help="CPU threads for evaluate().")] = None,
 ) -> None:
     """Measure rays/s and vehicles/s on this machine (median of repeats, after warm-up)."""
-    import warp as wp
 
-    wp.config.log_level = wp.LOG_WARNING  # no init banner or module-load lines
     from . import bench
     from .checks import BYTES_PER_VEHICLE, MAX_VEHICLES, check_memory, int_option
     from .cli import load_or_exit
