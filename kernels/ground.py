@@ -10,8 +10,15 @@ obstruction sample and hull sample of the tables reads.
 import warp as wp
 
 from .features import KIND_CRATER, FeatureGrid, FeatureParams, feature_cell, governing_feature
+from .heightfield import Heightfield, heightfield_height
 
 wp.set_module_options({"enable_backward": False})
+
+
+#: How a terrain answers a vertical ray: a BVH over its triangle mesh, or a heightfield
+#: lookup (the same surface, kernels/heightfield.py).
+TERRAIN_MESH = wp.constant(0)
+TERRAIN_HEIGHTFIELD = wp.constant(1)
 
 
 @wp.struct
@@ -19,16 +26,20 @@ class Terrain:
     """Everything a ray needs, built once per scene and device (host: ``device_scene``).
 
     Attributes:
-        mesh: ``wp.Mesh.id`` of the terrain.
+        kind: ``TERRAIN_MESH`` or ``TERRAIN_HEIGHTFIELD``.
+        mesh: ``wp.Mesh.id`` of the terrain (``TERRAIN_MESH``).
         top: ray origin height [m] (SPEC §2: highest point + 1 m).
         depth: ray length [m]: from ``top`` to 1 m below the lowest point.
+        heightfield: the grids (``TERRAIN_HEIGHTFIELD``; empty otherwise).
         features: (F,) the ridges and craters in governing order (SPEC §7).
         feature_grid: the grid over their footprints (SPEC §7 lookup).
     """
 
+    kind: int
     mesh: wp.uint64
     top: float
     depth: float
+    heightfield: Heightfield
     features: wp.array(dtype=FeatureParams)
     feature_grid: FeatureGrid
 
@@ -101,6 +112,8 @@ def governing_at(terrain: Terrain, c: wp.vec2) -> int:
 @wp.func
 def terrain_height(terrain: Terrain, x: float, z: float) -> float:
     """SPEC §2 ``ray(p)``: height [m] of the highest surface under (x, z); NaN on a miss."""
+    if terrain.kind == TERRAIN_HEIGHTFIELD:
+        return heightfield_height(terrain.heightfield, terrain.features, terrain.feature_grid, x, z)
     q = wp.mesh_query_ray(
         terrain.mesh, wp.vec3(x, terrain.top, z), wp.vec3(0.0, -1.0, 0.0), terrain.depth
     )

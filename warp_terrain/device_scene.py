@@ -16,6 +16,7 @@ import warp as wp
 
 from .enums import FeatureKind
 from .features import Crater, Ridge
+from .heightfield import empty_struct, heightfield_struct, uses_heightfield
 from .scene import Scene
 
 #: BVH constructor used when none is given, per device type. Measured on the H100 with the
@@ -34,7 +35,7 @@ class DeviceScene:
 
     Attributes:
         device: the Warp device.
-        mesh: the terrain ``wp.Mesh``; ``mesh.id`` goes to kernels.
+        mesh: the terrain ``wp.Mesh`` (``None`` for a heightfield terrain: no BVH).
         top: ray origin height [m]; depth: ray length [m].
         features: ``wp.array(dtype=FeatureParams)`` of length F (possibly 0).
         feature_grid: ``FeatureGrid`` over the feature footprints (SPEC §7 lookup).
@@ -43,7 +44,7 @@ class DeviceScene:
     """
 
     device: wp.context.Device
-    mesh: wp.Mesh
+    mesh: wp.Mesh | None
     top: float
     depth: float
     features: wp.array
@@ -71,7 +72,7 @@ def device_scene(
         raise ValueError(f"bvh must be one of {BVH_CONSTRUCTORS}, got {bvh!r}")
     if not dev.is_cuda and bvh in ("lbvh", "cubql"):
         bvh = "sah"  # CUDA-only constructors; the CPU builds SAH
-    key = (dev.alias, bvh)
+    key = (dev.alias, "heightfield" if uses_heightfield(scene) else bvh)
     with _lock:
         cached = scene._device_cache.get(key)
         if cached is None:
@@ -82,12 +83,14 @@ def device_scene(
 
 def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     from warp_terrain.kernels.features import FeatureParams
-    from warp_terrain.kernels.ground import Terrain
+    from warp_terrain.kernels.ground import TERRAIN_HEIGHTFIELD, TERRAIN_MESH, Terrain
 
     start = time.perf_counter()
-    points = wp.array(scene.vertices, dtype=wp.vec3, device=dev)
-    indices = wp.array(scene.faces.ravel(), dtype=wp.int32, device=dev)
-    mesh = wp.Mesh(points=points, indices=indices, bvh_constructor=bvh)
+    mesh = None  # a heightfield terrain needs no BVH
+    if not uses_heightfield(scene):
+        points = wp.array(scene.vertices, dtype=wp.vec3, device=dev)
+        indices = wp.array(scene.faces.ravel(), dtype=wp.int32, device=dev)
+        mesh = wp.Mesh(points=points, indices=indices, bvh_constructor=bvh)
     y_min = float(scene.vertices[:, 1].min())
     top = scene.top
     depth = top - y_min + 1.0
@@ -116,8 +119,14 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     boxes = np.array([f.footprint_aabb() for f in scene.local_features], np.float64).reshape(-1, 4)
     feature_grid = build_feature_grid(boxes, dev)
     terrain = Terrain()
-    terrain.mesh, terrain.top, terrain.depth = mesh.id, top, depth
+    terrain.top, terrain.depth = top, depth
     terrain.features, terrain.feature_grid = features, feature_grid
+    if mesh is None:
+        terrain.kind, terrain.mesh = TERRAIN_HEIGHTFIELD, 0
+        terrain.heightfield = heightfield_struct(scene, dev, build_feature_grid)
+    else:
+        terrain.kind, terrain.mesh = TERRAIN_MESH, mesh.id
+        terrain.heightfield = empty_struct(dev, build_feature_grid)
     wp.synchronize_device(dev)
     return DeviceScene(
         device=dev,

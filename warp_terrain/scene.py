@@ -15,6 +15,7 @@ pair), so a DEM in UTM coordinates (x ~ 5e5 m, z ~ -4e6 m) keeps millimetres.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import os
@@ -105,6 +106,29 @@ class Scene:
         self.crater_cells: int = terrain.DEFAULT_CRATER_CELLS
         self.crs: str | None = None
         self.transform: tuple[float, float, float, float, float, float] | None = None
+        #: How rays are answered (warp_terrain.heightfield.RAY_BACKENDS): "auto" = the
+        #: heightfield lookup where the scene has a height grid, else the mesh's BVH.
+        self.ray_backend: str = "auto"
+
+    def with_ray_backend(self, backend: str) -> Scene:
+        """This scene answering rays by ``backend`` ("auto", "heightfield" or "mesh"): a
+        copy sharing the arrays, with device objects of its own."""
+        from .heightfield import RAY_BACKENDS, uses_heightfield
+
+        if backend not in RAY_BACKENDS:
+            raise ValueError(f"ray_backend must be one of {RAY_BACKENDS}, got {backend!r}")
+        other = copy.copy(self)
+        other._device_cache = {}
+        other.ray_backend = backend
+        uses_heightfield(other)  # a heightfield backend needs a height grid: say so now
+        return other
+
+    @property
+    def rays(self) -> str:
+        """How this scene answers vertical rays (for ``print(scene)`` and the CLI)."""
+        from .heightfield import describe
+
+        return describe(self)
 
     # -- world <-> local: the one place coordinates change frame -------------------------------
 
@@ -361,7 +385,7 @@ class Scene:
         return (
             f"Scene({self.name!r}, {len(self.vertices)} vertices, {len(self.faces)} triangles, "
             f"{len(self.features)} features, x [{x0:.10g}, {x1:.10g}] z [{z0:.10g}, {z1:.10g}] "
-            f"m{extra})"
+            f"m{extra}, rays: {self.rays})"
         )
 
 

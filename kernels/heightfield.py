@@ -1,0 +1,216 @@
+"""Vertical rays on a heightfield terrain without a BVH (SPEC §2): an O(1) grid lookup.
+
+A heightfield scene's mesh (warp_terrain/terrain.py ``heightfield_arrays``) is a regular grid
+of triangulated cells, fine grids ("patches") replacing the cells around craters, and ridge
+frusta laid on top. A vertical ray returns the highest surface, so its height is read here
+exactly as the mesh gives it, without casting:
+
+* the cell (or the patch's fine cell) under the point, split along its (ix, iz)-(ix+1, iz+1)
+  diagonal as ``terrain.grid_faces`` splits it: triangle (a, c, d) where ``fz >= fx``, else
+  (a, d, b); a cell with a nodata corner has no triangles (a miss);
+* the max with the ridge frusta (SPEC §5) over the point: the top and four faces of each
+  frustum, as the mesh's own triangles (the same float32 vertices, so the same heights where
+  rounding the vertices far from the origin tilts a face by tens of micrometres).
+
+Outside the grid the ray misses (NaN). Host: ``warp_terrain/heightfield.py``.
+"""
+
+import warp as wp
+
+from .features import KIND_RIDGE, FeatureGrid, FeatureParams, feature_cell
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.struct
+class Patch:
+    """A fine grid replacing the coarse cells ``[ix0, ix1) x [iz0, iz1)`` (around craters).
+
+    Attributes:
+        ix0, iz0, ix1, iz1: the coarse cells it replaces.
+        nx, nz: its vertices along x and z.
+        x_first, z_first: where its vertex x and z coordinates start in ``axis_coords``.
+        x0, z0: its first vertex [m]; inv_cell: 1 / its (nominal) cell size [1/m].
+        offset: its first height in ``patch_heights`` (row-major, nx a row).
+    """
+
+    ix0: int
+    iz0: int
+    ix1: int
+    iz1: int
+    nx: int
+    nz: int
+    x_first: int
+    z_first: int
+    x0: float
+    z0: float
+    inv_cell: float
+    offset: int
+
+
+@wp.struct
+class Heightfield:
+    """A heightfield terrain (empty arrays for a mesh terrain).
+
+    The grids are rectilinear: vertex (ix, iz) lies at ``(xs[ix], zs[iz])``, the float32
+    coordinates the mesh has there (``axis_coords``: the coarse xs, then zs, then each
+    patch's), so a lookup interpolates between the very vertices the BVH would hit.
+
+    Attributes:
+        heights: (nz, nx) float32 vertex heights [m] of the coarse grid, NaN = nodata.
+        x0, z0: the grid's first vertex [m]; inv_cell: 1 / cell [1/m].
+        axis_coords: vertex coordinates along each grid axis [m] (coarse x at ``0``, coarse z
+            at ``nx``, a patch's at its ``x_first`` / ``z_first``).
+        patches: the fine patches; patch_heights: their vertex heights, row-major each.
+        patch_grid: a grid over the patches' boxes (items = patch indices).
+        ridge_vertices: (8 F,) the frustum vertices of feature k at ``8 k ..`` (as
+            ``terrain.frustum_mesh`` orders them: top 0-3, bottom 4-7; unused for craters).
+    """
+
+    heights: wp.array2d(dtype=float)
+    x0: float
+    z0: float
+    inv_cell: float
+    axis_coords: wp.array(dtype=float)
+    patches: wp.array(dtype=Patch)
+    patch_heights: wp.array(dtype=float)
+    patch_grid: FeatureGrid
+    ridge_vertices: wp.array(dtype=wp.vec3)
+
+
+@wp.func
+def axis_cell(
+    coords: wp.array(dtype=float), first: int, count: int, x0: float, inv_cell: float, x: float
+) -> int:
+    """Index i (0 .. count - 2) of the grid interval holding x along one axis whose vertex
+    coordinates are ``coords[first : first + count]`` (nearly uniform from x0, step
+    1 / inv_cell): the uniform guess, corrected by one where rounding moved a vertex."""
+    i = wp.clamp(int(wp.floor((x - x0) * inv_cell)), 0, count - 2)
+    if i > 0 and x < coords[first + i]:
+        i = i - 1
+    elif i < count - 2 and x > coords[first + i + 1]:
+        i = i + 1
+    return i
+
+
+@wp.func
+def axis_fraction(coords: wp.array(dtype=float), first: int, i: int, x: float) -> float:
+    """Where x lies between vertices i and i + 1 of an axis (0 at i, 1 at i + 1)."""
+    a = coords[first + i]
+    return (x - a) / (coords[first + i + 1] - a)
+
+
+@wp.func
+def cell_height(h00: float, h10: float, h01: float, h11: float, fx: float, fz: float) -> float:
+    """Height in a grid cell at fractions (fx, fz) of its corners h(ix+i, iz+j) = hij,
+    triangulated along the a-d diagonal like the mesh (``terrain.grid_faces``)."""
+    if fz >= fx:  # triangle (a, c, d)
+        return h00 + fz * (h01 - h00) + fx * (h11 - h01)
+    return h00 + fx * (h10 - h00) + fz * (h11 - h10)  # triangle (a, d, b)
+
+
+@wp.func
+def patch_height(hf: Heightfield, p: Patch, x: float, z: float) -> float:
+    """Height of the fine patch ``p`` at (x, z) (inside its box)."""
+    c = hf.axis_coords
+    ix = axis_cell(c, p.x_first, p.nx, p.x0, p.inv_cell, x)
+    iz = axis_cell(c, p.z_first, p.nz, p.z0, p.inv_cell, z)
+    fx = axis_fraction(c, p.x_first, ix, x)
+    fz = axis_fraction(c, p.z_first, iz, z)
+    k = p.offset + iz * p.nx + ix
+    h = hf.patch_heights
+    return cell_height(h[k], h[k + 1], h[k + p.nx], h[k + p.nx + 1], fx, fz)
+
+
+@wp.func
+def triangle_height(a: wp.vec3, b: wp.vec3, c: wp.vec3, x: float, z: float) -> float:
+    """Height of triangle (a, b, c) over (x, z), edges included; -inf outside (or if its
+    projection has no area)."""
+    e1x = b[0] - a[0]
+    e1z = b[2] - a[2]
+    e2x = c[0] - a[0]
+    e2z = c[2] - a[2]
+    dx = x - a[0]
+    dz = z - a[2]
+    det = e1x * e2z - e2x * e1z
+    if wp.abs(det) <= 1.0e-12 * (e1x * e1x + e1z * e1z + e2x * e2x + e2z * e2z):
+        return -wp.inf
+    l1 = (dx * e2z - e2x * dz) / det
+    l2 = (e1x * dz - dx * e1z) / det
+    eps = 1.0e-6
+    if l1 < -eps or l2 < -eps or l1 + l2 > 1.0 + eps:
+        return -wp.inf
+    return a[1] + l1 * (b[1] - a[1]) + l2 * (c[1] - a[1])
+
+
+@wp.func
+def frustum_height(hf: Heightfield, k: int, x: float, z: float) -> float:
+    """Height of feature k's frustum over (x, z): the highest of its top and four faces, two
+    triangles each as ``terrain.frustum_mesh`` builds them; -inf off the frustum."""
+    v = 8 * k
+    r = hf.ridge_vertices
+    h = float(-wp.inf)
+    # (quad a, b, c, d) -> triangles (a, b, c), (a, c, d): top, faces 1 (+z'), 2, 3 (+x'), 4
+    for q in range(5):
+        a = int(0)
+        b = int(3)
+        c = int(2)
+        d = int(1)
+        if q == 1:
+            a, b, c, d = 3, 7, 6, 2
+        elif q == 2:
+            a, b, c, d = 1, 5, 4, 0
+        elif q == 3:
+            a, b, c, d = 2, 6, 5, 1
+        elif q == 4:
+            a, b, c, d = 0, 4, 7, 3
+        h = wp.max(h, triangle_height(r[v + a], r[v + b], r[v + c], x, z))
+        h = wp.max(h, triangle_height(r[v + a], r[v + c], r[v + d], x, z))
+    return h
+
+
+@wp.func
+def heightfield_height(
+    hf: Heightfield,
+    features: wp.array(dtype=FeatureParams),
+    feature_grid: FeatureGrid,
+    x: float,
+    z: float,
+) -> float:
+    """SPEC §2 ``ray(p)`` on a heightfield terrain: the highest surface under (x, z) [m],
+    NaN on a miss (outside the grid, or a nodata cell)."""
+    nz = hf.heights.shape[0]
+    nx = hf.heights.shape[1]
+    c = hf.axis_coords
+    if not (x >= c[0] and x <= c[nx - 1] and z >= c[nx] and z <= c[nx + nz - 1]):
+        return wp.nan  # off the grid (or NaN)
+    ix = axis_cell(c, 0, nx, hf.x0, hf.inv_cell, x)
+    iz = axis_cell(c, nx, nz, hf.z0, hf.inv_cell, z)
+    h = float(wp.nan)
+    in_patch = bool(False)
+    cell = feature_cell(hf.patch_grid, x, z)
+    if cell >= 0:
+        for j in range(hf.patch_grid.offsets[cell], hf.patch_grid.offsets[cell + 1]):
+            p = hf.patches[hf.patch_grid.items[j]]
+            if ix >= p.ix0 and ix < p.ix1 and iz >= p.iz0 and iz < p.iz1:
+                h = patch_height(hf, p, x, z)
+                in_patch = True
+    if not in_patch:
+        h00 = hf.heights[iz, ix]
+        h10 = hf.heights[iz, ix + 1]
+        h01 = hf.heights[iz + 1, ix]
+        h11 = hf.heights[iz + 1, ix + 1]
+        fx = axis_fraction(c, 0, ix, x)
+        fz = axis_fraction(c, nx, iz, z)
+        h = cell_height(h00, h10, h01, h11, fx, fz)
+        if wp.isnan(h00 + h10 + h01 + h11):  # a nodata corner: the cell has no triangles
+            h = wp.nan
+    # ridge frusta (SPEC §5): the ray meets the higher of the ground and the ridge's faces
+    fcell = feature_cell(feature_grid, x, z)
+    if fcell >= 0 and not wp.isnan(h):
+        for j in range(feature_grid.offsets[fcell], feature_grid.offsets[fcell + 1]):
+            k = feature_grid.items[j]
+            f = features[k]
+            if f.kind == KIND_RIDGE:
+                h = wp.max(h, frustum_height(hf, k, x, z))
+    return h

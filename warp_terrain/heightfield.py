@@ -1,0 +1,130 @@
+"""Heightfield terrain for the kernels: a heightfield scene's surface as grids (no BVH).
+
+A scene built from a height grid (``Scene.from_heightmap``, the TOML flat / noise /
+heightmap / dem bases) keeps that grid (``scene.heightfield``). Its mesh is the grid's
+triangulated cells, fine patches around the craters and the ridge frusta
+(``terrain.heightfield_arrays``); :func:`heightfield_struct` gives the kernels the same surface
+as a ``kernels.heightfield.Heightfield``: the coarse heights, the same patches with the same
+fine heights, and the ridges from the feature table. ``kernels/heightfield.py`` then reads a
+vertical ray's height in O(1) instead of traversing a BVH.
+
+Which one a scene uses: ``scene.ray_backend`` (:data:`RAY_BACKENDS`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from . import terrain
+from .features import Crater, Ridge
+
+#: ``scene.ray_backend`` values: "auto" (a heightfield where the scene has one, else the
+#: mesh's BVH), "heightfield", "mesh".
+RAY_BACKENDS = ("auto", "heightfield", "mesh")
+
+
+def uses_heightfield(scene) -> bool:
+    """Does ``scene`` answer rays from its heightfield (``scene.ray_backend``)?"""
+    backend = getattr(scene, "ray_backend", "auto")
+    if backend not in RAY_BACKENDS:
+        raise ValueError(f"scene.ray_backend must be one of {RAY_BACKENDS}, got {backend!r}")
+    has_grid = getattr(scene, "heightfield", None) is not None
+    if backend == "heightfield" and not has_grid:
+        raise ValueError(
+            f"scene {scene.name!r} has no heightfield (it was built from a mesh): "
+            "ray_backend='heightfield' needs a height-grid scene; use 'auto' or 'mesh'"
+        )
+    return has_grid and backend != "mesh"
+
+
+def describe(scene) -> str:
+    """One line on how ``scene`` answers rays, for ``print(scene)`` and the CLI."""
+    if uses_heightfield(scene):
+        h, cell, _ = scene.heightfield
+        return f"heightfield lookup ({h.shape[1]} x {h.shape[0]} grid, {cell:g} m cells)"
+    return "BVH over the triangle mesh"
+
+
+def heightfield_struct(scene, device, feature_grid_builder):
+    """The kernels' ``Heightfield`` of a heightfield scene on ``device``, in the scene's local
+    float32 frame: coarse heights (nodata NaN), crater patches with the mesh's fine heights,
+    every grid's vertex coordinates as the mesh has them, a grid over the patches
+    (``feature_grid_builder(boxes, device)``) and the ridge frusta's vertices."""
+    from .kernels.heightfield import Heightfield, Patch
+
+    heights, cell, origin = scene.heightfield
+    x0, y0, z0 = scene.local_origin
+    nz, nx = heights.shape
+    features = scene.features  # world coordinates, ridge y_base resolved
+    craters = [f for f in features if isinstance(f, Crater)]
+    _, rects = terrain.heightfield_size(heights.shape, cell, origin, features, scene.crater_cells)
+    # the coarse axes exactly as terrain.grid_vertices places them, then rounded like the mesh
+    axes = [
+        local32(origin[0] + cell * np.arange(nx), x0),
+        local32(origin[1] + cell * np.arange(nz), z0),
+    ]
+    used = nx + nz
+    patches, fine, boxes, offset = [], [], [], 0
+    for rect in rects:
+        ix0, iz0, ix1, iz1, _ = rect
+        v, _ = terrain._patch_mesh(heights, cell, origin, rect, craters, scene.crater_cells)
+        n = terrain._subdivision(rect[4], cell, scene.crater_cells)
+        nx_f, nz_f = n * (ix1 - ix0) + 1, n * (iz1 - iz0) + 1
+        grid = v.reshape(nz_f, nx_f, 3)
+        p = Patch()
+        p.ix0, p.iz0, p.ix1, p.iz1 = ix0, iz0, ix1, iz1
+        p.nx, p.nz, p.offset = nx_f, nz_f, offset
+        p.x_first, p.z_first = used, used + nx_f
+        axes += [local32(grid[0, :, 0], x0), local32(grid[:, 0, 2], z0)]
+        used += nx_f + nz_f
+        p.x0, p.z0 = float(axes[-2][0]), float(axes[-1][0])
+        p.inv_cell = float(n / cell)
+        patches.append(p)
+        fine.append(local32(grid[:, :, 1].ravel(), y0))
+        offset += nx_f * nz_f
+        boxes.append((p.x0, p.z0, float(axes[-2][-1]), float(axes[-1][-1])))
+    hf = Heightfield()
+    hf.heights = wp.array(local32(heights, y0), dtype=float, device=device)
+    hf.x0, hf.z0 = float(axes[0][0]), float(axes[1][0])
+    hf.inv_cell = float(1.0 / cell)
+    hf.axis_coords = wp.array(np.concatenate(axes), dtype=float, device=device)
+    hf.patches = wp.array(patches, dtype=Patch, device=device)
+    flat = np.concatenate(fine) if fine else np.zeros(0, np.float32)
+    hf.patch_heights = wp.array(flat, dtype=float, device=device)
+    hf.patch_grid = feature_grid_builder(np.array(boxes, np.float64).reshape(-1, 4), device)
+    hf.ridge_vertices = wp.array(ridge_vertices(scene), dtype=wp.vec3, device=device)
+    return hf
+
+
+def local32(world: np.ndarray, origin: float) -> np.ndarray:
+    """float32 ``world - origin`` (subtracted in float64): the mesh's own rounding."""
+    return (np.asarray(world, np.float64) - origin).astype(np.float32)
+
+
+def ridge_vertices(scene) -> np.ndarray:
+    """(8 F, 3) float32: the frustum vertices of feature k at rows ``8 k ..`` in the scene's
+    local frame, rounded to float32 exactly as the mesh's (zeros for craters)."""
+    out = np.zeros((8 * len(scene.features), 3), np.float32)
+    origin = np.asarray(scene.local_origin)
+    for k, f in enumerate(scene.features):
+        if isinstance(f, Ridge):
+            v, _ = terrain.frustum_mesh(f, f.y_base)
+            out[8 * k : 8 * k + 8] = local32(v, origin)
+    return out
+
+
+def empty_struct(device, feature_grid_builder):
+    """A ``Heightfield`` with nothing in it (the field of a mesh terrain)."""
+    from .kernels.heightfield import Heightfield, Patch
+
+    hf = Heightfield()
+    hf.heights = wp.empty((0, 0), dtype=float, device=device)
+    hf.x0 = hf.z0 = 0.0
+    hf.inv_cell = 1.0
+    hf.axis_coords = wp.empty(0, dtype=float, device=device)
+    hf.patches = wp.empty(0, dtype=Patch, device=device)
+    hf.patch_heights = wp.empty(0, dtype=float, device=device)
+    hf.patch_grid = feature_grid_builder(np.zeros((0, 4)), device)
+    hf.ridge_vertices = wp.empty(0, dtype=wp.vec3, device=device)
+    return hf
