@@ -58,8 +58,10 @@ def run(ctx) -> None:
     import warp_terrain as wt
     from warp_terrain import bench
     from warp_terrain.device_scene import build_feature_grid, device_scene
-    from warp_terrain.evaluate import DeviceResult, Scratch, fleet_arrays, table_options
+    from warp_terrain.options import TableOptions
     from warp_terrain.ordering import morton_order
+    from warp_terrain.result import DeviceResult
+    from warp_terrain.schedules import Scratch, fleet_arrays
 
     dev, n, repeats = ctx.device, ctx.params["vehicles"], ctx.params["repeats"]
     scene = wt.Scene.load(ctx.params["scene"])
@@ -75,7 +77,7 @@ def run(ctx) -> None:
     def add(label: str, fn) -> None:
         ctx.record(label, 1e3 * bench.timed(fn, dev, repeats), "ms")
 
-    options = table_options(16, 1e-4, 0)
+    options = TableOptions().kernel_struct()  # the defaults: K 16, tol 1e-4, no hull check
 
     bare = Terrain()  # the scene's mesh without its features (and their grid)
     bare.mesh, bare.top, bare.depth = ds.mesh.id, ds.top, ds.depth

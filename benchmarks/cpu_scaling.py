@@ -76,8 +76,8 @@ def run(ctx) -> None:
     from warp_terrain import bench
 
     # The modules, not the functions of the same name that warp_terrain exports.
-    evaluate_mod = importlib.import_module("warp_terrain.evaluate")
-    sweep_mod = importlib.import_module("warp_terrain.sweep")
+    evaluate_mod = importlib.import_module("warp_terrain.evaluator")
+    sweep_mod = importlib.import_module("warp_terrain.sweep.local")
     p = ctx.params
     if p["ceiling"]:
         arithmetic_ceiling(ctx)

@@ -22,7 +22,8 @@ import numpy as np
 import warp_terrain as wt
 from warp_terrain import bench
 
-evaluate_mod = importlib.import_module("warp_terrain.evaluate")
+evaluator_mod = importlib.import_module("warp_terrain.evaluator")
+schedules_mod = importlib.import_module("warp_terrain.schedules")
 tiles_mod = importlib.import_module("warp_terrain.tiles")
 
 
@@ -58,11 +59,11 @@ class Tracer:
 def traced_call(scene, fleet, workers: int) -> tuple[float, list]:
     """One evaluate call with the host steps traced; returns (start time, events)."""
     tracer = Tracer()
-    tracer.wrap(evaluate_mod.Fleet, "from_any", "validate")
-    tracer.wrap(evaluate_mod, "spatial_tiles", "cut")
+    tracer.wrap(evaluator_mod.Fleet, "from_any", "validate")
+    tracer.wrap(evaluator_mod, "spatial_tiles", "cut")
     tracer.wrap(tiles_mod, "sorted_run", "sort run")
     tracer.wrap(tiles_mod.Tile, "order", "merge")
-    tracer.wrap(evaluate_mod.Evaluator, "_launch_one_kernel", "launch")
+    tracer.wrap(schedules_mod.OneKernel, "launch", "launch")
     try:
         start = time.perf_counter()
         wt.evaluate(scene, fleet, device="cpu", workers=workers)

@@ -36,7 +36,9 @@ def run(ctx) -> None:
 
     import warp_terrain as wt
     from warp_terrain import bench
-    from warp_terrain.evaluate import OUTPUT_FIELDS, DeviceResult, Evaluator, Scratch
+    from warp_terrain.evaluator import Evaluator
+    from warp_terrain.result import OUTPUT_FIELDS, DeviceResult
+    from warp_terrain.schedules import MultiPass, Scratch
 
     dev, n, repeats = ctx.device, ctx.params["vehicles"], ctx.params["repeats"]
     scene = wt.Scene.load(ctx.params["scene"])
@@ -71,13 +73,11 @@ def run(ctx) -> None:
     t = bench.timed(lambda: passes.launch(arrays, out, scratch=scratch_pass), dev, repeats)
     timed.append(("Evaluator.launch, multi-pass (multipass=True)", t))
     differences("multi-pass")
-    waiting = Evaluator(scene, device=dev, sort=True, multipass=True)
-    if hasattr(waiting, "_count_first"):  # a private switch; gone in a later layout
-        waiting._count_first = True
-        scratch_wait = Scratch.allocate(n, dev)
-        t = bench.timed(lambda: waiting.launch(arrays, out, scratch=scratch_wait), dev, repeats)
-        timed.append(("Evaluator.launch, multi-pass, count read mid-way", t))
-        differences("multi-pass, count read mid-way")
+    waiting = Evaluator(scene, device=dev, sort=True, schedule=MultiPass(wait_for_count=True))
+    scratch_wait = Scratch.allocate(n, dev)
+    t = bench.timed(lambda: waiting.launch(arrays, out, scratch=scratch_wait), dev, repeats)
+    timed.append(("Evaluator.launch, multi-pass, count read mid-way", t))
+    differences("multi-pass, count read mid-way")
 
     if dev.is_cuda:
         wp.timing_begin(cuda_filter=wp.TIMING_ALL)

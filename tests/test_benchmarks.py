@@ -88,8 +88,8 @@ def test_launch_reports_the_bound_and_the_schedules_agree(tmp_path):
 
 
 def test_cpu_scaling_compares_every_split_and_undoes_them(tmp_path):
-    evaluate_module = importlib.import_module("warp_terrain.evaluate")
-    sweep_module = importlib.import_module("warp_terrain.sweep")
+    evaluate_module = importlib.import_module("warp_terrain.evaluator")
+    sweep_module = importlib.import_module("warp_terrain.sweep.local")
     defaults = (evaluate_module.TILES_PER_WORKER, sweep_module.SHARDS_PER_WORKER)
     out = tmp_path / "scaling.jsonl"
     argv = ["cpu-scaling", *TINY, "-p", "workers=1,2", "-p", "routes=20", "-p", "steps=3"]
@@ -111,9 +111,10 @@ def test_cpu_timeline_traces_a_threaded_call_and_unwraps(tmp_path):
     for step in ("prelude", "validate", "cut", "epilogue", "threads in launch"):
         assert any(m.startswith(step) for m in metrics), step
     # the wrappers are undone, a classmethod as a classmethod
-    evaluate_module = importlib.import_module("warp_terrain.evaluate")
-    assert evaluate_module.Evaluator._launch_one_kernel.__name__ == "_launch_one_kernel"
-    assert isinstance(vars(evaluate_module.Fleet)["from_any"], classmethod)
+    schedules_module = importlib.import_module("warp_terrain.schedules")
+    assert schedules_module.OneKernel.launch.__name__ == "launch"
+    fleet_module = importlib.import_module("warp_terrain.fleet")
+    assert isinstance(vars(fleet_module.Fleet)["from_any"], classmethod)
 
 
 def fake_runner(calls: list, values: dict):

@@ -18,6 +18,7 @@ from sweep_fixtures import assert_same
 import warp_terrain as wt
 from warp_terrain import distributed as d
 from warp_terrain.checks import remove_temporaries
+from warp_terrain.options import SweepOptions
 
 KW = dict(steps=12, dt=0.25, seed=7, record_every=3, device="cpu", workers=1)
 BOUNDS = [(0, 5), (5, 10), (10, 12)]
@@ -38,11 +39,9 @@ def parts(scene, routes) -> list[wt.SweepResult]:
     return [wt.sweep(scene, routes[a:b], **KW) for a, b in BOUNDS]
 
 
-def options(**change) -> dict:
+def options(**change) -> SweepOptions:
     kw = {k: v for k, v in KW.items() if k not in ("device", "workers")}
-    opts = wt.sweep.__globals__["sweep_options"](**kw | change)
-    opts.pop("workers"), opts.pop("chunk_routes")
-    return opts
+    return SweepOptions(**kw | change)
 
 
 def sweep_id(scene, routes, **change) -> str:

@@ -252,22 +252,23 @@ def assert_same_results(b: wt.Result, a: wt.Result, exact: bool) -> None:
 
 def test_multipass_splits_large_sample_launches(device, monkeypatch):
     """A sample pass over the thread limit is launched in row slices; results do not change."""
-    from warp_terrain.evaluate import FLEET_FIELDS, DeviceResult, PassBuffers, Scratch
+    from warp_terrain.fleet import REQUIRED as FLEET_FIELDS
+    from warp_terrain.schedules import Scratch, SpecialList
 
-    ev_module = importlib.import_module("warp_terrain.evaluate")  # the attribute is the function
+    schedules = importlib.import_module("warp_terrain.schedules")
     scene = wt.Scene.load("ridge_and_crater")
     n = 3000
     fleet = random_fleet(scene, n, seed=13)
     arrays = {k: wp.array(fleet[k], dtype=float, device=device) for k in FLEET_FIELDS}
     arrays["max_pitch"] = arrays["max_roll"] = wp.array([np.inf], dtype=float, device=device)
     ev = wt.Evaluator(scene, device=device, multipass=True)
-    whole = ev.launch(arrays, DeviceResult.allocate(n, device))
-    monkeypatch.setattr(ev_module, "MAX_LAUNCH_THREADS", 3 * 4 * 16 + 5)  # 3 rows a launch
+    whole = ev.launch(arrays, wt.DeviceResult.allocate(n, device))
+    monkeypatch.setattr(schedules, "MAX_LAUNCH_THREADS", 3 * 4 * 16 + 5)  # 3 rows a launch
     scratch = Scratch.allocate(n, device)
-    scratch.passes = PassBuffers.allocate(n, device)
+    scratch.special = SpecialList.allocate(n, device)
     # poison: a 1 km wall in every sample a slice fails to write
-    scratch.passes.sample_heights = wp.full((n, 4 * 16), 1000.0, dtype=float, device=device)
-    sliced = ev.launch(arrays, DeviceResult.allocate(n, device), scratch=scratch)
+    scratch.special.sample_heights = wp.full((n, 4 * 16), 1000.0, dtype=float, device=device)
+    sliced = ev.launch(arrays, wt.DeviceResult.allocate(n, device), scratch=scratch)
     assert (whole.branch.numpy() != wt.Branch.NORMAL).sum() > 30
     np.testing.assert_array_equal(sliced.heights.numpy(), whole.heights.numpy())
     np.testing.assert_array_equal(sliced.status.numpy(), whole.status.numpy())
@@ -276,17 +277,15 @@ def test_multipass_splits_large_sample_launches(device, monkeypatch):
 @pytest.mark.parametrize("min_rows", [1, 1024])
 def test_multipass_without_waiting_for_the_count(device, monkeypatch, min_rows):
     """The CUDA schedule (passes 3-4 over the sample rows there are, striding threads, a second
-    round when the flagged count outgrew them) gives the counted schedule's results."""
-    ev_module = importlib.import_module("warp_terrain.evaluate")
+    round when the special count outgrew them) gives the counted schedule's results."""
+    schedules = importlib.import_module("warp_terrain.schedules")
     scene = wt.Scene.load("ridge_and_crater")
     fleet = random_fleet(scene, 6000, seed=14)
-    counted = wt.Evaluator(scene, device=device, multipass=True)
-    counted._count_first = True
+    counted = wt.Evaluator(scene, device=device, schedule=schedules.MultiPass(wait_for_count=True))
     base = counted.evaluate(fleet)
-    monkeypatch.setattr(ev_module, "MIN_SAMPLE_ROWS", min_rows)  # 1: a second round
-    monkeypatch.setattr(ev_module, "STRIDING_THREADS", 37)  # threads stride many rows / rays
-    ahead = wt.Evaluator(scene, device=device, multipass=True)
-    ahead._count_first = False
+    monkeypatch.setattr(schedules, "MIN_SAMPLE_ROWS", min_rows)  # 1: a second round
+    monkeypatch.setattr(schedules, "STRIDING_THREADS", 37)  # threads stride many rows / rays
+    ahead = wt.Evaluator(scene, device=device, schedule=schedules.MultiPass(wait_for_count=False))
     assert (base.branch != wt.Branch.NORMAL).sum() > 6000 // 16  # more than one round's rows
     for _ in range(2):  # the second call reuses the grown buffer
         assert_same_results(ahead.evaluate(fleet), base, exact=device == "cpu")
@@ -317,8 +316,6 @@ def test_broadcast_fields_equal_full_columns(device):
 
 def test_device_array_path_matches_host(device):
     """Evaluator.launch on device arrays (no host copies) gives the host path's answers."""
-    from warp_terrain.evaluate import DeviceResult
-
     scene = wt.Scene.load("ridge_and_crater")
     fleet = random_fleet(scene, 3000, seed=8)
     host = wt.evaluate(scene, fleet, device=device)
@@ -326,7 +323,7 @@ def test_device_array_path_matches_host(device):
     arrays = {k: wp.array(np.asarray(fleet[k], np.float32), device=device) for k in FLEET_KEYS}
     arrays["max_pitch"] = wp.array([np.inf], dtype=float, device=device)
     arrays["max_roll"] = wp.array([np.inf], dtype=float, device=device)
-    out = ev.launch(arrays, DeviceResult.allocate(3000, device))
+    out = ev.launch(arrays, wt.DeviceResult.allocate(3000, device))
     np.testing.assert_array_equal(out.heights.numpy(), host.heights)
     np.testing.assert_array_equal(out.status.numpy(), host.status)
 

@@ -20,9 +20,13 @@ from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 import warp_terrain as wt  # noqa: E402
-from warp_terrain.checks import MAX_CHUNK_VEHICLES, MAX_HULL_GRID, MAX_SAMPLES  # noqa: E402
 from warp_terrain.fleet import OPTIONAL, REQUIRED, read_fleet_table  # noqa: E402
-from warp_terrain.sweep import sweep_options  # noqa: E402
+from warp_terrain.options import (  # noqa: E402
+    MAX_CHUNK_VEHICLES,
+    MAX_HULL_GRID,
+    MAX_SAMPLES,
+    SweepOptions,
+)
 
 FAST = settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
@@ -200,17 +204,17 @@ sweep_kw = one_odd(
 def test_fuzz_sweep_options(scene, kw):
     workers = kw["workers"]
     try:
-        opts = sweep_options(**kw)
+        opts = SweepOptions(**kw)
     except EXPECTED:
         event("refused")
         return
-    assert 0 <= opts["steps"] <= 2**30 and 1 <= opts["chunk_steps"] <= 2**30
-    assert 0 <= opts["record_every"] <= opts["steps"]
-    if opts["steps"] <= 40 and (workers is None or workers <= 4):
+    assert 0 <= opts.steps <= 2**30 and 1 <= opts.chunk_steps <= 2**30
+    assert 0 <= opts.record_every <= opts.steps
+    if opts.steps <= 40 and (workers is None or workers <= 4):
         routes = wt.Routes(cx=[0.0, -12.0], cz=[0.0, 0.0], heading_deg=90.0)
         event("swept")
         res = wt.sweep(scene, routes, device="cpu", **kw)
-        assert (res.steps_taken == opts["steps"]).all()  # no wrap: every step ran
+        assert (res.steps_taken == opts.steps).all()  # no wrap: every step ran
 
 
 # -- CSV fleet files ---------------------------------------------------------------------------

@@ -18,7 +18,7 @@ import warp_terrain as wt
 from warp_terrain import checks, shards
 from warp_terrain.bench import random_fleet
 from warp_terrain.cli import app
-from warp_terrain.evaluate import EVALUATOR_CACHE, MAX_CACHED_EVALUATORS
+from warp_terrain.evaluator import EVALUATOR_CACHE, MAX_CACHED_EVALUATORS
 from warp_terrain.fleet import read_fleet_table
 
 runner = CliRunner()

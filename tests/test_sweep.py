@@ -52,7 +52,7 @@ def test_shard_queue_never_changes_results(scene, routes, monkeypatch):
     """CPU threads taking many small shards from the queue give the one-thread result."""
     import importlib
 
-    sweep_module = importlib.import_module("warp_terrain.sweep")
+    sweep_module = importlib.import_module("warp_terrain.sweep.local")
     base = run(scene, routes, "cpu", workers=1)
     monkeypatch.setattr(sweep_module, "MIN_SHARD_ROUTE_STEPS", 1)
     assert sweep_module._shards_per_worker(len(routes) * STEPS, 3) == 4
@@ -60,7 +60,11 @@ def test_shard_queue_never_changes_results(scene, routes, monkeypatch):
 
 
 def test_shards_per_worker_keeps_shards_large():
-    from warp_terrain.sweep import MIN_SHARD_ROUTE_STEPS, SHARDS_PER_WORKER, _shards_per_worker
+    from warp_terrain.sweep.local import (
+        MIN_SHARD_ROUTE_STEPS,
+        SHARDS_PER_WORKER,
+        _shards_per_worker,
+    )
 
     assert _shards_per_worker(10**9, 1) == 1
     assert _shards_per_worker(10**9, 16) == SHARDS_PER_WORKER

@@ -13,7 +13,7 @@ import warp_terrain as wt
 from warp_terrain.ordering import morton_scale
 from warp_terrain.tiles import guided_weights, spatial_tiles
 
-evaluate_module = importlib.import_module("warp_terrain.evaluate")
+evaluator_module = importlib.import_module("warp_terrain.evaluator")
 
 BOUNDS = ((0.0, 0.0), (100.0, 100.0))
 
@@ -123,7 +123,7 @@ def test_tiles_are_used_only_where_they_pay(monkeypatch):
     assert ev._tiles_pay(100_000, 4)
     assert not ev._tiles_pay(20_000, 4)  # under two MIN_SHARDs a worker
     assert not wt.Evaluator(scene, device="cpu", sort=False)._tiles_pay(100_000, 4)
-    monkeypatch.setattr(evaluate_module, "TILES_PER_WORKER", 0)
+    monkeypatch.setattr(evaluator_module, "TILES_PER_WORKER", 0)
     assert not ev._tiles_pay(100_000, 4)
 
 

@@ -11,11 +11,12 @@ if not (_Path(__file__).parent / "kernels").is_dir():
         __path__.append(str(_root))
 
 from .enums import Branch, Flags, Status
-from .evaluate import DeviceResult, Evaluator, evaluate, evaluate_device
+from .evaluate import evaluate, evaluate_device
+from .evaluator import Evaluator
 from .features import Crater, Ridge
 from .fleet import Fleet
 from .rays import ray_heights, ray_heights_device
-from .result import Result
+from .result import DeviceResult, Result
 from .scene import Scene
 from .sweep import Routes, SweepResult, Trajectory, sweep
 

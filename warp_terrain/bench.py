@@ -15,12 +15,15 @@ import numpy as np
 import warp as wp
 
 from .device_scene import DEFAULT_BVH, device_scene, resolve_device
-from .evaluate import FLEET_FIELDS, DeviceResult, Evaluator, Scratch
+from .evaluator import Evaluator
+from .fleet import REQUIRED as FLEET_FIELDS
 from .fleet import corner_points
 from .kernels.rays import ray_heights_kernel
 from .ordering import morton_order
 from .rays import ray_heights_device
+from .result import DeviceResult
 from .scene import Scene
+from .schedules import Scratch
 
 
 @dataclass

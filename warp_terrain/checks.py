@@ -1,9 +1,8 @@
-"""Bounds of integer options and output checks shared by the API, the CLI and the Ray engine.
+"""Memory and output checks shared by the API, the CLI and the Ray engine (the bounds of the
+options are in :mod:`warp_terrain.options`).
 
-Warp's ``int`` is int32: an integer option larger than its bound here would wrap inside a kernel
-(``samples=2**31`` became 0 obstruction samples), so every one is checked against the bound
-below before anything runs, and the message names the bound. Outputs are checked writable
-before any work starts and written atomically (a temporary file beside the target, fsynced,
+Inputs too large for this machine's memory are refused before anything is built. Outputs are
+checked writable before any work starts and written atomically (a temporary file beside the target, fsynced,
 then renamed; removed again if anything fails), so a crash or a full disk never leaves a
 truncated file under the final name.
 """
@@ -15,56 +14,11 @@ import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
-import numpy as np
-
-#: K, obstruction samples per corner pair (4 K rays a flagged vehicle).
-MAX_SAMPLES = 4096
-#: Side of the SPEC §9 hull lattice (hull_grid² rays a vehicle).
-MAX_HULL_GRID = 64
-#: Steps of a sweep, and steps per launch: the kernel's step counter is int32 and
-#: ``step + chunk_steps`` must not wrap.
-MAX_STEPS = 2**30
-#: Routes of a sweep (route ids are int32, 0 .. 2**31 - 1).
-MAX_ROUTES = 2**31
-#: Routes per launch or Ray task (a launch has at most 2**31 - 1 threads).
-MAX_CHUNK_ROUTES = 2**31 - 1
-#: Vehicles per evaluate launch (``chunk_size``): the corner pass runs 4 threads a vehicle.
-MAX_CHUNK_VEHICLES = 2**29
-#: Vehicles of a random fleet (``--random``), rays of ``bench``.
-MAX_VEHICLES = 2**31 - 1
-#: CPU worker threads (``workers``).
-MAX_WORKERS = 1024
-#: Ray task retries.
-MAX_RETRIES = 1000
 #: Host bytes a random vehicle costs from drawing to the written table (fleet, result, table).
 BYTES_PER_VEHICLE = 256
 #: Host bytes a route costs in a sweep (routes, kernel state, result columns), trajectory aside.
 BYTES_PER_ROUTE = 320
-
-
-def int_option(name: str, value: Any, minimum: int = 0, maximum: int | None = None) -> int:
-    """``value`` as an int in [minimum, maximum]: TypeError if it is not an integer (a bool is
-    not), ValueError naming the bound if it is outside."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an integer, got {value!r}")
-    value = int(value)
-    if value < minimum or (maximum is not None and value > maximum):
-        bound = f"[{minimum:,}, {maximum:,}]" if maximum is not None else f">= {minimum:,}"
-        raise ValueError(f"{name} must be an integer in {bound}, got {value:,}")
-    return value
-
-
-def bool_option(name: str, value: Any, none_ok: bool = False) -> bool | None:
-    """``value`` as a bool (``None`` passes when ``none_ok``); TypeError for anything else."""
-    if value is None and none_ok:
-        return None
-    if not isinstance(value, (bool, np.bool_)):
-        raise TypeError(
-            f"{name} must be True or False{' or None' if none_ok else ''}, got {value!r}"
-        )
-    return bool(value)
 
 
 def physical_memory() -> int | None:

@@ -13,10 +13,13 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 import warp as wp
+
+from .fleet import OPTIONAL, REQUIRED, check_rule, numeric_field
 
 #: Degrees to radians as the float32 both paths multiply by (``np.radians`` rounds alike).
 DEG_TO_RAD = np.float32(math.pi / 180.0)
@@ -82,3 +85,46 @@ def host_array(value: Any) -> Any:
         return np.from_dlpack(value)
     except (BufferError, RuntimeError, TypeError, ValueError):
         return device_array("array", value).numpy()  # on a GPU: one copy to the host
+
+
+#: Fields of a device fleet (:func:`evaluate_device`): those of :func:`evaluate`.
+DEVICE_REQUIRED = (*REQUIRED, *OPTIONAL)
+
+
+def device_fleet(fleet: Mapping[str, Any]) -> dict[str, wp.array]:
+    """The kernels' fleet arrays (``fleet.REQUIRED`` + ``max_pitch``/``max_roll`` [rad], float32,
+    length V or 1, one device) of a :func:`~warp_terrain.evaluate_device` fleet."""
+    if not isinstance(fleet, Mapping):
+        raise TypeError(f"fleet must be a dict of device arrays, got {type(fleet).__name__}")
+    unknown = [k for k in fleet if k not in DEVICE_REQUIRED]
+    if unknown:
+        raise ValueError(
+            f"fleet has unknown field(s) {unknown}; allowed: {list(DEVICE_REQUIRED)} "
+            "(the limits are in degrees, inf = off)"
+        )
+    missing = [k for k in REQUIRED if k not in fleet]
+    if missing:
+        raise ValueError(f"fleet is missing field(s) {missing}; required: {list(REQUIRED)}")
+    given = {k: device_array(f"fleet field {k!r}", v) for k, v in fleet.items() if not is_scalar(v)}
+    if not given:
+        raise ValueError("fleet has no array field: the call runs on the device of its arrays")
+    dev = next(iter(given.values())).device
+    n = max(a.shape[0] for a in given.values())
+    arrays = {}
+    for k, a in given.items():
+        if a.ndim != 1 or a.shape[0] not in (1, n) or a.device != dev:
+            raise ValueError(
+                f"fleet field {k!r} must be a 1-D array of length {n} or 1 on {dev}, "
+                f"got shape {a.shape} on {a.device}"
+            )
+        scale = DEG_TO_RAD if k in OPTIONAL else 1.0
+        arrays[k] = as_float32(f"fleet field {k!r}", a, scale)
+    for k, v in fleet.items():
+        if k not in given:  # a number: checked, then one float32 on the device
+            a = numeric_field(k, v)
+            check_rule(k, a)
+            arrays[k] = wp.array(a * DEG_TO_RAD if k in OPTIONAL else a, device=dev)
+    for k in OPTIONAL:
+        arrays.setdefault(k, wp.array([np.inf], dtype=float, device=dev))
+        arrays[k.removesuffix("_deg")] = arrays.pop(k)
+    return arrays

@@ -50,32 +50,23 @@ from typing import Any
 
 import numpy as np
 
-from .checks import (
-    MAX_CHUNK_ROUTES,
-    MAX_RETRIES,
-    atomic_path,
-    check_output_dir,
-    int_option,
-    remove_temporaries,
-)
-from .evaluate import check_scene
-from .progress import progress_reporter as _progress
-from .scene import Scene
-from .sweep import (
-    DEFAULT_CHUNK_ROUTES,
+from .checks import atomic_path, check_output_dir, remove_temporaries
+from .options import (
     DEFAULT_CHUNK_STEPS,
     DEFAULT_MAX_RECORD_BYTES,
-    RESULT_COLUMNS,
-    ROUTE_FIELDS,
-    TRAJ_FIELDS,
-    Routes,
-    SweepResult,
-    Trajectory,
-    _seed_value,
-    check_record_memory,
-    merge_results,
-    sweep_options,
+    MAX_CHUNK_ROUTES,
+    MAX_RETRIES,
+    SweepOptions,
+    check_scene,
+    int_option,
+    seed_value,
 )
+from .progress import progress_reporter as _progress
+from .scene import Scene
+from .sweep.api import sweep_options
+from .sweep.local import DEFAULT_CHUNK_ROUTES, run_local
+from .sweep.result import RESULT_COLUMNS, TRAJ_FIELDS, SweepResult, Trajectory, merge_results
+from .sweep.routes import ROUTE_FIELDS, Routes
 
 #: Version of the checkpoint layout (manifest + chunk files).
 CHECKPOINT_FORMAT = 2
@@ -107,8 +98,8 @@ def sweep_ray(
     scene: Scene,
     routes: Routes,
     *,
-    steps: int,
-    dt: float,
+    steps: int | None = None,
+    dt: float | None = None,
     device: str | None = None,
     seed: int = 0,
     record_every: int = 0,
@@ -127,6 +118,7 @@ def sweep_ray(
     max_retries: int = 3,
     on_chunk: Callable[[int, SweepResult], Any] | None = None,
     _before_chunk: Callable[[int], Any] | None = None,
+    options: SweepOptions | None = None,
 ) -> SweepResult:
     """:func:`warp_terrain.sweep` with the routes spread over Ray tasks; same result.
 
@@ -151,6 +143,8 @@ def sweep_ray(
         max_retries: times a task is run again after its worker process died.
         on_chunk: called on the driver as ``on_chunk(index, chunk_result)`` after each chunk
             that ran here was checkpointed (not for loaded ones).
+        options: the sweep's options as one :class:`~warp_terrain.options.SweepOptions`
+            (then leave the keyword options unset).
 
     Returns:
         :class:`SweepResult` in the routes' order; ``seconds`` is this call's wall time and
@@ -162,37 +156,28 @@ def sweep_ray(
     check_scene(scene)
     if not isinstance(routes, Routes):
         raise TypeError(f"routes must be a warp_terrain.Routes, got {type(routes).__name__}")
-    opts = sweep_options(
-        steps=steps,
-        dt=dt,
-        seed=seed,
-        record_every=record_every,
-        workers=workers,
-        chunk_steps=chunk_steps,
-        chunk_routes=chunk_routes,
-        samples=samples,
-        tol=tol,
-        hull_check=hull_check,
-        hull_grid=hull_grid,
-        max_record_bytes=max_record_bytes,
-    )
-    check_record_memory(len(routes), opts)
+    opts = sweep_options(options, steps=steps, dt=dt, seed=seed, record_every=record_every,
+                         workers=workers, chunk_steps=chunk_steps, chunk_routes=chunk_routes,
+                         samples=samples, tol=tol, hull_check=hull_check, hull_grid=hull_grid,
+                         max_record_bytes=max_record_bytes)  # fmt: skip
+    opts.check_record_memory(len(routes))
     max_retries = int_option("max_retries", max_retries, 0, MAX_RETRIES)
-    cpus = opts.pop("workers") or 1
-    chunk_routes = opts.pop("chunk_routes")
+    cpus = opts.workers or 1
+    chunk_routes = opts.chunk_routes
     if device is not None:
         _device_kind(device, {})  # a bad name fails here, before Ray starts
     if resume and checkpoint_dir is None:
         raise ValueError("resume=True needs checkpoint_dir (the folder of an earlier sweep)")
-    kwargs = opts  # what every task passes to the local engine
-    steps = opts["steps"]
+    # what every task runs the local engine with (its own chunk size: the device's default)
+    task_options = opts.replace(workers=cpus, chunk_routes=None)
+    steps = opts.steps
     n = len(routes)
 
     ckpt = manifest = None
     if checkpoint_dir is not None:
         ckpt = check_output_dir(Path(checkpoint_dir) / CHUNK_DIR, "checkpoint_dir")
         remove_temporaries(ckpt)  # left by a writer that was killed mid-write
-        core = _sweep_params(scene, routes, kwargs)
+        core = _sweep_params(scene, routes, opts)
         manifest = _read_manifest(ckpt, resume)
         if manifest is not None:  # refused here, before any work, if another sweep's
             _check_params(manifest["params"], core, ckpt, resume)
@@ -229,7 +214,7 @@ def sweep_ray(
         else:  # a fresh checkpoint (on resume without one: keep the chunks, they may verify)
             _start_checkpoint(ckpt, params, sweep_id, keep_chunks=resume)
         if resume:
-            done = _load_chunks(ckpt, sweep_id, routes, bounds, kwargs)
+            done = _load_chunks(ckpt, sweep_id, routes, bounds, opts)
     loaded = len(done)
 
     bar, report = _progress(progress, n * int(steps))
@@ -248,9 +233,8 @@ def sweep_ray(
             task_device = "cuda:0" if kind == "cuda" else "cpu"
             for i in todo:
                 a, b = bounds[i]
-                ref = task.remote(
-                    [scene_ref], routes[a:b], task_device, cpus, kwargs, i, _before_chunk
-                )
+                ref = task.remote([scene_ref], routes[a:b], task_device, task_options, i,
+                                  _before_chunk)  # fmt: skip
                 pending[ref] = i
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
@@ -295,7 +279,7 @@ def _remote(ray):
     return _REMOTE
 
 
-def _run_chunk(scene_box, routes, device, workers, kwargs, index, before):
+def _run_chunk(scene_box, routes, device, options, index, before):
     """One Ray task: the local engine on one chunk of routes."""
     import ray
     import warp as wp
@@ -310,9 +294,9 @@ def _run_chunk(scene_box, routes, device, workers, kwargs, index, before):
         scene = ray.get(ref)
         _SCENES.clear()
         _SCENES[key] = scene
-    from .sweep import sweep
+    from .device_scene import resolve_device
 
-    return sweep(scene, routes, device=device, workers=workers, **kwargs)
+    return run_local(scene, routes, resolve_device(device), options)
 
 
 def _device_kind(device: Any, resources: dict) -> str:
@@ -329,7 +313,7 @@ def _device_kind(device: Any, resources: dict) -> str:
 # -- checkpoints -------------------------------------------------------------------------------
 
 
-def _sweep_params(scene: Scene, routes: Routes, kw: dict) -> dict:
+def _sweep_params(scene: Scene, routes: Routes, options: SweepOptions) -> dict:
     """Everything a chunk's numbers depend on but the chunking and the device kind (known only
     once Ray is up): compared before any work, so a changed parameter is named up front."""
     import warp as wp
@@ -338,14 +322,14 @@ def _sweep_params(scene: Scene, routes: Routes, kw: dict) -> dict:
 
     params = {
         "routes": len(routes),
-        "steps": int(kw["steps"]),
-        "dt": float(kw["dt"]),
-        "seed": _seed_value(kw["seed"]),
-        "record_every": int(kw["record_every"]),
-        "samples": int(kw["samples"]),
-        "tol": float(kw["tol"]),
-        "hull_check": bool(kw["hull_check"]),
-        "hull_grid": int(kw["hull_grid"]) if kw["hull_check"] else 0,
+        "steps": options.steps,
+        "dt": options.dt,
+        "seed": seed_value(options.seed),
+        "record_every": options.record_every,
+        "samples": options.samples,
+        "tol": options.tol,
+        "hull_check": options.hull_check,
+        "hull_grid": options.kernel_hull_grid,
         "scene_sha256": _scene_digest(scene),
         "routes_sha256": _routes_digest(routes),
         "warp_terrain": __version__,
@@ -546,10 +530,10 @@ def _load_chunk(path: Path, sweep_id: str, index: int, route_ids, n_rec: int) ->
     return SweepResult(**{k: arrays[k] for k in RESULT_COLUMNS}, trajectory=traj, **meta)
 
 
-def _load_chunks(ckpt: Path, sweep_id: str, routes: Routes, bounds, kw: dict):
+def _load_chunks(ckpt: Path, sweep_id: str, routes: Routes, bounds, options: SweepOptions):
     """The finished chunks that prove to be this sweep's; every other chunk file is run again
     and one :class:`CheckpointWarning` names them (and why)."""
-    n_rec = kw["steps"] // kw["record_every"] if kw["record_every"] else 0
+    n_rec = options.n_records
     done: dict[int, SweepResult] = {}
     bad: list[str] = []
     for i, (a, b) in enumerate(bounds):

@@ -6,70 +6,115 @@ import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from enum import IntEnum
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
+import warp as wp
 
 from .enums import Branch, Status
 
+
+@dataclass(frozen=True)
+class Output:
+    """One per-vehicle output of the tables: a row of :data:`OUTPUTS`.
+
+    Attributes:
+        name: the field of :class:`Result`, :class:`DeviceResult` and the kernels' ``Outputs``.
+        dtype: NumPy scalar type (float32 or int32).
+        shape: the shape of one vehicle's value: ``()`` or ``(4,)`` (a corner each).
+        unit: ``"m"``, ``"rad"``, or ``None`` for a code or a count (Arrow field metadata).
+        doc: what it holds.
+        columns: its columns in result tables and files (default: ``(name,)``).
+        codes: the enum whose names a table shows instead of the codes (a category column).
+    """
+
+    name: str
+    dtype: type
+    shape: tuple[int, ...]
+    unit: str | None
+    doc: str
+    columns: tuple[str, ...] = ()
+    codes: type[IntEnum] | None = None
+
+    @property
+    def table_columns(self) -> tuple[str, ...]:
+        return self.columns or (self.name,)
+
+    @property
+    def warp_dtype(self):
+        """The Warp dtype of one vehicle's value (``vec4`` for four float32)."""
+        scalar = {np.float32: wp.float32, np.int32: wp.int32}[self.dtype]
+        return wp.vec4 if self.shape == (4,) else scalar
+
+    def describe(self) -> str:
+        """``(V, 4) float32 [m] ...``: the docstring line of this output."""
+        shape = ", ".join(("V", *map(str, self.shape)))
+        unit = f" [{self.unit}]" if self.unit else ""
+        return f"({shape}{',' if len(self.shape) == 0 else ''}) {np.dtype(self.dtype)}{unit} {self.doc}"
+
+
+#: The per-vehicle outputs, in order: the one list that :class:`Result`, :class:`DeviceResult`,
+#: the result table's columns and units (:data:`RESULT_UNITS`) are made from. The kernels'
+#: ``Outputs`` struct (kernels/evaluate.py) has the same fields (tests/test_outputs.py checks).
+OUTPUTS: tuple[Output, ...] = (
+    Output("heights", np.float32, (4,), "m",
+           "corner heights h0..h3 (SPEC §1 ids); the previous pose or NaN where ``status`` "
+           "is not OK.", columns=("h0", "h1", "h2", "h3")),
+    Output("y", np.float32, (), "m", "centre height (h0+h1+h2+h3)/4."),
+    Output("pitch", np.float32, (), "rad", "nose up positive."),
+    Output("roll", np.float32, (), "rad", "left side up positive."),
+    Output("status", np.int32, (), None, ":class:`Status` codes.", codes=Status),
+    Output("branch", np.int32, (), None, ":class:`Branch` codes: which rule and case ran.",
+           codes=Branch),
+    Output("flags", np.int32, (), None, ":class:`Flags` bits."),
+    Output("feature", np.int32, (), None,
+           "index of the governing feature in ``scene.features``, -1 for none."),
+    Output("rays", np.int32, (), None, "vertical rays cast for the vehicle."),
+)  # fmt: skip
+#: Names of :data:`OUTPUTS`, in order.
+OUTPUT_FIELDS = tuple(o.name for o in OUTPUTS)
+
 #: Columns of the result table (:meth:`Result.to_pandas`) after the fleet's, with their units
 #: (``None``: a code or a count). Parquet files carry them as Arrow field metadata ``unit``.
-RESULT_UNITS: dict[str, str | None] = {
-    **dict.fromkeys(("h0", "h1", "h2", "h3", "y"), "m"),
-    "pitch": "rad",
-    "roll": "rad",
-    **dict.fromkeys(("status", "branch", "flags", "feature", "rays"), None),
-}
+RESULT_UNITS: dict[str, str | None] = {c: o.unit for o in OUTPUTS for c in o.table_columns}
 
 #: Columns whose +inf means "off" (SPEC §9 limits): written as null.
 OFF_WHEN_INF = ("max_pitch_deg", "max_roll_deg")
 
 
+def _output_fields(array_type: str, describe: bool):
+    """Class decorator (under ``@dataclass``): one field per :data:`OUTPUTS` entry, first, of
+    type ``array_type``; with ``describe``, ``{outputs}`` in the docstring lists them."""
+
+    def decorate(cls):
+        own = dict(cls.__dict__.get("__annotations__", {}))
+        cls.__annotations__ = {**dict.fromkeys(OUTPUT_FIELDS, array_type), **own}
+        if describe and cls.__doc__:
+            lines = "\n".join(f"        {o.name}: {o.describe()}" for o in OUTPUTS)
+            cls.__doc__ = cls.__doc__.replace("{outputs}", lines.lstrip())
+        return cls
+
+    return decorate
+
+
 @dataclass
+@_output_fields("np.ndarray", describe=True)
 class Result:
-    """Outcomes for V vehicles, in the fleet's order.
+    """Outcomes for V vehicles, in the fleet's order; one NumPy array per output.
 
     Attributes:
-        heights: (V, 4) float32 corner heights h0..h3 [m] (SPEC §1 ids); the previous pose or
-            NaN where ``status`` is not OK.
-        y: (V,) float32 centre height (h0+h1+h2+h3)/4 [m].
-        pitch: (V,) float32 [rad], nose up positive.
-        roll: (V,) float32 [rad], left side up positive.
-        status: (V,) int32 :class:`Status` codes.
-        branch: (V,) int32 :class:`Branch` codes: which rule and case ran.
-        flags: (V,) int32 :class:`Flags` bits.
-        feature: (V,) int32 index of the governing feature in ``scene.features``, -1 for none.
-        rays: (V,) int32 vertical rays cast for the vehicle.
+        {outputs}
         provenance: what made it (:func:`provenance`: scene name and hash, options, device,
             version), written into Parquet files.
     """
 
-    heights: np.ndarray
-    y: np.ndarray
-    pitch: np.ndarray
-    roll: np.ndarray
-    status: np.ndarray
-    branch: np.ndarray
-    flags: np.ndarray
-    feature: np.ndarray
-    rays: np.ndarray
     provenance: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @classmethod
     def empty(cls, n: int) -> Result:
-        f = np.float32
-        return cls(
-            heights=np.empty((n, 4), f),
-            y=np.empty(n, f),
-            pitch=np.empty(n, f),
-            roll=np.empty(n, f),
-            status=np.empty(n, np.int32),
-            branch=np.empty(n, np.int32),
-            flags=np.empty(n, np.int32),
-            feature=np.empty(n, np.int32),
-            rays=np.empty(n, np.int32),
-        )
+        return cls(**{o.name: np.empty((n, *o.shape), o.dtype) for o in OUTPUTS})
 
     def __len__(self) -> int:
         return len(self.y)
@@ -97,12 +142,14 @@ class Result:
             cols.update(fleet.to_dict())
             for k in OFF_WHEN_INF:
                 cols[k] = pd.array(np.where(np.isinf(cols[k]), np.nan, cols[k]), dtype="Float32")
-        for k in range(4):
-            cols[f"h{k}"] = self.heights[:, k]
-        cols.update(y=self.y, pitch=self.pitch, roll=self.roll)
-        cols["status"] = pd.Categorical.from_codes(self.status, [s.name for s in Status])
-        cols["branch"] = pd.Categorical.from_codes(self.branch, [b.name for b in Branch])
-        cols.update(flags=self.flags, feature=self.feature, rays=self.rays)
+        for o in OUTPUTS:
+            a = getattr(self, o.name)
+            if o.codes is not None:
+                cols[o.name] = pd.Categorical.from_codes(a, [c.name for c in o.codes])
+            elif o.shape:
+                cols.update({c: a[:, k] for k, c in enumerate(o.table_columns)})
+            else:
+                cols[o.name] = a
         return pd.DataFrame(cols)
 
     def to_parquet(self, path: str | Path, fleet=None, **metadata: Any) -> Path:
@@ -129,6 +176,67 @@ class Result:
             "status": {s.name: int((self.status == s).sum()) for s in Status},
             "branch": {b.name: int((self.branch == b).sum()) for b in Branch},
         }
+
+
+@dataclass(repr=False)
+@_output_fields("wp.array", describe=False)
+class DeviceResult:
+    """Device output arrays of one launch, each of length n, one per :data:`OUTPUTS` entry
+    (see :class:`Result`), of :attr:`DTYPES` (``heights``: vec4)."""
+
+    #: dtype of each array: the kernels' ``Outputs``.
+    DTYPES: ClassVar[dict[str, Any]] = {o.name: o.warp_dtype for o in OUTPUTS}
+
+    @classmethod
+    def allocate(cls, n: int, device) -> DeviceResult:
+        return cls(**{k: wp.empty(n, dtype=t, device=device) for k, t in cls.DTYPES.items()})
+
+    @classmethod
+    def wrap(cls, result: Result, start: int, stop: int, device) -> DeviceResult:
+        """Zero-copy CPU ``wp.array`` views of ``result``'s rows [start, stop)."""
+        return cls(**{
+            k: wp.array(getattr(result, k)[start:stop], dtype=t, device=device, copy=False)
+            for k, t in cls.DTYPES.items()
+        })  # fmt: skip
+
+    def check(self, n: int, device) -> None:
+        """Raise ``ValueError`` naming the first array that is not (n,) of its dtype on
+        ``device`` (a longer one would be read and written past the fleet's end)."""
+        for k, t in self.DTYPES.items():
+            a = getattr(self, k)
+            if not isinstance(a, wp.array) or a.shape != (n,) or a.dtype != t or a.device != device:
+                got = (
+                    f"shape {a.shape} {wp.types.type_repr(a.dtype)} on {a.device}"
+                    if isinstance(a, wp.array)
+                    else type(a).__name__
+                )
+                raise ValueError(
+                    f"out.{k} must be a ({n},) {wp.types.type_repr(t)} array on {device} "
+                    f"(the fleet's length and device), got {got}"
+                )
+
+    def __len__(self) -> int:
+        return self.y.shape[0]
+
+    def __repr__(self) -> str:
+        return f"DeviceResult({len(self):,} vehicles on {self.y.device})"
+
+    def view(self, start: int, stop: int) -> DeviceResult:
+        return DeviceResult(**{k: getattr(self, k)[start:stop] for k in OUTPUT_FIELDS})
+
+    def copy_to(self, other: DeviceResult) -> None:
+        """Copy every array into ``other``'s (same lengths; any devices)."""
+        for k in OUTPUT_FIELDS:
+            wp.copy(getattr(other, k), getattr(self, k))
+
+    def kernel_outputs(self):
+        """The same arrays as the kernels' ``Outputs`` struct."""
+        from .kernels.evaluate import Outputs
+
+        outputs = Outputs()
+        for k in OUTPUT_FIELDS:
+            setattr(outputs, k, getattr(self, k))
+        return outputs
 
 
 def scene_sha256(scene) -> str:

@@ -1,4 +1,4 @@
-"""``warp-terrain evaluate`` and ``warp-terrain bench`` (registered on the app in cli.py)."""
+"""``warp-terrain evaluate`` and ``warp-terrain bench`` (registered on the app in __init__.py)."""
 
 from __future__ import annotations
 
@@ -7,17 +7,10 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
-console = Console()
-
-
-def _fail(message: str, code: int = 2) -> None:
-    """One-line error and exit (see :func:`warp_terrain.cli.fail`)."""
-    from .cli import fail
-
-    fail(message, code)
+from .common import console, load_or_exit
+from .common import fail as _fail
 
 
 def evaluate_command(
@@ -43,20 +36,11 @@ def evaluate_command(
 ) -> None:
     """Fit every vehicle of a fleet to a scene; write one row per vehicle."""
 
-    import warp_terrain as wt
-    from warp_terrain.bench import random_fleet
-
-    from .checks import (
-        BYTES_PER_VEHICLE,
-        MAX_VEHICLES,
-        atomic_path,
-        check_memory,
-        check_output_file,
-        int_option,
-    )
-    from .cli import load_or_exit
-    from .evaluate import _cpu_workers, check_table_options
-    from .fleet import read_fleet_table
+    from ..bench import random_fleet
+    from ..checks import BYTES_PER_VEHICLE, atomic_path, check_memory, check_output_file
+    from ..evaluate import evaluate
+    from ..fleet import Fleet, read_fleet_table
+    from ..options import MAX_VEHICLES, EvaluateOptions, check_workers, int_option
 
     # every option checked before the scene is built or anything runs
     if (fleet is None) == (random is None):
@@ -69,23 +53,21 @@ def evaluate_command(
             check_memory(
                 f"--random {random:,} vehicles", random * BYTES_PER_VEHICLE, "evaluate fewer"
             )
-        check_table_options(samples, tol, hull_check, 4)
-        _cpu_workers(workers)
+        options = EvaluateOptions(samples=samples, tol=tol, hull_check=hull_check)
+        check_workers(workers)
         check_output_file(output, "--output")
     except (ValueError, TypeError, OSError) as e:
         _fail(str(e))
     sc = load_or_exit(scene)
     try:
         table = random_fleet(sc, random, seed) if random is not None else read_fleet_table(fleet)
-        fl = wt.Fleet.from_any(table)
+        fl = Fleet.from_any(table)
         start = time.perf_counter()
-        result = wt.evaluate(
+        result = evaluate(
             sc,
             fl,
             device=device,
-            samples=samples,
-            tol=tol,
-            hull_check=hull_check,
+            options=options,
             workers=workers,
             progress=len(fl) >= 4_000_000,  # a bar for batches that take seconds
         )
@@ -131,18 +113,17 @@ def bench_command(
 ) -> None:
     """Measure rays/s and vehicles/s on this machine (median of repeats, after warm-up)."""
 
-    from . import bench
-    from .checks import BYTES_PER_VEHICLE, MAX_VEHICLES, check_memory, int_option
-    from .cli import load_or_exit
-    from .device_scene import resolve_device
-    from .evaluate import _cpu_workers
+    from .. import bench
+    from ..checks import BYTES_PER_VEHICLE, check_memory
+    from ..device_scene import resolve_device
+    from ..options import MAX_VEHICLES, check_workers, int_option
 
     try:
         for name, v in (("rays", rays), ("vehicles", vehicles), ("repeats", repeats)):
             int_option(f"--{name}", v, 1, MAX_VEHICLES)
         check_memory(f"--rays {rays:,}", rays * 32, "cast fewer")
         check_memory(f"--vehicles {vehicles:,}", vehicles * BYTES_PER_VEHICLE, "use fewer")
-        _cpu_workers(workers)
+        check_workers(workers)
         dev = resolve_device(device)
     except (ValueError, TypeError) as e:
         _fail(str(e))

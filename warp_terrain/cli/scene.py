@@ -1,4 +1,4 @@
-"""Command line: ``warp-terrain scene list | show | export`` (typer app; more commands join ``app``).
+"""``warp-terrain scene list | show | export``.
 
 Examples::
 
@@ -14,102 +14,15 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
-from .evaluate_cli import bench_command, evaluate_command
-from .sweep_cli import sweep_command
+from .common import console, fail, load_or_exit
 
-# rich_markup_mode=None: help text is plain text, so units such as [m] and [deg] (and
-# typer's own [default: ...]) are printed, not read as rich markup tags.
-app = typer.Typer(
-    help="GPU-parallel batch terrain matching for tracked vehicles.",
-    no_args_is_help=True,
-    rich_markup_mode=None,
-)
 scene_app = typer.Typer(
     help="Scenes: list the bundled ones, show or export one.",
     no_args_is_help=True,
     rich_markup_mode=None,
 )
-app.add_typer(scene_app, name="scene")
-app.command("sweep")(sweep_command)
-app.command("evaluate")(evaluate_command)
-app.command("bench")(bench_command)
-
-console = Console()
-
-
-def _version(value: bool) -> None:
-    if value:
-        import warp as wp
-
-        from . import __version__
-
-        typer.echo(f"warp-terrain {__version__} (warp-lang {wp.__version__})")
-        raise typer.Exit()
-
-
-@app.callback()
-def main(
-    verbose: Annotated[
-        bool,
-        typer.Option("--verbose", "-v", help="show Warp's init banner and module-load lines"),
-    ] = False,
-    version: Annotated[
-        bool,
-        typer.Option(
-            "--version", callback=_version, is_eager=True, help="print the version and exit"
-        ),
-    ] = False,
-) -> None:
-    """warp_terrain command line."""
-    quiet_warp(verbose)
-
-
-def quiet_warp(verbose: bool = False) -> None:
-    """Initialise Warp; unless ``verbose``, without its banner, module-load lines or the CUDA
-    driver warning of machines without a GPU (a C-level write to stderr, silenced here)."""
-    import os
-    import sys
-
-    import warp as wp
-
-    wp.config.log_level = wp.LOG_INFO if verbose else wp.LOG_WARNING
-    if verbose:
-        wp.init()
-        return
-    sys.stderr.flush()
-    saved = os.dup(2)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 2)
-            try:
-                wp.init()
-            finally:
-                os.dup2(saved, 2)
-    finally:
-        os.close(saved)
-
-
-def fail(message: object, code: int = 2) -> None:
-    """Print a one-line error and exit: code 2 for bad input, 1 for a failure while working
-    (an I/O error, a full disk, out of memory)."""
-    console.print(f"[red]error:[/red] {message}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code)
-
-
-def load_or_exit(name_or_path: str):
-    """``Scene.load`` with bad input (or an unreadable file) reported as a one-line error and
-    exit code 2; running out of memory while building it, exit code 1."""
-    from .scene import Scene
-
-    try:
-        return Scene.load(name_or_path)
-    except (OSError, ValueError, TypeError) as e:
-        fail(e)
-    except MemoryError as e:
-        fail(f"out of memory building scene {name_or_path!r}: {e}", code=1)
 
 
 def _fmt(v: object) -> str:
@@ -164,7 +77,7 @@ def summary_tables(
 @scene_app.command("list")
 def list_scenes() -> None:
     """List the bundled scenes."""
-    from .scene_file import bundled_scenes, parse_toml, resolve
+    from ..scene_file import bundled_scenes, parse_toml, resolve
 
     t = Table(title="bundled scenes")
     t.add_column("name", style="bold")
@@ -196,8 +109,8 @@ def show(
     if scene.features:
         console.print(features)
     if png is not None:
-        from .checks import atomic_path, check_output_file
-        from .plot import scene_png
+        from ..checks import atomic_path, check_output_file
+        from ..plot import scene_png
 
         try:
             check_output_file(png, "--png")
@@ -216,7 +129,7 @@ def export(
     ],
 ) -> None:
     """Write a scene's mesh in any format trimesh writes (Y up)."""
-    from .checks import check_output_file
+    from ..checks import check_output_file
 
     try:
         check_output_file(out, "OUT")
@@ -230,7 +143,3 @@ def export(
     except OSError as e:
         fail(e, code=1)
     console.print(f"wrote {out} ({len(scene.faces):,} triangles)")
-
-
-if __name__ == "__main__":  # pragma: no cover
-    app()

@@ -1,6 +1,6 @@
 """``warp-terrain sweep``: a Monte-Carlo route sweep (SPEC §10) with a table, Parquet and PNG.
 
-Registered on the main app in ``warp_terrain/cli.py``. Example::
+Registered on the main app in ``warp_terrain/cli/__init__.py``. Example::
 
     warp-terrain sweep                                  # 10,000 routes x 500 steps, proving_ground
     warp-terrain sweep --scene flat_crater --routes 500 --steps 200 --out /tmp/sweep
@@ -15,10 +15,9 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
-console = Console()
+from .common import console, fail, load_or_exit
 
 #: Blocked steps by cause: table label -> ``SweepResult.summary()`` key.
 CAUSE_LABELS = {
@@ -96,17 +95,10 @@ def sweep_command(
     """Sweep random routes across a scene; write OUT/sweep.parquet and OUT/sweep.png."""
     import warnings
 
-    from .checks import (
-        BYTES_PER_ROUTE,
-        MAX_ROUTES,
-        atomic_path,
-        check_memory,
-        check_output_dir,
-        int_option,
-    )
-    from .cli import fail, load_or_exit
-    from .distributed import CheckpointWarning
-    from .sweep import Routes, sweep, sweep_options
+    from ..checks import BYTES_PER_ROUTE, atomic_path, check_memory, check_output_dir
+    from ..distributed import CheckpointWarning
+    from ..options import MAX_ROUTES, SweepOptions, int_option
+    from ..sweep import Routes, sweep
 
     def show_warning(message, category, *args, **kwargs) -> None:
         console.print(f"[yellow]warning:[/yellow] {message}", highlight=False, soft_wrap=True)
@@ -121,7 +113,7 @@ def sweep_command(
         check_memory(f"--routes {routes:,}", routes * BYTES_PER_ROUTE, "sweep fewer routes")
         int_option("--steps", steps, 1)
         int_option("--record-every", record_every, 0)
-        options = sweep_options(
+        options = SweepOptions(
             steps=steps,
             dt=dt,
             seed=seed,
@@ -158,7 +150,7 @@ def sweep_command(
                 rt,
                 device=device,
                 progress=progress,
-                **options,
+                options=options,
                 **(
                     dict(engine="ray", address=address, checkpoint_dir=out, resume=resume)
                     if engine == "ray"
@@ -176,7 +168,7 @@ def sweep_command(
             result.to_parquet(tmp)
         t2 = time.perf_counter()
         if png:
-            from .sweep_plot import sweep_png
+            from ..sweep_plot import sweep_png
 
             with atomic_path(out / "sweep.png") as tmp:
                 sweep_png(sc, result, tmp)

@@ -1,0 +1,67 @@
+"""Command line: ``warp-terrain scene | evaluate | sweep | bench`` (a typer app).
+
+One module per command group (``scene.py``, ``evaluate.py``: evaluate and bench, ``sweep.py``),
+each importing only :mod:`.common` (console, errors, scene loading); this module assembles them.
+
+Examples::
+
+    warp-terrain scene list
+    warp-terrain evaluate ridge_and_crater --random 100000 -o results/evaluate.parquet
+    warp-terrain sweep --scene flat_crater --routes 500 --steps 200 --out /tmp/sweep
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from .common import console, fail, load_or_exit, quiet_warp
+from .evaluate import bench_command, evaluate_command
+from .scene import scene_app
+from .sweep import sweep_command
+
+__all__ = ["app", "console", "fail", "load_or_exit", "quiet_warp"]
+
+# rich_markup_mode=None: help text is plain text, so units such as [m] and [deg] (and
+# typer's own [default: ...]) are printed, not read as rich markup tags.
+app = typer.Typer(
+    help="GPU-parallel batch terrain matching for tracked vehicles.",
+    no_args_is_help=True,
+    rich_markup_mode=None,
+)
+app.add_typer(scene_app, name="scene")
+app.command("sweep")(sweep_command)
+app.command("evaluate")(evaluate_command)
+app.command("bench")(bench_command)
+
+
+def _version(value: bool) -> None:
+    if value:
+        import warp as wp
+
+        from .. import __version__
+
+        typer.echo(f"warp-terrain {__version__} (warp-lang {wp.__version__})")
+        raise typer.Exit()
+
+
+@app.callback()
+def main(
+    verbose: Annotated[
+        bool,
+        typer.Option("--verbose", "-v", help="show Warp's init banner and module-load lines"),
+    ] = False,
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_version, is_eager=True, help="print the version and exit"
+        ),
+    ] = False,
+) -> None:
+    """warp_terrain command line."""
+    quiet_warp(verbose)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    app()

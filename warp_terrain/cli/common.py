@@ -1,0 +1,53 @@
+"""What every command shares: the console, Warp's quiet start, one-line errors, scene loading."""
+
+from __future__ import annotations
+
+import typer
+from rich.console import Console
+
+console = Console()
+
+
+def quiet_warp(verbose: bool = False) -> None:
+    """Initialise Warp; unless ``verbose``, without its banner, module-load lines or the CUDA
+    driver warning of machines without a GPU (a C-level write to stderr, silenced here)."""
+    import os
+    import sys
+
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_INFO if verbose else wp.LOG_WARNING
+    if verbose:
+        wp.init()
+        return
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            try:
+                wp.init()
+            finally:
+                os.dup2(saved, 2)
+    finally:
+        os.close(saved)
+
+
+def fail(message: object, code: int = 2) -> None:
+    """Print a one-line error and exit: code 2 for bad input, 1 for a failure while working
+    (an I/O error, a full disk, out of memory)."""
+    console.print(f"[red]error:[/red] {message}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code)
+
+
+def load_or_exit(name_or_path: str):
+    """``Scene.load`` with bad input (or an unreadable file) reported as a one-line error and
+    exit code 2; running out of memory while building it, exit code 1."""
+    from ..scene import Scene
+
+    try:
+        return Scene.load(name_or_path)
+    except (OSError, ValueError, TypeError) as e:
+        fail(e)
+    except MemoryError as e:
+        fail(f"out of memory building scene {name_or_path!r}: {e}", code=1)

@@ -1,0 +1,349 @@
+"""The evaluator: one scene on one device, its buffers reused; host batches cut into chunks
+(bounded memory), host<->device transfers, and CPU threads over input ranges or spatial tiles.
+The kernels it launches over each batch are a :class:`~warp_terrain.schedules.Schedule`'s.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from typing import Any
+
+import numpy as np
+import warp as wp
+
+from .device_arrays import DEG_TO_RAD
+from .device_scene import DeviceScene, device_scene, resolve_device
+from .fleet import OPTIONAL as LIMIT_FIELDS
+from .fleet import REQUIRED as FLEET_FIELDS
+from .fleet import Fleet
+from .options import EvaluateOptions, check_chunk_size, check_scene, check_workers, resolve_options
+from .ordering import SORT_MIN_COUNT, morton_order
+from .progress import progress_reporter
+from .result import DeviceResult, Result, provenance
+from .scene import Scene
+from .schedules import Batch, Kernels, Schedule, Scratch, default_schedule, fleet_arrays
+from .shards import shard_bounds, worker_pool
+from .tiles import Tile, guided_weights, spatial_tiles
+
+#: Vehicles per launch. Bounds device memory (about 80 bytes a vehicle in flight).
+DEFAULT_CHUNK = {"cpu": 1 << 20, "cuda": 1 << 24}
+
+#: Fewest vehicles worth a CPU worker thread of their own.
+MIN_SHARD = 4096
+
+#: Spatial tiles per CPU worker, in rounds of halving size (``tiles.guided_weights``): threads
+#: take them as they come free, so the small last ones balance the load; 0 cuts by input
+#: range instead (what benchmarks/cpu_scaling.py compares against). Four against six on two
+#: 16-core hosts: 12.6x / 12.8x and 10.3x / 9.9x (the noise is ~3%); four makes fewer
+#: launches and merges, each a few GIL hand-offs (benchmarks/RESULTS.md, fourth session).
+TILES_PER_WORKER = 4
+
+
+class Evaluator:
+    """Launches the tables for batches of vehicles on one device; buffers are reused.
+
+    Args:
+        scene: the terrain.
+        device: Warp device; ``None`` = CUDA if present, else CPU.
+        samples: K obstruction samples per corner pair (SPEC §3), 1..4096.
+        tol: height tolerance [m] (SPEC §2).
+        hull_check: SPEC §9 hull check on a ``hull_grid`` x ``hull_grid`` lattice (1..64).
+        sort: process vehicles in Morton order of their centres (``None``: for large batches).
+        bvh: terrain BVH constructor (see :func:`warp_terrain.device_scene.device_scene`).
+        multipass: run the tables as the four passes of kernels/pipeline.py (corner rays four
+            threads per vehicle in Morton order; the vehicles no feature governs in input
+            order; obstruction samples of the others one thread per ray; then their tables)
+            instead of one kernel. ``None``: on CUDA, where it is faster; one kernel on the
+            CPU. Results never depend on it (on CUDA: up to float rounding, ~1e-5 m).
+        options: all of the above but ``device`` as one
+            :class:`~warp_terrain.options.EvaluateOptions` (then leave those keywords unset).
+        schedule: the launch schedule (:mod:`warp_terrain.schedules`; e.g.
+            ``MultiPass(wait_for_count=False)``, CUDA's, on the CPU); ``None``: by
+            ``multipass`` and the device.
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        *,
+        device: str | None = None,
+        samples: int = 16,
+        tol: float = 1e-4,
+        hull_check: bool = False,
+        hull_grid: int = 4,
+        sort: bool | None = None,
+        bvh: str | None = None,
+        multipass: bool | None = None,
+        options: EvaluateOptions | None = None,
+        schedule: Schedule | None = None,
+    ) -> None:
+        keywords = dict(samples=samples, tol=tol, hull_check=hull_check, hull_grid=hull_grid,
+                        sort=sort, bvh=bvh, multipass=multipass)  # fmt: skip
+        self.options = resolve_options(EvaluateOptions, options, keywords)
+        self.scene = check_scene(scene)
+        self.device = resolve_device(device)
+        if schedule is None:
+            schedule = default_schedule(self.device, self.options.multipass)
+        elif not isinstance(schedule, Schedule):
+            raise TypeError(f"schedule must be a warp_terrain.schedules.Schedule, got {schedule!r}")
+        elif self.options.multipass not in (None, schedule.multipass):
+            raise ValueError(f"multipass={self.options.multipass} contradicts schedule={schedule}")
+        self.schedule = schedule
+        self.ds: DeviceScene = device_scene(scene, self.device, self.options.bvh)
+        self.kernels = Kernels(
+            self.ds.terrain, self.options.kernel_struct(), self.options.samples, self.device
+        )
+
+    @property
+    def multipass(self) -> bool:
+        """The multi-pass launch runs (the schedule is a ``MultiPass``)."""
+        return self.schedule.multipass
+
+    @property
+    def sort(self) -> bool | None:
+        return self.options.sort
+
+    def provenance(self) -> dict[str, Any]:
+        """Scene, options and device of this evaluator's results (``result.provenance``)."""
+        o = self.options
+        options = dict(samples=o.samples, tol=o.tol, hull_check=o.hull_check,
+                       hull_grid=o.kernel_hull_grid, multipass=self.multipass)  # fmt: skip
+        return provenance(self.scene, self.device.alias, options)
+
+    def launch(
+        self,
+        fleet: dict[str, wp.array],
+        out: DeviceResult,
+        previous: wp.array | None = None,
+        scratch: Scratch | None = None,
+        order: wp.array | None = None,
+    ) -> DeviceResult:
+        """Evaluate n vehicles already on the device; no host copies of the fleet or results.
+
+        The multi-pass launch (the CUDA default) reads one int32 back at the end (how many
+        vehicles a feature governs: whether the sample buffer was large enough), so it
+        synchronises the device once.
+
+        Args:
+            fleet: ``fleet.REQUIRED`` fields plus ``max_pitch``/``max_roll`` [rad] as float32
+                arrays of length n or 1.
+            out: output arrays of length n.
+            previous: optional (n,) vec4 previous heights.
+            scratch: working arrays for >= n vehicles (allocated here when not given); one per
+                concurrent caller.
+            order: optional (m,) int32 input indices: evaluate just these m vehicles, in this
+                order (no sort here), writing their rows of ``out``. Concurrent callers may
+                share ``fleet`` and ``out`` when their orders are disjoint.
+        """
+        subset = order is not None
+        n = order.shape[0] if subset else out.y.shape[0]
+        if n == 0:
+            return out
+        use_sort = (n >= SORT_MIN_COUNT) if self.sort is None else self.sort
+        sort_here = not subset and use_sort and n > 1
+        sort_here = sort_here and fleet["cx"].shape[0] == n and fleet["cz"].shape[0] == n
+        if (scratch is None or scratch.capacity < n) and (sort_here or self.schedule.needs_scratch):
+            scratch = Scratch.allocate(n, self.device)
+        if not subset:
+            order = self.kernels.empty_int
+            if sort_here:
+                order = morton_order(
+                    fleet["cx"], fleet["cz"], self.scene.local_bounds, (scratch.keys, scratch.order)
+                )
+        self.schedule.launch(self.kernels, n, self._batch(fleet, out, previous), order, subset,
+                             scratch)  # fmt: skip
+        return out
+
+    def _batch(self, fleet: dict[str, wp.array], out: DeviceResult, previous) -> Batch:
+        """The kernels' per-batch arguments (previous heights empty when none)."""
+        prev = self.kernels.empty_vec4 if previous is None else previous
+        return Batch(fleet_arrays(fleet), prev, out.kernel_outputs(), out.y.shape[0])
+
+    def evaluate(
+        self,
+        fleet: Fleet | dict | Any,
+        *,
+        previous: Result | np.ndarray | None = None,
+        chunk_size: int | None = None,
+        workers: int | None = None,
+        progress: bool | Any = False,
+    ) -> Result:
+        """Host-array entry point: see :func:`warp_terrain.evaluate`."""
+        dev = self.device
+        chunk = check_chunk_size(chunk_size) or DEFAULT_CHUNK["cuda" if dev.is_cuda else "cpu"]
+        fleet = Fleet.from_any(fleet, workers=check_workers(workers))
+        n = len(fleet)
+        prev = previous_heights(previous, n)
+        if prev is not None:  # world -> local heights (#15)
+            prev = self.scene.height_to_local(prev)
+        result = Result.empty(n)
+        result.provenance = self.provenance()
+        bar, report = progress_reporter(progress, n, unit="vehicle", desc="evaluate")
+        try:
+            if dev.is_cuda:
+                self._run_cuda(fleet, prev, result, chunk, report)
+            else:
+                n_workers = check_workers(workers)
+                if n_workers > 1 and self._tiles_pay(n, n_workers):
+                    self._run_cpu_tiles(fleet, prev, result, chunk, n_workers, report)
+                else:
+                    self._run_cpu_shards(fleet, prev, result, chunk, n_workers, report)
+        finally:
+            if bar is not None:
+                bar.close()
+        return self._heights_to_world(result)
+
+    def _heights_to_world(self, result: Result) -> Result:
+        """The kernels' local heights of ``result`` -> world, in place (#15)."""
+        if self.scene.local_origin[1] != 0:
+            result.heights[:] = self.scene.height_to_world(result.heights)
+            result.y[:] = self.scene.height_to_world(result.y)
+        return result
+
+    # -- host <-> device -----------------------------------------------------------------------
+
+    def _fleet_arrays(self, fleet: Fleet, start: int, stop: int, device) -> dict[str, wp.array]:
+        """Arrays of vehicles [start, stop) on ``device``: on the CPU views of the fleet's
+        float32 columns (no copies; cx, cz are the float64 world columns made local float32),
+        elsewhere uploads; the pitch/roll limits in radians."""
+        cols = {k: fleet.field(k, start, stop) for k in FLEET_FIELDS}
+        # world -> the scene's local float32 frame (#15), in float64
+        cols["cx"], cols["cz"] = self.scene.to_local(cols["cx"], cols["cz"])
+        for k in LIMIT_FIELDS:  # the float32 product evaluate_device's kernel makes
+            cols[k.removesuffix("_deg")] = fleet.field(k, start, stop) * DEG_TO_RAD
+        return {k: wp.array(v, dtype=float, device=device, copy=False) for k, v in cols.items()}
+
+    def _previous(self, prev: np.ndarray | None, start: int, stop: int, device):
+        return None if prev is None else wp.array(prev[start:stop], dtype=wp.vec4, device=device)
+
+    def _run_cuda(self, fleet: Fleet, prev, result: Result, chunk: int, report) -> None:
+        """Chunk by chunk: upload, launch, download into ``result``."""
+        n = len(fleet)
+        dev = self.device
+        size = min(chunk, n)
+        buf = DeviceResult.allocate(size, dev)
+        scratch = Scratch.allocate(size, dev)
+        for start in range(0, n, chunk):
+            stop = min(start + chunk, n)
+            arrays = self._fleet_arrays(fleet, start, stop, dev)
+            out = buf.view(0, stop - start)
+            self.launch(arrays, out, self._previous(prev, start, stop, dev), scratch)
+            out.copy_to(DeviceResult.wrap(result, start, stop, "cpu"))
+            report(stop - start)
+        wp.synchronize_device(dev)
+
+    # -- CPU threads ---------------------------------------------------------------------------
+
+    def _run_cpu_shards(
+        self, fleet: Fleet, prev, result: Result, chunk: int, n_workers: int, report
+    ) -> None:
+        """Shards by input range: at most one per worker and chunk; every vehicle is computed
+        on its own, so the split never changes a result (bit for bit). The kernels read the
+        fleet and write the result's NumPy memory directly (no copies)."""
+        bounds = shard_bounds(len(fleet), chunk, n_workers, min_shard=MIN_SHARD)
+        dev = self.device
+
+        def run(b: tuple[int, int]) -> None:
+            start, stop = b
+            arrays = self._fleet_arrays(fleet, start, stop, dev)
+            out = DeviceResult.wrap(result, start, stop, dev)
+            self.launch(arrays, out, self._previous(prev, start, stop, dev))
+            report(stop - start)
+
+        if n_workers > 1 and len(bounds) > 1:
+            self._warm_up()
+            list(worker_pool(n_workers).map(run, bounds))
+        else:
+            for b in bounds:
+                run(b)
+
+    def _tiles_pay(self, n: int, n_workers: int) -> bool:
+        """Cut a CPU batch by space (:mod:`warp_terrain.tiles`) rather than by input range?
+        Only when vehicles are Morton-sorted at all and each worker gets a sizeable tile."""
+        enough = n >= max(SORT_MIN_COUNT, 2 * MIN_SHARD * n_workers)
+        return TILES_PER_WORKER > 0 and self.sort is not False and enough
+
+    def _run_cpu_tiles(
+        self, fleet: Fleet, prev, result: Result, chunk: int, n_workers: int, report
+    ) -> None:
+        """CPU threads on spatial tiles of each chunk: ``TILES_PER_WORKER`` tiles a worker of
+        halving sizes, taken as threads come free (load balance), each launched over the whole
+        chunk's zero-copy arrays with the tile's order. The cut never changes a result.
+
+        The multi-pass schedule runs all its passes over a tile on the tile's thread: the
+        per-vehicle arrays are the chunk's, shared (tiles are disjoint); each tile lists its
+        own special vehicles."""
+        dev = self.device
+        n = len(fleet)
+        self._warm_up()
+        pool = worker_pool(n_workers)
+        for start in range(0, n, chunk):
+            stop = min(start + chunk, n)
+            arrays = self._fleet_arrays(fleet, start, stop, dev)
+            batch = self._batch(arrays, DeviceResult.wrap(result, start, stop, dev),
+                                self._previous(prev, start, stop, dev))  # fmt: skip
+            cut = spatial_tiles(
+                arrays["cx"], arrays["cz"], self.scene.local_bounds,
+                weights=guided_weights(n_workers, TILES_PER_WORKER), runs=n_workers,
+                parallel_map=pool.map,
+            )  # fmt: skip
+            shared = self.schedule.shared_scratch(stop - start, dev)
+
+            def run(tile: Tile, batch=batch, shared=shared) -> None:
+                if len(tile):
+                    scratch = None if shared is None else shared.for_tile()
+                    self.schedule.launch(self.kernels, len(tile), batch, tile.order(dev), True,
+                                         scratch)  # fmt: skip
+                    report(len(tile))
+
+            list(pool.map(run, cut))
+
+    def _warm_up(self) -> None:
+        """Load the kernel modules once before threads launch them concurrently."""
+        from .kernels import morton
+
+        for module in (*self.schedule.modules(), morton):
+            wp.load_module(module, device=self.device)
+
+
+def previous_heights(previous, n: int) -> np.ndarray | None:
+    """``previous`` (a :class:`Result` or (n, 4) numbers) as (n, 4) float32 heights, or None."""
+    if previous is None:
+        return None
+    h = previous.heights if isinstance(previous, Result) else np.asarray(previous)
+    if not (np.issubdtype(h.dtype, np.floating) or np.issubdtype(h.dtype, np.integer)):
+        raise TypeError(
+            f"previous must be a Result or ({n}, 4) numeric heights [m], got dtype {h.dtype}"
+        )
+    if h.shape != (n, 4):
+        raise ValueError(f"previous must be a Result or ({n}, 4) heights, got shape {h.shape}")
+    return np.ascontiguousarray(h, np.float32)
+
+
+#: Key of the per-scene LRU of cached evaluators in ``scene._device_cache``.
+EVALUATOR_CACHE = "evaluators"
+#: Evaluators kept per scene (one per distinct device and option set, e.g. each ``tol``): the
+#: least recently used is dropped first. Each holds a few small device arrays.
+MAX_CACHED_EVALUATORS = 8
+_evaluators_lock = threading.Lock()
+
+
+def cached_evaluator(scene: Scene, device, options: EvaluateOptions) -> Evaluator:
+    """The scene's :class:`Evaluator` for ``device`` and ``options``, from a bounded LRU
+    (``MAX_CACHED_EVALUATORS`` a scene) kept in ``scene._device_cache``."""
+    check_scene(scene)
+    key = (resolve_device(device).alias, *options.key())
+    with _evaluators_lock:
+        cache = scene._device_cache.setdefault(EVALUATOR_CACHE, OrderedDict())
+        ev = cache.get(key)
+        if ev is not None:
+            cache.move_to_end(key)
+            return ev
+    ev = Evaluator(scene, device=device, options=options)
+    with _evaluators_lock:
+        ev = cache.setdefault(key, ev)  # a concurrent caller may have made one first
+        cache.move_to_end(key)
+        while len(cache) > MAX_CACHED_EVALUATORS:
+            cache.popitem(last=False)
+    return ev

@@ -1,0 +1,338 @@
+"""Options of :func:`~warp_terrain.evaluate` and :func:`~warp_terrain.sweep`: one validated,
+frozen object each, and the bounds every option is checked against.
+
+* :class:`TableOptions` — the decision tables' options (``samples``, ``tol``, ``hull_check``,
+  ``hull_grid``), shared by every vehicle of a launch; the host side of the kernels'
+  ``TableOptions`` struct (:meth:`TableOptions.kernel_struct`).
+* :class:`EvaluateOptions` — those plus how :class:`~warp_terrain.Evaluator` launches them
+  (``sort``, ``bvh``, ``multipass``).
+* :class:`SweepOptions` — the table options plus the sweep's (``steps``, ``dt``, ``seed``, ...).
+
+``evaluate``, ``evaluate_device``, ``Evaluator``, ``sweep``, the Ray engine and the CLI take
+these objects (``options=``); their keyword arguments (``samples=16, tol=...``) are the
+convenient form and build the same object, so every check lives here, in ``__post_init__``.
+A wrong type raises TypeError, a value out of range ValueError naming the value and the bound.
+
+Warp's ``int`` is int32: an integer option larger than its bound here would wrap inside a kernel
+(``samples=2**31`` became 0 obstruction samples), so every one is checked against the bounds
+below before anything runs, and the message names the bound.
+
+Adding an option: a field (with its check and docstring line) on the class it belongs to; if a
+kernel reads it, the same field on the kernel struct (``kernels/ground.py`` ``TableOptions``),
+which :meth:`TableOptions.kernel_struct` fills by name.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any, TypeVar
+
+import numpy as np
+
+#: K, obstruction samples per corner pair (4 K rays a special vehicle).
+MAX_SAMPLES = 4096
+#: Side of the SPEC §9 hull lattice (hull_grid² rays a vehicle).
+MAX_HULL_GRID = 64
+#: Steps of a sweep, and steps per launch: the kernel's step counter is int32 and
+#: ``step + chunk_steps`` must not wrap.
+MAX_STEPS = 2**30
+#: Routes of a sweep (route ids are int32, 0 .. 2**31 - 1).
+MAX_ROUTES = 2**31
+#: Routes per launch or Ray task (a launch has at most 2**31 - 1 threads).
+MAX_CHUNK_ROUTES = 2**31 - 1
+#: Vehicles per evaluate launch (``chunk_size``): the corner pass runs 4 threads a vehicle.
+MAX_CHUNK_VEHICLES = 2**29
+#: Vehicles of a random fleet (``--random``), rays of ``bench``.
+MAX_VEHICLES = 2**31 - 1
+#: CPU worker threads (``workers``).
+MAX_WORKERS = 1024
+#: Ray task retries.
+MAX_RETRIES = 1000
+#: Default trajectory memory limit of a sweep [bytes] (``max_record_bytes``).
+DEFAULT_MAX_RECORD_BYTES = 2 << 30
+#: Default steps per sweep launch: the progress bar moves between launches.
+DEFAULT_CHUNK_STEPS = 50
+
+
+# -- checks of single values -------------------------------------------------------------------
+
+
+def int_option(name: str, value: Any, minimum: int = 0, maximum: int | None = None) -> int:
+    """``value`` as an int in [minimum, maximum]: TypeError if it is not an integer (a bool is
+    not), ValueError naming the bound if it is outside."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an integer, got {value!r}")
+    value = int(value)
+    if value < minimum or (maximum is not None and value > maximum):
+        bound = f"[{minimum:,}, {maximum:,}]" if maximum is not None else f">= {minimum:,}"
+        raise ValueError(f"{name} must be an integer in {bound}, got {value:,}")
+    return value
+
+
+def bool_option(name: str, value: Any, none_ok: bool = False) -> bool | None:
+    """``value`` as a bool (``None`` passes when ``none_ok``); TypeError for anything else."""
+    if value is None and none_ok:
+        return None
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(
+            f"{name} must be True or False{' or None' if none_ok else ''}, got {value!r}"
+        )
+    return bool(value)
+
+
+def _is_number(value: Any) -> bool:
+    return not isinstance(value, (bool, np.bool_)) and isinstance(
+        value, (int, float, np.integer, np.floating)
+    )
+
+
+def check_workers(workers: Any) -> int:
+    """CPU threads: ``workers`` in [1, ``MAX_WORKERS``], or every core for ``None``."""
+    if workers is None:
+        return os.cpu_count() or 1
+    return int_option("workers", workers, 1, MAX_WORKERS)
+
+
+def check_chunk_size(chunk_size: Any) -> int | None:
+    """``chunk_size`` (vehicles per evaluate launch) in [1, ``MAX_CHUNK_VEHICLES``], or None."""
+    if chunk_size is None:
+        return None
+    return int_option("chunk_size", chunk_size, 1, MAX_CHUNK_VEHICLES)
+
+
+def seed_value(seed: Any) -> int:
+    """A sweep seed (any int, not a bool) taken mod 2**32."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an integer, got {seed!r}")
+    return int(seed) % 2**32
+
+
+def seed_i32(seed: Any) -> int:
+    """``seed mod 2**32`` as the int32 with the same bits (Warp's ``int``)."""
+    s = seed_value(seed)
+    return s - 2**32 if s >= 2**31 else s
+
+
+def check_scene(scene: Any):
+    """``scene`` if it is a :class:`~warp_terrain.Scene`; a TypeError that says how to load
+    one otherwise (a name or path is not loaded here: that would rebuild the scene and its BVH
+    every call)."""
+    from .scene import Scene
+
+    if isinstance(scene, Scene):
+        return scene
+    hint = ""
+    if isinstance(scene, (str, os.PathLike)):
+        hint = f"; load it once with wt.Scene.load({str(scene)!r}) and pass the Scene"
+    raise TypeError(f"scene must be a warp_terrain.Scene, got {type(scene).__name__}{hint}")
+
+
+# -- option objects ----------------------------------------------------------------------------
+
+
+def _set(obj: Any, name: str, value: Any) -> None:
+    object.__setattr__(obj, name, value)  # normalise a field of a frozen dataclass
+
+
+@dataclass(frozen=True, kw_only=True)
+class TableOptions:
+    """The decision tables' options (SPEC §2, §3, §9), shared by every vehicle of a launch.
+
+    Attributes:
+        samples: K obstruction samples per corner pair (SPEC §3), int in [1, 4096].
+        tol: height tolerance [m] of every comparison (SPEC §2), a finite number >= 0 (not a
+            bool; NumPy scalars are).
+        hull_check: the SPEC §9 hull-strike check.
+        hull_grid: side of its lattice (hull_grid² rays a vehicle), int in [1, 64]; read only
+            with ``hull_check``.
+    """
+
+    samples: int = 16
+    tol: float = 1e-4
+    hull_check: bool = False
+    hull_grid: int = 4
+
+    def __post_init__(self) -> None:
+        _set(self, "samples", int_option("samples", self.samples, 1, MAX_SAMPLES))
+        if not _is_number(self.tol):
+            raise TypeError(f"tol must be a number of metres, got {self.tol!r}")
+        if not (math.isfinite(self.tol) and self.tol >= 0):
+            raise ValueError(f"tol must be a finite number >= 0 m, got {self.tol!r}")
+        _set(self, "tol", float(self.tol))
+        _set(self, "hull_check", bool_option("hull_check", self.hull_check))
+        _set(self, "hull_grid", int_option("hull_grid", self.hull_grid, 1, MAX_HULL_GRID))
+
+    @property
+    def kernel_hull_grid(self) -> int:
+        """The kernels' ``hull_grid``: the lattice side, 0 with the hull check off."""
+        return self.hull_grid if self.hull_check else 0
+
+    def table_key(self) -> tuple:
+        """The table options as the kernels see them (equal keys: equal results)."""
+        return (self.samples, self.tol, self.hull_check, self.kernel_hull_grid)
+
+    def kernel_struct(self):
+        """The kernels' ``TableOptions`` struct (``kernels/ground.py``): each of its fields
+        from the field of the same name here (``hull_grid``: :attr:`kernel_hull_grid`)."""
+        from .kernels.ground import TableOptions as KernelTableOptions
+
+        struct = KernelTableOptions()
+        for name in KernelTableOptions.vars:
+            value = self.kernel_hull_grid if name == "hull_grid" else getattr(self, name)
+            setattr(struct, name, value)
+        return struct
+
+
+@dataclass(frozen=True, kw_only=True)
+class EvaluateOptions(TableOptions):
+    """Options of :func:`~warp_terrain.evaluate`, :func:`~warp_terrain.evaluate_device` and
+    :class:`~warp_terrain.Evaluator`: the table options (:class:`TableOptions`) and
+
+    Attributes:
+        sort: process vehicles in Morton order of their centres (``None``: for large batches).
+            Results are in input order either way.
+        bvh: terrain BVH constructor, one of ``device_scene.BVH_CONSTRUCTORS`` (``None``: the
+            device's default).
+        multipass: the multi-pass launch (``None``: on CUDA); see :class:`~warp_terrain.Evaluator`.
+            Results never depend on it (on CUDA: up to float rounding, ~1e-5 m).
+    """
+
+    sort: bool | None = None
+    bvh: str | None = None
+    multipass: bool | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _set(self, "sort", bool_option("sort", self.sort, none_ok=True))
+        _set(self, "multipass", bool_option("multipass", self.multipass, none_ok=True))
+        if self.bvh is not None:
+            from .device_scene import BVH_CONSTRUCTORS
+
+            if self.bvh not in BVH_CONSTRUCTORS:
+                raise ValueError(f"bvh must be one of {BVH_CONSTRUCTORS}, got {self.bvh!r}")
+
+    def key(self) -> tuple:
+        """What an :class:`~warp_terrain.Evaluator` is made of (its cache key, with the device)."""
+        return (*self.table_key(), self.sort, self.bvh, self.multipass)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SweepOptions(TableOptions):
+    """Options of :func:`~warp_terrain.sweep` and the Ray engine: the table options
+    (:class:`TableOptions`) and
+
+    Attributes:
+        steps: steps per route, int in [0, 2**30] (the kernel's step counter is int32).
+        dt: step duration [s], a finite number > 0.
+        seed: the sweep's seed (any int; taken mod 2**32, :attr:`kernel_seed`).
+        record_every: record the pose every this many steps, in [0, steps] (0: no trajectory).
+        workers: CPU threads (``None``: every core), in [1, 1024]. Never changes a result.
+        chunk_steps: steps per launch, in [1, 2**30] (the progress bar moves between them).
+        chunk_routes: routes per launch or Ray task, in [1, 2**31 - 1] (``None``: by device).
+        max_record_bytes: trajectory memory limit [bytes], >= 0 (:meth:`check_record_memory`).
+    """
+
+    steps: int
+    dt: float
+    seed: int = 0
+    record_every: int = 0
+    workers: int | None = None
+    chunk_steps: int = DEFAULT_CHUNK_STEPS
+    chunk_routes: int | None = None
+    max_record_bytes: int = DEFAULT_MAX_RECORD_BYTES
+
+    def __post_init__(self) -> None:
+        steps = int_option("steps", self.steps, 0, MAX_STEPS)
+        _set(self, "steps", steps)
+        if not _is_number(self.dt):
+            raise TypeError(f"dt must be a number of seconds, got {self.dt!r}")
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt must be a finite number > 0 s, got {self.dt!r}")
+        _set(self, "dt", float(self.dt))
+        seed_value(self.seed)
+        _set(self, "seed", int(self.seed))
+        record_every = int_option("record_every", self.record_every, 0, MAX_STEPS)
+        if record_every > steps:
+            raise ValueError(
+                f"record_every={record_every} is more than steps={steps}: nothing to record"
+            )
+        _set(self, "record_every", record_every)
+        if self.workers is not None:
+            _set(self, "workers", check_workers(self.workers))
+        if self.chunk_routes is not None:
+            chunk_routes = int_option("chunk_routes", self.chunk_routes, 1, MAX_CHUNK_ROUTES)
+            _set(self, "chunk_routes", chunk_routes)
+        super().__post_init__()
+        _set(self, "chunk_steps", int_option("chunk_steps", self.chunk_steps, 1, MAX_STEPS))
+        max_bytes = int_option("max_record_bytes", self.max_record_bytes, 0)
+        _set(self, "max_record_bytes", max_bytes)
+
+    @property
+    def n_records(self) -> int:
+        """Trajectory points a route records (``steps // record_every``; 0 without)."""
+        return self.steps // self.record_every if self.record_every else 0
+
+    @property
+    def kernel_seed(self) -> int:
+        """The seed as the kernels' int32 (:func:`seed_i32`)."""
+        return seed_i32(self.seed)
+
+    def check_record_memory(self, n: int) -> None:
+        """ValueError when recording ``n`` routes' trajectories needs more than
+        ``max_record_bytes`` (checked before anything runs)."""
+        from .sweep.result import RECORD_BYTES
+
+        n_rec = self.n_records
+        need = n * n_rec * RECORD_BYTES
+        if self.record_every and need > self.max_record_bytes:
+            raise ValueError(
+                f"record_every={self.record_every} records {n_rec} points for each of {n} "
+                f"routes: {need:,} bytes ({need / 2**30:.2f} GiB) needed, more than "
+                f"max_record_bytes={self.max_record_bytes:,}; record less often (larger "
+                "record_every), sweep fewer routes, or raise max_record_bytes"
+            )
+
+    def as_dict(self) -> dict[str, Any]:
+        """The options as keyword arguments of :func:`~warp_terrain.sweep`."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def replace(self, **changes: Any) -> SweepOptions:
+        """A copy with ``changes`` (checked again)."""
+        return dataclasses.replace(self, **changes)
+
+
+Options = TypeVar("Options", bound=TableOptions)
+
+
+def resolve_options(
+    cls: type[Options], options: Options | None, keywords: Mapping[str, Any]
+) -> Options:
+    """The one options object of a call: ``options`` when given (then every keyword option
+    must be left at its default: TypeError naming those that are not), else ``cls(**keywords)``.
+
+    ``keywords`` are the call's option keywords (``samples=..., tol=...``), by field name.
+    """
+    if options is None:
+        return cls(**keywords)
+    if not isinstance(options, cls):
+        raise TypeError(
+            f"options must be a warp_terrain.options.{cls.__name__}, got {type(options).__name__}"
+        )
+    defaults = {f.name: f.default for f in fields(cls)}
+    changed = [k for k, v in keywords.items() if k in defaults and not _same(v, defaults[k])]
+    if changed:
+        raise TypeError(
+            f"give the options either as options= or as keywords, not both: {changed} "
+            "also given (set them on the options object)"
+        )
+    return options
+
+
+def _same(value: Any, default: Any) -> bool:
+    if default is dataclasses.MISSING:
+        return value is None
+    return value is default or (type(value) is type(default) and value == default)

@@ -1,0 +1,309 @@
+"""The local sweep engine: route shards on one device, CPU threads taking shards from a queue.
+
+One Warp thread per route loops over a chunk of steps inside the kernel (``kernels/sweep.py``;
+the step rule is documented there); the host launches chunk after chunk (a CUDA graph replayed
+on GPUs) and updates a progress bar between them.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from queue import Empty, SimpleQueue
+from typing import Any
+
+import numpy as np
+import warp as wp
+
+from ..device_scene import device_scene
+from ..kernels.sweep import (
+    TRAJ_VALUES,
+    RouteParams,
+    RouteState,
+    advance_kernel,
+    init_kernel,
+    sweep_kernel,
+)
+from ..options import SweepOptions, check_workers
+from ..progress import progress_reporter
+from ..scene import Scene
+from ..shards import shard_bounds, worker_pool
+from .result import SweepResult, Trajectory
+from .routes import Routes
+
+#: Default routes per launch (bounds device memory: about 120 bytes a route + trajectory).
+DEFAULT_CHUNK_ROUTES = {"cpu": 1 << 18, "cuda": 1 << 22}
+
+#: Route shards per CPU worker thread, taken as threads come free (load balance); 1 = one
+#: shard a thread (what benchmarks/cpu_scaling.py compares against).
+SHARDS_PER_WORKER = 4
+#: Fewest route-steps worth a shard (a shard costs about 1 ms of copies and launches).
+MIN_SHARD_ROUTE_STEPS = 50_000
+
+
+def run_local(
+    scene: Scene,
+    routes: Routes,
+    device,
+    options: SweepOptions,
+    progress: bool | Callable[[int], Any] = False,
+) -> SweepResult:
+    """Sweep ``routes`` on one Warp ``device`` (checked ``options``; no provenance)."""
+    dev = device
+    steps, record_every = options.steps, options.record_every
+    chunk_steps = min(options.chunk_steps, max(steps, 1))  # step + chunk stays in int32
+    n = len(routes)
+    chunk = options.chunk_routes or DEFAULT_CHUNK_ROUTES["cuda" if dev.is_cuda else "cpu"]
+    n_workers = 1 if dev.is_cuda else check_workers(options.workers)
+
+    host = _HostRoutes(routes, options.n_records, scene)
+    plan = _Plan(
+        scene=scene,
+        device=dev,
+        steps=steps,
+        dt=options.dt,
+        seed=options.kernel_seed,
+        record_every=record_every,
+        n_rec=options.n_records,
+        chunk_steps=chunk_steps,
+        table=options.kernel_struct(),
+    )
+    device_scene(scene, dev)  # build the scene's BVHs before threads or capture
+    for kernel in (init_kernel, sweep_kernel, advance_kernel):
+        wp.load_module(kernel.module, device=dev)
+
+    bounds = shard_bounds(n, chunk, n_workers * _shards_per_worker(n * steps, n_workers))
+    bar, report = progress_reporter(progress, n * steps)
+    start_time = time.perf_counter()
+    try:
+        if n_workers > 1 and len(bounds) > 1:
+            # Threads take shards as they come free (a blocked route ends early, so shards
+            # differ in cost); each thread keeps one runner's buffers.
+            queue = SimpleQueue()
+            for b in bounds:
+                queue.put(b)
+            threads = min(n_workers, len(bounds))
+            list(worker_pool(n_workers).map(
+                lambda _: _Runner(plan, host, bounds).run_queue(queue, report), range(threads)
+            ))  # fmt: skip
+        elif bounds:
+            _Runner(plan, host, bounds).run(report)
+        wp.synchronize_device(dev)
+    finally:
+        if bar is not None:
+            bar.close()
+    seconds = time.perf_counter() - start_time
+    return host.result(routes, plan, options.seed, dev.alias, seconds)
+
+
+def _shards_per_worker(route_steps: int, n_workers: int) -> int:
+    """Shards per CPU thread: up to ``SHARDS_PER_WORKER`` while each keeps
+    ``MIN_SHARD_ROUTE_STEPS`` of work."""
+    if n_workers <= 1:
+        return 1
+    return max(1, min(SHARDS_PER_WORKER, route_steps // (n_workers * MIN_SHARD_ROUTE_STEPS)))
+
+
+@dataclass
+class _Plan:
+    scene: Scene
+    device: Any
+    steps: int
+    dt: float
+    seed: int
+    record_every: int
+    n_rec: int
+    chunk_steps: int
+    table: Any  # the kernels' TableOptions struct
+
+
+class _HostRoutes:
+    """Kernel inputs broadcast to R routes, and host result buffers the runners fill."""
+
+    def __init__(self, routes: Routes, n_rec: int, scene: Scene) -> None:
+        n = len(routes)
+        self.scene = scene
+        params = np.zeros(n, dtype=RouteParams.numpy_dtype())
+        params["route_id"] = routes.route_id.astype(np.int32)
+        for k, name in (
+            ("speed", "speed"),
+            ("length", "length"),
+            ("width", "width"),
+            ("clearance", "clearance"),
+            ("heading_noise", "heading_noise_deg"),
+            ("block_turn", "block_turn_deg"),
+            ("waypoint_radius", "waypoint_radius"),
+        ):
+            params[k] = routes.field(name)
+        params["max_pitch"] = np.radians(routes.field("max_pitch_deg"))
+        params["max_roll"] = np.radians(routes.field("max_roll_deg"))
+        params["waypoint_count"] = routes.field("waypoint_count")
+        self.params = params
+        # world -> the scene's local float32 frame (#15): starts and waypoints
+        start_x, start_z = scene.to_local(routes.field("cx"), routes.field("cz"))
+        self.start = np.ascontiguousarray(
+            np.stack([start_x, start_z, routes.field("heading_deg")], axis=1), np.float32
+        )
+        self.waypoints = np.zeros((1, 1, 2), np.float32)
+        if routes.waypoints is not None:
+            self.waypoints = np.ascontiguousarray(
+                np.stack(scene.to_local(routes.waypoints[..., 0], routes.waypoints[..., 1]), -1)
+            )
+        self.state = np.zeros(n, dtype=RouteState.numpy_dtype())
+        self.traj = np.zeros((n, n_rec, TRAJ_VALUES), np.float32)
+        self.traj_blocked = np.zeros((n, n_rec), np.uint8)
+
+    def result(self, routes: Routes, plan: _Plan, seed: int, device: str, seconds: float):
+        s = self.state
+        to_world, height_to_world = self.scene.to_world, self.scene.height_to_world  # (#15)
+        traj = None
+        if plan.record_every:
+            t = self.traj
+            traj_x, traj_z = to_world(t[:, :, 0], t[:, :, 1])
+            traj = Trajectory(
+                record_every=plan.record_every,
+                step=plan.record_every * np.arange(1, plan.n_rec + 1),
+                cx=traj_x,
+                cz=traj_z,
+                y=height_to_world(t[:, :, 2]),
+                pitch=np.ascontiguousarray(t[:, :, 3]),
+                roll=np.ascontiguousarray(t[:, :, 4]),
+                blocked=self.traj_blocked.astype(bool),
+            )
+        f32 = np.float32
+        final_x, final_z = to_world(s["cx"], s["cz"])
+        return SweepResult(
+            route_id=routes.route_id.copy(),
+            start_cx=routes.field("cx").copy(),
+            start_cz=routes.field("cz").copy(),
+            start_heading_deg=self.start[:, 2].copy(),
+            distance=s["distance"].astype(f32),
+            blocked_steps=s["blocked"].astype(np.int32),
+            blocked_belly_strike=s["blocked_belly"].astype(np.int32),
+            blocked_too_steep=s["blocked_steep"].astype(np.int32),
+            blocked_no_ground=s["blocked_no_ground"].astype(np.int32),
+            steps_taken=s["steps_taken"].astype(np.int32),
+            max_abs_pitch=s["max_pitch"].astype(f32),
+            max_abs_roll=s["max_roll"].astype(f32),
+            final_cx=final_x,
+            final_cz=final_z,
+            final_heading_deg=s["heading"].astype(f32),
+            final_y=height_to_world(s["y"]),
+            final_pitch=s["pitch"].astype(f32),
+            final_roll=s["roll"].astype(f32),
+            last_status=s["status"].astype(np.int32),
+            reached_goal=s["done"].astype(bool),
+            trajectory=traj,
+            steps=plan.steps,
+            dt=plan.dt,
+            seed=int(seed),
+            device=device,
+            seconds=seconds,
+        )
+
+
+class _Runner:
+    """Device buffers for one worker; runs its route shards one after another.
+
+    Buffers are allocated once at the largest shard's size and reused, so a CUDA graph
+    captured for one shard size replays for every shard of that size.
+    """
+
+    def __init__(self, plan: _Plan, host: _HostRoutes, bounds: list[tuple[int, int]]) -> None:
+        self.plan = plan
+        self.host = host
+        self.bounds = bounds
+        dev = plan.device
+        cap = max(b - a for a, b in bounds)
+        self.params = wp.empty(cap, dtype=RouteParams, device=dev)
+        self.start = wp.empty(cap, dtype=wp.vec3, device=dev)
+        self.state = wp.empty(cap, dtype=RouteState, device=dev)
+        rec = cap if plan.n_rec else 0
+        self.traj = wp.empty((rec, plan.n_rec, TRAJ_VALUES), dtype=float, device=dev)
+        self.traj_blocked = wp.empty((rec, plan.n_rec), dtype=wp.uint8, device=dev)
+        self.step_begin = wp.zeros(1, dtype=int, device=dev)
+        # Waypoints shared by all routes (one row) are uploaded once; per-route rows per shard.
+        self.per_route_waypoints = len(host.waypoints) > 1
+        if self.per_route_waypoints:
+            self.waypoints = wp.empty((cap, host.waypoints.shape[1]), dtype=wp.vec2, device=dev)
+        else:
+            self.waypoints = wp.array(host.waypoints, dtype=wp.vec2, device=dev)
+        self.graphs: dict[int, Any] = {}
+        self.ds = device_scene(plan.scene, dev)
+
+    def run(self, report: Callable[[int], None]) -> None:
+        for start, stop in self.bounds:
+            self._run_shard(start, stop, report)
+
+    def run_queue(self, queue: SimpleQueue, report: Callable[[int], None]) -> None:
+        """Run shards taken from ``queue`` until it is empty (one of several threads)."""
+        while True:
+            try:
+                start, stop = queue.get_nowait()
+            except Empty:
+                return
+            self._run_shard(start, stop, report)
+
+    def _run_shard(self, start: int, stop: int, report: Callable[[int], None]) -> None:
+        plan, host, dev, m = self.plan, self.host, self.plan.device, stop - start
+        wp.copy(self.params[:m], wp.array(host.params[start:stop], dtype=RouteParams, device="cpu"))
+        wp.copy(self.start[:m], wp.array(host.start[start:stop], dtype=wp.vec3, device="cpu"))
+        wps = self.waypoints
+        if self.per_route_waypoints:
+            wps = self.waypoints[:m]
+            wp.copy(wps, wp.array(host.waypoints[start:stop], dtype=wp.vec2, device="cpu"))
+        terrain = [self.ds.terrain, plan.table]
+        wp.launch(
+            init_kernel,
+            dim=m,
+            inputs=[*terrain, self.params[:m], self.start[:m], wps],
+            outputs=[self.state[:m]],
+            device=dev,
+        )
+        self.step_begin.zero_()
+
+        traj, traj_blocked = self.traj, self.traj_blocked  # empty without recording
+        if plan.n_rec:
+            traj, traj_blocked = self.traj[:m], self.traj_blocked[:m]
+
+        def launch_chunk() -> None:
+            wp.launch(
+                sweep_kernel,
+                dim=m,
+                inputs=[
+                    *terrain,
+                    plan.seed,
+                    plan.steps,
+                    plan.chunk_steps,
+                    plan.dt,
+                    self.step_begin,
+                    plan.record_every,
+                    self.params[:m],
+                    wps,
+                    self.state[:m],
+                ],
+                outputs=[traj, traj_blocked],
+                device=dev,
+            )
+            wp.launch(advance_kernel, dim=1, inputs=[self.step_begin, plan.chunk_steps], device=dev)
+
+        graph = None
+        if dev.is_cuda:
+            graph = self.graphs.get(m)
+            if graph is None:
+                with wp.ScopedCapture(device=dev) as capture:
+                    launch_chunk()
+                graph = self.graphs[m] = capture.graph
+        for k0 in range(0, plan.steps, plan.chunk_steps):
+            if graph is not None:
+                wp.capture_launch(graph)
+            else:
+                launch_chunk()
+            if dev.is_cuda:
+                wp.synchronize_device(dev)
+            report(m * (min(k0 + plan.chunk_steps, plan.steps) - k0))
+        host.state[start:stop] = self.state[:m].numpy()
+        if plan.n_rec:
+            host.traj[start:stop] = self.traj[:m].numpy()
+            host.traj_blocked[start:stop] = self.traj_blocked[:m].numpy()
