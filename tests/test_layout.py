@@ -1,0 +1,159 @@
+"""The host data model (#14): one options object per call, one table of outputs, one schedule
+interface, and packages without import cycles."""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import warp as wp
+from warp_terrain.kernels.evaluate import Outputs
+from warp_terrain.kernels.ground import TableOptions as KernelTableOptions
+
+import warp_terrain as wt
+from warp_terrain.bench import random_fleet
+from warp_terrain.options import EvaluateOptions, SweepOptions, TableOptions
+from warp_terrain.result import OUTPUTS, RESULT_UNITS
+from warp_terrain.schedules import MultiPass, OneKernel
+
+PACKAGE = Path(wt.__file__).parent
+
+
+def test_outputs_table_is_the_kernels_outputs_struct():
+    """Result, DeviceResult, the table columns and units all come from OUTPUTS, whose names
+    and dtypes are the kernels' Outputs struct's, in order."""
+    kernel = {k: v.type.dtype for k, v in Outputs.vars.items()}
+    assert list(kernel) == [o.name for o in OUTPUTS]
+    assert all(kernel[o.name] == o.warp_dtype for o in OUTPUTS)
+    assert [f.name for f in dataclasses.fields(wt.Result)] == [*kernel, "provenance"]
+    assert [f.name for f in dataclasses.fields(wt.DeviceResult)] == list(kernel)
+    empty = wt.Result.empty(3)
+    assert empty.heights.shape == (3, 4) and empty.rays.dtype == np.int32
+    assert list(RESULT_UNITS)[:5] == ["h0", "h1", "h2", "h3", "y"]
+    assert RESULT_UNITS["pitch"] == "rad" and RESULT_UNITS["status"] is None
+    assert "rays: (V,) int32 vertical rays" in wt.Result.__doc__
+
+
+def test_table_columns_follow_the_outputs_table():
+    scene = wt.Scene.load("flat_ridge")
+    fleet = wt.Fleet.from_any(random_fleet(scene, 50, seed=1))
+    df = wt.evaluate(scene, fleet, device="cpu").to_pandas(fleet)
+    assert list(df.columns)[-len(RESULT_UNITS) :] == list(RESULT_UNITS)
+    assert str(df["status"].dtype) == "category" and str(df["branch"].dtype) == "category"
+
+
+def test_kernel_struct_is_filled_by_name():
+    struct = TableOptions(samples=5, tol=0.25, hull_check=True, hull_grid=3).kernel_struct()
+    assert (struct.samples, struct.tol, struct.hull_grid) == (5, 0.25, 3)
+    assert TableOptions(hull_grid=3).kernel_struct().hull_grid == 0  # hull check off
+    assert set(KernelTableOptions.vars) <= {f.name for f in dataclasses.fields(TableOptions)}
+
+
+def test_options_are_frozen_and_checked_once():
+    o = EvaluateOptions(samples=np.int64(8), tol=np.float32(0.5))
+    assert type(o.samples) is int and type(o.tol) is float
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        o.samples = 4
+    with pytest.raises(ValueError, match=r"samples must be an integer in \[1, 4,096\]"):
+        EvaluateOptions(samples=5000)
+    with pytest.raises(TypeError, match="sort must be True or False or None"):
+        EvaluateOptions(sort=1)
+    with pytest.raises(ValueError, match="bvh must be one of"):
+        EvaluateOptions(bvh="octree")
+    with pytest.raises(ValueError, match="record_every=9 is more than steps=3"):
+        SweepOptions(steps=3, dt=0.1, record_every=9)
+    # equal keys for options the kernels cannot tell apart (hull_grid without the hull check)
+    assert EvaluateOptions(hull_grid=3).key() == EvaluateOptions(hull_grid=9).key()
+
+
+def test_options_object_or_keywords_not_both():
+    scene = wt.Scene.load("flat_ridge")
+    fleet = random_fleet(scene, 200, seed=2)
+    by_keywords = wt.evaluate(scene, fleet, device="cpu", samples=5, hull_check=True)
+    options = EvaluateOptions(samples=5, hull_check=True)
+    by_object = wt.evaluate(scene, fleet, device="cpu", options=options)
+    np.testing.assert_array_equal(by_object.heights, by_keywords.heights)
+    assert by_object.provenance["options"] == by_keywords.provenance["options"]
+    with pytest.raises(TypeError, match=r"not both: \['tol'\]"):
+        wt.evaluate(scene, fleet, device="cpu", options=options, tol=0.5)
+    with pytest.raises(TypeError, match="EvaluateOptions"):
+        wt.evaluate(scene, fleet, device="cpu", options=TableOptions())
+    routes = wt.Routes(cx=[0.0, 5.0], cz=0.0)
+    a = wt.sweep(scene, routes, steps=4, dt=0.2, device="cpu", samples=5)
+    b = wt.sweep(scene, routes, device="cpu", options=SweepOptions(steps=4, dt=0.2, samples=5))
+    np.testing.assert_array_equal(a.final_cx, b.final_cx)
+    assert a.provenance["options"] == b.provenance["options"]
+    with pytest.raises(TypeError, match="sweep needs dt"):
+        wt.sweep(scene, routes, steps=4, device="cpu")
+
+
+def test_schedule_is_a_constructor_argument():
+    scene = wt.Scene.load("ridge_and_crater")
+    assert isinstance(wt.Evaluator(scene, device="cpu").schedule, OneKernel)
+    ev = wt.Evaluator(scene, device="cpu", multipass=True)
+    assert isinstance(ev.schedule, MultiPass) and ev.schedule.wait_for_count  # the CPU's
+    queued = wt.Evaluator(scene, device="cpu", schedule=MultiPass(wait_for_count=False))
+    assert queued.multipass and queued.provenance()["options"]["multipass"] is True
+    with pytest.raises(ValueError, match="contradicts"):
+        wt.Evaluator(scene, device="cpu", multipass=False, schedule=MultiPass(True))
+    with pytest.raises(TypeError, match="schedule must be"):
+        wt.Evaluator(scene, device="cpu", schedule="multipass")
+    fleet = random_fleet(scene, 3000, seed=5)
+    np.testing.assert_array_equal(
+        queued.evaluate(fleet).heights, wt.evaluate(scene, fleet, device="cpu").heights
+    )
+    assert wp.get_device("cpu").is_cpu
+
+
+def module_imports(path: Path) -> set[str]:
+    """The warp_terrain modules ``path`` imports at module level (not inside functions)."""
+    name = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    if path.name == "__init__.py":
+        name = package
+    found = set()
+    for node in ast.parse(path.read_text(encoding="utf-8")).body:
+        if isinstance(node, ast.ImportFrom) and node.level:
+            base = package.split(".")
+            base = base[: len(base) - node.level + 1]
+            target = ".".join(base + ([node.module] if node.module else []))
+            for alias in node.names:  # `from . import x` may name a module
+                sub = f"{target}.{alias.name}"
+                found.add(sub if (PACKAGE.parent / sub.replace(".", "/")).exists()
+                          or (PACKAGE.parent / (sub.replace(".", "/") + ".py")).exists()
+                          else target)  # fmt: skip
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("warp_terrain"):
+            found.add(node.module)
+    return {m for m in found if not m.startswith("warp_terrain.kernels") and m != name}
+
+
+def test_no_import_cycles():
+    """Module-level imports among warp_terrain's modules form no cycle (the sweep package
+    and the Ray engine, the CLI modules and their app used to)."""
+    graph = {}
+    for path in PACKAGE.rglob("*.py"):
+        if "kernels" in path.parts or "scenes" in path.parts:
+            continue
+        rel = path.relative_to(PACKAGE.parent).with_suffix("").parts
+        name = ".".join(rel[:-1] if rel[-1] == "__init__" else rel)
+        graph[name] = module_imports(path)
+    assert "warp_terrain.sweep.local" in graph["warp_terrain.distributed"]
+    state: dict[str, int] = {}
+
+    def visit(m: str, stack: list[str]) -> None:
+        if state.get(m) == 1:
+            raise AssertionError("import cycle: " + " -> ".join([*stack, m]))
+        if state.get(m) == 2 or m not in graph:
+            return
+        state[m] = 1
+        for n in sorted(graph[m]):
+            # a package's own __init__ importing its submodules is not a cycle
+            if not m.startswith(n + ".") or n == "warp_terrain":
+                visit(n, [*stack, m])
+        state[m] = 2
+
+    for m in sorted(graph):
+        visit(m, [])
