@@ -5,8 +5,9 @@ median of ``repeats`` synchronised runs after a warm-up, each as ms, vehicles/s 
 fraction of the bound:
 
 * ``Evaluator.launch`` with one kernel (``multipass=False``), multi-pass (the CUDA default),
-  and multi-pass with the flagged count read between passes 2 and 3 (the schedule before the
-  no-wait one: their difference is the host wait; the CPU always reads it there);
+  and multi-pass with the special count read between passes 2 and 3
+  (``MultiPass(wait_for_count=True)``, the schedule before the no-wait one: their difference
+  is the host wait; the CPU default reads it there);
 * ``bench.bench_evaluate``'s rows: ``evaluate_device``-style device arrays (the device's
   default and the other schedule), ``evaluate()`` from host arrays, and the **bound**: a bare
   ray kernel casting each vehicle's own ray count at its corners, sorted;

@@ -106,9 +106,7 @@ class Evaluator:
 
     def provenance(self) -> dict[str, Any]:
         """Scene, options and device of this evaluator's results (``result.provenance``)."""
-        o = self.options
-        options = dict(samples=o.samples, tol=o.tol, hull_check=o.hull_check,
-                       hull_grid=o.kernel_hull_grid, multipass=self.multipass)  # fmt: skip
+        options = dict(self.options.table_dict(as_kernels=True), multipass=self.multipass)
         return provenance(self.scene, self.device.alias, options)
 
     def launch(

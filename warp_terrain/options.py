@@ -171,9 +171,17 @@ class TableOptions:
         """The kernels' ``hull_grid``: the lattice side, 0 with the hull check off."""
         return self.hull_grid if self.hull_check else 0
 
+    def table_dict(self, as_kernels: bool = False) -> dict[str, Any]:
+        """The table options by name, in field order (provenance, checkpoint parameters);
+        ``as_kernels``: ``hull_grid`` as the kernels read it (0 with the hull check off)."""
+        values = {f.name: getattr(self, f.name) for f in fields(TableOptions)}
+        if as_kernels:
+            values["hull_grid"] = self.kernel_hull_grid
+        return values
+
     def table_key(self) -> tuple:
         """The table options as the kernels see them (equal keys: equal results)."""
-        return (self.samples, self.tol, self.hull_check, self.kernel_hull_grid)
+        return tuple(self.table_dict(as_kernels=True).values())
 
     def kernel_struct(self):
         """The kernels' ``TableOptions`` struct (``kernels/ground.py``): each of its fields

@@ -362,7 +362,7 @@ class MultiPass(Schedule):
     def _special_passes(
         self, kernels, batch, corner_heights, rows, n, per_vehicle, special, begin, end, exact,
     ):  # fmt: skip
-        """Passes 3-4 for listed rows [begin, min(end, count)). ``exact``: ``end`` is the count,
+        """Passes 3-4 for special rows [begin, min(end, count)). ``exact``: ``end`` is the count,
         so launch one thread per ray and per row; else a fixed number that stride."""
         per_row = 4 * kernels.samples
         rows_per_launch = max(1, MAX_LAUNCH_THREADS // per_row)

@@ -261,8 +261,8 @@ def with_provenance(
         if k not in ("cx", "cz", "heading_deg")
     }
     # what changes a result (not: seed, which has its own key; workers, chunking, memory)
-    keys = ("steps", "dt", "record_every", "samples", "tol", "hull_check", "hull_grid")
-    opts = {k: getattr(options, k) for k in keys}
+    opts = {k: getattr(options, k) for k in ("steps", "dt", "record_every")}
+    opts.update(options.table_dict())
     opts.update(engine=engine, routes=len(routes), **shared)
     result.provenance = provenance(scene, result.device, opts, seed=options.seed)
     return result
