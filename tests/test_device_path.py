@@ -13,7 +13,7 @@ import warp as wp
 
 import warp_terrain as wt
 from warp_terrain.bench import random_fleet
-from warp_terrain.fleet import REQUIRED as FLEET_FIELDS
+from warp_terrain.fleet import FLEET_FIELDS
 
 # The same fleet on both paths, with a pitch limit that turns some vehicles TOO_STEEP: the
 # issue's bug was a host-path key (max_pitch_deg) silently ignored on the device path.

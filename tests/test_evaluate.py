@@ -252,7 +252,7 @@ def assert_same_results(b: wt.Result, a: wt.Result, exact: bool) -> None:
 
 def test_multipass_splits_large_sample_launches(device, monkeypatch):
     """A sample pass over the thread limit is launched in row slices; results do not change."""
-    from warp_terrain.fleet import REQUIRED as FLEET_FIELDS
+    from warp_terrain.fleet import FLEET_FIELDS
     from warp_terrain.schedules import Scratch, SpecialList
 
     schedules = importlib.import_module("warp_terrain.schedules")
@@ -382,7 +382,7 @@ def test_long_fleets_are_checked_on_threads_alike(field, value, match):
     columns = dict(random_fleet(scene, n, seed=2), max_pitch_deg=np.full(n, 30.0))
     threaded = wt.Fleet.from_any(columns, workers=3)
     serial = wt.Fleet.from_any(columns, workers=1)
-    for name in fleet_module.REQUIRED + fleet_module.OPTIONAL:
+    for name in fleet_module.FLEET_FIELDS + fleet_module.LIMIT_FIELDS:
         np.testing.assert_array_equal(getattr(threaded, name), getattr(serial, name))
     bad = dict(columns, **{field: np.array(columns.get(field, np.ones(n)), dtype=float)})
     bad[field][[70_000, 90_000]] = value

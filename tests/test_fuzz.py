@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 import warp_terrain as wt  # noqa: E402
-from warp_terrain.fleet import OPTIONAL, REQUIRED, read_fleet_table  # noqa: E402
+from warp_terrain.fleet import FLEET_FIELDS, LIMIT_FIELDS, read_fleet_table  # noqa: E402
 from warp_terrain.options import (  # noqa: E402
     MAX_CHUNK_VEHICLES,
     MAX_HULL_GRID,
@@ -69,8 +69,8 @@ def fleets(draw):
     column, a missing or an unknown one."""
     n = draw(st.integers(1, 6))
     cols = {}
-    for name in REQUIRED + OPTIONAL:
-        if name in OPTIONAL and draw(st.booleans()):
+    for name in FLEET_FIELDS + LIMIT_FIELDS:
+        if name in LIMIT_FIELDS and draw(st.booleans()):
             continue
         if draw(st.booleans()):
             cols[name] = draw(valid[name])
@@ -80,7 +80,7 @@ def fleets(draw):
     if mutation == "odd":
         cols[draw(st.sampled_from(sorted(cols)))] = draw(odd_values)
     elif mutation == "drop":
-        cols.pop(draw(st.sampled_from(REQUIRED)))
+        cols.pop(draw(st.sampled_from(FLEET_FIELDS)))
     elif mutation == "extra":
         cols["speed"] = 1.0
     return cols
@@ -235,7 +235,7 @@ def test_fuzz_sweep_options(scene, kw):
     )
 )
 def test_fuzz_csv_fleets(rows):
-    header = list(REQUIRED)
+    header = list(FLEET_FIELDS)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "fleet.csv"
         path.write_text(",".join(header) + "\n" + "".join(",".join(r) + "\n" for r in rows))

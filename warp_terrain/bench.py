@@ -16,8 +16,7 @@ import warp as wp
 
 from .device_scene import DEFAULT_BVH, device_scene, resolve_device
 from .evaluator import Evaluator
-from .fleet import REQUIRED as FLEET_FIELDS
-from .fleet import corner_points
+from .fleet import FLEET_FIELDS, corner_points
 from .kernels.rays import ray_heights_kernel
 from .ordering import morton_order
 from .rays import ray_heights_device

@@ -15,6 +15,10 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+# Moved to warp_terrain.options (#14); re-exported for code written against the old place
+# (the mobility-map branch). Import them from .options in new code; drop once merged.
+from .options import MAX_HULL_GRID, MAX_SAMPLES, MAX_WORKERS, bool_option, int_option  # noqa: F401
+
 #: Host bytes a random vehicle costs from drawing to the written table (fleet, result, table).
 BYTES_PER_VEHICLE = 256
 #: Host bytes a route costs in a sweep (routes, kernel state, result columns), trajectory aside.

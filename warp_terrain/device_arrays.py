@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
-from .fleet import OPTIONAL, REQUIRED, check_rule, numeric_field
+from .fleet import FLEET_FIELDS, LIMIT_FIELDS, check_rule, numeric_field
 
 #: Degrees to radians as the float32 both paths multiply by (``np.radians`` rounds alike).
 DEG_TO_RAD = np.float32(math.pi / 180.0)
@@ -88,23 +88,23 @@ def host_array(value: Any) -> Any:
 
 
 #: Fields of a device fleet (:func:`evaluate_device`): those of :func:`evaluate`.
-DEVICE_REQUIRED = (*REQUIRED, *OPTIONAL)
+DEVICE_FLEET_FIELDS = (*FLEET_FIELDS, *LIMIT_FIELDS)
 
 
 def device_fleet(fleet: Mapping[str, Any]) -> dict[str, wp.array]:
-    """The kernels' fleet arrays (``fleet.REQUIRED`` + ``max_pitch``/``max_roll`` [rad], float32,
+    """The kernels' fleet arrays (``fleet.FLEET_FIELDS`` + ``max_pitch``/``max_roll`` [rad], float32,
     length V or 1, one device) of a :func:`~warp_terrain.evaluate_device` fleet."""
     if not isinstance(fleet, Mapping):
         raise TypeError(f"fleet must be a dict of device arrays, got {type(fleet).__name__}")
-    unknown = [k for k in fleet if k not in DEVICE_REQUIRED]
+    unknown = [k for k in fleet if k not in DEVICE_FLEET_FIELDS]
     if unknown:
         raise ValueError(
-            f"fleet has unknown field(s) {unknown}; allowed: {list(DEVICE_REQUIRED)} "
+            f"fleet has unknown field(s) {unknown}; allowed: {list(DEVICE_FLEET_FIELDS)} "
             "(the limits are in degrees, inf = off)"
         )
-    missing = [k for k in REQUIRED if k not in fleet]
+    missing = [k for k in FLEET_FIELDS if k not in fleet]
     if missing:
-        raise ValueError(f"fleet is missing field(s) {missing}; required: {list(REQUIRED)}")
+        raise ValueError(f"fleet is missing field(s) {missing}; required: {list(FLEET_FIELDS)}")
     given = {k: device_array(f"fleet field {k!r}", v) for k, v in fleet.items() if not is_scalar(v)}
     if not given:
         raise ValueError("fleet has no array field: the call runs on the device of its arrays")
@@ -117,14 +117,14 @@ def device_fleet(fleet: Mapping[str, Any]) -> dict[str, wp.array]:
                 f"fleet field {k!r} must be a 1-D array of length {n} or 1 on {dev}, "
                 f"got shape {a.shape} on {a.device}"
             )
-        scale = DEG_TO_RAD if k in OPTIONAL else 1.0
+        scale = DEG_TO_RAD if k in LIMIT_FIELDS else 1.0
         arrays[k] = as_float32(f"fleet field {k!r}", a, scale)
     for k, v in fleet.items():
         if k not in given:  # a number: checked, then one float32 on the device
             a = numeric_field(k, v)
             check_rule(k, a)
-            arrays[k] = wp.array(a * DEG_TO_RAD if k in OPTIONAL else a, device=dev)
-    for k in OPTIONAL:
+            arrays[k] = wp.array(a * DEG_TO_RAD if k in LIMIT_FIELDS else a, device=dev)
+    for k in LIMIT_FIELDS:
         arrays.setdefault(k, wp.array([np.inf], dtype=float, device=dev))
         arrays[k.removesuffix("_deg")] = arrays.pop(k)
     return arrays

@@ -17,9 +17,15 @@ import warp as wp
 
 from .device_arrays import as_float32, device_array, device_fleet, host_array
 from .evaluator import cached_evaluator
-from .fleet import REQUIRED as FLEET_FIELDS
-from .fleet import Fleet
-from .options import EvaluateOptions, check_chunk_size, check_scene, check_workers, resolve_options
+from .fleet import FLEET_FIELDS, Fleet
+from .options import (
+    EvaluateOptions,
+    TableOptions,
+    check_chunk_size,
+    check_scene,  # noqa: F401 (re-exported for the mobility-map branch)
+    check_workers,
+    resolve_options,
+)
 from .result import DeviceResult, Result
 from .scene import Scene
 
@@ -169,3 +175,11 @@ def evaluate_device(
                     sort=sort, bvh=bvh, multipass=multipass)  # fmt: skip
     options = resolve_options(EvaluateOptions, options, keywords)
     return cached_evaluator(scene, dev, options).launch(arrays, out, prev)
+
+
+def check_table_options(samples: Any, tol: Any, hull_check: Any, hull_grid: Any) -> tuple:
+    """``(samples, tol, hull_check, hull_grid)`` checked by :class:`TableOptions` (the one
+    check). Kept (#14) for code written against it before the options objects (the
+    mobility-map branch); new code builds a ``TableOptions``. Drop once that is merged."""
+    o = TableOptions(samples=samples, tol=tol, hull_check=hull_check, hull_grid=hull_grid)
+    return o.samples, o.tol, o.hull_check, o.hull_grid

@@ -14,9 +14,7 @@ import warp as wp
 
 from .device_arrays import DEG_TO_RAD
 from .device_scene import DeviceScene, device_scene, resolve_device
-from .fleet import OPTIONAL as LIMIT_FIELDS
-from .fleet import REQUIRED as FLEET_FIELDS
-from .fleet import Fleet
+from .fleet import FLEET_FIELDS, LIMIT_FIELDS, Fleet
 from .options import EvaluateOptions, check_chunk_size, check_scene, check_workers, resolve_options
 from .ordering import SORT_MIN_COUNT, morton_order
 from .progress import progress_reporter
@@ -124,7 +122,7 @@ class Evaluator:
         synchronises the device once.
 
         Args:
-            fleet: ``fleet.REQUIRED`` fields plus ``max_pitch``/``max_roll`` [rad] as float32
+            fleet: ``fleet.FLEET_FIELDS`` fields plus ``max_pitch``/``max_roll`` [rad] as float32
                 arrays of length n or 1.
             out: output arrays of length n.
             previous: optional (n,) vec4 previous heights.

@@ -16,8 +16,10 @@ import numpy as np
 
 from .shards import worker_pool
 
-REQUIRED = ("cx", "cz", "heading_deg", "length", "width", "clearance")
-OPTIONAL = ("max_pitch_deg", "max_roll_deg")
+#: The vehicle fields every fleet has (the kernels' ``FleetArrays``, limits aside).
+FLEET_FIELDS = ("cx", "cz", "heading_deg", "length", "width", "clearance")
+#: The optional SPEC §9 limits [deg] (inf = off); the kernels take them in radians.
+LIMIT_FIELDS = ("max_pitch_deg", "max_roll_deg")
 #: World positions stay float64 (UTM-size coordinates); scenes convert them to their local
 #: float32 frame (``Scene.to_local``, #15). Every other field is float32.
 POSITION_FIELDS = ("cx", "cz")
@@ -83,7 +85,7 @@ class Fleet:
 
     def _set_fields(self, values: dict[str, Any], parallel_map: Callable[..., Iterable]) -> None:
         """Convert and check every field (``parallel_map`` over fields), then set them."""
-        for name in OPTIONAL:
+        for name in LIMIT_FIELDS:
             values[name] = math.inf if values.get(name) is None else values[name]
         names = list(values)
         arrays = dict(zip(names, parallel_map(numeric_field, names, values.values()), strict=True))
@@ -133,7 +135,7 @@ class Fleet:
             # an empty (null) limit is off, as result files write it (``Result.to_pandas``)
             fleet = {
                 c: fleet[c].to_numpy(np.float64, na_value=math.inf)
-                if c in OPTIONAL
+                if c in LIMIT_FIELDS
                 else fleet[c].to_numpy()
                 for c in fleet.columns
             }
@@ -141,9 +143,11 @@ class Fleet:
             raise TypeError(
                 f"fleet must be a Fleet, a dict of columns or a DataFrame, got {type(fleet).__name__}"
             )
-        missing = [k for k in REQUIRED if k not in fleet]
+        missing = [k for k in FLEET_FIELDS if k not in fleet]
         if missing:
-            raise ValueError(f"fleet is missing column(s) {missing}; required: {list(REQUIRED)}")
+            raise ValueError(
+                f"fleet is missing column(s) {missing}; required: {list(FLEET_FIELDS)}"
+            )
         extra = {k: v for k, v in fleet.items() if k not in UNITS}
         for name in extra:  # a misspelt vehicle field would silently be ignored
             near = difflib.get_close_matches(str(name).lower(), UNITS, n=1, cutoff=0.75)
@@ -153,7 +157,7 @@ class Fleet:
                     f"[{UNITS[near[0]]}]? (other columns, such as ids or labels, are carried "
                     f"through; vehicle fields: {list(UNITS)})"
                 )
-        values = {k: fleet[k] for k in REQUIRED + OPTIONAL if k in fleet}
+        values = {k: fleet[k] for k in FLEET_FIELDS + LIMIT_FIELDS if k in fleet}
         long = any(np.size(np.asarray(v)) >= PARALLEL_CHECK_MIN for v in values.values())
         built = cls.__new__(cls)
         built._set_fields(values, worker_pool(workers).map if workers > 1 and long else map)
@@ -240,7 +244,7 @@ def corner_points(cx, cz, heading_deg, length, width) -> np.ndarray:
 
 
 def numeric_field(
-    name: str, value: Any, owner: str = "fleet", inf_ok: tuple[str, ...] = OPTIONAL
+    name: str, value: Any, owner: str = "fleet", inf_ok: tuple[str, ...] = LIMIT_FIELDS
 ) -> np.ndarray:
     """A scalar or 1-D numeric column as contiguous float32 (float64 for ``POSITION_FIELDS``),
     length >= 1, all finite.
@@ -273,7 +277,7 @@ def check_rule(name: str, a: np.ndarray) -> None:
         check_field(name, a, a > 0, "must be > 0 m")
     elif name == "clearance":
         check_field(name, a, a >= 0, "must be >= 0 m")
-    elif name in OPTIONAL:
+    elif name in LIMIT_FIELDS:
         check_field(name, a, a > 0, "must be > 0 deg (inf = off)")
 
 

@@ -24,7 +24,7 @@ from typing import Any
 
 import warp as wp
 
-from .fleet import REQUIRED as FLEET_FIELDS
+from .fleet import FLEET_FIELDS
 from .kernels import pipeline
 from .kernels.evaluate import FleetArrays, evaluate_kernel
 
@@ -40,7 +40,7 @@ STRIDING_THREADS = 1 << 19
 
 
 def fleet_arrays(fleet: dict[str, wp.array]) -> FleetArrays:
-    """The kernels' :class:`FleetArrays` struct of a dict of ``fleet.REQUIRED`` +
+    """The kernels' :class:`FleetArrays` struct of a dict of ``fleet.FLEET_FIELDS`` +
     ``max_pitch``, ``max_roll`` device arrays (no copies)."""
     arrays = FleetArrays()
     for k in (*FLEET_FIELDS, "max_pitch", "max_roll"):
