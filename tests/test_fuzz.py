@@ -160,7 +160,7 @@ def test_fuzz_evaluate_options(scene, kw):
         is_int(samples, 1, MAX_SAMPLES)
         and is_int(hull_grid, 1, MAX_HULL_GRID)
         and isinstance(hull_check, (bool, np.bool_))
-        and isinstance(tol, (int, float, np.floating))
+        and isinstance(tol, (int, float, np.integer, np.floating))  # NumPy scalars are numbers
         and not isinstance(tol, bool)
         and math.isfinite(tol)
         and tol >= 0
