@@ -5,8 +5,9 @@ median of ``repeats`` synchronised runs after a warm-up, each as ms, vehicles/s 
 fraction of the bound:
 
 * ``Evaluator.launch`` with one kernel (``multipass=False``), multi-pass (the CUDA default),
-  and multi-pass with the flagged count read between passes 2 and 3 (the schedule before the
-  no-wait one: their difference is the host wait; the CPU always reads it there);
+  and multi-pass with the special count read between passes 2 and 3
+  (``MultiPass(wait_for_count=True)``, the schedule before the no-wait one: their difference
+  is the host wait; the CPU default reads it there);
 * ``bench.bench_evaluate``'s rows: ``evaluate_device``-style device arrays (the device's
   default and the other schedule), ``evaluate()`` from host arrays, and the **bound**: a bare
   ray kernel casting each vehicle's own ray count at its corners, sorted;
@@ -36,7 +37,9 @@ def run(ctx) -> None:
 
     import warp_terrain as wt
     from warp_terrain import bench
-    from warp_terrain.evaluate import OUTPUT_FIELDS, DeviceResult, Evaluator, Scratch
+    from warp_terrain.evaluator import Evaluator
+    from warp_terrain.result import OUTPUT_FIELDS, DeviceResult
+    from warp_terrain.schedules import MultiPass, Scratch
 
     dev, n, repeats = ctx.device, ctx.params["vehicles"], ctx.params["repeats"]
     scene = wt.Scene.load(ctx.params["scene"])
@@ -71,13 +74,11 @@ def run(ctx) -> None:
     t = bench.timed(lambda: passes.launch(arrays, out, scratch=scratch_pass), dev, repeats)
     timed.append(("Evaluator.launch, multi-pass (multipass=True)", t))
     differences("multi-pass")
-    waiting = Evaluator(scene, device=dev, sort=True, multipass=True)
-    if hasattr(waiting, "_count_first"):  # a private switch; gone in a later layout
-        waiting._count_first = True
-        scratch_wait = Scratch.allocate(n, dev)
-        t = bench.timed(lambda: waiting.launch(arrays, out, scratch=scratch_wait), dev, repeats)
-        timed.append(("Evaluator.launch, multi-pass, count read mid-way", t))
-        differences("multi-pass, count read mid-way")
+    waiting = Evaluator(scene, device=dev, sort=True, schedule=MultiPass(wait_for_count=True))
+    scratch_wait = Scratch.allocate(n, dev)
+    t = bench.timed(lambda: waiting.launch(arrays, out, scratch=scratch_wait), dev, repeats)
+    timed.append(("Evaluator.launch, multi-pass, count read mid-way", t))
+    differences("multi-pass, count read mid-way")
 
     if dev.is_cuda:
         wp.timing_begin(cuda_filter=wp.TIMING_ALL)

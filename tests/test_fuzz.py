@@ -20,9 +20,13 @@ from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 import warp_terrain as wt  # noqa: E402
-from warp_terrain.checks import MAX_CHUNK_VEHICLES, MAX_HULL_GRID, MAX_SAMPLES  # noqa: E402
-from warp_terrain.fleet import OPTIONAL, REQUIRED, read_fleet_table  # noqa: E402
-from warp_terrain.sweep import sweep_options  # noqa: E402
+from warp_terrain.fleet import FLEET_FIELDS, LIMIT_FIELDS, read_fleet_table  # noqa: E402
+from warp_terrain.options import (  # noqa: E402
+    MAX_CHUNK_VEHICLES,
+    MAX_HULL_GRID,
+    MAX_SAMPLES,
+    SweepOptions,
+)
 
 FAST = settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
@@ -65,8 +69,8 @@ def fleets(draw):
     column, a missing or an unknown one."""
     n = draw(st.integers(1, 6))
     cols = {}
-    for name in REQUIRED + OPTIONAL:
-        if name in OPTIONAL and draw(st.booleans()):
+    for name in FLEET_FIELDS + LIMIT_FIELDS:
+        if name in LIMIT_FIELDS and draw(st.booleans()):
             continue
         if draw(st.booleans()):
             cols[name] = draw(valid[name])
@@ -76,7 +80,7 @@ def fleets(draw):
     if mutation == "odd":
         cols[draw(st.sampled_from(sorted(cols)))] = draw(odd_values)
     elif mutation == "drop":
-        cols.pop(draw(st.sampled_from(REQUIRED)))
+        cols.pop(draw(st.sampled_from(FLEET_FIELDS)))
     elif mutation == "extra":
         cols["speed"] = 1.0
     return cols
@@ -156,7 +160,7 @@ def test_fuzz_evaluate_options(scene, kw):
         is_int(samples, 1, MAX_SAMPLES)
         and is_int(hull_grid, 1, MAX_HULL_GRID)
         and isinstance(hull_check, (bool, np.bool_))
-        and isinstance(tol, (int, float, np.floating))
+        and isinstance(tol, (int, float, np.integer, np.floating))  # NumPy scalars are numbers
         and not isinstance(tol, bool)
         and math.isfinite(tol)
         and tol >= 0
@@ -200,17 +204,17 @@ sweep_kw = one_odd(
 def test_fuzz_sweep_options(scene, kw):
     workers = kw["workers"]
     try:
-        opts = sweep_options(**kw)
+        opts = SweepOptions(**kw)
     except EXPECTED:
         event("refused")
         return
-    assert 0 <= opts["steps"] <= 2**30 and 1 <= opts["chunk_steps"] <= 2**30
-    assert 0 <= opts["record_every"] <= opts["steps"]
-    if opts["steps"] <= 40 and (workers is None or workers <= 4):
+    assert 0 <= opts.steps <= 2**30 and 1 <= opts.chunk_steps <= 2**30
+    assert 0 <= opts.record_every <= opts.steps
+    if opts.steps <= 40 and (workers is None or workers <= 4):
         routes = wt.Routes(cx=[0.0, -12.0], cz=[0.0, 0.0], heading_deg=90.0)
         event("swept")
         res = wt.sweep(scene, routes, device="cpu", **kw)
-        assert (res.steps_taken == opts["steps"]).all()  # no wrap: every step ran
+        assert (res.steps_taken == opts.steps).all()  # no wrap: every step ran
 
 
 # -- CSV fleet files ---------------------------------------------------------------------------
@@ -231,7 +235,7 @@ def test_fuzz_sweep_options(scene, kw):
     )
 )
 def test_fuzz_csv_fleets(rows):
-    header = list(REQUIRED)
+    header = list(FLEET_FIELDS)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "fleet.csv"
         path.write_text(",".join(header) + "\n" + "".join(",".join(r) + "\n" for r in rows))
