@@ -170,6 +170,20 @@ def frustum_height(hf: Heightfield, k: int, x: float, z: float) -> float:
 
 
 @wp.func
+def coarse_height(hf: Heightfield, ix: int, iz: int, x: float, z: float) -> float:
+    """Height of coarse cell (ix, iz) at (x, z); NaN if a corner is nodata (no triangles)."""
+    nx = hf.heights.shape[1]
+    c = hf.axis_coords
+    h00 = hf.heights[iz, ix]
+    h10 = hf.heights[iz, ix + 1]
+    h01 = hf.heights[iz + 1, ix]
+    h11 = hf.heights[iz + 1, ix + 1]
+    if wp.isnan(h00 + h10 + h01 + h11):
+        return wp.nan
+    return cell_height(h00, h10, h01, h11, axis_fraction(c, 0, ix, x), axis_fraction(c, nx, iz, z))
+
+
+@wp.func
 def heightfield_height(
     hf: Heightfield,
     features: wp.array(dtype=FeatureParams),
@@ -196,15 +210,19 @@ def heightfield_height(
                 h = patch_height(hf, p, x, z)
                 in_patch = True
     if not in_patch:
-        h00 = hf.heights[iz, ix]
-        h10 = hf.heights[iz, ix + 1]
-        h01 = hf.heights[iz + 1, ix]
-        h11 = hf.heights[iz + 1, ix + 1]
-        fx = axis_fraction(c, 0, ix, x)
-        fz = axis_fraction(c, nx, iz, z)
-        h = cell_height(h00, h10, h01, h11, fx, fz)
-        if wp.isnan(h00 + h10 + h01 + h11):  # a nodata corner: the cell has no triangles
-            h = wp.nan
+        h = coarse_height(hf, ix, iz, x, z)
+        if wp.isnan(h):  # a nodata cell: on its edge, a valid neighbour's triangles still hit
+            for diz in range(-1, 2):
+                for dix in range(-1, 2):
+                    jx = ix + dix
+                    jz = iz + diz
+                    if jx >= 0 and jx <= nx - 2 and jz >= 0 and jz <= nz - 2:
+                        fx = axis_fraction(c, 0, jx, x)
+                        fz = axis_fraction(c, nx, jz, z)
+                        if fx >= 0.0 and fx <= 1.0 and fz >= 0.0 and fz <= 1.0:
+                            g = coarse_height(hf, jx, jz, x, z)
+                            if not wp.isnan(g):
+                                h = g
     # ridge frusta (SPEC §5): the ray meets the higher of the ground and the ridge's faces
     fcell = feature_cell(feature_grid, x, z)
     if fcell >= 0 and not wp.isnan(h):
