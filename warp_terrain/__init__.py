@@ -14,6 +14,7 @@ from .enums import Branch, Flags, Status
 from .evaluate import DeviceResult, Evaluator, evaluate, evaluate_device
 from .features import Crater, Ridge
 from .fleet import Fleet
+from .mobility import MapClass, MobilityMap, Vehicle, mobility_map
 from .rays import ray_heights, ray_heights_device
 from .result import Result
 from .scene import Scene
@@ -28,6 +29,8 @@ __all__ = [
     "Evaluator",
     "Flags",
     "Fleet",
+    "MapClass",
+    "MobilityMap",
     "Result",
     "Ridge",
     "Routes",
@@ -35,9 +38,11 @@ __all__ = [
     "Status",
     "SweepResult",
     "Trajectory",
+    "Vehicle",
     "__version__",
     "evaluate",
     "evaluate_device",
+    "mobility_map",
     "ray_heights",
     "ray_heights_device",
     "sweep",

@@ -1,4 +1,5 @@
-"""Command line: ``warp-terrain scene list | show | export`` (typer app; more commands join ``app``).
+"""Command line: ``warp-terrain scene list | show | export`` (typer app; more commands join ``app``:
+``sweep``, ``evaluate``, ``bench``, ``map``).
 
 Examples::
 
@@ -18,6 +19,7 @@ from rich.console import Console
 from rich.table import Table
 
 from .evaluate_cli import bench_command, evaluate_command
+from .map_cli import map_command
 from .sweep_cli import sweep_command
 
 # rich_markup_mode=None: help text is plain text, so units such as [m] and [deg] (and
@@ -36,6 +38,7 @@ app.add_typer(scene_app, name="scene")
 app.command("sweep")(sweep_command)
 app.command("evaluate")(evaluate_command)
 app.command("bench")(bench_command)
+app.command("map")(map_command)
 
 console = Console()
 

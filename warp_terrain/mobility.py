@@ -664,3 +664,88 @@ def metadata_json(meta: dict[str, Any]) -> str:
     from .result import _json_safe
 
     return json.dumps(_json_safe(meta), allow_nan=False)
+
+
+def raster_bands(m: MobilityMap) -> list[tuple[str, np.ndarray]]:
+    """The layers as float64 bands of a GeoTIFF (every value exact: a heading mask of more
+    than 32 headings is split into its low and high 32 bits)."""
+    bands = []
+    for name, a in m.layers().items():
+        if name == "heading_mask" and m.grid.headings > 32:
+            bands.append(("heading_mask_bits_0_31", (a & np.uint64(0xFFFFFFFF)).astype(float)))
+            bands.append(("heading_mask_bits_32_63", (a >> np.uint64(32)).astype(float)))
+        else:
+            bands.append((name, a.astype(np.float64)))
+    return bands
+
+
+def write_raster(m: MobilityMap, path: str | os.PathLike, scene: Scene | None = None) -> str:
+    """Write every layer of ``m`` with its grid and :meth:`MobilityMap.metadata`.
+
+    ``path`` without a suffix gets one: a GeoTIFF (``.tif``, float64 bands named by layer,
+    deflate-compressed, the scene's CRS, north-up: easting x, northing -z) when ``scene``
+    carries a georeference (a DEM scene) and rasterio is installed; otherwise NumPy ``.npz``
+    (each layer in its own dtype, ``metadata`` a JSON string). Returns the path written
+    (atomically)."""
+    from .checks import atomic_path
+
+    path = os.fspath(path)
+    geo = scene is not None and scene.crs is not None
+    if geo:
+        try:
+            import rasterio  # noqa: F401
+        except ImportError:
+            geo = False
+    suffix = ".tif" if geo else ".npz"
+    if not os.path.splitext(path)[1]:
+        path += suffix
+    meta = metadata_json(m.metadata())
+    with atomic_path(path) as tmp:
+        if path.endswith((".tif", ".tiff")):
+            _write_geotiff(m, tmp, scene, meta)
+        else:
+            with open(tmp, "wb") as f:
+                np.savez_compressed(f, **m.layers(), metadata=np.array(meta))
+    return path
+
+
+def _write_geotiff(m: MobilityMap, path, scene: Scene | None, meta: str) -> None:
+    import rasterio
+    from rasterio.transform import Affine
+
+    g = m.grid
+    bands = raster_bands(m)
+    profile = dict(
+        driver="GTiff", height=g.nz, width=g.nx, count=len(bands), dtype="float64",
+        crs=None if scene is None else scene.crs, compress="deflate",
+        transform=Affine(g.cell, 0.0, g.x0, 0.0, -g.cell, -g.z0),  # north-up: northing = -z
+    )  # fmt: skip
+    with rasterio.open(path, "w", **profile) as dst:
+        for i, (name, a) in enumerate(bands, start=1):
+            dst.write(a, i)
+            dst.set_band_description(i, name)
+            unit = LAYER_UNITS.get(name, LAYER_UNITS["heading_mask"])
+            dst.update_tags(i, unit=unit)
+        dst.update_tags(warp_terrain=meta)
+
+
+def write_summary(maps: list[MobilityMap], path: str | os.PathLike) -> str:
+    """The :meth:`MobilityMap.summary` rows of every map in one table: Parquet (units as field
+    metadata, provenance and each map's grid and vehicle as ``warp_terrain.*`` schema
+    metadata) or CSV by suffix; written atomically. Returns the path."""
+    import pandas as pd
+
+    from .checks import atomic_path
+    from .result import write_parquet
+
+    path = os.fspath(path)
+    df = pd.concat([m.summary() for m in maps], ignore_index=True)
+    with atomic_path(path) as tmp:
+        if path.endswith(".csv"):
+            df.to_csv(tmp, index=False)
+        else:
+            meta = {**maps[0].provenance,
+                    "maps": [{k: v for k, v in m.metadata().items() if k in
+                              ("grid", "vehicle", "reach_start")} for m in maps]}  # fmt: skip
+            write_parquet(df, tmp, {"area_m2": "m2", "share": "1"}, meta)
+    return path

@@ -1,0 +1,165 @@
+"""``warp-terrain map``: a mobility map of a scene (issue #17), registered on the app in cli.py.
+
+Examples::
+
+    warp-terrain map proving_ground --length 6.9 --width 3.4 --clearance 0.45 --max-pitch 30
+    warp-terrain map ridge_and_crater --cell 0.5 --region -30 -30 30 30 --start -25 25 --out /tmp/m
+    warp-terrain map flat_crater --length 6.9 --width 3.4 --clearance 0.45 \\
+        --length 4.5 --width 2.4 --clearance 0.3          # two vehicle types: one map each
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+console = Console()
+
+
+def map_command(
+    scene: Annotated[str, typer.Argument(help="bundled scene name or scene file")],
+    length: Annotated[
+        list[float], typer.Option(help="hull length [m]; repeat for several vehicle types")
+    ] = [6.9],  # noqa: B006 (typer's list default)
+    width: Annotated[list[float], typer.Option(help="hull width [m], one per --length")] = [3.4],  # noqa: B006
+    clearance: Annotated[
+        list[float], typer.Option(help="belly clearance [m], one per --length")
+    ] = [0.45],  # noqa: B006
+    max_pitch: Annotated[
+        Optional[list[float]],  # noqa: UP045 (typer needs Optional on 3.10)
+        typer.Option(help="pitch limit [deg] (SPEC §9; default off): one, or one per vehicle"),
+    ] = None,
+    max_roll: Annotated[
+        Optional[list[float]],  # noqa: UP045
+        typer.Option(help="roll limit [deg] (default off): one, or one per vehicle"),
+    ] = None,
+    cell: Annotated[float, typer.Option(help="lattice spacing [m]")] = 1.0,
+    headings: Annotated[int, typer.Option(help="headings per cell, evenly spaced, 1..64")] = 16,
+    region: Annotated[
+        Optional[tuple[float, float, float, float]],  # noqa: UP045
+        typer.Option(help="x0 z0 x1 z1: the world rectangle to map [m] (default: the scene)"),
+    ] = None,
+    start: Annotated[
+        Optional[tuple[float, float]],  # noqa: UP045
+        typer.Option(help="x z: also the cells reachable from this start [m]"),
+    ] = None,
+    start_heading: Annotated[float, typer.Option(help="heading at --start [deg]")] = 0.0,
+    device: Annotated[
+        Optional[str],  # noqa: UP045
+        typer.Option(help="Warp device: cpu, cuda:0, ... (default: CUDA if present, else cpu)"),
+    ] = None,
+    samples: Annotated[int, typer.Option(help="obstruction samples K per corner pair")] = 16,
+    tol: Annotated[float, typer.Option(help="height tolerance [m]")] = 1e-4,
+    hull_check: Annotated[bool, typer.Option(help="SPEC §9 hull-strike check")] = False,
+    workers: Annotated[
+        Optional[int],  # noqa: UP045
+        typer.Option(help="CPU threads (default: all cores)"),
+    ] = None,
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("results/map"),
+    png: Annotated[bool, typer.Option(help="draw map.png")] = True,
+    progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
+) -> None:
+    """Map where a vehicle can stand (and go) over a scene: OUT/map.png, a raster of every
+    layer (OUT/map.tif for a georeferenced DEM scene, else OUT/map.npz) and
+    OUT/map_summary.parquet (share of the area per class and per cause)."""
+    from .checks import atomic_path, check_output_dir
+    from .cli import fail, load_or_exit
+    from .evaluate import check_table_options
+    from .mobility import Vehicle, map_grid, mobility_map, write_raster, write_summary
+
+    # every option checked before the scene is built
+    n = len(length)
+    if len(width) != n or len(clearance) != n:
+        fail(
+            f"give one --width and one --clearance per --length: got {n} --length, "
+            f"{len(width)} --width, {len(clearance)} --clearance"
+        )
+
+    def per_vehicle(name: str, values: list[float] | None) -> list[float | None]:
+        if not values:
+            return [None] * n
+        if len(values) not in (1, n):
+            fail(f"give one --{name}, or one per vehicle ({n}), got {len(values)}")
+        return list(values) * n if len(values) == 1 else list(values)
+
+    pitches, rolls = per_vehicle("max-pitch", max_pitch), per_vehicle("max-roll", max_roll)
+    try:
+        vehicles = [
+            Vehicle(length[i], width[i], clearance[i], pitches[i], rolls[i],
+                    name=None if n == 1 else f"vehicle {i}: {length[i]:g} x {width[i]:g} m, "
+                    f"clearance {clearance[i]:g} m")  # fmt: skip
+            for i in range(n)
+        ]
+        check_table_options(samples, tol, hull_check, 4)
+        check_output_dir(out, "--out")
+    except (ValueError, TypeError, OSError) as e:
+        fail(str(e))
+    t0 = time.perf_counter()
+    sc = load_or_exit(scene)
+    load_s = time.perf_counter() - t0
+    try:
+        map_grid(sc, cell, headings, region)  # the region checked before any work
+        t1 = time.perf_counter()
+        maps = mobility_map(sc, vehicles, cell=cell, headings=headings, region=region,
+                            device=device, samples=samples, tol=tol, hull_check=hull_check,
+                            workers=workers, progress=progress)  # fmt: skip
+        if start is not None:
+            for m in maps:
+                m.reach(start, start_heading, device=device)
+        map_s = time.perf_counter() - t1
+    except (ValueError, TypeError) as e:
+        fail(str(e))
+    except (OSError, MemoryError) as e:
+        fail(str(e), code=1)
+    written = []
+    t2 = time.perf_counter()
+    try:
+        for i, m in enumerate(maps):
+            stem = "map" if n == 1 else f"map_{i}"
+            written.append(write_raster(m, out / stem, sc))
+            if png:
+                from .mobility_plot import map_png
+
+                with atomic_path(out / f"{stem}.png") as tmp:
+                    map_png(m, sc, tmp)
+                written.append(str(out / f"{stem}.png"))
+        written.append(write_summary(maps, out / "map_summary.parquet"))
+    except OSError as e:
+        fail(f"cannot write to --out {out}: {e}", code=1)
+    files_s = time.perf_counter() - t2
+
+    g = maps[0].grid
+    evaluations = g.cells * g.headings
+    t = Table(title=f"mobility map of {sc.name} ({maps[0].provenance['device']})")
+    t.add_column("", style="bold")
+    for m in maps:
+        t.add_column(m.vehicle.label, justify="right")
+    t.add_row("cells x headings", *[f"{g.nz:,} x {g.nx:,} x {g.headings}"] * n)
+    for cls, label in (("GO", "GO"), ("PARTIAL", "partly GO"), ("NO_GO", "NO-GO")):
+        t.add_row(f"{label} \\[% of area]", *[f"{m.class_shares()[cls]:.2%}" for m in maps])
+    for cause in ("BELLY_STRIKE", "TOO_STEEP", "NO_GROUND"):
+        t.add_row(
+            f"  cause {cause.lower().replace('_', ' ')} \\[%]",
+            *[f"{(m.cause == _status(cause)).mean():.2%}" for m in maps],
+        )
+    if start is not None:
+        t.add_row("reachable from start \\[%]", *[f"{m.reachable.mean():.2%}" for m in maps])
+    t.add_row("evaluations/s", *[f"{evaluations / m.seconds['evaluate']:,.0f}" for m in maps])
+    console.print(t)
+    console.print(
+        f"time: load {load_s:.1f} s, map {map_s:.1f} s, files {files_s:.1f} s; "
+        f"wrote {', '.join(str(w) for w in written)}",
+        highlight=False,
+        soft_wrap=True,
+    )
+
+
+def _status(name: str) -> int:
+    from .enums import Status
+
+    return int(Status[name])
