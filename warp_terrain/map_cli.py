@@ -11,6 +11,7 @@ Examples::
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -90,11 +91,10 @@ def map_command(
     pitches, rolls = per_vehicle("max-pitch", max_pitch), per_vehicle("max-roll", max_roll)
     try:
         vehicles = [
-            Vehicle(length[i], width[i], clearance[i], pitches[i], rolls[i],
-                    name=None if n == 1 else f"vehicle {i}: {length[i]:g} x {width[i]:g} m, "
-                    f"clearance {clearance[i]:g} m")  # fmt: skip
-            for i in range(n)
+            Vehicle(length[i], width[i], clearance[i], pitches[i], rolls[i]) for i in range(n)
         ]
+        if n > 1:  # "vehicle 0: 6.9 x 3.4 m, clearance 0.45 m", ...
+            vehicles = [replace(v, name=f"vehicle {i}: {v.label}") for i, v in enumerate(vehicles)]
         check_table_options(samples, tol, hull_check, 4)
         check_output_dir(out, "--out")
     except (ValueError, TypeError, OSError) as e:

@@ -344,8 +344,9 @@ class MobilityMap:
                 "most headings there): nothing is reachable",
                 stacklevel=2,
             )
-        states = reach_states(self.heading_mask, (r, q), h, headings=self.grid.headings,
-                              device=device)
+        states = reach_states(
+            self.heading_mask, (r, q), h, headings=self.grid.headings, device=device
+        )
         self.reachable = states != 0
         self.reach_start = {"x": x, "z": z, "heading_deg": float(heading_deg), "row": r,
                             "column": q, "heading_index": h}  # fmt: skip
@@ -399,8 +400,8 @@ def mobility_map(
         A :class:`MobilityMap`, or a list of them for a list of vehicles.
     """
     from .checks import MAX_WORKERS, int_option
-    from .evaluate import check_scene, check_table_options
     from .device_scene import resolve_device
+    from .evaluate import check_scene, check_table_options
 
     t_start = time.perf_counter()
     check_scene(scene)
@@ -456,7 +457,9 @@ def map_grid(
         try:
             x0, z0, x1, z1 = (float(v) for v in region)
         except (TypeError, ValueError):
-            raise TypeError(f"region must be four numbers (x0, z0, x1, z1) [m], got {region!r}")
+            raise TypeError(
+                f"region must be four numbers (x0, z0, x1, z1) [m], got {region!r}"
+            ) from None
         if not all(math.isfinite(v) for v in (x0, z0, x1, z1)):
             raise ValueError(f"region must be finite, got {region!r}")
         if not (x1 > x0 and z1 > z0):

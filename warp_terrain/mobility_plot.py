@@ -91,8 +91,12 @@ def map_png(
                        linewidths=1.2)  # fmt: skip
         L = 0.04 * max(x1 - x0, z1 - z0)
         psi = math.radians(g.headings_deg[s["heading_index"]])
-        ax.annotate("", (s["x"] + L * math.cos(psi), s["z"] + L * math.sin(psi)),
-                    (s["x"], s["z"]), arrowprops=dict(arrowstyle="->", color=REACH_COLOR, lw=1.5))
+        ax.annotate(
+            "",
+            (s["x"] + L * math.cos(psi), s["z"] + L * math.sin(psi)),
+            (s["x"], s["z"]),
+            arrowprops=dict(arrowstyle="->", color=REACH_COLOR, lw=1.5),
+        )
         ax.plot([s["x"]], [s["z"]], "o", color=REACH_COLOR, ms=5)
         share = float(m.reachable.mean())
         handles.append(Line2D([], [], color=REACH_COLOR, marker="o", ms=4,
