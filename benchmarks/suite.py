@@ -59,6 +59,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "evaluate() on proving_ground, random vehicles, host arrays, CPU threads: vehicles/s",
     ),
     Benchmark("sweep", "sweep", "sweep() local engine on proving_ground: route-steps/s"),
+    Benchmark(
+        "map",
+        "map",
+        "mobility_map() over a region of proving_ground: cell-headings/s (#17)",
+    ),
     Benchmark("batch", "batch", "one evaluate() larger than a launch (100 M vehicles on CUDA)"),
     Benchmark(
         "cpu-scaling",
