@@ -71,7 +71,14 @@ def map_command(
     from .checks import atomic_path, check_output_dir
     from .cli import fail, load_or_exit
     from .evaluate import check_table_options
-    from .mobility import Vehicle, map_grid, mobility_map, write_raster, write_summary
+    from .mobility import (
+        Vehicle,
+        check_lattice,
+        map_grid,
+        mobility_map,
+        write_raster,
+        write_summary,
+    )
 
     # every option checked before the scene is built
     n = len(length)
@@ -95,6 +102,7 @@ def map_command(
         ]
         if n > 1:  # "vehicle 0: 6.9 x 3.4 m, clearance 0.45 m", ...
             vehicles = [replace(v, name=f"vehicle {i}: {v.label}") for i, v in enumerate(vehicles)]
+        check_lattice(cell, headings)
         check_table_options(samples, tol, hull_check, 4)
         check_output_dir(out, "--out")
     except (ValueError, TypeError, OSError) as e:

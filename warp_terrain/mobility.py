@@ -436,20 +436,7 @@ def map_grid(
 ) -> Grid:
     """The :class:`Grid` of a map; ValueError/TypeError naming a bad ``cell``, ``headings``
     or ``region``."""
-    from .checks import int_option
-
-    if isinstance(cell, (bool, np.bool_)) or not isinstance(cell, (int, float, np.number)):
-        raise TypeError(f"cell must be a number of metres, got {cell!r}")
-    cell = float(cell)
-    if not (math.isfinite(cell) and cell > 0):
-        raise ValueError(f"cell must be a finite number > 0 m, got {cell!r}")
-    if isinstance(headings, (int, np.integer)) and not isinstance(headings, bool):
-        if headings > MAX_HEADINGS:
-            raise ValueError(
-                f"headings must be in [1, {MAX_HEADINGS}] (the heading mask is one uint64 a "
-                f"cell), got {headings}"
-            )
-    headings = int_option("headings", headings, 1, MAX_HEADINGS)
+    cell, headings = check_lattice(cell, headings)
     (sx0, sz0), (sx1, sz1) = scene.bounds
     if region is None:
         x0, z0, x1, z1 = float(sx0), float(sz0), float(sx1), float(sz1)
@@ -483,6 +470,25 @@ def map_grid(
             "cell or a smaller region"
         )
     return Grid(x0=x0, z0=z0, cell=cell, nx=nx, nz=nz, headings=headings)
+
+
+def check_lattice(cell: Any, headings: Any) -> tuple[float, int]:
+    """``(cell, headings)`` checked: a finite number > 0 m and an integer in [1, 64]
+    (TypeError for a wrong type, ValueError naming the bound)."""
+    from .checks import int_option
+
+    if isinstance(cell, (bool, np.bool_)) or not isinstance(cell, (int, float, np.number)):
+        raise TypeError(f"cell must be a number of metres, got {cell!r}")
+    cell = float(cell)
+    if not (math.isfinite(cell) and cell > 0):
+        raise ValueError(f"cell must be a finite number > 0 m, got {cell!r}")
+    if isinstance(headings, (int, np.integer)) and not isinstance(headings, bool):
+        if headings > MAX_HEADINGS:
+            raise ValueError(
+                f"headings must be in [1, {MAX_HEADINGS}] (the heading mask is one uint64 a "
+                f"cell), got {headings}"
+            )
+    return cell, int_option("headings", headings, 1, MAX_HEADINGS)
 
 
 def _available_cores() -> int:
@@ -635,6 +641,8 @@ def reach_states(
     full = np.uint64(2**64 - 1) if headings == 64 else np.uint64((1 << headings) - 1)
     init = np.zeros(mask.shape, np.uint64)
     init[r, q] = mask[r, q] & np.uint64(1 << start_heading)
+    if init[r, q] == 0:  # an illegal start reaches nothing
+        return init
     reached = wp.array(init.ravel(), dtype=wp.uint64, device=dev)
     legal = wp.array(mask.ravel(), dtype=wp.uint64, device=dev)
     bits = [np.uint64(1 << int(h)) for h in move_headings(headings)]
@@ -642,8 +650,6 @@ def reach_states(
     move_dz = wp.array([m[1] for m in MOVES], dtype=int, device=dev)
     move_bit = wp.array(np.array(bits, np.uint64), dtype=wp.uint64, device=dev)
     changed = wp.zeros(1, dtype=int, device=dev)
-    if init[r, q] == 0:
-        return init
     sweeps, limit = 0, nx * nz * headings + SWEEPS_PER_CHECK
     while True:
         changed.zero_()
