@@ -15,6 +15,7 @@ from .evaluate import evaluate, evaluate_device
 from .evaluator import Evaluator
 from .features import Crater, Ridge
 from .fleet import Fleet
+from .mobility import MapClass, MobilityMap, Vehicle, mobility_map
 from .rays import ray_heights, ray_heights_device
 from .result import DeviceResult, Result
 from .scene import Scene
@@ -29,6 +30,8 @@ __all__ = [
     "Evaluator",
     "Flags",
     "Fleet",
+    "MapClass",
+    "MobilityMap",
     "Result",
     "Ridge",
     "Routes",
@@ -36,9 +39,11 @@ __all__ = [
     "Status",
     "SweepResult",
     "Trajectory",
+    "Vehicle",
     "__version__",
     "evaluate",
     "evaluate_device",
+    "mobility_map",
     "ray_heights",
     "ray_heights_device",
     "sweep",

@@ -1,6 +1,7 @@
-"""Command line: ``warp-terrain scene | evaluate | sweep | bench`` (a typer app).
+"""Command line: ``warp-terrain scene | evaluate | sweep | bench | map`` (a typer app).
 
-One module per command group (``scene.py``, ``evaluate.py``: evaluate and bench, ``sweep.py``),
+One module per command group (``scene.py``, ``evaluate.py``: evaluate and bench, ``sweep.py``,
+``map.py``),
 each importing only :mod:`.common` (console, errors, scene loading); this module assembles them.
 
 Examples::
@@ -18,6 +19,7 @@ import typer
 
 from .common import console, fail, load_or_exit, quiet_warp
 from .evaluate import bench_command, evaluate_command
+from .map import map_command
 from .scene import scene_app
 from .sweep import sweep_command
 
@@ -34,6 +36,7 @@ app.add_typer(scene_app, name="scene")
 app.command("sweep")(sweep_command)
 app.command("evaluate")(evaluate_command)
 app.command("bench")(bench_command)
+app.command("map")(map_command)
 
 
 def _version(value: bool) -> None:
