@@ -13,17 +13,27 @@ Examples::
 
 from __future__ import annotations
 
+from enum import Enum
 from typing import Annotated
 
 import typer
 
-from .common import console, fail, load_or_exit, quiet_warp
+from .common import RAYS, console, fail, load_or_exit, quiet_warp
 from .evaluate import bench_command, evaluate_command
 from .map import map_command
 from .scene import scene_app
 from .sweep import sweep_command
 
 __all__ = ["app", "console", "fail", "load_or_exit", "quiet_warp"]
+
+
+class RayBackend(str, Enum):
+    """``--rays``: warp_terrain.heightfield.RAY_BACKENDS."""
+
+    auto = "auto"
+    heightfield = "heightfield"
+    mesh = "mesh"
+
 
 # rich_markup_mode=None: help text is plain text, so units such as [m] and [deg] (and
 # typer's own [default: ...]) are printed, not read as rich markup tags.
@@ -61,8 +71,16 @@ def main(
             "--version", callback=_version, is_eager=True, help="print the version and exit"
         ),
     ] = False,
+    rays: Annotated[
+        RayBackend,
+        typer.Option(
+            help="how scenes answer vertical rays: auto = a heightfield lookup for scenes "
+            "built from a height grid, else a BVH over the mesh; or force one"
+        ),
+    ] = RayBackend.auto,
 ) -> None:
     """warp_terrain command line."""
+    RAYS["backend"] = rays.value
     quiet_warp(verbose)
 
 

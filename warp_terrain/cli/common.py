@@ -40,13 +40,19 @@ def fail(message: object, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
+#: How loaded scenes answer rays (``warp-terrain --rays``; ``Scene.with_ray_backend``).
+RAYS = {"backend": "auto"}
+
+
 def load_or_exit(name_or_path: str):
     """``Scene.load`` with bad input (or an unreadable file) reported as a one-line error and
-    exit code 2; running out of memory while building it, exit code 1."""
+    exit code 2; running out of memory while building it, exit code 1. The scene answers rays
+    as ``--rays`` says."""
     from ..scene import Scene
 
     try:
-        return Scene.load(name_or_path)
+        scene = Scene.load(name_or_path)
+        return scene if RAYS["backend"] == "auto" else scene.with_ray_backend(RAYS["backend"])
     except (OSError, ValueError, TypeError) as e:
         fail(e)
     except MemoryError as e:

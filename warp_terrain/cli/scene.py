@@ -45,6 +45,7 @@ def summary_tables(
     t.add_row("ray top \\[m]", f"{scene.top:g}")
     if scene.terrain is not None:
         t.add_row("terrain", str(scene.terrain.get("kind")))
+    t.add_row("rays", scene.rays)
     n_r = sum(f.kind == "ridge" for f in scene.features)
     t.add_row(
         "features", f"{len(scene.features)} ({n_r} ridges, {len(scene.features) - n_r} craters)"
