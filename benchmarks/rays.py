@@ -3,7 +3,8 @@
 ``bench.bench_rays`` on ``rays`` uniform random points: ``ray_heights_device`` (Morton sort
 inside: what users call), the bare ``mesh_query_ray`` kernel on the same points in random order
 and pre-sorted (no sort cost: the bound). Median of ``repeats`` synchronised runs after a
-warm-up; the BVH build is in ``setup``, not here.
+warm-up; the BVH build is in ``setup``, not here. Both ray backends in one run (``backend``:
+the heightfield lookup, #16, and the mesh's BVH per constructor).
 """
 
 from __future__ import annotations
@@ -14,9 +15,11 @@ import sys
 def defaults(device, quick: bool) -> dict:
     bvh = ["cubql", "sah", "lbvh"] if device.is_cuda else ["sah", "median"]
     if quick:
-        return {"scene": "proving_ground", "rays": 200_000, "bvh": bvh[:1], "repeats": 3}
+        return {"scene": "proving_ground", "rays": 200_000, "bvh": bvh[:1], "repeats": 3,
+                "backend": ["heightfield", "mesh"]}  # fmt: skip
     rays = 16_000_000 if device.is_cuda else 2_000_000
-    return {"scene": "proving_ground", "rays": rays, "bvh": bvh, "repeats": 5}
+    return {"scene": "proving_ground", "rays": rays, "bvh": bvh, "repeats": 5,
+            "backend": ["heightfield", "mesh"]}  # fmt: skip
 
 
 def run(ctx) -> None:
@@ -25,11 +28,14 @@ def run(ctx) -> None:
 
     p = ctx.params
     scene = wt.Scene.load(p["scene"])
-    for bvh in p["bvh"]:
-        try:
-            rows = bench.bench_rays(scene, p["rays"], ctx.device, p["repeats"], bvh)
-        except Exception as e:  # noqa: BLE001 - a constructor this Warp build or device lacks
-            print(f"rays: bvh={bvh}: {e}", file=sys.stderr)
-            continue
-        for row in rows:
-            ctx.record(row.name, row.rate, "rays/s", bvh=bvh)
+    for backend, sc in ctx.scenes(scene):
+        grid = sc.rays.startswith("heightfield") if hasattr(sc, "rays") else False
+        for bvh in p["bvh"][:1] if grid else p["bvh"]:  # a heightfield has no BVH
+            try:
+                rows = bench.bench_rays(sc, p["rays"], ctx.device, p["repeats"], bvh)
+            except Exception as e:  # noqa: BLE001 - a constructor this Warp build lacks
+                print(f"rays: bvh={bvh}: {e}", file=sys.stderr)
+                continue
+            for row in rows:
+                ctx.record(row.name, row.rate, "rays/s", bvh="-" if grid else bvh,
+                           backend=backend)  # fmt: skip

@@ -233,6 +233,14 @@ class Context:
             return [None]
         return [self.cores if w == "all" else int(w) for w in self.params[key]]
 
+    def scenes(self, scene: Any, key: str = "backend") -> list[tuple[str, Any]]:
+        """``scene`` once per ray backend of the ``backend`` parameter (``auto``: as loaded; else
+        ``scene.with_ray_backend``), so both kinds of terrain are timed in one run."""
+        out = []
+        for backend in self.params.get(key, ["auto"]):
+            out.append((backend, scene if backend == "auto" else scene.with_ray_backend(backend)))
+        return out
+
     def record(self, metric: str, value: float, unit: str, **params: Any) -> Record:
         """Add one record; ``params`` add to (and override) the benchmark's parameters."""
         r = Record(

@@ -143,7 +143,7 @@ def bench_rays(
             f"bvh={label}",
         ),
         Row(
-            "bare mesh_query_ray, random order",
+            "bare ray kernel, random order",
             dev.alias,
             n,
             timed(lambda: bare(pts), dev, repeats),
@@ -151,7 +151,7 @@ def bench_rays(
             f"bvh={label}",
         ),
         Row(
-            "bare mesh_query_ray, pre-sorted input",
+            "bare ray kernel, pre-sorted input",
             dev.alias,
             n,
             timed(lambda: bare(sorted_pts), dev, repeats),
