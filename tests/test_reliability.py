@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import errno
 import gc
+import os
 import threading
 import time
 
@@ -249,6 +250,16 @@ def test_cli_full_disk_is_one_line_and_nothing_claimed(tmp_path, monkeypatch):
     assert res.exit_code == 1, res.output
     assert "No space left" in res.output and "wrote" not in res.output
     assert list((tmp_path / "s").iterdir()) == []
+
+
+def test_atomic_path_gives_the_file_an_ordinary_mode(tmp_path):
+    # mkstemp creates 0600 files: a result file others cannot read was the bug
+    target = tmp_path / "x.bin"
+    with checks.atomic_path(target) as tmp:
+        tmp.write_bytes(b"whole")
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~mask
 
 
 def test_atomic_path_cleans_up_after_an_exception(tmp_path):

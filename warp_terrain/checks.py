@@ -79,11 +79,19 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     try:
         yield tmp
         fsync_path(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp made it 0600: give it an ordinary file's mode
         os.replace(tmp, path)
         fsync_path(path.parent)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    """This process's umask (read by setting it and back: there is no getter)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def fsync_path(path: str | os.PathLike) -> None:
