@@ -41,13 +41,10 @@ def corner_rays_1thread(
 
 
 def defaults(device, quick: bool) -> dict:
-    if device.is_cuda:
-        return {
-            "scene": "proving_ground",
-            "vehicles": 100_000 if quick else 1_000_000,
-            "repeats": 7,
-        }
-    return {"scene": "proving_ground", "vehicles": 50_000 if quick else 1_000_000, "repeats": 3}
+    """As ``launch``'s (the same vehicles, so the two benchmarks' times compare)."""
+    from .launch import defaults as launch_defaults
+
+    return launch_defaults(device, quick)
 
 
 def run(ctx) -> None:
@@ -80,7 +77,9 @@ def run(ctx) -> None:
     options = TableOptions().kernel_struct()  # the defaults: K 16, tol 1e-4, no hull check
 
     bare = Terrain()  # the scene's mesh without its features (and their grid)
-    bare.mesh, bare.top, bare.depth = ds.mesh.id, ds.top, ds.depth
+    t = ds.terrain
+    bare.kind, bare.mesh, bare.top, bare.depth = t.kind, t.mesh, t.top, t.depth
+    bare.heightfield = t.heightfield
     bare.features = wp.empty(0, dtype=FeatureParams, device=dev)
     bare.feature_grid = build_feature_grid(np.zeros((0, 4)), dev)
 

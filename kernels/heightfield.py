@@ -8,16 +8,23 @@ exactly as the mesh gives it, without casting:
 * the cell (or the patch's fine cell) under the point, split along its (ix, iz)-(ix+1, iz+1)
   diagonal as ``terrain.grid_faces`` splits it: triangle (a, c, d) where ``fz >= fx``, else
   (a, d, b); a cell with a nodata corner has no triangles (a miss);
-* the max with the ridge frusta (SPEC §5) over the point: the top and four faces of each
-  frustum, as the mesh's own triangles (the same float32 vertices, so the same heights where
-  rounding the vertices far from the origin tilts a face by tens of micrometres).
+* the max with the ridge frusta (SPEC §5) over the point: the face of the point's region,
+  from the mesh's own triangles of that face (the same float32 vertices, so the same heights
+  where rounding the vertices far from the origin tilts a face by tens of micrometres).
 
 Outside the grid the ray misses (NaN). Host: ``warp_terrain/heightfield.py``.
 """
 
 import warp as wp
 
-from .features import KIND_RIDGE, FeatureGrid, FeatureParams, feature_cell
+from .features import (
+    KIND_RIDGE,
+    REGION_OUTSIDE,
+    FeatureGrid,
+    FeatureParams,
+    feature_cell,
+    ridge_region,
+)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -123,9 +130,8 @@ def patch_height(hf: Heightfield, p: Patch, x: float, z: float) -> float:
 
 
 @wp.func
-def triangle_height(a: wp.vec3, b: wp.vec3, c: wp.vec3, x: float, z: float) -> float:
-    """Height of triangle (a, b, c) over (x, z), edges included; -inf outside (or if its
-    projection has no area)."""
+def plane_height(a: wp.vec3, b: wp.vec3, c: wp.vec3, x: float, z: float) -> float:
+    """Height over (x, z) of the plane through a, b, c (a triangle with an xz area)."""
     e1x = b[0] - a[0]
     e1z = b[2] - a[2]
     e2x = c[0] - a[0]
@@ -133,40 +139,42 @@ def triangle_height(a: wp.vec3, b: wp.vec3, c: wp.vec3, x: float, z: float) -> f
     dx = x - a[0]
     dz = z - a[2]
     det = e1x * e2z - e2x * e1z
-    if wp.abs(det) <= 1.0e-12 * (e1x * e1x + e1z * e1z + e2x * e2x + e2z * e2z):
-        return -wp.inf
     l1 = (dx * e2z - e2x * dz) / det
     l2 = (e1x * dz - dx * e1z) / det
-    eps = 1.0e-6
-    if l1 < -eps or l2 < -eps or l1 + l2 > 1.0 + eps:
-        return -wp.inf
     return a[1] + l1 * (b[1] - a[1]) + l2 * (c[1] - a[1])
 
 
 @wp.func
-def frustum_height(hf: Heightfield, k: int, x: float, z: float) -> float:
-    """Height of feature k's frustum over (x, z): the highest of its top and four faces, two
-    triangles each as ``terrain.frustum_mesh`` builds them; -inf off the frustum."""
-    v = 8 * k
+def frustum_height(hf: Heightfield, f: FeatureParams, k: int, x: float, z: float) -> float:
+    """Height of ridge k's frustum over (x, z) [m], -inf off its footprint: the face of the
+    point's SPEC §5 region (top 0, faces 1-4), read from the mesh's own triangles of that face
+    (``terrain.frustum_mesh``: quad a, b, c, d -> triangles a-b-c and a-c-d, the one on the
+    point's side of the a-c diagonal)."""
+    region = ridge_region(f, x, z)
+    if region == REGION_OUTSIDE:
+        return -wp.inf
+    a = int(0)  # top (0, 3, 2, 1)
+    b = int(3)
+    c = int(2)
+    d = int(1)
+    if region == 1:
+        a, b, c, d = 3, 7, 6, 2
+    elif region == 2:
+        a, b, c, d = 1, 5, 4, 0
+    elif region == 3:
+        a, b, c, d = 2, 6, 5, 1
+    elif region == 4:
+        a, b, c, d = 0, 4, 7, 3
     r = hf.ridge_vertices
-    h = float(-wp.inf)
-    # (quad a, b, c, d) -> triangles (a, b, c), (a, c, d): top, faces 1 (+z'), 2, 3 (+x'), 4
-    for q in range(5):
-        a = int(0)
-        b = int(3)
-        c = int(2)
-        d = int(1)
-        if q == 1:
-            a, b, c, d = 3, 7, 6, 2
-        elif q == 2:
-            a, b, c, d = 1, 5, 4, 0
-        elif q == 3:
-            a, b, c, d = 2, 6, 5, 1
-        elif q == 4:
-            a, b, c, d = 0, 4, 7, 3
-        h = wp.max(h, triangle_height(r[v + a], r[v + b], r[v + c], x, z))
-        h = wp.max(h, triangle_height(r[v + a], r[v + c], r[v + d], x, z))
-    return h
+    va = r[8 * k + a]
+    vc = r[8 * k + c]
+    # which side of the diagonal a-c: the sign of (c - a) x (p - a), against b's
+    side_p = (vc[0] - va[0]) * (z - va[2]) - (vc[2] - va[2]) * (x - va[0])
+    vb = r[8 * k + b]
+    side_b = (vc[0] - va[0]) * (vb[2] - va[2]) - (vc[2] - va[2]) * (vb[0] - va[0])
+    if side_p * side_b >= 0.0:
+        return plane_height(va, vb, vc, x, z)
+    return plane_height(va, vc, r[8 * k + d], x, z)
 
 
 @wp.func
@@ -212,17 +220,20 @@ def heightfield_height(
     if not in_patch:
         h = coarse_height(hf, ix, iz, x, z)
         if wp.isnan(h):  # a nodata cell: on its edge, a valid neighbour's triangles still hit
-            for diz in range(-1, 2):
-                for dix in range(-1, 2):
-                    jx = ix + dix
-                    jz = iz + diz
-                    if jx >= 0 and jx <= nx - 2 and jz >= 0 and jz <= nz - 2:
-                        fx = axis_fraction(c, 0, jx, x)
-                        fz = axis_fraction(c, nx, jz, z)
-                        if fx >= 0.0 and fx <= 1.0 and fz >= 0.0 and fz <= 1.0:
-                            g = coarse_height(hf, jx, jz, x, z)
-                            if not wp.isnan(g):
-                                h = g
+            # x (or z) exactly on the cell's first vertex also lies on the cell before: try
+            # the cells to the left, below and diagonally (t = 1, 2, 3), one call site
+            on_x = axis_fraction(c, 0, ix, x) <= 0.0 and ix > 0
+            on_z = axis_fraction(c, nx, iz, z) <= 0.0 and iz > 0
+            tries = int(0)
+            if on_x or on_z:
+                tries = 3
+            for t in range(1, 1 + tries):
+                jx = ix - (t & 1)
+                jz = iz - ((t >> 1) & 1)
+                if (jx == ix or on_x) and (jz == iz or on_z):
+                    g = coarse_height(hf, jx, jz, x, z)
+                    if not wp.isnan(g):
+                        h = g
     # ridge frusta (SPEC §5): the ray meets the higher of the ground and the ridge's faces
     fcell = feature_cell(feature_grid, x, z)
     if fcell >= 0 and not wp.isnan(h):
@@ -230,5 +241,5 @@ def heightfield_height(
             k = feature_grid.items[j]
             f = features[k]
             if f.kind == KIND_RIDGE:
-                h = wp.max(h, frustum_height(hf, k, x, z))
+                h = wp.max(h, frustum_height(hf, f, k, x, z))
     return h
