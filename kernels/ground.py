@@ -30,7 +30,9 @@ class Terrain:
         mesh: ``wp.Mesh.id`` of the terrain (``TERRAIN_MESH``).
         top: ray origin height [m] (SPEC §2: highest point + 1 m).
         depth: ray length [m]: from ``top`` to 1 m below the lowest point.
-        heightfield: the grids (``TERRAIN_HEIGHTFIELD``; empty otherwise).
+        heightfield: device pointer to the one :class:`~.heightfield.Heightfield` of a
+            ``TERRAIN_HEIGHTFIELD`` terrain (0 otherwise): a pointer, so this struct, which
+            every table function copies, stays a few words.
         features: (F,) the ridges and craters in governing order (SPEC §7).
         feature_grid: the grid over their footprints (SPEC §7 lookup).
     """
@@ -39,7 +41,7 @@ class Terrain:
     mesh: wp.uint64
     top: float
     depth: float
-    heightfield: Heightfield
+    heightfield: wp.uint64
     features: wp.array(dtype=FeatureParams)
     feature_grid: FeatureGrid
 
@@ -113,7 +115,8 @@ def governing_at(terrain: Terrain, c: wp.vec2) -> int:
 def terrain_height(terrain: Terrain, x: float, z: float) -> float:
     """SPEC §2 ``ray(p)``: height [m] of the highest surface under (x, z); NaN on a miss."""
     if terrain.kind == TERRAIN_HEIGHTFIELD:
-        return heightfield_height(terrain.heightfield, terrain.features, terrain.feature_grid, x, z)
+        hf = wp.array(ptr=terrain.heightfield, shape=(1,), dtype=Heightfield)[0]
+        return heightfield_height(hf, terrain.features, terrain.feature_grid, x, z)
     q = wp.mesh_query_ray(
         terrain.mesh, wp.vec3(x, terrain.top, z), wp.vec3(0.0, -1.0, 0.0), terrain.depth
     )

@@ -57,32 +57,90 @@ class Patch:
 
 @wp.struct
 class Heightfield:
-    """A heightfield terrain (empty arrays for a mesh terrain).
+    """A heightfield terrain (zero sizes for a mesh terrain).
 
     The grids are rectilinear: vertex (ix, iz) lies at ``(xs[ix], zs[iz])``, the float32
     coordinates the mesh has there (``axis_coords``: the coarse xs, then zs, then each
     patch's), so a lookup interpolates between the very vertices the BVH would hit.
 
+    The arrays travel as device pointers with their sizes (``*_ptr``; the host keeps the
+    arrays: ``warp_terrain/heightfield.py``) and are rebuilt where they are read
+    (:func:`coarse_heights` ...): a struct of a few words, not of seven array headers, is what
+    every table function copies (with array fields the table kernels spilled ~1 KB more).
+
     Attributes:
-        heights: (nz, nx) float32 vertex heights [m] of the coarse grid, NaN = nodata.
-        x0, z0: the grid's first vertex [m]; inv_cell: 1 / cell [1/m].
-        axis_coords: vertex coordinates along each grid axis [m] (coarse x at ``0``, coarse z
-            at ``nx``, a patch's at its ``x_first`` / ``z_first``).
-        patches: the fine patches; patch_heights: their vertex heights, row-major each.
-        patch_grid: a grid over the patches' boxes (items = patch indices).
-        ridge_vertices: (8 F,) the frustum vertices of feature k at ``8 k ..`` (as
+        heights_ptr: (nz, nx) float32 vertex heights [m] of the coarse grid, NaN = nodata.
+        nx, nz: the coarse grid's vertices along x and z.
+        x0, z0: its first vertex [m]; inv_cell: 1 / cell [1/m].
+        axis_ptr: float32 vertex coordinates along each grid axis [m] (coarse x at ``0``,
+            coarse z at ``nx``, a patch's at its ``x_first`` / ``z_first``); axis_count.
+        patches_ptr: the :class:`Patch` es (patch_count); patch_heights_ptr: their vertex
+            heights, row-major each (patch_height_count).
+        grid_*: a uniform grid over the patches' boxes, as a ``FeatureGrid`` (CSR
+            ``grid_offsets_ptr`` (grid_nx grid_nz + 1) / ``grid_items_ptr`` (grid_item_count)
+            of patch indices; origin, 1 / cell, cells along x and z).
+        ridge_vertices_ptr: (8 F,) vec3, the frustum vertices of feature k at ``8 k ..`` (as
             ``terrain.frustum_mesh`` orders them: top 0-3, bottom 4-7; unused for craters).
     """
 
-    heights: wp.array2d(dtype=float)
+    heights_ptr: wp.uint64
+    nx: int
+    nz: int
     x0: float
     z0: float
     inv_cell: float
-    axis_coords: wp.array(dtype=float)
-    patches: wp.array(dtype=Patch)
-    patch_heights: wp.array(dtype=float)
-    patch_grid: FeatureGrid
-    ridge_vertices: wp.array(dtype=wp.vec3)
+    axis_ptr: wp.uint64
+    axis_count: int
+    patches_ptr: wp.uint64
+    patch_count: int
+    patch_heights_ptr: wp.uint64
+    patch_height_count: int
+    grid_offsets_ptr: wp.uint64
+    grid_items_ptr: wp.uint64
+    grid_item_count: int
+    grid_x0: float
+    grid_z0: float
+    grid_inv_cell: float
+    grid_nx: int
+    grid_nz: int
+    ridge_vertices_ptr: wp.uint64
+    ridge_vertex_count: int
+
+
+@wp.func
+def coarse_heights(hf: Heightfield):
+    return wp.array(ptr=hf.heights_ptr, shape=(hf.nz, hf.nx), dtype=float)
+
+
+@wp.func
+def axis_coords(hf: Heightfield):
+    return wp.array(ptr=hf.axis_ptr, shape=(hf.axis_count,), dtype=float)
+
+
+@wp.func
+def patch_heights(hf: Heightfield):
+    return wp.array(ptr=hf.patch_heights_ptr, shape=(hf.patch_height_count,), dtype=float)
+
+
+@wp.func
+def ridge_vertices(hf: Heightfield):
+    return wp.array(ptr=hf.ridge_vertices_ptr, shape=(hf.ridge_vertex_count,), dtype=wp.vec3)
+
+
+@wp.func
+def patch_cell(hf: Heightfield, x: float, z: float) -> int:
+    """The patch-grid cell of (x, z), or -1 off it (``features.feature_cell``'s rule)."""
+    fx = (x - hf.grid_x0) * hf.grid_inv_cell
+    fz = (z - hf.grid_z0) * hf.grid_inv_cell
+    if not (fx >= 0.0 and fz >= 0.0 and fx < float(hf.grid_nx) and fz < float(hf.grid_nz)):
+        return -1
+    return int(fz) * hf.grid_nx + int(fx)
+
+
+@wp.func
+def patch_at(hf: Heightfield, k: int) -> Patch:
+    patches = wp.array(ptr=hf.patches_ptr, shape=(hf.patch_count,), dtype=Patch)
+    return patches[k]
 
 
 @wp.func
@@ -119,13 +177,13 @@ def cell_height(h00: float, h10: float, h01: float, h11: float, fx: float, fz: f
 @wp.func
 def patch_height(hf: Heightfield, p: Patch, x: float, z: float) -> float:
     """Height of the fine patch ``p`` at (x, z) (inside its box)."""
-    c = hf.axis_coords
+    c = axis_coords(hf)
     ix = axis_cell(c, p.x_first, p.nx, p.x0, p.inv_cell, x)
     iz = axis_cell(c, p.z_first, p.nz, p.z0, p.inv_cell, z)
     fx = axis_fraction(c, p.x_first, ix, x)
     fz = axis_fraction(c, p.z_first, iz, z)
     k = p.offset + iz * p.nx + ix
-    h = hf.patch_heights
+    h = patch_heights(hf)
     return cell_height(h[k], h[k + 1], h[k + p.nx], h[k + p.nx + 1], fx, fz)
 
 
@@ -165,7 +223,7 @@ def frustum_height(hf: Heightfield, f: FeatureParams, k: int, x: float, z: float
         a, b, c, d = 2, 6, 5, 1
     elif region == 4:
         a, b, c, d = 0, 4, 7, 3
-    r = hf.ridge_vertices
+    r = ridge_vertices(hf)
     va = r[8 * k + a]
     vc = r[8 * k + c]
     # which side of the diagonal a-c: the sign of (c - a) x (p - a), against b's
@@ -180,12 +238,13 @@ def frustum_height(hf: Heightfield, f: FeatureParams, k: int, x: float, z: float
 @wp.func
 def coarse_height(hf: Heightfield, ix: int, iz: int, x: float, z: float) -> float:
     """Height of coarse cell (ix, iz) at (x, z); NaN if a corner is nodata (no triangles)."""
-    nx = hf.heights.shape[1]
-    c = hf.axis_coords
-    h00 = hf.heights[iz, ix]
-    h10 = hf.heights[iz, ix + 1]
-    h01 = hf.heights[iz + 1, ix]
-    h11 = hf.heights[iz + 1, ix + 1]
+    nx = hf.nx
+    c = axis_coords(hf)
+    heights = coarse_heights(hf)
+    h00 = heights[iz, ix]
+    h10 = heights[iz, ix + 1]
+    h01 = heights[iz + 1, ix]
+    h11 = heights[iz + 1, ix + 1]
     if wp.isnan(h00 + h10 + h01 + h11):
         return wp.nan
     return cell_height(h00, h10, h01, h11, axis_fraction(c, 0, ix, x), axis_fraction(c, nx, iz, z))
@@ -201,19 +260,21 @@ def heightfield_height(
 ) -> float:
     """SPEC §2 ``ray(p)`` on a heightfield terrain: the highest surface under (x, z) [m],
     NaN on a miss (outside the grid, or a nodata cell)."""
-    nz = hf.heights.shape[0]
-    nx = hf.heights.shape[1]
-    c = hf.axis_coords
+    nz = hf.nz
+    nx = hf.nx
+    c = axis_coords(hf)
     if not (x >= c[0] and x <= c[nx - 1] and z >= c[nx] and z <= c[nx + nz - 1]):
         return wp.nan  # off the grid (or NaN)
     ix = axis_cell(c, 0, nx, hf.x0, hf.inv_cell, x)
     iz = axis_cell(c, nx, nz, hf.z0, hf.inv_cell, z)
     h = float(wp.nan)
     in_patch = bool(False)
-    cell = feature_cell(hf.patch_grid, x, z)
+    cell = patch_cell(hf, x, z)
     if cell >= 0:
-        for j in range(hf.patch_grid.offsets[cell], hf.patch_grid.offsets[cell + 1]):
-            p = hf.patches[hf.patch_grid.items[j]]
+        offsets = wp.array(ptr=hf.grid_offsets_ptr, shape=(hf.grid_nx * hf.grid_nz + 1,), dtype=int)
+        items = wp.array(ptr=hf.grid_items_ptr, shape=(hf.grid_item_count,), dtype=int)
+        for j in range(offsets[cell], offsets[cell + 1]):
+            p = patch_at(hf, items[j])
             if ix >= p.ix0 and ix < p.ix1 and iz >= p.iz0 and iz < p.iz1:
                 h = patch_height(hf, p, x, z)
                 in_patch = True

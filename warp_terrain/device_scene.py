@@ -16,7 +16,7 @@ import warp as wp
 
 from .enums import FeatureKind
 from .features import Crater, Ridge
-from .heightfield import empty_struct, heightfield_struct, uses_heightfield
+from .heightfield import heightfield_struct, uses_heightfield
 from .scene import Scene
 
 #: BVH constructor used when none is given, per device type. Measured on the H100 with the
@@ -40,6 +40,8 @@ class DeviceScene:
         features: ``wp.array(dtype=FeatureParams)`` of length F (possibly 0).
         feature_grid: ``FeatureGrid`` over the feature footprints (SPEC §7 lookup).
         terrain: the kernels' ``Terrain`` struct of all the above (what every kernel takes).
+        heightfield_arrays: the device arrays of a heightfield terrain (its struct holds their
+            pointers, so they live as long as this object).
         build_seconds: wall time to build the mesh BVH and the feature tables [s].
     """
 
@@ -50,6 +52,7 @@ class DeviceScene:
     features: wp.array
     feature_grid: object  # kernels.features.FeatureGrid
     terrain: object  # kernels.ground.Terrain
+    heightfield_arrays: dict  # the device arrays terrain.heightfield points at (kept alive)
     build_seconds: float
 
 
@@ -84,6 +87,7 @@ def device_scene(
 def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     from warp_terrain.kernels.features import FeatureParams
     from warp_terrain.kernels.ground import TERRAIN_HEIGHTFIELD, TERRAIN_MESH, Terrain
+    from warp_terrain.kernels.heightfield import Heightfield
 
     start = time.perf_counter()
     mesh = None  # a heightfield terrain needs no BVH
@@ -123,10 +127,12 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     terrain.features, terrain.feature_grid = features, feature_grid
     if mesh is None:
         terrain.kind, terrain.mesh = TERRAIN_HEIGHTFIELD, 0
-        terrain.heightfield = heightfield_struct(scene, dev, build_feature_grid)
+        header, grid_arrays = heightfield_struct(scene, dev, build_feature_grid)
+        grid_arrays["header"] = wp.array([header], dtype=Heightfield, device=dev)
+        terrain.heightfield = grid_arrays["header"].ptr
     else:
         terrain.kind, terrain.mesh = TERRAIN_MESH, mesh.id
-        terrain.heightfield = empty_struct(dev, build_feature_grid)
+        terrain.heightfield, grid_arrays = 0, {}
     wp.synchronize_device(dev)
     return DeviceScene(
         device=dev,
@@ -136,6 +142,7 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
         features=features,
         feature_grid=feature_grid,
         terrain=terrain,
+        heightfield_arrays=grid_arrays,
         build_seconds=time.perf_counter() - start,
     )
 

@@ -47,10 +47,11 @@ def describe(scene) -> str:
 
 
 def heightfield_struct(scene, device, feature_grid_builder):
-    """The kernels' ``Heightfield`` of a heightfield scene on ``device``, in the scene's local
-    float32 frame: coarse heights (nodata NaN), crater patches with the mesh's fine heights,
-    every grid's vertex coordinates as the mesh has them, a grid over the patches
-    (``feature_grid_builder(boxes, device)``) and the ridge frusta's vertices."""
+    """``(struct, arrays)``: the kernels' ``Heightfield`` of a heightfield scene on ``device``,
+    in the scene's local float32 frame — coarse heights (nodata NaN), crater patches with the
+    mesh's fine heights, every grid's vertex coordinates as the mesh has them, a grid over the
+    patches (``feature_grid_builder(boxes, device)``) and the ridge frusta's vertices — and
+    the device arrays it points at, which the caller must keep alive."""
     from .kernels.heightfield import Heightfield, Patch
 
     heights, cell, origin = scene.heightfield
@@ -84,17 +85,39 @@ def heightfield_struct(scene, device, feature_grid_builder):
         fine.append(local32(grid[:, :, 1].ravel(), y0))
         offset += nx_f * nz_f
         boxes.append((p.x0, p.z0, float(axes[-2][-1]), float(axes[-1][-1])))
+    arrays = {
+        "heights": wp.array(local32(heights, y0), dtype=float, device=device),
+        "axis": wp.array(np.concatenate(axes), dtype=float, device=device),
+        "patches": wp.array(patches, dtype=Patch, device=device),
+        "patch_heights": wp.array(
+            np.concatenate(fine) if fine else np.zeros(0, np.float32), dtype=float, device=device
+        ),
+        "ridge_vertices": wp.array(ridge_vertices(scene), dtype=wp.vec3, device=device),
+    }
     hf = Heightfield()
-    hf.heights = wp.array(local32(heights, y0), dtype=float, device=device)
+    hf.nz, hf.nx = heights.shape
     hf.x0, hf.z0 = float(axes[0][0]), float(axes[1][0])
     hf.inv_cell = float(1.0 / cell)
-    hf.axis_coords = wp.array(np.concatenate(axes), dtype=float, device=device)
-    hf.patches = wp.array(patches, dtype=Patch, device=device)
-    flat = np.concatenate(fine) if fine else np.zeros(0, np.float32)
-    hf.patch_heights = wp.array(flat, dtype=float, device=device)
-    hf.patch_grid = feature_grid_builder(np.array(boxes, np.float64).reshape(-1, 4), device)
-    hf.ridge_vertices = wp.array(ridge_vertices(scene), dtype=wp.vec3, device=device)
-    return hf
+    grid = feature_grid_builder(np.array(boxes, np.float64).reshape(-1, 4), device)
+    _point_at(hf, arrays, grid)
+    return hf, arrays
+
+
+def _point_at(hf, arrays: dict, grid) -> None:
+    """Set the struct's pointers and sizes to ``arrays`` and the patch ``grid`` (a
+    ``FeatureGrid``, whose arrays join ``arrays``: the caller keeps them alive)."""
+    arrays["grid_offsets"], arrays["grid_items"] = grid.offsets, grid.items
+    hf.grid_offsets_ptr = grid.offsets.ptr or 0
+    hf.grid_items_ptr, hf.grid_item_count = grid.items.ptr or 0, grid.items.shape[0]
+    hf.grid_x0, hf.grid_z0, hf.grid_inv_cell = grid.x0, grid.z0, grid.inv_cell
+    hf.grid_nx, hf.grid_nz = grid.nx, grid.nz
+    hf.heights_ptr = arrays["heights"].ptr or 0
+    hf.axis_ptr, hf.axis_count = arrays["axis"].ptr or 0, arrays["axis"].shape[0]
+    hf.patches_ptr, hf.patch_count = arrays["patches"].ptr or 0, arrays["patches"].shape[0]
+    hf.patch_heights_ptr = arrays["patch_heights"].ptr or 0
+    hf.patch_height_count = arrays["patch_heights"].shape[0]
+    hf.ridge_vertices_ptr = arrays["ridge_vertices"].ptr or 0
+    hf.ridge_vertex_count = arrays["ridge_vertices"].shape[0]
 
 
 def local32(world: np.ndarray, origin: float) -> np.ndarray:
@@ -112,19 +135,3 @@ def ridge_vertices(scene) -> np.ndarray:
             v, _ = terrain.frustum_mesh(f, f.y_base)
             out[8 * k : 8 * k + 8] = local32(v, origin)
     return out
-
-
-def empty_struct(device, feature_grid_builder):
-    """A ``Heightfield`` with nothing in it (the field of a mesh terrain)."""
-    from .kernels.heightfield import Heightfield, Patch
-
-    hf = Heightfield()
-    hf.heights = wp.empty((0, 0), dtype=float, device=device)
-    hf.x0 = hf.z0 = 0.0
-    hf.inv_cell = 1.0
-    hf.axis_coords = wp.empty(0, dtype=float, device=device)
-    hf.patches = wp.empty(0, dtype=Patch, device=device)
-    hf.patch_heights = wp.empty(0, dtype=float, device=device)
-    hf.patch_grid = feature_grid_builder(np.zeros((0, 4)), device)
-    hf.ridge_vertices = wp.empty(0, dtype=wp.vec3, device=device)
-    return hf
