@@ -24,7 +24,7 @@ def run(ctx) -> None:
     start = time.perf_counter()
     scene = wt.Scene.load(ctx.params["scene"])
     ctx.record("Scene.load (build from file)", time.perf_counter() - start, "s",
-               triangles=len(scene.faces), features=len(scene.features))  # fmt: skip
+               size=scene.size_text, features=len(scene.features))  # fmt: skip
     first = True
     for bvh in ctx.params["bvh"]:
         try:

@@ -66,6 +66,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     ),
     Benchmark("batch", "batch", "one evaluate() larger than a launch (100 M vehicles on CUDA)"),
     Benchmark(
+        "scale",
+        "scale",
+        "a 16385 x 16385 heightfield scene (no mesh): build, 10 M vehicles, a sweep, memory (#16)",
+    ),
+    Benchmark(
         "cpu-scaling",
         "cpu_scaling",
         "evaluate and sweep speed-up over CPU threads, the arithmetic ceiling, other splits",

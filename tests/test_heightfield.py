@@ -150,3 +150,37 @@ def test_cli_says_and_forces_the_backend():
     assert res.exit_code == 0 and "BVH over the triangle mesh" in res.output
     res = runner.invoke(app, ["--help"])
     assert "--rays" in res.output
+
+
+def test_a_grid_too_large_for_a_mesh_is_a_scene(device, monkeypatch):
+    """#16: above terrain.MAX_VERTICES a height-grid scene builds no mesh and answers every ray
+    from its grid: the same bounds, top, heights, decisions and sweeps as with its mesh."""
+    from warp_terrain import terrain
+
+    meshed = crowded_scene(6)
+    h, cell, origin = meshed.heightfield
+    # its mesh: 61,583 vertices, of which the crater patches (built either way) 46,942
+    monkeypatch.setattr(terrain, "MAX_VERTICES", 50_000)
+    grid = wt.Scene.from_heightmap(h, cell, origin=origin, features=meshed.features)
+    assert not grid.has_mesh and "no mesh" in repr(grid) and "no mesh" in grid.size_text
+    assert grid.bounds == meshed.bounds and grid.top == meshed.top
+    assert grid.y_range == meshed.y_range and grid.local_origin == meshed.local_origin
+    assert grid.features == meshed.features  # ridge y_base resolved alike
+    pts = query_points(meshed, 50_000, 6)
+    np.testing.assert_array_equal(
+        wt.ray_heights(grid, pts, device=device), wt.ray_heights(meshed, pts, device=device)
+    )
+    fleet = random_fleet(meshed, 5_000, seed=6)
+    a, b = wt.evaluate(grid, fleet, device=device), wt.evaluate(meshed, fleet, device=device)
+    for k in ("heights", "status", "branch", "feature", "flags"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+    routes = wt.Routes.random(meshed, 100, seed=2)
+    sa = wt.sweep(grid, routes, steps=50, dt=0.2, device=device)
+    sb = wt.sweep(meshed, routes, steps=50, dt=0.2, device=device)
+    np.testing.assert_array_equal(sa.final_cx, sb.final_cx)
+    # what needs the mesh says so
+    with pytest.raises(ValueError, match="no triangle mesh"):
+        grid.export("x.obj")
+    from warp_terrain.distributed import _scene_digest
+
+    assert _scene_digest(grid) != _scene_digest(meshed)  # different content, both hashable

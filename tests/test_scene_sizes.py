@@ -99,8 +99,11 @@ def test_patch_merge_matches_pairwise_merging():
         assert got == pairwise(rects), trial
 
 
-def test_large_heightmap_file_refused_before_reading(tmp_path):
-    """Before: a 7000 x 7000 heightmap was read whole (the cap held only for flat/noise)."""
+def test_large_heightmap_file_refused_before_reading(tmp_path, monkeypatch):
+    """Before: a 7000 x 7000 heightmap was read whole (the cap held only for flat/noise).
+    (Grids too large for a mesh make mesh-less scenes now, #16; the grid cap is lowered here
+    so that a small file stands for one above it.)"""
+    monkeypatch.setattr(terrain, "MAX_GRID_VERTICES", 10_000_000)
     big = tmp_path / "big.npy"
     np.lib.format.open_memmap(big, mode="w+", dtype=np.float32, shape=(7000, 7000)).flush()
     p = tmp_path / "s.toml"
@@ -121,12 +124,22 @@ def test_one_cap_for_every_base(monkeypatch, tmp_path):
     monkeypatch.setattr(terrain, "MAX_VERTICES", 1000)
     with pytest.raises(ValueError, match=r"17,450 vertices \(base mesh.*simplify"):
         Scene.load(tmp_path / "m.ply")
+    # a height grid too large for a mesh is still a scene: the heightfield lookup alone (#16)
+    np.save(tmp_path / "h.npy", np.zeros((40, 40)))
+    grid = Scene.load(tmp_path / "h.npy", cell=1.0)
+    assert not grid.has_mesh and grid.rays.startswith("heightfield")
+    with pytest.raises(ValueError, match="has no triangle mesh.*MAX_VERTICES"):
+        grid.vertices  # noqa: B018
+    with pytest.raises(ValueError, match="has no triangle mesh"):
+        grid.with_ray_backend("mesh")
+    assert not Scene.from_heightmap(np.zeros((40, 40)), 1.0).has_mesh
+    # the grid's own cap, before anything is allocated
+    monkeypatch.setattr(terrain, "MAX_GRID_VERTICES", 1000)
     with pytest.raises(ValueError, match="larger resample cell"):
         Scene.load(tmp_path / "m.ply", resample=0.5)
-    np.save(tmp_path / "h.npy", np.zeros((40, 40)))
-    with pytest.raises(ValueError, match="1,600 vertices"):
+    with pytest.raises(ValueError, match="1,600 vertices.*MAX_GRID_VERTICES"):
         Scene.load(tmp_path / "h.npy", cell=1.0)
-    with pytest.raises(ValueError, match="coarser cell"):
+    with pytest.raises(ValueError, match="MAX_GRID_VERTICES"):
         Scene.from_heightmap(np.zeros((40, 40)), 1.0)
 
 

@@ -95,7 +95,7 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
         points = wp.array(scene.vertices, dtype=wp.vec3, device=dev)
         indices = wp.array(scene.faces.ravel(), dtype=wp.int32, device=dev)
         mesh = wp.Mesh(points=points, indices=indices, bvh_constructor=bvh)
-    y_min = float(scene.vertices[:, 1].min())
+    y_min = scene.y_range[0]
     top = scene.top
     depth = top - y_min + 1.0
 

@@ -357,12 +357,21 @@ def _digest_json(value: Any) -> str:
 
 
 def _scene_digest(scene: Scene) -> str:
+    """SHA-256 of what a scene's rays read: its mesh (or, for a scene without one, its height
+    grid), features, crater refinement and local origin."""
     h = hashlib.sha256()
-    for a in (scene.vertices, scene.faces):
+    if scene.has_mesh:
+        arrays = (scene.vertices, scene.faces)
+    else:
+        heights, cell, origin = scene.heightfield
+        arrays = (heights,)
+        h.update(repr((cell, origin)).encode())
+    for a in arrays:
         h.update(str((a.dtype.str, a.shape)).encode())
         h.update(np.ascontiguousarray(a).tobytes())
     h.update(repr(scene.features).encode())
     h.update(str(getattr(scene, "crater_cells", "")).encode())
+    h.update(repr(tuple(scene.local_origin)).encode())
     return h.hexdigest()
 
 

@@ -35,6 +35,8 @@ def uses_heightfield(scene) -> bool:
             f"scene {scene.name!r} has no heightfield (it was built from a mesh): "
             "ray_backend='heightfield' needs a height-grid scene; use 'auto' or 'mesh'"
         )
+    if backend == "mesh" and not scene.has_mesh:
+        raise ValueError(scene._no_mesh() + "; ray_backend='mesh' needs the mesh")
     return has_grid and backend != "mesh"
 
 
@@ -59,7 +61,9 @@ def heightfield_struct(scene, device, feature_grid_builder):
     nz, nx = heights.shape
     features = scene.features  # world coordinates, ridge y_base resolved
     craters = [f for f in features if isinstance(f, Crater)]
-    _, rects = terrain.heightfield_size(heights.shape, cell, origin, features, scene.crater_cells)
+    _, rects = terrain.heightfield_size(
+        heights.shape, cell, origin, features, scene.crater_cells, cap=False
+    )
     # the coarse axes exactly as terrain.grid_vertices places them, then rounded like the mesh
     axes = [
         local32(origin[0] + cell * np.arange(nx), x0),

@@ -176,7 +176,7 @@ def scene_png(
     ax.set_title(
         title
         if title is not None
-        else f"{scene.name}: {len(scene.faces):,} triangles, {len(scene.features)} features"
+        else f"{scene.name}: {scene.size_text}, {len(scene.features)} features"
     )
     fig.tight_layout()
     fig.savefig(os.fspath(path))

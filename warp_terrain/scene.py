@@ -87,17 +87,26 @@ class Scene:
         local_origin: OriginSpec = "auto",
     ) -> None:
         world = _as_vertices(vertices)
-        self.faces = _as_faces(faces, len(world))
-        _check_not_degenerate(world, self.faces)
+        faces = _as_faces(faces, len(world))
+        _check_not_degenerate(world, faces)
+        self._faces = faces
+        self._vertices = self._setup(world, features, name, local_origin)
+
+    def _setup(self, world: np.ndarray, features, name: str, local_origin: OriginSpec):
+        """Everything but the mesh arrays, from the world points whose min and max are those
+        of the mesh's vertices (the vertices themselves, or a mesh-less scene's extent);
+        returns those points in float32 local coordinates."""
         self.features: list[Feature] = _as_features(features)
         self.name = name
         self.local_origin = resolve_origin(local_origin, world)
-        self.vertices = _local_vertices(world, self.local_origin)
-        _check_precision(name, world, self.vertices, self.local_origin)
+        local = _local_vertices(world, self.local_origin)
+        _check_precision(name, world, local, self.local_origin)
         xz = world[:, [0, 2]]
         lo, hi = xz.min(axis=0), xz.max(axis=0)
         self.bounds = ((float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1])))
-        self.top = float(self.vertices[:, 1].max()) + 1.0
+        #: (lowest, highest) vertex height [m], local.
+        self.y_range = (float(local[:, 1].min()), float(local[:, 1].max()))
+        self.top = self.y_range[1] + 1.0
         # Per-device GPU/CPU objects (wp.Mesh, feature tables); filled lazily by
         # warp_terrain.device_scene and never pickled.
         self._device_cache: dict[Any, Any] = {}
@@ -109,6 +118,7 @@ class Scene:
         #: How rays are answered (warp_terrain.heightfield.RAY_BACKENDS): "auto" = the
         #: heightfield lookup where the scene has a height grid, else the mesh's BVH.
         self.ray_backend: str = "auto"
+        return local
 
     def with_ray_backend(self, backend: str) -> Scene:
         """This scene answering rays by ``backend`` ("auto", "heightfield" or "mesh"): a
@@ -173,6 +183,43 @@ class Scene:
                 kw["y_base"] = f.y_base - y0
             out.append(dataclasses.replace(f, **kw))
         return out
+
+    @property
+    def has_mesh(self) -> bool:
+        """Does this scene hold its triangle mesh? A heightfield scene too large for one
+        (:data:`~warp_terrain.terrain.MAX_VERTICES`) answers rays from its grid alone."""
+        return self._vertices is not None
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """(N, 3) float32 vertex positions [m], ``world - local_origin`` (see :attr:`has_mesh`)."""
+        if self._vertices is None:
+            raise ValueError(self._no_mesh())
+        return self._vertices
+
+    @property
+    def faces(self) -> np.ndarray:
+        """(M, 3) int32 triangle vertex indices (see :attr:`has_mesh`)."""
+        if self._faces is None:
+            raise ValueError(self._no_mesh())
+        return self._faces
+
+    @property
+    def size_text(self) -> str:
+        """``"2,229,964 triangles"``, or for a scene without a mesh its grid's size."""
+        if self.has_mesh:
+            return f"{len(self._faces):,} triangles"
+        h, _, _ = self.heightfield
+        return f"a {h.shape[1]:,} x {h.shape[0]:,} grid (no mesh)"
+
+    def _no_mesh(self) -> str:
+        h, _, _ = self.heightfield
+        return (
+            f"scene {self.name!r} has no triangle mesh: its {h.shape[1]} x {h.shape[0]} grid "
+            f"makes more than warp_terrain.terrain.MAX_VERTICES = {terrain.MAX_VERTICES:,} "
+            "vertices, so it answers rays from the grid alone (the heightfield lookup, which "
+            "gives the same heights); raise that limit (about 100 bytes a vertex) to build it"
+        )
 
     def world_vertices(self) -> np.ndarray:
         """(N, 3) float64 vertex positions in world coordinates [m]."""
@@ -243,10 +290,36 @@ class Scene:
         if crater_cells < 1:
             raise ValueError(f"crater_cells must be >= 1, got {crater_cells!r}")
         feats = _as_features(features)
-        v, f, feats = terrain.heightfield_arrays(h, cell, origin, feats, crater_cells=crater_cells)
-        scene = cls(v, f, feats, name=name, local_origin=local_origin)
+        size, _ = terrain.heightfield_size(h.shape, cell, origin, feats, crater_cells, cap=False)
+        if size <= terrain.MAX_VERTICES:
+            v, f, feats = terrain.heightfield_arrays(
+                h, cell, origin, feats, crater_cells=crater_cells
+            )
+            scene = cls(v, f, feats, name=name, local_origin=local_origin)
+        else:  # too large for a mesh: the heightfield lookup alone (#16)
+            scene = cls._grid_only(h, cell, origin, feats, crater_cells, name, local_origin)
         scene.heightfield = (h, cell, origin)
         scene.crater_cells = int(crater_cells)
+        return scene
+
+    @classmethod
+    def _grid_only(cls, h, cell, origin, features, crater_cells, name, local_origin) -> Scene:
+        """A heightfield scene without its triangle mesh (:attr:`has_mesh` False): the same
+        checks and extent as the mesh would have, nothing built but the crater patches'
+        extent."""
+        nz, nx = h.shape
+        if nz * nx > terrain.MAX_GRID_VERTICES:
+            raise ValueError(
+                f"{name}: a {nx} x {nz} grid is more than warp_terrain.terrain."
+                f"MAX_GRID_VERTICES = {terrain.MAX_GRID_VERTICES:,} vertices; use a coarser cell"
+            )
+        feats, rects, valid = terrain.heightfield_prepare(
+            h, cell, origin, features, crater_cells=crater_cells, where=name, cap=False
+        )
+        extent = terrain.heightfield_extent(h, cell, origin, feats, rects, valid, crater_cells)
+        scene = cls.__new__(cls)
+        scene._setup(extent, feats, name, local_origin)
+        scene._vertices = scene._faces = None
         return scene
 
     @classmethod
@@ -382,10 +455,13 @@ class Scene:
         if self.crs is not None:
             crs = self.crs if len(self.crs) <= 40 else self.crs[:37] + "..."
             extra += f", crs {crs}"
+        mesh = (
+            f"{len(self.vertices)} vertices, {len(self.faces)} triangles" if self.has_mesh
+            else "no mesh"
+        )  # fmt: skip
         return (
-            f"Scene({self.name!r}, {len(self.vertices)} vertices, {len(self.faces)} triangles, "
-            f"{len(self.features)} features, x [{x0:.10g}, {x1:.10g}] z [{z0:.10g}, {z1:.10g}] "
-            f"m{extra}, rays: {self.rays})"
+            f"Scene({self.name!r}, {mesh}, {len(self.features)} features, x [{x0:.10g}, "
+            f"{x1:.10g}] z [{z0:.10g}, {z1:.10g}] m{extra}, rays: {self.rays})"
         )
 
 

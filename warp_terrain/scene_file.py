@@ -138,8 +138,16 @@ def _grid_shape(where: str, size: tuple[float, float], cell: float) -> tuple[int
 
 
 def _check_grid(where: str, nz: int, nx: int, advice: str) -> None:
-    """The vertex cap on a base grid, from its shape alone (before it is allocated)."""
-    terrain.check_vertex_count(where, nz * nx, f"a {nx} x {nz} grid", advice)
+    """The cap on a base grid, from its shape alone (before it is allocated): a grid too
+    large for a mesh still makes a scene (the heightfield lookup alone, #16), up to
+    :data:`terrain.MAX_GRID_VERTICES`."""
+    if nz * nx > terrain.MAX_GRID_VERTICES:
+        gib = nz * nx * 12 / 2**30
+        raise ValueError(
+            f"{where}: scene too large: a {nx} x {nz} grid has {nz * nx:,} vertices, more than "
+            f"warp_terrain.terrain.MAX_GRID_VERTICES = {terrain.MAX_GRID_VERTICES:,} (about "
+            f"{gib:,.1f} GiB as float64 on the host and float32 on a device); {advice}"
+        )
 
 
 def mesh_suffixes() -> list[str]:

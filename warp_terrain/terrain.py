@@ -29,6 +29,12 @@ DEFAULT_CRATER_CELLS = 16
 #: allocated. Building takes about 100 bytes of host memory a vertex; raise it if you have that.
 MAX_VERTICES = 40_000_000
 
+#: Most grid vertices a heightfield scene may have when its mesh is not built (a scene whose
+#: mesh would exceed :data:`MAX_VERTICES` answers rays from its grid alone, #16): a 16385 x
+#: 16385 DEM fits. The grid is held as float64 on the host and float32 on each device (12
+#: bytes a vertex, ~20 more while it is checked); the kernels index it with int32.
+MAX_GRID_VERTICES = 300_000_000
+
 #: Bytes of host memory a vertex costs while a scene is built (float64 + float32 vertices,
 #: int64 + int32 faces, the BVH), for the size messages.
 BUILD_BYTES_PER_VERTEX = 100
@@ -433,9 +439,11 @@ def heightfield_size(
     features: Sequence[Ridge | Crater],
     crater_cells: int = DEFAULT_CRATER_CELLS,
     where: str = "scene",
+    cap: bool = True,
 ) -> tuple[int, list[tuple[int, int, int, int, list[Crater]]]]:
     """Vertices the heightfield scene's mesh will have, from sizes alone (nothing allocated),
-    and its crater patches; ValueError (see :func:`check_vertex_count`) above the cap."""
+    and its crater patches; with ``cap``, ValueError (see :func:`check_vertex_count`) above the
+    mesh cap."""
     nz, nx = shape
     craters = [f for f in features if isinstance(f, Crater)]
     n_ridges = sum(isinstance(f, Ridge) for f in features)
@@ -460,7 +468,10 @@ def heightfield_size(
         advice += ", a smaller crater_cells, larger craters or fewer of them"
     if n_ridges:
         detail += f"; {n_ridges} ridge(s): {8 * n_ridges:,}"
-    check_vertex_count(where, total, detail, advice)
+    if cap:
+        check_vertex_count(where, total, detail, advice)
+    elif patch_total + 8 * n_ridges > MAX_VERTICES:  # patches are built even without a mesh
+        check_vertex_count(where, patch_total + 8 * n_ridges, detail, advice)
     return total, rects
 
 
@@ -510,19 +521,10 @@ def heightfield_arrays(
     :data:`MAX_VERTICES` before anything is allocated.
     """
     nz, nx = heights.shape
-    bounds = (
-        (origin[0], origin[1]),
-        (origin[0] + cell * (nx - 1), origin[1] + cell * (nz - 1)),
+    features, rects, valid = heightfield_prepare(
+        heights, cell, origin, features, crater_cells=crater_cells, where=where
     )
-    check_inside(features, bounds)
-    valid = valid_cells(heights)
     holes = not valid.all()
-    ground = (float(np.nanmin(heights)), float(np.nanmax(heights)))
-    check_feature_heights(features, bounds, ground)
-    _, rects = heightfield_size(heights.shape, cell, origin, features, crater_cells, where)
-    if holes:
-        _check_no_holes_under(features, valid, cell, origin, rects)
-    features = resolve_ridges(features, lambda x, z: grid_height(heights, cell, origin, x, z))
     craters = [f for f in features if isinstance(f, Crater)]
     keep = valid.copy()
     for ix0, iz0, ix1, iz1, _ in rects:
@@ -542,6 +544,67 @@ def heightfield_arrays(
         remap = np.cumsum(used) - 1
         v, f = v[used], remap[f]
     return v, f, features
+
+
+def heightfield_prepare(
+    heights: np.ndarray,
+    cell: float,
+    origin: tuple[float, float],
+    features: Sequence[Ridge | Crater],
+    *,
+    crater_cells: int = DEFAULT_CRATER_CELLS,
+    where: str = "scene",
+    cap: bool = True,
+) -> tuple[list, list, np.ndarray]:
+    """The checks of a heightfield scene and what its mesh (or its heightfield lookup) is made
+    of, nothing built: ``(features with ridge y_base resolved, crater patches, valid cells)``.
+    ``cap``: the mesh's vertex cap (:data:`MAX_VERTICES`); without it only the patches are
+    capped (a scene that never builds its mesh, :meth:`Scene.from_heightmap`)."""
+    nz, nx = heights.shape
+    bounds = (
+        (origin[0], origin[1]),
+        (origin[0] + cell * (nx - 1), origin[1] + cell * (nz - 1)),
+    )
+    check_inside(features, bounds)
+    valid = valid_cells(heights)
+    ground = (float(np.nanmin(heights)), float(np.nanmax(heights)))
+    check_feature_heights(features, bounds, ground)
+    _, rects = heightfield_size(heights.shape, cell, origin, features, crater_cells, where, cap)
+    if not valid.all():
+        _check_no_holes_under(features, valid, cell, origin, rects)
+    features = resolve_ridges(features, lambda x, z: grid_height(heights, cell, origin, x, z))
+    return features, rects, valid
+
+
+def heightfield_extent(
+    heights: np.ndarray, cell: float, origin: tuple[float, float], features, rects, valid,
+    crater_cells: int,
+) -> np.ndarray:  # fmt: skip
+    """(2, 3) float64 world ``[min, max]`` of the vertices the scene's mesh would have (used
+    grid vertices, crater patches, ridge frusta), without building it."""
+    craters = [f for f in features if isinstance(f, Crater)]
+    rows = np.flatnonzero(valid.any(axis=1))
+    cols = np.flatnonzero(valid.any(axis=0))
+    if valid.all():
+        y_lo, y_hi = float(heights.min()), float(heights.max())
+    else:  # the corners of valid cells only (the mesh drops the others)
+        used = np.zeros(heights.shape, bool)
+        used[:-1, :-1] |= valid
+        used[1:, :-1] |= valid
+        used[:-1, 1:] |= valid
+        used[1:, 1:] |= valid
+        y_lo = float(np.where(used, heights, np.inf).min())
+        y_hi = float(np.where(used, heights, -np.inf).max())
+    lo = [origin[0] + cell * cols[0], y_lo, origin[1] + cell * rows[0]]
+    hi = [origin[0] + cell * (cols[-1] + 1), y_hi, origin[1] + cell * (rows[-1] + 1)]
+    for rect in rects:
+        v, _ = _patch_mesh(heights, cell, origin, rect, craters, crater_cells)
+        lo[1], hi[1] = min(lo[1], float(v[:, 1].min())), max(hi[1], float(v[:, 1].max()))
+    for f in features:
+        if isinstance(f, Ridge):
+            lo[1] = min(lo[1], f.y_base)
+            hi[1] = max(hi[1], f.y_base + f.height)
+    return np.array([lo, hi], np.float64)
 
 
 def _check_no_holes_under(features, valid: np.ndarray, cell: float, origin, rects) -> None:

@@ -131,10 +131,7 @@ def bench_command(
     setup = bench.setup_times(sc, dev)
     rows = bench.bench_rays(sc, rays, dev, repeats)
     eval_rows, per_vehicle = bench.bench_evaluate(sc, vehicles, dev, repeats, workers=workers)
-    t = Table(
-        title=f"warp_terrain bench on {dev.alias} ({dev.name}), {sc.name}: "
-        f"{len(sc.faces):,} triangles"
-    )
+    t = Table(title=f"warp_terrain bench on {dev.alias} ({dev.name}), {sc.name}: {sc.size_text}")
     for col in ("what", "count", "median [ms]", "rate"):
         t.add_column(col, justify="left" if col == "what" else "right")
     for r in rows + eval_rows:

@@ -37,11 +37,15 @@ def summary_tables(
     t = Table(title=f"scene {scene.name}", show_header=False)
     t.add_column("", style="bold")
     t.add_column("")
-    t.add_row("vertices", f"{len(scene.vertices):,}")
-    t.add_row("triangles", f"{len(scene.faces):,}")
+    if scene.has_mesh:
+        t.add_row("vertices", f"{len(scene.vertices):,}")
+        t.add_row("triangles", f"{len(scene.faces):,}")
+    else:
+        t.add_row("mesh", scene.size_text)
     t.add_row("bounds x \\[m]", f"[{x0:g}, {x1:g}]")
     t.add_row("bounds z \\[m]", f"[{z0:g}, {z1:g}]")
-    t.add_row("height y \\[m]", f"[{scene.vertices[:, 1].min():g}, {scene.vertices[:, 1].max():g}]")
+    y0 = scene.local_origin[1]
+    t.add_row("height y \\[m]", f"[{scene.y_range[0] + y0:g}, {scene.y_range[1] + y0:g}]")
     t.add_row("ray top \\[m]", f"{scene.top:g}")
     if scene.terrain is not None:
         t.add_row("terrain", str(scene.terrain.get("kind")))
@@ -143,4 +147,4 @@ def export(
         fail(e)
     except OSError as e:
         fail(e, code=1)
-    console.print(f"wrote {out} ({len(scene.faces):,} triangles)")
+    console.print(f"wrote {out} ({scene.size_text})")
