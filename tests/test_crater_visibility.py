@@ -5,12 +5,15 @@ sweep) and the hull check."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from spec_oracle import corner_points, crater_fill
 from test_evaluate import compare_with_oracle, oracle_features, random_fleet
 
 import warp_terrain as wt
+from warp_terrain.terrain import FeatureOverlapWarning
 
 
 def crowded_scene(seed: int) -> wt.Scene:
@@ -42,7 +45,22 @@ def crowded_scene(seed: int) -> wt.Scene:
     # one ridge over a crater's disc (SPEC §6: the fill lifts the ridge there)
     ridges[0] = wt.Ridge(craters[0].cx + 2.0, craters[0].cz, 30.0, 10.0, 2.0, 1.5, 3.0, 2.0)
     features = [craters[0], ridges[0], *craters[1:], *ridges[1:]]
-    return wt.Scene.from_heightmap(heights, 0.5, features=features, name=f"crowded{seed}")
+    with warnings.catch_warnings():  # the overlaps are the point here
+        warnings.simplefilter("ignore", FeatureOverlapWarning)
+        return wt.Scene.from_heightmap(heights, 0.5, features=features, name=f"crowded{seed}")
+
+
+def test_a_ridge_over_a_crater_is_warned_about():
+    """SPEC §6: scenes should not overlap a ridge with a crater's disc; builders may warn."""
+    crater = wt.Crater(20.0, 20.0, 4.0, 1.0)
+    near = wt.Ridge(26.0, 20.0, 0.0, 4.0, 2.0, 1.0, 1.0, 1.0)  # footprint x 23..29: 3 from 20
+    far = wt.Ridge(29.5, 20.0, 0.0, 4.0, 2.0, 1.0, 1.0, 1.0)  # from 26.5: clear of the disc
+    flat = np.zeros((81, 81))
+    with pytest.warns(FeatureOverlapWarning, match=r"features\[1\] over features\[0\]"):
+        wt.Scene.from_heightmap(flat, 0.5, features=[crater, near])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FeatureOverlapWarning)
+        wt.Scene.from_heightmap(flat, 0.5, features=[crater, far])
 
 
 @pytest.mark.parametrize("seed", [1, 2])

@@ -3,6 +3,8 @@ heights as their mesh's BVH (to float32 rounding), the same decisions, the same 
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from spec_oracle import evaluate_oracle
@@ -77,7 +79,7 @@ def test_heights_equal_the_mesh_far_from_the_origin(device):
     x0, z0 = 512_345.25, -4_100_123.75
     features = [
         wt.Ridge(x0 + 20.0, z0 + 20.0, 37.0, 8.0, 2.0, 1.5, 3.0, 2.0),
-        wt.Crater(x0 + 28.0, z0 + 25.0, 3.5, 1.2, rim_height=0.3, rim_width=1.0),
+        wt.Crater(x0 + 30.0, z0 + 31.0, 3.5, 1.2, rim_height=0.3, rim_width=1.0),
     ]
     scene = wt.Scene.from_heightmap(h, 0.5, origin=(x0, z0), features=features)
     assert any(scene.local_origin)
@@ -161,7 +163,9 @@ def test_a_grid_too_large_for_a_mesh_is_a_scene(device, monkeypatch):
     h, cell, origin = meshed.heightfield
     # its mesh: 61,583 vertices, of which the crater patches (built either way) 46,942
     monkeypatch.setattr(terrain, "MAX_VERTICES", 50_000)
-    grid = wt.Scene.from_heightmap(h, cell, origin=origin, features=meshed.features)
+    with warnings.catch_warnings():  # crowded_scene lays a ridge over a crater on purpose
+        warnings.simplefilter("ignore", terrain.FeatureOverlapWarning)
+        grid = wt.Scene.from_heightmap(h, cell, origin=origin, features=meshed.features)
     assert not grid.has_mesh and "no mesh" in repr(grid) and "no mesh" in grid.size_text
     assert grid.bounds == meshed.bounds and grid.top == meshed.top
     assert grid.y_range == meshed.y_range and grid.local_origin == meshed.local_origin

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -566,6 +567,7 @@ def heightfield_prepare(
         (origin[0] + cell * (nx - 1), origin[1] + cell * (nz - 1)),
     )
     check_inside(features, bounds)
+    warn_overlaps(features, where)
     valid = valid_cells(heights)
     ground = (float(np.nanmin(heights)), float(np.nanmax(heights)))
     check_feature_heights(features, bounds, ground)
@@ -574,6 +576,41 @@ def heightfield_prepare(
         _check_no_holes_under(features, valid, cell, origin, rects)
     features = resolve_ridges(features, lambda x, z: grid_height(heights, cell, origin, x, z))
     return features, rects, valid
+
+
+class FeatureOverlapWarning(UserWarning):
+    """A ridge's footprint overlaps a crater's disc (SPEC §6 allows it; see :func:`warn_overlaps`)."""
+
+
+def warn_overlaps(features: Sequence[Ridge | Crater], where: str = "scene") -> None:
+    """FeatureOverlapWarning naming the ridges whose footprint overlaps a crater's disc: SPEC §6
+    fills a crater's bowl back, under whatever the ray hits, for every vehicle the crater does
+    not govern, so a ridge laid over the disc is lifted with it there ("scenes should not
+    overlap the two")."""
+    ridges = [(i, f) for i, f in enumerate(features) if isinstance(f, Ridge)]
+    craters = [(j, f) for j, f in enumerate(features) if isinstance(f, Crater)]
+    if not ridges or not craters:
+        return
+    c = np.array([[f.cx, f.cz, f.radius] for _, f in craters], np.float64)
+    pairs = []
+    for i, r in ridges:
+        yaw = math.radians(r.yaw_deg)
+        dx, dz = c[:, 0] - r.cx, c[:, 1] - r.cz
+        xl = dx * math.cos(yaw) + dz * math.sin(yaw)
+        zl = -dx * math.sin(yaw) + dz * math.cos(yaw)
+        hx, hz = r.top_length / 2 + r.end_run, r.top_width / 2 + r.side_run
+        gap2 = np.maximum(np.abs(xl) - hx, 0) ** 2 + np.maximum(np.abs(zl) - hz, 0) ** 2
+        pairs += [(i, craters[k][0]) for k in np.flatnonzero(gap2 < c[:, 2] ** 2)]
+    if pairs:
+        shown = ", ".join(f"features[{i}] over features[{j}]" for i, j in pairs[:5])
+        more = f" and {len(pairs) - 5} more" if len(pairs) > 5 else ""
+        warnings.warn(
+            f"{where}: {len(pairs)} ridge footprint(s) overlap a crater's disc ({shown}{more}): "
+            "for the vehicles a crater does not govern, SPEC §6 fills its bowl back under the "
+            "ridge too, lifting the ridge there; move them apart unless that is meant",
+            FeatureOverlapWarning,
+            stacklevel=4,
+        )
 
 
 def heightfield_extent(
