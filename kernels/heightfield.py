@@ -20,6 +20,7 @@ import warp as wp
 from .features import (
     KIND_RIDGE,
     REGION_OUTSIDE,
+    REGION_TOP,
     FeatureGrid,
     FeatureParams,
     feature_cell,
@@ -189,7 +190,7 @@ def patch_height(hf: Heightfield, p: Patch, x: float, z: float) -> float:
 
 @wp.func
 def plane_height(a: wp.vec3, b: wp.vec3, c: wp.vec3, x: float, z: float) -> float:
-    """Height over (x, z) of the plane through a, b, c (a triangle with an xz area)."""
+    """Height over (x, z) of the plane through a, b, c; -inf if the triangle has no xz area."""
     e1x = b[0] - a[0]
     e1z = b[2] - a[2]
     e2x = c[0] - a[0]
@@ -197,6 +198,8 @@ def plane_height(a: wp.vec3, b: wp.vec3, c: wp.vec3, x: float, z: float) -> floa
     dx = x - a[0]
     dz = z - a[2]
     det = e1x * e2z - e2x * e1z
+    if wp.abs(det) <= 1.0e-12 * (e1x * e1x + e1z * e1z + e2x * e2x + e2z * e2z):
+        return -wp.inf  # no xz area (a frustum with a top of zero length or width)
     l1 = (dx * e2z - e2x * dz) / det
     l2 = (e1x * dz - dx * e1z) / det
     return a[1] + l1 * (b[1] - a[1]) + l2 * (c[1] - a[1])
@@ -205,16 +208,19 @@ def plane_height(a: wp.vec3, b: wp.vec3, c: wp.vec3, x: float, z: float) -> floa
 @wp.func
 def frustum_height(hf: Heightfield, f: FeatureParams, k: int, x: float, z: float) -> float:
     """Height of ridge k's frustum over (x, z) [m], -inf off its footprint: the face of the
-    point's SPEC §5 region (top 0, faces 1-4), read from the mesh's own triangles of that face
-    (``terrain.frustum_mesh``: quad a, b, c, d -> triangles a-b-c and a-c-d, the one on the
-    point's side of the a-c diagonal)."""
+    point's SPEC §5 region read from the mesh's own vertices: the top's height on the top,
+    else the face's triangle (``terrain.frustum_mesh``: quad a, b, c, d -> triangles a-b-c
+    and a-c-d) on the point's side of the a-c diagonal."""
     region = ridge_region(f, x, z)
     if region == REGION_OUTSIDE:
         return -wp.inf
-    a = int(0)  # top (0, 3, 2, 1)
-    b = int(3)
-    c = int(2)
-    d = int(1)
+    r = ridge_vertices(hf)
+    if region == REGION_TOP:  # flat: the top vertices' height (also for a top of no area)
+        return r[8 * k][1]
+    a = int(0)
+    b = int(0)
+    c = int(0)
+    d = int(0)
     if region == 1:
         a, b, c, d = 3, 7, 6, 2
     elif region == 2:
@@ -223,16 +229,19 @@ def frustum_height(hf: Heightfield, f: FeatureParams, k: int, x: float, z: float
         a, b, c, d = 2, 6, 5, 1
     elif region == 4:
         a, b, c, d = 0, 4, 7, 3
-    r = ridge_vertices(hf)
     va = r[8 * k + a]
     vc = r[8 * k + c]
     # which side of the diagonal a-c: the sign of (c - a) x (p - a), against b's
     side_p = (vc[0] - va[0]) * (z - va[2]) - (vc[2] - va[2]) * (x - va[0])
     vb = r[8 * k + b]
     side_b = (vc[0] - va[0]) * (vb[2] - va[2]) - (vc[2] - va[2]) * (vb[0] - va[0])
-    if side_p * side_b >= 0.0:
-        return plane_height(va, vb, vc, x, z)
-    return plane_height(va, vc, r[8 * k + d], x, z)
+    h_abc = plane_height(va, vb, vc, x, z)
+    h_acd = plane_height(va, vc, r[8 * k + d], x, z)
+    if side_p * side_b >= 0.0 and h_abc > -wp.inf:
+        return h_abc
+    if h_acd > -wp.inf:
+        return h_acd
+    return h_abc  # the other triangle has no area: this face is one triangle
 
 
 @wp.func

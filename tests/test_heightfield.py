@@ -188,3 +188,21 @@ def test_a_grid_too_large_for_a_mesh_is_a_scene(device, monkeypatch):
     from warp_terrain.distributed import _scene_digest
 
     assert _scene_digest(grid) != _scene_digest(meshed)  # different content, both hashable
+
+
+def test_heights_equal_the_mesh_on_degenerate_ridges(device):
+    """Ridges whose top has no length, no width or neither (the frustum's top or a face's
+    second triangle has no area), including the points on their crest lines and apexes."""
+    features = [
+        wt.Ridge(0.0, 0.0, 20.0, 0.0, 2.0, 1.5, 3.0, 2.0),
+        wt.Ridge(15.0, 0.0, 70.0, 6.0, 0.0, 1.5, 3.0, 2.0),
+        wt.Ridge(-15.0, 5.0, 0.0, 0.0, 0.0, 1.0, 2.0, 2.0),
+    ]
+    scene = wt.Scene.from_heightmap(np.zeros((161, 161)), 0.5, origin=(-40.0, -40.0),
+                                    features=features)  # fmt: skip
+    crest = np.array([[0.0, 0.0], [15.0, 0.0], [-15.0, 5.0], [0.3, 0.1], [-15.0, 5.5]])
+    pts = np.concatenate([query_points(scene, 100_000, 8), crest])
+    a = wt.ray_heights(scene, pts, device=device)
+    b = wt.ray_heights(scene.with_ray_backend("mesh"), pts, device=device)
+    np.testing.assert_allclose(a, b, rtol=0, atol=HEIGHT_ATOL, equal_nan=True)
+    np.testing.assert_allclose(a[-5:-2], [1.5, 1.5, 1.0], atol=1e-6)  # the apexes
