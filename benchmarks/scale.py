@@ -70,5 +70,5 @@ def run(ctx) -> None:
     if dev.is_cuda:
         import torch  # the device machines have it; Warp's allocator reports no peak itself
 
-        ctx.record("CUDA memory in use (nvml via torch)", torch.cuda.mem_get_info()[1] / 2**30
-                   - torch.cuda.mem_get_info()[0] / 2**30, "GiB")  # fmt: skip
+        free, total = torch.cuda.mem_get_info()
+        ctx.record("CUDA memory in use (via torch)", (total - free) / 2**30, "GiB")

@@ -123,14 +123,12 @@ class Scene:
     def with_ray_backend(self, backend: str) -> Scene:
         """This scene answering rays by ``backend`` ("auto", "heightfield" or "mesh"): a
         copy sharing the arrays, with device objects of its own."""
-        from .heightfield import RAY_BACKENDS, uses_heightfield
+        from .heightfield import uses_heightfield
 
-        if backend not in RAY_BACKENDS:
-            raise ValueError(f"ray_backend must be one of {RAY_BACKENDS}, got {backend!r}")
         other = copy.copy(self)
         other._device_cache = {}
         other.ray_backend = backend
-        uses_heightfield(other)  # a heightfield backend needs a height grid: say so now
+        uses_heightfield(other)  # the one check of the backend: say now what is wrong
         return other
 
     @property

@@ -18,6 +18,7 @@ from typing import Annotated
 
 import typer
 
+from ..heightfield import RAY_BACKENDS
 from .common import RAYS, console, fail, load_or_exit, quiet_warp
 from .evaluate import bench_command, evaluate_command
 from .map import map_command
@@ -27,12 +28,8 @@ from .sweep import sweep_command
 __all__ = ["app", "console", "fail", "load_or_exit", "quiet_warp"]
 
 
-class RayBackend(str, Enum):
-    """``--rays``: warp_terrain.heightfield.RAY_BACKENDS."""
-
-    auto = "auto"
-    heightfield = "heightfield"
-    mesh = "mesh"
+#: ``--rays``: the choices of warp_terrain.heightfield.RAY_BACKENDS.
+RayBackend = Enum("RayBackend", {b: b for b in RAY_BACKENDS}, type=str)
 
 
 # rich_markup_mode=None: help text is plain text, so units such as [m] and [deg] (and
