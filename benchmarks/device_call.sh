@@ -10,10 +10,7 @@ what=${1:-tests}; shift || true
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 case $what in
   tests)
-    timeout 520 python3 -m pytest -q -p no:cacheprovider -k "cuda or torch" \
-      tests/test_evaluate.py tests/test_tables_hand.py tests/test_oracle_examples.py \
-      tests/test_crater_visibility.py tests/test_sweep.py tests/test_sweep_devices.py \
-      tests/test_rays.py tests/test_device_path.py tests/test_scene_origin.py 2>&1 \
+    timeout 560 python3 -m pytest -q -p no:cacheprovider -k "cuda or torch" tests 2>&1 \
       | tee "$OUT/tests.log" | tail -25 ;;
   bench)
     base=()
