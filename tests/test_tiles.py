@@ -101,7 +101,7 @@ def test_tiled_threads_match_one_thread_bit_for_bit():
     n = 30_000
     fleet = fleet_with_limits(n, seed=4)
     previous = np.random.default_rng(5).uniform(0.0, 2.0, (n, 4))
-    ev = wt.Evaluator(scene, device="cpu")
+    ev = wt.Evaluator(scene, device="cpu", sort=True)  # a heightfield sorts on request only
     assert ev._tiles_pay(n, 3)
     base = ev.evaluate(fleet, previous=previous, workers=1)
     for kw in (dict(workers=3), dict(workers=2, chunk_size=17_000)):
@@ -110,7 +110,7 @@ def test_tiled_threads_match_one_thread_bit_for_bit():
             np.testing.assert_array_equal(getattr(other, field), getattr(base, field), str(kw))
     assert (base.status == wt.Status.TOO_STEEP).any() and (base.status == wt.Status.NO_GROUND).any()
     # the multi-pass launch over a tile visits just the tile's vehicles
-    passes = wt.Evaluator(scene, device="cpu", multipass=True).evaluate(
+    passes = wt.Evaluator(scene, device="cpu", multipass=True, sort=True).evaluate(
         fleet, previous=previous, workers=3
     )
     for field in ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature"):
@@ -119,10 +119,13 @@ def test_tiled_threads_match_one_thread_bit_for_bit():
 
 def test_tiles_are_used_only_where_they_pay(monkeypatch):
     scene = wt.Scene.load("ridge_and_crater")
-    ev = wt.Evaluator(scene, device="cpu")
+    ev = wt.Evaluator(scene.with_ray_backend("mesh"), device="cpu")
     assert ev._tiles_pay(100_000, 4)
     assert not ev._tiles_pay(20_000, 4)  # under two MIN_SHARDs a worker
     assert not wt.Evaluator(scene, device="cpu", sort=False)._tiles_pay(100_000, 4)
+    # a heightfield lookup is O(1): on the CPU its batches are not sorted unless asked
+    assert not wt.Evaluator(scene, device="cpu")._tiles_pay(100_000, 4)
+    assert wt.Evaluator(scene, device="cpu", sort=True)._tiles_pay(100_000, 4)
     monkeypatch.setattr(evaluator_module, "TILES_PER_WORKER", 0)
     assert not ev._tiles_pay(100_000, 4)
 
@@ -144,3 +147,18 @@ def test_a_forked_child_gets_its_own_worker_threads():
 def _evaluate_heights(fleet) -> np.ndarray:
     scene = wt.Scene.load("ridge_and_crater")
     return wt.evaluate(scene, fleet, device="cpu", workers=2).heights
+
+
+def test_sort_pays_where_the_sort_buys_coherence():
+    from types import SimpleNamespace
+
+    from warp_terrain.ordering import SORT_MIN_COUNT, sort_pays
+
+    cpu, cuda = SimpleNamespace(is_cpu=True), SimpleNamespace(is_cpu=False)
+    big, small = SORT_MIN_COUNT, SORT_MIN_COUNT - 1
+    assert sort_pays(big, None, cpu, heightfield=False)  # a BVH walk gains coherence
+    assert sort_pays(big, None, cuda, heightfield=True)  # so do a GPU's grid reads
+    assert not sort_pays(big, None, cpu, heightfield=True)  # one CPU thread's do not
+    assert not sort_pays(small, None, cuda, heightfield=False)
+    assert sort_pays(small, True, cpu, heightfield=True) and not sort_pays(1, True, cpu, False)
+    assert not sort_pays(big, False, cuda, heightfield=False)

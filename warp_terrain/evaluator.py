@@ -16,7 +16,7 @@ from .device_arrays import DEG_TO_RAD
 from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import FLEET_FIELDS, LIMIT_FIELDS, Fleet
 from .options import EvaluateOptions, check_chunk_size, check_scene, check_workers, resolve_options
-from .ordering import SORT_MIN_COUNT, morton_order
+from .ordering import SORT_MIN_COUNT, morton_order, sort_pays
 from .progress import progress_reporter
 from .result import DeviceResult, Result, provenance
 from .scene import Scene
@@ -47,7 +47,8 @@ class Evaluator:
         samples: K obstruction samples per corner pair (SPEC §3), 1..4096.
         tol: height tolerance [m] (SPEC §2).
         hull_check: SPEC §9 hull check on a ``hull_grid`` x ``hull_grid`` lattice (1..64).
-        sort: process vehicles in Morton order of their centres (``None``: for large batches).
+        sort: process vehicles in Morton order of their centres (``None``: where it pays,
+            ``ordering.sort_pays``: large batches, except a heightfield on the CPU).
         bvh: terrain BVH constructor (see :func:`warp_terrain.device_scene.device_scene`).
         multipass: run the tables as the four passes of kernels/pipeline.py (corner rays four
             threads per vehicle in Morton order; the vehicles no feature governs in input
@@ -136,8 +137,8 @@ class Evaluator:
         n = order.shape[0] if subset else out.y.shape[0]
         if n == 0:
             return out
-        use_sort = (n >= SORT_MIN_COUNT) if self.sort is None else self.sort
-        sort_here = not subset and use_sort and n > 1
+        use_sort = sort_pays(n, self.sort, self.device, self.ds.mesh is None)
+        sort_here = not subset and use_sort
         sort_here = sort_here and fleet["cx"].shape[0] == n and fleet["cz"].shape[0] == n
         if (scratch is None or scratch.capacity < n) and (sort_here or self.schedule.needs_scratch):
             scratch = Scratch.allocate(n, self.device)
@@ -258,7 +259,8 @@ class Evaluator:
         """Cut a CPU batch by space (:mod:`warp_terrain.tiles`) rather than by input range?
         Only when vehicles are Morton-sorted at all and each worker gets a sizeable tile."""
         enough = n >= max(SORT_MIN_COUNT, 2 * MIN_SHARD * n_workers)
-        return TILES_PER_WORKER > 0 and self.sort is not False and enough
+        sorted_ = sort_pays(n, self.sort, self.device, self.ds.mesh is None)
+        return TILES_PER_WORKER > 0 and sorted_ and enough
 
     def _run_cpu_tiles(
         self, fleet: Fleet, prev, result: Result, chunk: int, n_workers: int, report

@@ -201,7 +201,8 @@ class EvaluateOptions(TableOptions):
     :class:`~warp_terrain.Evaluator`: the table options (:class:`TableOptions`) and
 
     Attributes:
-        sort: process vehicles in Morton order of their centres (``None``: for large batches).
+        sort: process vehicles in Morton order of their centres (``None``: where it pays,
+            ``ordering.sort_pays``: large batches, except a heightfield on the CPU).
             Results are in input order either way.
         bvh: terrain BVH constructor, one of ``device_scene.BVH_CONSTRUCTORS`` (``None``: the
             device's default).

@@ -10,6 +10,15 @@ from .kernels.morton import morton_keys_kernel
 SORT_MIN_COUNT = 8192
 
 
+def sort_pays(n: int, sort: bool | None, device, heightfield: bool) -> bool:
+    """Visit n queries in Morton order? ``sort`` if given; else (``None``) where the sort buys
+    more coherence than it costs: n >= :data:`SORT_MIN_COUNT`, except a heightfield on the CPU
+    (an O(1) lookup: one thread gained 8-12% unsorted, ``benchmarks/README.md``)."""
+    if sort is not None:
+        return bool(sort) and n > 1
+    return n >= SORT_MIN_COUNT and not (heightfield and device.is_cpu)
+
+
 def morton_scale(bounds: tuple[tuple[float, float], tuple[float, float]]) -> tuple[float, ...]:
     """``(x0, z0, inv_cell)`` of ``morton_code``: the grid origin [m] and cells per metre that
     spread ``bounds`` ``((xmin, zmin), (xmax, zmax))`` over the codes' 15 bits per axis."""

@@ -10,7 +10,7 @@ import warp as wp
 from .device_arrays import as_float32, device_array
 from .device_scene import device_scene, resolve_device
 from .kernels.rays import ray_heights_kernel
-from .ordering import SORT_MIN_COUNT, morton_order
+from .ordering import morton_order, sort_pays
 from .scene import Scene
 
 
@@ -29,7 +29,7 @@ def ray_heights(
         xz: (Q, 2) float, query points (x, z) [m], world coordinates (float64 kept until
             ``scene.to_local``).
         device: Warp device (``"cpu"``, ``"cuda:0"``); ``None`` = CUDA if present, else CPU.
-        sort: process queries in Morton order (``None``: when Q >= ``SORT_MIN_COUNT``).
+        sort: process queries in Morton order (``None``: where it pays, ``ordering.sort_pays``).
             Results always come back in input order.
         bvh: BVH constructor of the terrain mesh (``"sah"`` default, ``"median"``,
             CUDA-only ``"lbvh"``, ``"cubql"``).
@@ -79,8 +79,8 @@ def ray_heights_device(
         raise ValueError(f"out must be a ({n},) float32 array on {dev}")
     ds = device_scene(scene, dev, bvh)
     x, z = xz[:, 0], xz[:, 1]
-    use_sort = n >= SORT_MIN_COUNT if sort is None else sort
-    order = morton_order(x, z, scene.local_bounds) if use_sort and n > 1 else _no_order(dev)
+    use_sort = sort_pays(n, sort, dev, ds.mesh is None)
+    order = morton_order(x, z, scene.local_bounds) if use_sort else _no_order(dev)
     wp.launch(
         ray_heights_kernel,
         dim=n,
