@@ -119,7 +119,7 @@ class Evaluator:
 
         The multi-pass launch (the CUDA default) reads one int32 back at the end (how many
         vehicles a feature governs: whether the sample buffer was large enough), so it
-        synchronises the device once.
+        waits once for the device's current stream.
 
         Args:
             fleet: ``fleet.FLEET_FIELDS`` fields plus ``max_pitch``/``max_roll`` [rad] as float32
@@ -132,10 +132,27 @@ class Evaluator:
                 order (no sort here), writing their rows of ``out``. Concurrent callers may
                 share ``fleet`` and ``out`` when their orders are disjoint.
         """
+        pending = self.enqueue(fleet, out, previous, scratch, order)
+        if pending is not None:
+            pending.finish()
+        return out
+
+    def enqueue(
+        self,
+        fleet: dict[str, wp.array],
+        out: DeviceResult,
+        previous: wp.array | None = None,
+        scratch: Scratch | None = None,
+        order: wp.array | None = None,
+    ):
+        """:meth:`launch` queued on the device's current stream without its host wait: returns
+        the schedule's :class:`~warp_terrain.schedules.Pending` (call its ``finish()`` once
+        the stream is done; ``out`` is complete after that) or None (complete when the
+        stream is)."""
         subset = order is not None
         n = order.shape[0] if subset else out.y.shape[0]
         if n == 0:
-            return out
+            return None
         use_sort = (n >= SORT_MIN_COUNT) if self.sort is None else self.sort
         sort_here = not subset and use_sort and n > 1
         sort_here = sort_here and fleet["cx"].shape[0] == n and fleet["cz"].shape[0] == n
@@ -147,9 +164,8 @@ class Evaluator:
                 order = morton_order(
                     fleet["cx"], fleet["cz"], self.scene.local_bounds, (scratch.keys, scratch.order)
                 )
-        self.schedule.launch(self.kernels, n, self._batch(fleet, out, previous), order, subset,
-                             scratch)  # fmt: skip
-        return out
+        return self.schedule.enqueue(self.kernels, n, self._batch(fleet, out, previous), order,
+                                     subset, scratch)  # fmt: skip
 
     def _batch(self, fleet: dict[str, wp.array], out: DeviceResult, previous) -> Batch:
         """The kernels' per-batch arguments (previous heights empty when none)."""

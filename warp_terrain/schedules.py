@@ -156,13 +156,23 @@ class SpecialList:
             )
         return self.sample_heights.shape[0]
 
-    def read_count(self, rows: wp.array, n: int) -> int:
-        """The special count (the scan's last element); waits for the device."""
+    def copy_count(self, rows: wp.array, n: int) -> None:
+        """Queue the copy of the special count (the scan's last element) into ``count_host``
+        on the device's current stream; no wait."""
         if self.count_host is None:
             self.count_host = wp.empty(1, dtype=int, device="cpu", pinned=rows.device.is_cuda)
         wp.copy(self.count_host, rows, src_offset=n - 1, count=1)
-        wp.synchronize_device(rows.device)
+
+    def counted(self) -> int:
+        """The count :meth:`copy_count` copied (the caller has waited for its stream)."""
         return int(self.count_host.numpy()[0])
+
+    def read_count(self, rows: wp.array, n: int) -> int:
+        """The special count; waits for the device's current stream (not the whole device:
+        other streams, e.g. the host pipeline's other slots, keep running)."""
+        self.copy_count(rows, n)
+        wp.synchronize_stream(rows.device)
+        return self.counted()
 
 
 def _prefix(buffers, name: str, n: int, dtype) -> wp.array:
@@ -226,6 +236,23 @@ class Schedule:
         """Run the tables for n vehicles: those of ``order`` (input indices, in processing
         order) or, with ``order`` empty, all ``batch.size`` in input order. ``subset``:
         ``order`` lists only some of the batch's vehicles (a CPU tile, a caller's order)."""
+        pending = self.enqueue(kernels, n, batch, order, subset, scratch)
+        if pending is not None:
+            pending.finish()
+
+    def enqueue(
+        self,
+        kernels: Kernels,
+        n: int,
+        batch: Batch,
+        order: wp.array,
+        subset: bool,
+        scratch: Scratch | None,
+    ) -> Pending | None:
+        """:meth:`launch` without its host wait: queue the work on the device's current
+        stream and return what is left to do once that stream is done (:class:`Pending`), or
+        None when nothing is. The host pipeline (:mod:`warp_terrain.transfer`) queues the next
+        chunk before finishing this one."""
         raise NotImplementedError
 
     def shared_scratch(self, size: int, device) -> Scratch | None:
@@ -241,10 +268,45 @@ class Schedule:
         return f"{type(self).__name__}()"
 
 
+class Pending:
+    """The end of a multi-pass launch queued on ``stream`` (None on the CPU) ahead of the
+    special count: :meth:`finish` waits for the stream, reads the count and, when it outgrew
+    the ``capacity`` sample rows allocated ahead, queues the second round on that stream.
+
+    Args:
+        stream: the ``wp.Stream`` the launch was queued on (None: CPU, nothing to wait for).
+        special: the launch's :class:`SpecialList` (its ``count_host`` receives the count).
+        capacity: sample rows passes 3-4 ran over.
+        second_round: ``second_round(capacity, count)`` queues passes 3-4 for rows
+            [capacity, count) on the current stream.
+    """
+
+    def __init__(self, stream, special: SpecialList, capacity: int, second_round) -> None:
+        self.stream = stream
+        self.special = special
+        self.capacity = capacity
+        self.second_round = second_round
+
+    def finish(self, waited: bool = False) -> bool:
+        """Read the count (waiting for the stream unless ``waited``: the caller already did);
+        True when a second round was queued (the outputs change after it, on ``stream``)."""
+        if self.stream is not None and not waited:
+            wp.synchronize_stream(self.stream)
+        count = self.special.counted()
+        if count <= self.capacity:
+            return False
+        if self.stream is None:
+            self.second_round(self.capacity, count)
+        else:
+            with wp.ScopedStream(self.stream, sync_enter=False):
+                self.second_round(self.capacity, count)
+        return True
+
+
 class OneKernel(Schedule):
     """``evaluate_kernel``: everything in one launch, one thread per vehicle."""
 
-    def launch(self, kernels, n, batch, order, subset, scratch) -> None:
+    def enqueue(self, kernels, n, batch, order, subset, scratch) -> None:
         wp.launch(
             evaluate_kernel,
             dim=n,
@@ -280,9 +342,9 @@ class MultiPass(Schedule):
     def modules(self) -> tuple:
         return (pipeline.corner_rays_kernel.module,)
 
-    def launch(self, kernels, n, batch, order, subset, scratch) -> None:
-        """On CUDA without ``wait_for_count`` the host waits for the device once, at the end
-        (the special count)."""
+    def enqueue(self, kernels, n, batch, order, subset, scratch) -> Pending | None:
+        """On CUDA without ``wait_for_count`` the host waits once, at the end (the special
+        count): that wait and a second round are the returned :class:`Pending`'s."""
         if scratch.passes is None or scratch.passes.capacity < batch.size:
             scratch.passes = PassBuffers.allocate(batch.size, kernels.device)
         if scratch.special is None or scratch.special.capacity < n:
@@ -297,16 +359,20 @@ class MultiPass(Schedule):
             count = special.read_count(rows, n)
             special.grow_samples(count, kernels.samples)
             self._special_passes(*run, 0, count, exact=True)
-            return
+            return None
         # No host wait in the middle. Passes 3-4 run over the sample rows there are (the
         # kernels read the count on the device and stop there); the count read at the end
         # says whether more rows were needed, which then run in a second round.
         capacity = special.grow_samples(max(MIN_SAMPLE_ROWS, n // 16), kernels.samples)
         self._special_passes(*run, 0, capacity, exact=False)
-        count = special.read_count(rows, n)
-        if count > capacity:
+        special.copy_count(rows, n)
+
+        def second_round(begin: int, count: int) -> None:
             special.grow_samples(count, kernels.samples)
-            self._special_passes(*run, capacity, count, exact=False)
+            self._special_passes(*run, begin, count, exact=False)
+
+        stream = kernels.device.stream if kernels.device.is_cuda else None
+        return Pending(stream, special, capacity, second_round)
 
     def _corner_pass(self, kernels, n, batch, order, per_vehicle) -> wp.array:
         """Pass 1 for the n vehicles of ``order``: corner heights and governing features;
