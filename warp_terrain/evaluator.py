@@ -23,8 +23,10 @@ from .scene import Scene
 from .schedules import Batch, Kernels, Schedule, Scratch, default_schedule, fleet_arrays
 from .shards import shard_bounds, worker_pool
 from .tiles import Tile, guided_weights, spatial_tiles
+from .transfer import HostPipeline, piece_bounds
 
-#: Vehicles per launch. Bounds device memory (about 80 bytes a vehicle in flight).
+#: Vehicles per launch. Bounds device memory (about 80 bytes a vehicle in flight); the CUDA
+#: host path cuts it further (``transfer.MAX_PIECE``, ``transfer.MIN_PIECES``).
 DEFAULT_CHUNK = {"cpu": 1 << 20, "cuda": 1 << 24}
 
 #: Fewest vehicles worth a CPU worker thread of their own.
@@ -92,6 +94,13 @@ class Evaluator:
         self.kernels = Kernels(
             self.ds.terrain, self.options.kernel_struct(), self.options.samples, self.device
         )
+        #: CUDA host path: its slots (:class:`~warp_terrain.transfer.HostPipeline`), made
+        #: on first use and grown when a call's pieces outgrow them.
+        self._pipeline: HostPipeline | None = None
+        self._pipeline_lock = threading.Lock()
+        #: CUDA host path, the last call: vehicles, bytes copied host->device
+        #: (``bytes_in``) and device->host (``bytes_out``), pieces.
+        self.last_transfer: dict[str, int] | None = None
 
     @property
     def multipass(self) -> bool:
@@ -192,15 +201,15 @@ class Evaluator:
         result = Result.empty(n)
         result.provenance = self.provenance()
         bar, report = progress_reporter(progress, n, unit="vehicle", desc="evaluate")
+        n_workers = check_workers(workers)
         try:
-            if dev.is_cuda:
-                self._run_cuda(fleet, prev, result, chunk, report)
+            if dev.is_cuda:  # heights made world on the way out
+                self._run_pipelined(fleet, prev, result, chunk, n_workers, report)
+                return result
+            if n_workers > 1 and self._tiles_pay(n, n_workers):
+                self._run_cpu_tiles(fleet, prev, result, chunk, n_workers, report)
             else:
-                n_workers = check_workers(workers)
-                if n_workers > 1 and self._tiles_pay(n, n_workers):
-                    self._run_cpu_tiles(fleet, prev, result, chunk, n_workers, report)
-                else:
-                    self._run_cpu_shards(fleet, prev, result, chunk, n_workers, report)
+                self._run_cpu_shards(fleet, prev, result, chunk, n_workers, report)
         finally:
             if bar is not None:
                 bar.close()
@@ -229,21 +238,26 @@ class Evaluator:
     def _previous(self, prev: np.ndarray | None, start: int, stop: int, device):
         return None if prev is None else wp.array(prev[start:stop], dtype=wp.vec4, device=device)
 
-    def _run_cuda(self, fleet: Fleet, prev, result: Result, chunk: int, report) -> None:
-        """Chunk by chunk: upload, launch, download into ``result``."""
-        n = len(fleet)
-        dev = self.device
-        size = min(chunk, n)
-        buf = DeviceResult.allocate(size, dev)
-        scratch = Scratch.allocate(size, dev)
-        for start in range(0, n, chunk):
-            stop = min(start + chunk, n)
-            arrays = self._fleet_arrays(fleet, start, stop, dev)
-            out = buf.view(0, stop - start)
-            self.launch(arrays, out, self._previous(prev, start, stop, dev), scratch)
-            out.copy_to(DeviceResult.wrap(result, start, stop, "cpu"))
-            report(stop - start)
-        wp.synchronize_device(dev)
+    def _run_pipelined(
+        self, fleet: Fleet, prev, result: Result, chunk: int, n_workers: int, report
+    ) -> None:
+        """The CUDA host path: pieces of at most ``chunk`` vehicles through the slots of
+        :mod:`.transfer` (pinned copies on streams overlapping the kernels; ``n_workers``
+        host threads fill and empty the pinned buffers), ``result`` left in world heights.
+        Sets :attr:`last_transfer`. Runs on the CPU too (tests: no streams, plain buffers)."""
+        bounds = piece_bounds(len(fleet), chunk)
+        if not bounds:
+            return
+        size = bounds[0][1] - bounds[0][0]
+        with self._pipeline_lock:
+            pipe = self._pipeline
+            if pipe is None or pipe.capacity < size:
+                self._pipeline = None  # the old one's pinned memory goes first
+                pipe = self._pipeline = HostPipeline(size, self.device)
+        with pipe.lock:
+            copied = pipe.run(self, fleet, prev, result, bounds, n_workers, report)
+        self.last_transfer = {"vehicles": len(fleet), "bytes_in": copied[0],
+                              "bytes_out": copied[1], "pieces": len(bounds)}  # fmt: skip
 
     # -- CPU threads ---------------------------------------------------------------------------
 

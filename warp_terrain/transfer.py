@@ -1,0 +1,308 @@
+"""The CUDA host-array path as a pipeline: pieces of a batch cycle through ``SLOTS`` slots,
+each a ``wp.Stream`` with its own pinned host staging buffers, device arrays and working
+arrays, so one piece's host->device copies, another's kernels and a third's device->host
+copies run at once while host threads fill and empty the pinned buffers.
+
+Per piece, in slot ``s = i % SLOTS`` (:meth:`HostPipeline.run`):
+
+1. wait for the slot's previous piece (its event), finish its launch (the special count; a
+   second round and a fresh download only when the count outgrew the rows allocated ahead)
+   and copy its outputs from pinned memory into the :class:`~warp_terrain.result.Result`;
+2. fill the slot's pinned inputs from the fleet's columns (world -> local float32 and
+   degrees -> radians written straight into them, as ``Scene.to_local`` and the chunked path
+   compute them: the same bits);
+3. on the slot's stream: the host->device copies, the schedule's launch
+   (:meth:`~warp_terrain.evaluator.Evaluator.enqueue`), the device->host copies of every
+   output, an event.
+
+Steps 1-2 of a piece overlap the device's work on the other slots' pieces; the host waits
+only on a slot's own event or stream, never for the whole device.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from collections.abc import Callable
+
+import numpy as np
+import warp as wp
+
+from .device_arrays import DEG_TO_RAD
+from .fleet import FLEET_FIELDS, LIMIT_FIELDS, POSITION_FIELDS, Fleet
+from .result import OUTPUT_FIELDS, DeviceResult, Result
+from .schedules import Scratch
+from .shards import worker_pool
+
+#: Slots (stream + buffers) the pieces cycle through: one copying in, one computing, one
+#: copying out.
+SLOTS = 3
+#: A batch is cut into at least this many pieces (so copies overlap kernels) ...
+MIN_PIECES = 4
+#: ... of at least this many vehicles (a launch costs ~0.3 ms of host time) ...
+MIN_PIECE = 1 << 16
+#: ... and at most this many (pinned and device memory: ~130 B a vehicle a slot), or the
+#: caller's chunk size when smaller.
+MAX_PIECE = 1 << 22
+#: Fewest vehicles of one column worth a host thread of their own (fill and copy-out).
+MIN_PART = 1 << 16
+
+#: The kernels' input columns (``FleetArrays``) and the fleet field each is made from.
+KERNEL_INPUTS = {
+    **{k: k for k in FLEET_FIELDS},
+    **{k.removesuffix("_deg"): k for k in LIMIT_FIELDS},
+}
+
+
+def piece_bounds(
+    n: int,
+    chunk: int,
+    pieces: int = MIN_PIECES,
+    min_piece: int = MIN_PIECE,
+    max_piece: int = MAX_PIECE,
+) -> list[tuple[int, int]]:
+    """``[start, stop)`` pieces covering ``range(n)``, all of one size but the last: at least
+    ``pieces`` of them where each still holds ``min_piece`` vehicles, none longer than
+    ``chunk`` or ``max_piece``."""
+    if n <= 0:
+        return []
+    size = max(1, min(chunk, max_piece, max(min_piece, -(-n // pieces))))
+    return [(a, min(a + size, n)) for a in range(0, n, size)]
+
+
+def part_bounds(m: int, parts: int, min_part: int = MIN_PART) -> list[tuple[int, int]]:
+    """``[a, b)`` ranges covering ``range(m)`` for host threads: at most ``parts``, each of at
+    least ``min_part`` items (one range when ``m`` is small)."""
+    if m <= 0:
+        return []
+    k = max(1, min(parts, m // max(min_part, 1)))
+    edges = [m * i // k for i in range(k + 1)]
+    return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+def transfer_bytes(fleet: Fleet, previous: bool) -> tuple[int, int]:
+    """Bytes a vehicle the pipeline copies host->device and device->host for ``fleet`` (a
+    shared length-1 column crosses once a piece, so it counts 0) and ``previous`` heights."""
+    inputs = sum(4 for f in KERNEL_INPUTS.values() if len(getattr(fleet, f)) > 1)
+    inputs += 16 if previous else 0
+    outputs = sum(wp.types.type_size_in_bytes(DeviceResult.DTYPES[k]) for k in OUTPUT_FIELDS)
+    return inputs, outputs
+
+
+class Slot:
+    """One stream of the pipeline and its buffers for pieces of up to ``capacity`` vehicles.
+
+    Attributes:
+        stream: its ``wp.Stream``; event: the ``wp.Event`` recorded after a piece's copies out.
+        host_in, dev_in: pinned host / device float32 (capacity,) per ``KERNEL_INPUTS`` key.
+        host_prev, dev_prev: pinned / device (capacity,) vec4 previous heights (first use).
+        host_out, dev_out: pinned host / device :class:`DeviceResult` of ``capacity`` rows.
+        scratch: the launch's working arrays.
+        job: the piece in flight, ``(start, stop, pending)``, or None.
+    """
+
+    def __init__(self, capacity: int, device) -> None:
+        self.capacity = capacity
+        self.device = device
+        cuda = self.pinned = device.is_cuda  # on the CPU (tests): no stream, plain buffers
+        self.stream = wp.Stream(device) if cuda else None
+        self.event = wp.Event(device) if cuda else None
+        self.host_in = {k: _pinned(capacity, wp.float32, cuda) for k in KERNEL_INPUTS}
+        self.dev_in = {k: wp.empty(capacity, dtype=float, device=device) for k in KERNEL_INPUTS}
+        self.np_in = {k: a.numpy() for k, a in self.host_in.items()}
+        self.host_prev = self.dev_prev = self.np_prev = None
+        self.host_out = DeviceResult(
+            **{k: _pinned(capacity, t, cuda) for k, t in DeviceResult.DTYPES.items()}
+        )
+        self.np_out = {k: getattr(self.host_out, k).numpy() for k in OUTPUT_FIELDS}
+        self.dev_out = DeviceResult.allocate(capacity, device)
+        self.scratch = Scratch.allocate(capacity, device)
+        self.job: tuple[int, int, object] | None = None
+        self._views: dict = {}
+
+    def previous_buffers(self) -> None:
+        if self.host_prev is None:
+            self.host_prev = _pinned(self.capacity, wp.vec4, self.pinned)
+            self.dev_prev = wp.empty(self.capacity, dtype=wp.vec4, device=self.device)
+            self.np_prev = self.host_prev.numpy()
+
+    def views(self, m: int, shared: frozenset) -> tuple[dict, DeviceResult]:
+        """The first m rows of the device inputs (1 row for ``shared`` columns) and outputs;
+        made once per (m, shared) (a Warp view costs ~15 µs)."""
+        key = (m, shared)
+        if key not in self._views:
+            if len(self._views) > 4:
+                self._views.clear()
+            arrays = {k: a[: 1 if k in shared else m] for k, a in self.dev_in.items()}
+            self._views[key] = (arrays, self.dev_out.view(0, m))
+        return self._views[key]
+
+
+def _pinned(n: int, dtype, pinned: bool) -> wp.array:
+    """(n,) host array of ``dtype``, page-locked when ``pinned`` (async copies from/to CUDA)."""
+    return wp.empty(n, dtype=dtype, device="cpu", pinned=pinned)
+
+
+class HostPipeline:
+    """The slots of one evaluator for pieces of up to ``capacity`` vehicles (allocated once,
+    reused by every later call that fits; a lock lets one call use them at a time)."""
+
+    def __init__(self, capacity: int, device, slots: int = SLOTS) -> None:
+        self.capacity = capacity
+        self.device = device
+        self.slots = [Slot(capacity, device) for _ in range(slots)]
+        self.lock = threading.Lock()
+        wp.synchronize_device(device)  # the allocations, before the slots' streams use them
+
+    def run(
+        self,
+        evaluator,
+        fleet: Fleet,
+        prev: np.ndarray | None,
+        result: Result,
+        bounds: list[tuple[int, int]],
+        threads: int,
+        report: Callable[[int], None],
+    ) -> tuple[int, int]:
+        """Evaluate ``fleet``'s pieces ``bounds`` into ``result`` (world heights); ``prev``:
+        (n, 4) float32 local previous heights or None; ``threads``: host threads for the
+        fill and copy-out. Returns the bytes copied host->device and device->host."""
+        self.evaluator = evaluator
+        self.fleet, self.prev, self.result = fleet, prev, result
+        self.y0 = float(evaluator.scene.local_origin[1])
+        x0, _, z0 = evaluator.scene.local_origin
+        self.shift = {"cx": -float(x0), "cz": -float(z0)}
+        self.shared = frozenset(k for k, f in KERNEL_INPUTS.items() if len(getattr(fleet, f)) == 1)
+        self.pool = worker_pool(threads) if threads > 1 else None
+        self.threads = threads
+        self._report = report
+        self.bytes = [0, 0]
+        busy: deque[Slot] = deque()
+        try:
+            for i, (start, stop) in enumerate(bounds):
+                slot = self.slots[i % len(self.slots)]
+                if slot.job is not None:
+                    assert busy[0] is slot
+                    busy.popleft()
+                    self._finish(slot, fill=(start, stop))
+                else:
+                    self._parallel(self._fill_tasks(slot, start, stop))
+                self._enqueue(slot, start, stop)
+                busy.append(slot)
+            while busy:
+                self._finish(busy.popleft())
+        finally:
+            for slot in self.slots:  # after an error: nothing left in flight
+                if slot.job is not None:
+                    if slot.stream is not None:
+                        wp.synchronize_stream(slot.stream)
+                    slot.job = None
+            self.evaluator = self.fleet = self.prev = self.result = self.pool = self._report = None
+        return self.bytes[0], self.bytes[1]
+
+    # -- the steps -------------------------------------------------------------------------
+
+    def _finish(self, slot: Slot, fill: tuple[int, int] | None = None) -> None:
+        """Wait for the slot's piece, finish its launch, copy it into the result (and fill
+        the slot's inputs with piece ``fill`` meanwhile, on the host threads)."""
+        start, stop, pending = slot.job
+        if slot.event is not None:
+            wp.synchronize_event(slot.event)
+        if pending is not None and pending.finish(waited=True):  # a second round ran
+            with wp.ScopedStream(slot.stream, sync_enter=False):
+                self._download(slot, stop - start)
+            if slot.stream is not None:
+                wp.synchronize_stream(slot.stream)
+        tasks = self._copy_out_tasks(slot, start, stop)
+        if fill is not None:
+            tasks += self._fill_tasks(slot, *fill)
+        self._parallel(tasks)
+        slot.job = None
+        self._report(stop - start)
+
+    def _enqueue(self, slot: Slot, start: int, stop: int) -> None:
+        """The piece's copies in, launch and copies out on the slot's stream, then its event."""
+        m = stop - start
+        arrays, out = slot.views(m, self.shared)
+        # sync_enter: after the work queued on the default stream (the scene's arrays)
+        with wp.ScopedStream(slot.stream):
+            for k, a in arrays.items():
+                wp.copy(a, slot.host_in[k], count=a.shape[0], stream=slot.stream)
+                self.bytes[0] += 4 * a.shape[0]
+            previous = None
+            if self.prev is not None:
+                previous = slot.dev_prev[:m]
+                wp.copy(previous, slot.host_prev, count=m, stream=slot.stream)
+                self.bytes[0] += 16 * m
+            pending = self.evaluator.enqueue(arrays, out, previous, slot.scratch)
+            self._download(slot, m)
+            if slot.stream is not None:
+                slot.stream.record_event(slot.event)
+        slot.job = (start, stop, pending)
+
+    def _download(self, slot: Slot, m: int) -> None:
+        for k in OUTPUT_FIELDS:
+            src = getattr(slot.dev_out, k)
+            wp.copy(getattr(slot.host_out, k), src, count=m, stream=slot.stream)
+            self.bytes[1] += m * wp.types.type_size_in_bytes(src.dtype)
+
+    def _fill_tasks(self, slot: Slot, start: int, stop: int) -> list[Callable[[], None]]:
+        """Host tasks writing piece [start, stop)'s kernel inputs into the slot's pinned
+        buffers: world -> local float32 in float64 (``Scene.to_local``), degrees -> radians
+        (the float32 product), the rest copied; previous heights."""
+        fleet, tasks = self.fleet, []
+        for k, f in KERNEL_INPUTS.items():
+            column, dst = getattr(fleet, f), slot.np_in[k]
+            shared = k in self.shared
+            ranges = [(0, 1)] if shared else part_bounds(stop - start, self.threads)
+            for a, b in ranges:
+                src = column[:1] if shared else column[start + a : start + b]
+                tasks.append(_fill_task(k, src, dst[a:b], self.shift.get(k)))
+        if self.prev is not None:
+            slot.previous_buffers()
+            for a, b in part_bounds(stop - start, self.threads):
+                tasks.append(_copy_task(slot.np_prev[a:b], self.prev[start + a : start + b]))
+        return tasks
+
+    def _copy_out_tasks(self, slot: Slot, start: int, stop: int) -> list[Callable[[], None]]:
+        """Host tasks copying piece [start, stop)'s pinned outputs into the result; heights
+        local -> world (``Scene.height_to_world``: in float64) on the way when y0 != 0."""
+        tasks = []
+        for k in OUTPUT_FIELDS:
+            dst, src = getattr(self.result, k), slot.np_out[k]
+            shift = self.y0 if k in ("heights", "y") and self.y0 != 0 else None
+            for a, b in part_bounds(stop - start, self.threads):
+                tasks.append(_shift_task(dst[start + a : start + b], src[a:b], shift))
+        return tasks
+
+    def _parallel(self, tasks: list[Callable[[], None]]) -> None:
+        if self.pool is None or len(tasks) < 2:
+            for t in tasks:
+                t()
+        else:
+            for f in [self.pool.submit(t) for t in tasks]:
+                f.result()
+
+
+def _fill_task(name: str, src: np.ndarray, dst: np.ndarray, shift: float | None):
+    if shift is not None:  # Scene.to_local: the sum in float64, stored as float32
+        return lambda: np.add(src, shift, out=dst, dtype=np.float64, casting="same_kind")
+    if name in ("max_pitch", "max_roll"):  # the float32 product the chunked path makes
+        return lambda: np.multiply(src, DEG_TO_RAD, out=dst)
+    return _copy_task(dst, src)
+
+
+def _copy_task(dst: np.ndarray, src: np.ndarray):
+    def copy() -> None:
+        dst[...] = src
+
+    return copy
+
+
+def _shift_task(dst: np.ndarray, src: np.ndarray, shift: float | None):
+    if shift is None:
+        return _copy_task(dst, src)
+    return lambda: np.add(src, shift, out=dst, dtype=np.float64, casting="same_kind")
+
+
+assert set(POSITION_FIELDS) <= set(KERNEL_INPUTS)
