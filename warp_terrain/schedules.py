@@ -32,8 +32,9 @@ from .kernels.evaluate import FleetArrays, evaluate_kernel
 MAX_LAUNCH_THREADS = 2**31 - 1
 
 #: On CUDA, passes 3-4 run before the special count is known, over sample rows allocated for
-#: at least this many (or n / 16) special vehicles; more run in a second round.
+#: at least this many (or n / ``SAMPLE_ROWS_PER``) special vehicles; more run in a second round.
 MIN_SAMPLE_ROWS = 1024
+SAMPLE_ROWS_PER = 16
 
 #: Threads of a CUDA pass 3 or 4 launch whose size the host does not know (they stride).
 STRIDING_THREADS = 1 << 19
@@ -363,7 +364,7 @@ class MultiPass(Schedule):
         # No host wait in the middle. Passes 3-4 run over the sample rows there are (the
         # kernels read the count on the device and stop there); the count read at the end
         # says whether more rows were needed, which then run in a second round.
-        capacity = special.grow_samples(max(MIN_SAMPLE_ROWS, n // 16), kernels.samples)
+        capacity = special.grow_samples(max(MIN_SAMPLE_ROWS, n // SAMPLE_ROWS_PER), kernels.samples)
         self._special_passes(*run, 0, capacity, exact=False)
         special.copy_count(rows, n)
 
