@@ -4,7 +4,8 @@
 device copies and host-side fleet checks included; 10 M on the CPU, 1 M a launch, ``workers``
 threads). Records the median call [s] and vehicles/s (after one warm-up call), how many
 vehicles ended in each status (the same random fleet gives the same counts on every device),
-and the process's peak resident memory.
+and the process's peak resident memory; on CUDA the copy bound of the same run and the call
+as a fraction of it (``copy_bound.py``).
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ def run(ctx) -> None:
     import warp_terrain as wt
     from warp_terrain import bench
 
+    from .copy_bound import record_copy_bound
+
     p = ctx.params
     scene = wt.Scene.load(ctx.params["scene"])
     fleet = bench.random_fleet(scene, p["vehicles"])
@@ -37,6 +40,9 @@ def run(ctx) -> None:
         ctx.record("evaluate(), host arrays, one call", seconds, "s", workers=w)
         ctx.record("evaluate(), host arrays, one call", p["vehicles"] / seconds, "vehicles/s",
                    workers=w)  # fmt: skip
+        if ctx.device.is_cuda:
+            record_copy_bound(ctx, scene, fleet, last["result"], p["vehicles"], seconds,
+                              workers=w)  # fmt: skip
         for status, count in last["result"].counts()["status"].items():
             ctx.record(f"vehicles with status {status}", count, "vehicles", workers=w)
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
