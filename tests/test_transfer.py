@@ -128,8 +128,8 @@ def test_pipeline_on_the_cpu_equals_the_chunked_path(chunk, with_previous, threa
 
 
 def test_pipeline_on_the_cpu_second_round(monkeypatch):
-    """Sample rows allocated ahead for one special vehicle a launch: the pipeline's finish step runs the
-    second round, and the results equal the counted schedule's."""
+    """Sample rows allocated ahead for one special vehicle a launch: the pipeline's finish
+    step runs the second round, and the results equal the counted schedule's."""
     scene = wt.Scene.load("ridge_and_crater")
     fleet = Fleet.from_any(random_fleet(scene, 6000, seed=14))
     counted = wt.Evaluator(scene, device="cpu", schedule=schedules.MultiPass(wait_for_count=True))
@@ -146,7 +146,8 @@ def test_pipeline_on_the_cpu_second_round(monkeypatch):
     got = Result.empty(6000)
     ahead._run_pipelined(fleet, None, got, 1500, 2, lambda m: None)  # 4 pieces, 3 slots
     _assert_same(got, base, exact=True)
-    assert rounds == [True] * 4  # every piece outgrew its one row
+    # each slot's first piece outgrew its one row (later ones may fit the rows it grew to)
+    assert len(rounds) == 4 and rounds[:3] == [True] * 3
 
 
 # -- CUDA: the host path (pipelined) against the device path --------------------------------
@@ -221,10 +222,17 @@ def test_cuda_host_path_second_round(monkeypatch):
     monkeypatch.setattr(schedules, "MIN_SAMPLE_ROWS", 1)  # one row ahead a launch
     monkeypatch.setattr(schedules, "SAMPLE_ROWS_PER", 1 << 30)
     monkeypatch.setattr(schedules, "STRIDING_THREADS", 37)
+    rounds = []
+    finish = schedules.Pending.finish
+    monkeypatch.setattr(
+        schedules.Pending, "finish", lambda p, **kw: rounds.append(finish(p, **kw)) or rounds[-1]
+    )
     ahead = wt.Evaluator(scene, device="cuda:0", schedule=schedules.MultiPass(wait_for_count=False))
     assert (base.feature >= 0).sum() > 100  # far more than the rows ahead
     for _ in range(2):  # the second call reuses the slots and their grown sample rows
         _assert_same(ahead.evaluate(fleet, chunk_size=1000), base, exact=False)
+    # 6 pieces a call; each slot's first piece outgrew its one row
+    assert len(rounds) == 12 and rounds[:3] == [True] * 3
 
 
 @needs_cuda

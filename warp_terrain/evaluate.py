@@ -70,7 +70,8 @@ def evaluate(
             its own columns.
         sort: Morton-order processing (``None``: automatic). Results are in input order.
         chunk_size: vehicles per launch, 1..2**29 (bounds memory; default 1M on CPU, 16M on
-            CUDA).
+            CUDA, where the host-array pipeline cuts pieces of at most 4M so that copies
+            overlap kernels: ``warp_terrain.transfer``).
         workers: CPU threads, 1..1024 (default: all cores; 1 = one thread). Results never
             depend on it.
         bvh: terrain BVH constructor.
