@@ -7,14 +7,14 @@ import difflib
 import math
 import os
 import warnings
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .shards import worker_pool
+from .shards import part_bounds, worker_pool
 
 #: The vehicle fields every fleet has (the kernels' ``FleetArrays``, limits aside).
 FLEET_FIELDS = ("cx", "cz", "heading_deg", "length", "width", "clearance")
@@ -80,15 +80,16 @@ class Fleet:
             max_pitch_deg=max_pitch_deg,
             max_roll_deg=max_roll_deg,
         )
-        self._set_fields(values, map)
+        self._set_fields(values, 1)
         self._set_extra(extra or {})
 
-    def _set_fields(self, values: dict[str, Any], parallel_map: Callable[..., Iterable]) -> None:
-        """Convert and check every field (``parallel_map`` over fields), then set them."""
+    def _set_fields(self, values: dict[str, Any], workers: int) -> None:
+        """Convert and check every field, then set them. Long fields are checked in ranges on
+        up to ``workers`` threads (the exact error, should a range fail, comes from the
+        whole-field check)."""
         for name in LIMIT_FIELDS:
             values[name] = math.inf if values.get(name) is None else values[name]
-        names = list(values)
-        arrays = dict(zip(names, parallel_map(numeric_field, names, values.values()), strict=True))
+        arrays = {name: numeric_column(name, v, workers=workers) for name, v in values.items()}
         sizes = {name: len(a) for name, a in arrays.items() if len(a) != 1}
         if len(set(sizes.values())) > 1:
             raise ValueError(
@@ -96,7 +97,18 @@ class Fleet:
                 + ", ".join(f"{k}={n}" for k, n in sizes.items())
                 + " (each must have the fleet's length or length 1)"
             )
-        list(parallel_map(check_rule, names, arrays.values()))
+        n = max(sizes.values(), default=1)
+        if workers > 1 and n >= PARALLEL_CHECK_MIN:
+            ranges = part_bounds(n, workers)
+            tasks = [(k, a[lo:hi]) for k, a in arrays.items() for lo, hi in
+                     (ranges if len(a) > 1 else [(0, 1)])]  # fmt: skip
+            valid = all(worker_pool(workers).map(lambda t: field_valid(*t), tasks))
+        else:
+            valid = all(field_valid(k, a) for k, a in arrays.items())
+        if not valid:  # name the field, the rule and the first bad vehicle
+            for name, a in arrays.items():
+                check_finite(name, a)
+                check_rule(name, a)
         for name, a in arrays.items():
             object.__setattr__(self, name, a)
 
@@ -158,9 +170,8 @@ class Fleet:
                     f"through; vehicle fields: {list(UNITS)})"
                 )
         values = {k: fleet[k] for k in FLEET_FIELDS + LIMIT_FIELDS if k in fleet}
-        long = any(np.size(np.asarray(v)) >= PARALLEL_CHECK_MIN for v in values.values())
         built = cls.__new__(cls)
-        built._set_fields(values, worker_pool(workers).map if workers > 1 and long else map)
+        built._set_fields(values, workers)
         built._set_extra(extra)
         return built
 
@@ -251,6 +262,14 @@ def numeric_field(
 
     ``owner`` ("fleet", "route") names the container in errors; fields in ``inf_ok`` may be +inf.
     """
+    a = numeric_column(name, value, owner)
+    check_finite(name, a, owner, inf_ok)
+    return a
+
+
+def numeric_column(name: str, value: Any, owner: str = "fleet", workers: int = 1) -> np.ndarray:
+    """:func:`numeric_field` without the finiteness check: shape, dtype, length >= 1; a long
+    column that needs converting is converted in ranges on up to ``workers`` threads."""
     a = np.asarray(value)
     if a.ndim == 0:
         a = a.reshape(1)
@@ -262,23 +281,55 @@ def numeric_field(
         raise TypeError(f"{owner} field {name!r} must be numeric, got dtype {a.dtype}")
     if len(a) == 0:
         raise ValueError(f"{owner} field {name!r} is empty")
-    a = np.ascontiguousarray(a, np.float64 if name in POSITION_FIELDS else np.float32)
-    finite_ok = np.isfinite(a)
+    dtype = np.float64 if name in POSITION_FIELDS else np.float32
+    if a.dtype == dtype and a.flags.c_contiguous:
+        return a
+    if workers <= 1 or len(a) < PARALLEL_CHECK_MIN:
+        return np.ascontiguousarray(a, dtype)
+    out = np.empty(len(a), dtype)
+    list(worker_pool(workers).map(lambda r: np.copyto(out[r[0]:r[1]], a[r[0]:r[1]],
+                                                      casting="unsafe"),
+                                  part_bounds(len(a), workers)))  # fmt: skip
+    return out
+
+
+def finite_ok(name: str, a: np.ndarray, inf_ok: tuple[str, ...] = LIMIT_FIELDS) -> np.ndarray:
+    """Where ``a`` is finite (or +inf, for the fields of ``inf_ok``)."""
+    ok = np.isfinite(a)
     if name in inf_ok:
-        finite_ok |= np.isposinf(a)
-    check_field(name, a, finite_ok, "must be finite (no NaN or inf)", owner)
-    return a
+        ok |= np.isposinf(a)
+    return ok
+
+
+def check_finite(
+    name: str, a: np.ndarray, owner: str = "fleet", inf_ok: tuple[str, ...] = LIMIT_FIELDS
+) -> None:
+    check_field(name, a, finite_ok(name, a, inf_ok), "must be finite (no NaN or inf)", owner)
+
+
+#: The range rule of each fleet field that has one (SPEC §1, §9): where it holds, and what it
+#: says; other fields have none beyond being finite.
+FIELD_RULES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str]] = {
+    "length": (lambda a: a > 0, "must be > 0 m"),
+    "width": (lambda a: a > 0, "must be > 0 m"),
+    "clearance": (lambda a: a >= 0, "must be >= 0 m"),
+    **{k: (lambda a: a > 0, "must be > 0 deg (inf = off)") for k in LIMIT_FIELDS},
+}
 
 
 def check_rule(name: str, a: np.ndarray) -> None:
-    """The range rule of fleet field ``name`` (SPEC §1, §9): sizes > 0, clearance >= 0, limits
-    > 0 (inf = off); other fields have none beyond being finite."""
-    if name in ("length", "width"):
-        check_field(name, a, a > 0, "must be > 0 m")
-    elif name == "clearance":
-        check_field(name, a, a >= 0, "must be >= 0 m")
-    elif name in LIMIT_FIELDS:
-        check_field(name, a, a > 0, "must be > 0 deg (inf = off)")
+    """ValueError where field ``name`` breaks its :data:`FIELD_RULES` rule."""
+    if name in FIELD_RULES:
+        holds, what = FIELD_RULES[name]
+        check_field(name, a, holds(a), what)
+
+
+def field_valid(name: str, a: np.ndarray) -> bool:
+    """Whether every value of fleet field ``name`` (or a range of it) is finite and keeps its
+    rule: the fast check (no index of the first bad value)."""
+    if not finite_ok(name, a).all():
+        return False
+    return name not in FIELD_RULES or bool(FIELD_RULES[name][0](a).all())
 
 
 def check_field(name: str, a: np.ndarray, ok: np.ndarray, what: str, owner: str = "fleet") -> None:

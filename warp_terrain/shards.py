@@ -56,3 +56,18 @@ def worker_pool(workers: int) -> ThreadPoolExecutor:
             # reference to it and exit when it is collected.
             _pools.popitem(last=False)
         return pool
+
+
+#: Fewest items of one column worth a host thread of their own (fleet checks, the CUDA
+#: pipeline's fills and copy-outs).
+MIN_PART = 1 << 16
+
+
+def part_bounds(m: int, parts: int, min_part: int = MIN_PART) -> list[tuple[int, int]]:
+    """``[a, b)`` ranges covering ``range(m)`` for host threads: at most ``parts``, each of at
+    least ``min_part`` items (one range when ``m`` is small)."""
+    if m <= 0:
+        return []
+    k = max(1, min(parts, m // max(min_part, 1)))
+    edges = [m * i // k for i in range(k + 1)]
+    return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]

@@ -32,7 +32,7 @@ from .device_arrays import DEG_TO_RAD
 from .fleet import FLEET_FIELDS, LIMIT_FIELDS, POSITION_FIELDS, Fleet
 from .result import OUTPUT_FIELDS, DeviceResult, Result
 from .schedules import Scratch
-from .shards import worker_pool
+from .shards import part_bounds, worker_pool
 
 #: Slots (stream + buffers) the pieces cycle through: one copying in, one computing, one
 #: copying out.
@@ -44,8 +44,6 @@ MIN_PIECE = 1 << 16
 #: ... and at most this many (pinned and device memory: ~130 B a vehicle a slot), or the
 #: caller's chunk size when smaller.
 MAX_PIECE = 1 << 22
-#: Fewest vehicles of one column worth a host thread of their own (fill and copy-out).
-MIN_PART = 1 << 16
 
 #: The kernels' input columns (``FleetArrays``) and the fleet field each is made from.
 KERNEL_INPUTS = {
@@ -68,16 +66,6 @@ def piece_bounds(
         return []
     size = max(1, min(chunk, max_piece, max(min_piece, -(-n // pieces))))
     return [(a, min(a + size, n)) for a in range(0, n, size)]
-
-
-def part_bounds(m: int, parts: int, min_part: int = MIN_PART) -> list[tuple[int, int]]:
-    """``[a, b)`` ranges covering ``range(m)`` for host threads: at most ``parts``, each of at
-    least ``min_part`` items (one range when ``m`` is small)."""
-    if m <= 0:
-        return []
-    k = max(1, min(parts, m // max(min_part, 1)))
-    edges = [m * i // k for i in range(k + 1)]
-    return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 
 def transfer_bytes(fleet: Fleet, previous: bool) -> tuple[int, int]:
