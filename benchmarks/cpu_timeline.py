@@ -2,7 +2,8 @@
 
 Wraps the host steps of :func:`warp_terrain.evaluate` (fleet validation, the spatial cut and
 its sorted runs, each tile's order merge and kernel launch, ``Evaluator._launch_one_kernel``)
-with timers that note the thread, and reports for the median of ``repeats`` traced calls [ms]:
+with timers that note the thread (``sort=True``: the tiled path, which a heightfield scene
+takes only when asked), and reports for the median of ``repeats`` traced calls [ms]:
 the serial prelude before the first kernel, the epilogue after the last, each step's summed
 wall and thread CPU time (wall well above CPU is waiting: for the GIL, or for a core), how
 busy the threads were in between, and when the threads' first kernels started and last ones
@@ -66,7 +67,7 @@ def traced_call(scene, fleet, workers: int) -> tuple[float, list]:
     tracer.wrap(schedules_mod.OneKernel, "launch", "launch")
     try:
         start = time.perf_counter()
-        wt.evaluate(scene, fleet, device="cpu", workers=workers)
+        wt.evaluate(scene, fleet, device="cpu", workers=workers, sort=True)
         tracer.events.append(("call", threading.get_ident(), start, time.perf_counter(), 0.0))
     finally:
         tracer.restore()
@@ -124,7 +125,9 @@ def run(ctx) -> None:
     scene = wt.Scene.load(p["scene"])
     fleet = bench.random_fleet(scene, p["vehicles"])
     bare = bench.timed(
-        lambda: wt.evaluate(scene, fleet, device="cpu", workers=p["workers"]), "cpu", p["repeats"]
+        lambda: wt.evaluate(scene, fleet, device="cpu", workers=p["workers"], sort=True),
+        "cpu",
+        p["repeats"],
     )  # after a warm-up call: compile, allocate
     ctx.record("bare call (median)", bare * 1e3, "ms")
     traced = [traced_call(scene, fleet, p["workers"]) for _ in range(p["repeats"])]
