@@ -111,7 +111,8 @@ def setup_times(scene: Scene, device, bvh: str | None = None) -> dict[str, float
 def bench_rays(
     scene: Scene, n: int, device=None, repeats: int = 5, bvh: str | None = None
 ) -> list[Row]:
-    """rays/s of ``ray_heights_device`` (sort inside) vs a bare kernel on random and sorted input."""
+    """rays/s of ``ray_heights_device`` as called (Morton sort inside where it pays,
+    ``ordering.sort_pays``) vs a bare kernel on random and sorted input."""
     dev = resolve_device(device)
     ds = device_scene(scene, dev, bvh)
     pts = wp.array(random_points(scene, n), dtype=float, device=dev)
@@ -133,12 +134,10 @@ def bench_rays(
     label = bvh or DEFAULT_BVH["cuda" if dev.is_cuda else "cpu"]
     rows = [
         Row(
-            "ray_heights (Morton sort inside)",
+            "ray_heights (as called: Morton sort inside where it pays)",
             dev.alias,
             n,
-            timed(
-                lambda: ray_heights_device(scene, pts, out=out, sort=True, bvh=bvh), dev, repeats
-            ),
+            timed(lambda: ray_heights_device(scene, pts, out=out, bvh=bvh), dev, repeats),
             "rays",
             f"bvh={label}",
         ),
