@@ -4,7 +4,7 @@
 #   bash benchmarks/device_call.sh tests            # CUDA (+ torch) tests -> $OUT/tests.log
 #   bash benchmarks/device_call.sh bench NAME...    # NAMEs vs .device/base -> $OUT/bench.jsonl
 #   bash benchmarks/device_call.sh both SECS NAME... # the tests (at most SECS s), then NAMEs
-#                                                    # (no baseline) in what is left of 580 s
+#                                                    # (no baseline) in what is left of $TOTAL (580) s
 # Warp comes from /tmp/site (install.sh); warp_terrain from this tree's root.
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
@@ -23,7 +23,7 @@ case $what in
     secs=$1; shift
     timeout "$secs" python3 -m pytest -q -p no:cacheprovider -k "cuda or torch" tests 2>&1 \
       | tee "$OUT/tests.log" | tail -15
-    left=$((580 - SECONDS))
+    left=$((${TOTAL:-580} - SECONDS))
     echo "benchmarks: ${left} s left"
     timeout "$left" python3 -m benchmarks "$@" --device cuda:0 --out "$OUT/bench.jsonl" 2>&1 \
       | tee "$OUT/bench.log" | grep -v "^Module\|^   " | tail -120 ;;
