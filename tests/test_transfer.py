@@ -127,6 +127,20 @@ def test_pipeline_on_the_cpu_equals_the_chunked_path(chunk, with_previous, threa
     assert moved["bytes_in"] == N * per_in + 4 * 3 * pieces  # three shared columns a piece
 
 
+def one_sample_row_ahead(monkeypatch) -> list[bool]:
+    """Make the multi-pass launch allocate one sample row ahead (so a second round runs) and
+    return the list into which every ``Pending.finish`` appends whether it ran one."""
+    monkeypatch.setattr(schedules, "MIN_SAMPLE_ROWS", 1)
+    monkeypatch.setattr(schedules, "SAMPLE_ROWS_PER", 1 << 30)
+    monkeypatch.setattr(schedules, "STRIDING_THREADS", 37)
+    rounds: list[bool] = []
+    finish = schedules.Pending.finish
+    monkeypatch.setattr(
+        schedules.Pending, "finish", lambda p, **kw: rounds.append(finish(p, **kw)) or rounds[-1]
+    )
+    return rounds
+
+
 def test_pipeline_on_the_cpu_second_round(monkeypatch):
     """Sample rows allocated ahead for one special vehicle a launch: the pipeline's finish
     step runs the second round, and the results equal the counted schedule's."""
@@ -134,14 +148,7 @@ def test_pipeline_on_the_cpu_second_round(monkeypatch):
     fleet = Fleet.from_any(random_fleet(scene, 6000, seed=14))
     counted = wt.Evaluator(scene, device="cpu", schedule=schedules.MultiPass(wait_for_count=True))
     base = counted.evaluate(fleet)
-    monkeypatch.setattr(schedules, "MIN_SAMPLE_ROWS", 1)  # one row ahead a launch
-    monkeypatch.setattr(schedules, "SAMPLE_ROWS_PER", 1 << 30)
-    monkeypatch.setattr(schedules, "STRIDING_THREADS", 37)
-    rounds = []
-    finish = schedules.Pending.finish
-    monkeypatch.setattr(
-        schedules.Pending, "finish", lambda p, **kw: rounds.append(finish(p, **kw)) or rounds[-1]
-    )
+    rounds = one_sample_row_ahead(monkeypatch)
     ahead = wt.Evaluator(scene, device="cpu", schedule=schedules.MultiPass(wait_for_count=False))
     got = Result.empty(6000)
     ahead._run_pipelined(fleet, None, got, 1500, 2, lambda m: None)  # 4 pieces, 3 slots
@@ -219,14 +226,7 @@ def test_cuda_host_path_second_round(monkeypatch):
         scene, device="cuda:0", schedule=schedules.MultiPass(wait_for_count=True)
     )
     base = counted.evaluate(fleet)
-    monkeypatch.setattr(schedules, "MIN_SAMPLE_ROWS", 1)  # one row ahead a launch
-    monkeypatch.setattr(schedules, "SAMPLE_ROWS_PER", 1 << 30)
-    monkeypatch.setattr(schedules, "STRIDING_THREADS", 37)
-    rounds = []
-    finish = schedules.Pending.finish
-    monkeypatch.setattr(
-        schedules.Pending, "finish", lambda p, **kw: rounds.append(finish(p, **kw)) or rounds[-1]
-    )
+    rounds = one_sample_row_ahead(monkeypatch)
     ahead = wt.Evaluator(scene, device="cuda:0", schedule=schedules.MultiPass(wait_for_count=False))
     assert (base.feature >= 0).sum() > 100  # far more than the rows ahead
     for _ in range(2):  # the second call reuses the slots and their grown sample rows
