@@ -71,9 +71,10 @@ def heightfield_struct(scene, device, feature_grid_builder):
     ]
     used = nx + nz
     patches, fine, boxes, offset = [], [], [], 0
+    reach = terrain.crater_reach(craters)
     for rect in rects:
         ix0, iz0, ix1, iz1, _ = rect
-        v, _ = terrain._patch_mesh(heights, cell, origin, rect, craters, scene.crater_cells)
+        v, _ = terrain._patch_mesh(heights, cell, origin, rect, craters, scene.crater_cells, reach)
         n = terrain._subdivision(rect[4], cell, scene.crater_cells)
         nx_f, nz_f = n * (ix1 - ix0) + 1, n * (iz1 - iz0) + 1
         grid = v.reshape(nz_f, nx_f, 3)

@@ -341,6 +341,15 @@ def _subdivision(craters: Sequence[Crater], cell: float, crater_cells: int) -> i
     return max(1, int(math.ceil(min(ratio, 1e30) - 1e-9)))
 
 
+def crater_reach(craters: Sequence[Crater]) -> np.ndarray:
+    """(4, C) float64 x_lo, x_hi, z_lo, z_hi [m] each crater's rim reaches (centre +- radius +
+    rim width), in the order of ``craters``."""
+    if not craters:
+        return np.zeros((4, 0))
+    cx, cz, r, w = np.array([(c.cx, c.cz, c.radius, c.rim_width) for c in craters], np.float64).T
+    return np.stack([cx - r - w, cx + r + w, cz - r - w, cz + r + w])
+
+
 def _patch_mesh(
     heights: np.ndarray,
     cell: float,
@@ -348,8 +357,10 @@ def _patch_mesh(
     rect: tuple[int, int, int, int, list[Crater]],
     all_craters: Sequence[Crater],
     crater_cells: int,
+    reach: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Fine grid over one patch; boundary vertices on the coarse edges, linearly interpolated."""
+    """Fine grid over one patch; boundary vertices on the coarse edges, linearly interpolated.
+    ``reach``: ``crater_reach(all_craters)``, made once for many patches."""
     ix0, iz0, ix1, iz1, crs = rect
     nz_c, nx_c = heights.shape
     n = _subdivision(crs, cell, crater_cells)  # fine cells per coarse cell
@@ -361,14 +372,11 @@ def _patch_mesh(
     X, Z = np.meshgrid(xs, zs)
     base = grid_height(heights, cell, origin, X, Z)
     # craters that reach this patch (a neighbour's rim may, though its centre lies elsewhere)
-    near = [
-        cr
-        for cr in all_craters
-        if cr.cx + cr.radius + cr.rim_width >= xs[0]
-        and cr.cx - cr.radius - cr.rim_width <= xs[-1]
-        and cr.cz + cr.radius + cr.rim_width >= zs[0]
-        and cr.cz - cr.radius - cr.rim_width <= zs[-1]
-    ]
+    if reach is None:
+        reach = crater_reach(all_craters)
+    x_lo, x_hi, z_lo, z_hi = reach
+    hit = (x_hi >= xs[0]) & (x_lo <= xs[-1]) & (z_hi >= zs[0]) & (z_lo <= zs[-1])
+    near = [all_craters[k] for k in np.flatnonzero(hit)]
     Y = base + crater_offsets(near, X, Z)
     # Patch boundary on interior coarse edges: the coarse surface (linear along each edge),
     # which is `base` there; edges on the terrain's outer boundary keep the exact value.
@@ -533,8 +541,9 @@ def heightfield_arrays(
     vs = [grid_vertices(np.nan_to_num(heights) if holes else heights, cell, origin)]
     fs = [grid_faces(nz, nx, keep)]
     n = len(vs[0])
+    reach = crater_reach(craters)
     for rect in rects:
-        v, f = _patch_mesh(heights, cell, origin, rect, craters, crater_cells)
+        v, f = _patch_mesh(heights, cell, origin, rect, craters, crater_cells, reach)
         vs.append(v)
         fs.append(f + n)
         n += len(v)
@@ -634,8 +643,9 @@ def heightfield_extent(
         y_hi = float(np.where(used, heights, -np.inf).max())
     lo = [origin[0] + cell * cols[0], y_lo, origin[1] + cell * rows[0]]
     hi = [origin[0] + cell * (cols[-1] + 1), y_hi, origin[1] + cell * (rows[-1] + 1)]
+    reach = crater_reach(craters)
     for rect in rects:
-        v, _ = _patch_mesh(heights, cell, origin, rect, craters, crater_cells)
+        v, _ = _patch_mesh(heights, cell, origin, rect, craters, crater_cells, reach)
         lo[1], hi[1] = min(lo[1], float(v[:, 1].min())), max(hi[1], float(v[:, 1].max()))
     for f in features:
         if isinstance(f, Ridge):
