@@ -21,7 +21,7 @@ case $what in
       --out "$OUT/bench.jsonl" 2>&1 | tee "$OUT/bench.log" | tail -60 ;;
   both)
     secs=$1; shift
-    timeout "$secs" python3 -m pytest -q -p no:cacheprovider -k "cuda or torch" tests 2>&1 \
+    timeout "$secs" python3 -m pytest -q -p no:cacheprovider -k "cuda or torch" ${TESTS:-tests} 2>&1 \
       | tee "$OUT/tests.log" | tail -15
     left=$((${TOTAL:-580} - SECONDS))
     echo "benchmarks: ${left} s left"
