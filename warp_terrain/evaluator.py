@@ -194,7 +194,8 @@ class Evaluator:
         """Host-array entry point: see :func:`warp_terrain.evaluate`."""
         dev = self.device
         chunk = check_chunk_size(chunk_size) or DEFAULT_CHUNK["cuda" if dev.is_cuda else "cpu"]
-        fleet = Fleet.from_any(fleet, workers=check_workers(workers))
+        n_workers = check_workers(workers)
+        fleet = Fleet.from_any(fleet, workers=n_workers)
         n = len(fleet)
         prev = previous_heights(previous, n)
         if prev is not None:  # world -> local heights (#15)
@@ -202,7 +203,6 @@ class Evaluator:
         result = Result.empty(n)
         result.provenance = self.provenance()
         bar, report = progress_reporter(progress, n, unit="vehicle", desc="evaluate")
-        n_workers = check_workers(workers)
         try:
             if dev.is_cuda:  # heights made world on the way out
                 self._run_pipelined(fleet, prev, result, chunk, n_workers, report)

@@ -515,7 +515,13 @@ def _shifted(a: Any, d: float, dtype: type) -> np.ndarray:
     a = np.asarray(a)
     if d == 0 and a.dtype == dtype:
         return np.ascontiguousarray(a)
-    out = np.empty(a.shape, dtype)
+    return shift_into(a, d, np.empty(a.shape, dtype))
+
+
+def shift_into(a: Any, d: float, out: np.ndarray) -> np.ndarray:
+    """``out[...] = a + d``, the sum in float64 and rounded once to ``out``'s dtype: every
+    world <-> local conversion of coordinates and heights (:class:`Scene`'s methods, the CUDA
+    host pipeline's fills and copy-outs) makes the same bits."""
     np.add(a, d, out=out, dtype=np.float64, casting="same_kind")
     return out
 

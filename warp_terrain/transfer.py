@@ -31,6 +31,7 @@ import warp as wp
 from .device_arrays import DEG_TO_RAD
 from .fleet import FLEET_FIELDS, LIMIT_FIELDS, POSITION_FIELDS, Fleet
 from .result import OUTPUT_FIELDS, DeviceResult, Result
+from .scene import shift_into
 from .schedules import Scratch
 from .shards import part_bounds, worker_pool
 
@@ -273,8 +274,8 @@ class HostPipeline:
 
 
 def _fill_task(name: str, src: np.ndarray, dst: np.ndarray, shift: float | None):
-    if shift is not None:  # Scene.to_local: the sum in float64, stored as float32
-        return lambda: np.add(src, shift, out=dst, dtype=np.float64, casting="same_kind")
+    if shift is not None:  # Scene.to_local
+        return lambda: shift_into(src, shift, dst)
     if name in ("max_pitch", "max_roll"):  # the float32 product the chunked path makes
         return lambda: np.multiply(src, DEG_TO_RAD, out=dst)
     return _copy_task(dst, src)
@@ -290,7 +291,7 @@ def _copy_task(dst: np.ndarray, src: np.ndarray):
 def _shift_task(dst: np.ndarray, src: np.ndarray, shift: float | None):
     if shift is None:
         return _copy_task(dst, src)
-    return lambda: np.add(src, shift, out=dst, dtype=np.float64, casting="same_kind")
+    return lambda: shift_into(src, shift, dst)  # Scene.height_to_world
 
 
 assert set(POSITION_FIELDS) <= set(KERNEL_INPUTS)
