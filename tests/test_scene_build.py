@@ -237,3 +237,22 @@ def test_degenerate_and_empty_meshes():
         Scene.from_arrays(v, np.array([[0.0, 1, 2]]))
     with pytest.raises(ValueError, match="NaN"):
         Scene.from_arrays(np.full((3, 3), np.nan), np.array([[0, 1, 2]]))
+
+
+def test_crater_reach_is_each_rim_box_in_order():
+    """``terrain.crater_reach``: the x/z extent of centre +- (radius + rim width) of every
+    crater, in input order (patches pick the craters whose box meets theirs from it)."""
+    from warp_terrain.terrain import crater_reach
+
+    rng = np.random.default_rng(3)
+    craters = [
+        Crater(float(x), float(z), float(r), 0.5, rim_height=0.1, rim_width=float(w))
+        for x, z, r, w in rng.uniform([-50, -50, 1, 0], [50, 50, 6, 2], (20, 4))
+    ]
+    reach = crater_reach(craters)
+    assert reach.shape == (4, 20)
+    for k, c in enumerate(craters):
+        lo_x, hi_x = c.cx - c.radius - c.rim_width, c.cx + c.radius + c.rim_width
+        lo_z, hi_z = c.cz - c.radius - c.rim_width, c.cz + c.radius + c.rim_width
+        np.testing.assert_allclose(reach[:, k], [lo_x, hi_x, lo_z, hi_z], rtol=0, atol=1e-12)
+    assert crater_reach([]).shape == (4, 0)
