@@ -18,6 +18,7 @@ import warp as wp
 
 from . import terrain
 from .features import Crater, Ridge
+from .scene import local32
 
 #: ``scene.ray_backend`` values: "auto" (a heightfield where the scene has one, else the
 #: mesh's BVH), "heightfield", "mesh".
@@ -123,11 +124,6 @@ def _point_at(hf, arrays: dict, grid) -> None:
     hf.patch_height_count = arrays["patch_heights"].shape[0]
     hf.ridge_vertices_ptr = arrays["ridge_vertices"].ptr or 0
     hf.ridge_vertex_count = arrays["ridge_vertices"].shape[0]
-
-
-def local32(world: np.ndarray, origin: float) -> np.ndarray:
-    """float32 ``world - origin`` (subtracted in float64): the mesh's own rounding."""
-    return (np.asarray(world, np.float64) - origin).astype(np.float32)
 
 
 def ridge_vertices(scene) -> np.ndarray:

@@ -99,7 +99,7 @@ class Scene:
         self.features: list[Feature] = _as_features(features)
         self.name = name
         self.local_origin = resolve_origin(local_origin, world)
-        local = _local_vertices(world, self.local_origin)
+        local = local32(world, self.local_origin)
         _check_precision(name, world, local, self.local_origin)
         xz = world[:, [0, 2]]
         lo, hi = xz.min(axis=0), xz.max(axis=0)
@@ -502,11 +502,12 @@ def float32_error(magnitude: float) -> float:
     return float(np.spacing(np.float32(min(magnitude, 3e38)))) / 2
 
 
-def _local_vertices(world: np.ndarray, origin: tuple[float, float, float]) -> np.ndarray:
-    """float32 ``world - origin``, subtracted in float64 (no float64 temporary)."""
-    out = np.empty(world.shape, np.float32)
-    np.subtract(world, np.asarray(origin, np.float64), out=out, casting="same_kind")
-    return out
+def local32(world: Any, origin: Any) -> np.ndarray:
+    """float32 ``world - origin`` (``origin`` a number or broadcast, e.g. (3,) for vertices),
+    subtracted in float64 and rounded once: the mesh's own vertices, and every heightfield
+    coordinate and height made to match them."""
+    world = np.asarray(world)
+    return shift_into(world, -np.asarray(origin, np.float64), np.empty(world.shape, np.float32))
 
 
 def _shifted(a: Any, d: float, dtype: type) -> np.ndarray:
