@@ -115,13 +115,20 @@ class FeatureGrid:
 
 
 @wp.func
+def grid_cell(x0: float, z0: float, inv_cell: float, nx: int, nz: int, x: float, z: float) -> int:
+    """Row-major cell of (x, z) in the nx x nz grid of square cells (1 / ``inv_cell`` [m]) from
+    (x0, z0), or -1 off the grid (or NaN)."""
+    fx = (x - x0) * inv_cell
+    fz = (z - z0) * inv_cell
+    if not (fx >= 0.0 and fz >= 0.0 and fx < float(nx) and fz < float(nz)):
+        return -1
+    return int(fz) * nx + int(fx)
+
+
+@wp.func
 def feature_cell(grid: FeatureGrid, x: float, z: float) -> int:
     """The grid cell of (x, z), or -1 outside every feature's footprint box (or NaN)."""
-    fx = (x - grid.x0) * grid.inv_cell
-    fz = (z - grid.z0) * grid.inv_cell
-    if not (fx >= 0.0 and fz >= 0.0 and fx < float(grid.nx) and fz < float(grid.nz)):
-        return -1
-    return int(fz) * grid.nx + int(fx)
+    return grid_cell(grid.x0, grid.z0, grid.inv_cell, grid.nx, grid.nz, x, z)
 
 
 @wp.func

@@ -24,6 +24,7 @@ from .features import (
     FeatureGrid,
     FeatureParams,
     feature_cell,
+    grid_cell,
     ridge_region,
 )
 
@@ -130,12 +131,8 @@ def ridge_vertices(hf: Heightfield):
 
 @wp.func
 def patch_cell(hf: Heightfield, x: float, z: float) -> int:
-    """The patch-grid cell of (x, z), or -1 off it (``features.feature_cell``'s rule)."""
-    fx = (x - hf.grid_x0) * hf.grid_inv_cell
-    fz = (z - hf.grid_z0) * hf.grid_inv_cell
-    if not (fx >= 0.0 and fz >= 0.0 and fx < float(hf.grid_nx) and fz < float(hf.grid_nz)):
-        return -1
-    return int(fz) * hf.grid_nx + int(fx)
+    """The patch-grid cell of (x, z), or -1 off it."""
+    return grid_cell(hf.grid_x0, hf.grid_z0, hf.grid_inv_cell, hf.grid_nx, hf.grid_nz, x, z)
 
 
 @wp.func

@@ -10,13 +10,12 @@ neighbours in memory and in space.
 
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})
+from .tables import STATUS_BELLY_STRIKE as BELLY_STRIKE
+from .tables import STATUS_NO_GROUND as NO_GROUND
+from .tables import STATUS_OK as OK
+from .tables import STATUS_TOO_STEEP as TOO_STEEP
 
-#: Status codes (warp_terrain.enums.Status): the kernels' copies.
-OK = wp.constant(0)
-BELLY_STRIKE = wp.constant(1)
-NO_GROUND = wp.constant(2)
-TOO_STEEP = wp.constant(3)
+wp.set_module_options({"enable_backward": False})
 
 
 @wp.kernel

@@ -36,10 +36,8 @@ class DeviceScene:
     Attributes:
         device: the Warp device.
         mesh: the terrain ``wp.Mesh`` (``None`` for a heightfield terrain: no BVH).
-        top: ray origin height [m]; depth: ray length [m].
-        features: ``wp.array(dtype=FeatureParams)`` of length F (possibly 0).
-        feature_grid: ``FeatureGrid`` over the feature footprints (SPEC §7 lookup).
-        terrain: the kernels' ``Terrain`` struct of all the above (what every kernel takes).
+        terrain: the kernels' ``Terrain`` struct (what every kernel takes): ray origin height
+            and length, the features and their grid, the mesh id or heightfield pointer.
         heightfield_arrays: the device arrays of a heightfield terrain (its struct holds their
             pointers, so they live as long as this object).
         build_seconds: wall time to build the mesh BVH and the feature tables [s].
@@ -47,13 +45,14 @@ class DeviceScene:
 
     device: wp.context.Device
     mesh: wp.Mesh | None
-    top: float
-    depth: float
-    features: wp.array
-    feature_grid: object  # kernels.features.FeatureGrid
     terrain: object  # kernels.ground.Terrain
     heightfield_arrays: dict  # the device arrays terrain.heightfield points at (kept alive)
     build_seconds: float
+
+    @property
+    def features(self) -> wp.array:
+        """``wp.array(dtype=FeatureParams)`` of length F (possibly 0): ``terrain.features``."""
+        return self.terrain.features
 
 
 def resolve_device(device: str | wp.context.Device | None) -> wp.context.Device:
@@ -99,8 +98,9 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     top = scene.top
     depth = top - y_min + 1.0
 
+    local_features = scene.local_features  # made anew on each access
     params = []
-    for k, f in enumerate(scene.local_features):
+    for k, f in enumerate(local_features):
         p = FeatureParams()
         p.cx, p.cz = float(f.cx), float(f.cz)
         if isinstance(f, Ridge):
@@ -120,7 +120,7 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
             p.radius, p.depth = float(f.radius), float(f.depth)
         params.append(p)
     features = wp.array(params, dtype=FeatureParams, device=dev)
-    boxes = np.array([f.footprint_aabb() for f in scene.local_features], np.float64).reshape(-1, 4)
+    boxes = np.array([f.footprint_aabb() for f in local_features], np.float64).reshape(-1, 4)
     feature_grid = build_feature_grid(boxes, dev)
     terrain = Terrain()
     terrain.top, terrain.depth = top, depth
@@ -137,10 +137,6 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     return DeviceScene(
         device=dev,
         mesh=mesh,
-        top=top,
-        depth=depth,
-        features=features,
-        feature_grid=feature_grid,
         terrain=terrain,
         heightfield_arrays=grid_arrays,
         build_seconds=time.perf_counter() - start,

@@ -357,7 +357,7 @@ def _patch_mesh(
     rect: tuple[int, int, int, int, list[Crater]],
     all_craters: Sequence[Crater],
     crater_cells: int,
-    reach: np.ndarray | None = None,
+    reach: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fine grid over one patch; boundary vertices on the coarse edges, linearly interpolated.
     ``reach``: ``crater_reach(all_craters)``, made once for many patches."""
@@ -372,8 +372,6 @@ def _patch_mesh(
     X, Z = np.meshgrid(xs, zs)
     base = grid_height(heights, cell, origin, X, Z)
     # craters that reach this patch (a neighbour's rim may, though its centre lies elsewhere)
-    if reach is None:
-        reach = crater_reach(all_craters)
     x_lo, x_hi, z_lo, z_hi = reach
     hit = (x_hi >= xs[0]) & (x_lo <= xs[-1]) & (z_hi >= zs[0]) & (z_lo <= zs[-1])
     near = [all_craters[k] for k in np.flatnonzero(hit)]
