@@ -263,3 +263,18 @@ def test_export_bad_extension(tmp_path):
         s.export(tmp_path / "x.xyzzy")
     with pytest.raises(ValueError, match="extension"):
         s.export(tmp_path / "noext")
+
+
+def test_a_scene_without_a_mesh_saves_and_loads(tmp_path, monkeypatch):
+    """A height grid above terrain.MAX_VERTICES (no mesh) writes a scene file like any other
+    (its "auto" origin found from its extent, not from mesh vertices it does not have)."""
+    from warp_terrain import terrain
+
+    monkeypatch.setattr(terrain, "MAX_VERTICES", 100)
+    x = np.linspace(0.0, 3.0, 20)
+    grid = Scene.from_heightmap(np.add.outer(x, x), 1.0, origin=(5e5, 4e6), name="g")
+    assert not grid.has_mesh
+    grid.save_toml(tmp_path / "g.toml")
+    back = Scene.load(tmp_path / "g.toml")
+    assert not back.has_mesh and back.local_origin == grid.local_origin
+    assert back.bounds == grid.bounds and back.y_range == grid.y_range

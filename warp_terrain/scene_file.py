@@ -648,10 +648,14 @@ def scene_to_toml(scene, path: str | os.PathLike | None = None) -> str:
 
 
 def _auto_origin(scene) -> tuple[float, float, float]:
-    """The origin ``local_origin = "auto"`` would pick for ``scene``'s mesh."""
+    """The origin ``local_origin = "auto"`` would pick for ``scene``: from its world extent
+    (what ``resolve_origin`` reads of the vertices; a scene without a mesh has one too)."""
     from .scene import resolve_origin
 
-    return resolve_origin("auto", scene.world_vertices())
+    (x0, z0), (x1, z1) = scene.bounds
+    y0 = scene.local_origin[1]
+    lo, hi = scene.y_range
+    return resolve_origin("auto", np.array([[x0, lo + y0, z0], [x1, hi + y0, z1]], np.float64))
 
 
 def save_scene(scene, path: str | os.PathLike) -> None:
