@@ -185,9 +185,9 @@ def test_a_grid_too_large_for_a_mesh_is_a_scene(device, monkeypatch):
     # what needs the mesh says so
     with pytest.raises(ValueError, match="no triangle mesh"):
         grid.export("x.obj")
-    from warp_terrain.distributed import _scene_digest
+    from warp_terrain.result import scene_sha256
 
-    assert _scene_digest(grid) != _scene_digest(meshed)  # different content, both hashable
+    assert scene_sha256(grid) != scene_sha256(meshed)  # different content, both hashable
 
 
 def test_heights_equal_the_mesh_on_degenerate_ridges(device):

@@ -62,6 +62,7 @@ from .options import (
     seed_value,
 )
 from .progress import progress_reporter as _progress
+from .result import scene_sha256
 from .scene import Scene
 from .sweep.api import sweep_options
 from .sweep.local import DEFAULT_CHUNK_ROUTES, run_local
@@ -327,7 +328,7 @@ def _sweep_params(scene: Scene, routes: Routes, options: SweepOptions) -> dict:
         "seed": seed_value(options.seed),
         "record_every": options.record_every,
         **options.table_dict(as_kernels=True),
-        "scene_sha256": _scene_digest(scene),
+        "scene_sha256": scene_sha256(scene),
         "routes_sha256": _routes_digest(routes),
         "warp_terrain": __version__,
         "warp": wp.config.version,
@@ -354,25 +355,6 @@ def _array_digest(*arrays: np.ndarray) -> str:
 
 def _digest_json(value: Any) -> str:
     return hashlib.sha256(json.dumps(value, sort_keys=True).encode()).hexdigest()
-
-
-def _scene_digest(scene: Scene) -> str:
-    """SHA-256 of what a scene's rays read: its mesh (or, for a scene without one, its height
-    grid), features, crater refinement and local origin."""
-    h = hashlib.sha256()
-    if scene.has_mesh:
-        arrays = (scene.vertices, scene.faces)
-    else:
-        heights, cell, origin = scene.heightfield
-        arrays = (heights,)
-        h.update(repr((cell, origin)).encode())
-    for a in arrays:
-        h.update(str((a.dtype.str, a.shape)).encode())
-        h.update(np.ascontiguousarray(a).tobytes())
-    h.update(repr(scene.features).encode())
-    h.update(str(getattr(scene, "crater_cells", "")).encode())
-    h.update(repr(tuple(scene.local_origin)).encode())
-    return h.hexdigest()
 
 
 def _routes_digest(routes: Routes) -> str:

@@ -21,7 +21,7 @@ from .fleet import FLEET_FIELDS, Fleet
 from .options import (
     EvaluateOptions,
     check_chunk_size,
-    check_scene,  # noqa: F401 (re-exported for the mobility-map branch)
+    check_scene,
     check_workers,
     resolve_options,
 )

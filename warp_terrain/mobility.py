@@ -24,6 +24,7 @@ import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from enum import IntEnum
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -255,9 +256,10 @@ class MobilityMap:
             f"{g.headings} headings; {text})"
         )
 
-    @property
+    @cached_property
     def map_class(self) -> np.ndarray:
-        """(nz, nx) uint8 :class:`MapClass` codes."""
+        """(nz, nx) uint8 :class:`MapClass` codes (made once: every layer view, picture and
+        summary reads it)."""
         c = np.full(self.legal_count.shape, MapClass.PARTIAL, np.uint8)
         c[self.legal_count == 0] = MapClass.NO_GO
         c[self.legal_count == self.grid.headings] = MapClass.GO
@@ -400,8 +402,7 @@ def mobility_map(
         A :class:`MobilityMap`, or a list of them for a list of vehicles.
     """
     from .device_scene import resolve_device
-    from .evaluate import check_scene
-    from .options import MAX_WORKERS, TableOptions, int_option
+    from .options import TableOptions, check_chunk_size, check_scene, check_workers
 
     t_start = time.perf_counter()
     check_scene(scene)
@@ -411,23 +412,10 @@ def mobility_map(
         raise ValueError("vehicle list is empty: give at least one vehicle")
     grid = map_grid(scene, cell, headings, region)
     table = TableOptions(samples=samples, tol=tol, hull_check=hull_check, hull_grid=hull_grid)
-    samples, tol, hull_check, hull_grid = (
-        table.samples,
-        table.tol,
-        table.hull_check,
-        table.hull_grid,
-    )
     dev = resolve_device(device)
-    chunk = DEFAULT_CHUNK["cuda" if dev.is_cuda else "cpu"]
-    if chunk_size is not None:
-        chunk = int_option("chunk_size", chunk_size, 1, 2**29)
-    n_workers = 1
-    if dev.is_cpu:
-        n_workers = (
-            _available_cores() if workers is None else int_option("workers", workers, 1,
-                                                                  MAX_WORKERS)
-        )  # fmt: skip
-    options = dict(samples=samples, tol=tol, hull_check=hull_check, hull_grid=hull_grid)
+    chunk = check_chunk_size(chunk_size) or DEFAULT_CHUNK["cuda" if dev.is_cuda else "cpu"]
+    n_workers = check_workers(workers) if dev.is_cpu else 1
+    options = table.table_dict()
     maps = []
     for v in vehicles:
         t0 = time.perf_counter()
@@ -495,13 +483,6 @@ def check_lattice(cell: Any, headings: Any) -> tuple[float, int]:
                 f"cell), got {headings}"
             )
     return cell, int_option("headings", headings, 1, MAX_HEADINGS)
-
-
-def _available_cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:
-        return os.cpu_count() or 1
 
 
 def _map_one(scene, vehicle, grid, dev, options, chunk, n_workers, progress) -> MobilityMap:

@@ -90,10 +90,19 @@ def _is_number(value: Any) -> bool:
     )
 
 
-def check_workers(workers: Any) -> int:
-    """CPU threads: ``workers`` in [1, ``MAX_WORKERS``], or every core for ``None``."""
-    if workers is None:
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity, where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
         return os.cpu_count() or 1
+
+
+def check_workers(workers: Any) -> int:
+    """CPU threads: ``workers`` in [1, ``MAX_WORKERS``], or every core this process may use
+    (:func:`available_cores`) for ``None``."""
+    if workers is None:
+        return available_cores()
     return int_option("workers", workers, 1, MAX_WORKERS)
 
 

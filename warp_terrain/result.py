@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from collections.abc import Mapping
@@ -243,11 +244,28 @@ def scene_sha256(scene) -> str:
     """SHA-256 of a scene's content (mesh, features, crater refinement), hex; made once per
     scene object."""
     key = ("sha256",)
-    if key not in scene._device_cache:
-        from .distributed import _scene_digest  # the digest sweep checkpoints are keyed by
-
+    if key not in scene._device_cache:  # also the key of sweep checkpoints (distributed.py)
         scene._device_cache[key] = _scene_digest(scene)
     return scene._device_cache[key]
+
+
+def _scene_digest(scene) -> str:
+    """SHA-256 of what a scene's rays read: its mesh (or, for a scene without one, its height
+    grid), features, crater refinement and local origin."""
+    h = hashlib.sha256()
+    if scene.has_mesh:
+        arrays = (scene.vertices, scene.faces)
+    else:
+        heights, cell, origin = scene.heightfield
+        arrays = (heights,)
+        h.update(repr((cell, origin)).encode())
+    for a in arrays:
+        h.update(str((a.dtype.str, a.shape)).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(repr(scene.features).encode())
+    h.update(str(getattr(scene, "crater_cells", "")).encode())
+    h.update(repr(tuple(scene.local_origin)).encode())
+    return h.hexdigest()
 
 
 def provenance(scene, device, options: Mapping[str, Any], **more: Any) -> dict[str, Any]:
