@@ -88,7 +88,15 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 
 
 def _umask() -> int:
-    """This process's umask (read by setting it and back: there is no getter)."""
+    """This process's umask: from /proc on Linux; elsewhere by setting it and back (there is
+    no getter, and the flip is seen by files other threads create meanwhile)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
     mask = os.umask(0o022)
     os.umask(mask)
     return mask

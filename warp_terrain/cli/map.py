@@ -16,13 +16,10 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from ..options import TableOptions
-from .common import fail, load_or_exit
-
-console = Console()
+from .common import console, fail, load_or_exit
 
 
 def map_command(
@@ -73,9 +70,9 @@ def map_command(
     OUT/map_summary.parquet (share of the area per class and per cause)."""
     from ..checks import atomic_path, check_output_dir
     from ..mobility import (
+        CAUSES,
         Vehicle,
         check_lattice,
-        map_grid,
         mobility_map,
         write_raster,
         write_summary,
@@ -112,7 +109,6 @@ def map_command(
     sc = load_or_exit(scene)
     load_s = time.perf_counter() - t0
     try:
-        map_grid(sc, cell, headings, region)  # the region checked before any work
         t1 = time.perf_counter()
         maps = mobility_map(sc, vehicles, cell=cell, headings=headings, region=region,
                             device=device, samples=samples, tol=tol, hull_check=hull_check,
@@ -149,12 +145,13 @@ def map_command(
     for m in maps:
         t.add_column(m.vehicle.label, justify="right")
     t.add_row("cells x headings", *[f"{g.nz:,} x {g.nx:,} x {g.headings}"] * n)
+    shares = [m.class_shares() for m in maps]
     for cls, label in (("GO", "GO"), ("PARTIAL", "partly GO"), ("NO_GO", "NO-GO")):
-        t.add_row(f"{label} \\[% of area]", *[f"{m.class_shares()[cls]:.2%}" for m in maps])
-    for cause in ("BELLY_STRIKE", "TOO_STEEP", "NO_GROUND"):
+        t.add_row(f"{label} \\[% of area]", *[f"{s[cls]:.2%}" for s in shares])
+    for cause in CAUSES:
         t.add_row(
-            f"  cause {cause.lower().replace('_', ' ')} \\[%]",
-            *[f"{(m.cause == _status(cause)).mean():.2%}" for m in maps],
+            f"  cause {cause.name.lower().replace('_', ' ')} \\[%]",
+            *[f"{(m.cause == cause).mean():.2%}" for m in maps],
         )
     if start is not None:
         t.add_row("reachable from start \\[%]", *[f"{m.reachable.mean():.2%}" for m in maps])
@@ -166,9 +163,3 @@ def map_command(
         highlight=False,
         soft_wrap=True,
     )
-
-
-def _status(name: str) -> int:
-    from ..enums import Status
-
-    return int(Status[name])
