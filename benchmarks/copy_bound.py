@@ -1,14 +1,11 @@
 """The PCIe copy bound of the CUDA host path, measured in the same run (``evaluate`` and
 ``batch`` record it): pinned host<->device bandwidth and the bytes a vehicle crosses.
 
-Not a benchmark of its own (no ``defaults``/``run``): helpers of those two. Uses only Warp and
-the arrays of the call, so ``--baseline`` revisions get the same bound.
+Not a benchmark of its own (no ``defaults``/``run``): helpers of those two. Uses only Warp,
+``bench.timed`` and the arrays of the call, so ``--baseline`` revisions get the same bound.
 """
 
 from __future__ import annotations
-
-import statistics
-import time
 
 #: Bytes of the buffer the bandwidth is timed on (256 MiB: far past any launch latency).
 BANDWIDTH_BYTES = 256 << 20
@@ -20,19 +17,14 @@ def pinned_bandwidth(device, nbytes: int = BANDWIDTH_BYTES, repeats: int = BANDW
     pinned host buffer and a device buffer: the median of ``repeats``, each synchronised."""
     import warp as wp
 
+    from warp_terrain import bench
+
     host = wp.empty(nbytes, dtype=wp.uint8, device="cpu", pinned=True)
     dev = wp.empty(nbytes, dtype=wp.uint8, device=device)
     host.numpy()[:] = 1  # touch the pages
 
     def rate(dst, src) -> float:
-        times = []
-        for _ in range(repeats + 1):  # the first: warm-up
-            wp.synchronize_device(device)
-            start = time.perf_counter()
-            wp.copy(dst, src)
-            wp.synchronize_device(device)
-            times.append(time.perf_counter() - start)
-        return nbytes / statistics.median(times[1:])
+        return nbytes / bench.timed(lambda: wp.copy(dst, src), device, repeats)
 
     return rate(dev, host), rate(host, dev)
 

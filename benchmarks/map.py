@@ -45,6 +45,7 @@ def run(ctx) -> None:
     import warp as wp
 
     import warp_terrain as wt
+    from warp_terrain import bench
 
     p = ctx.params
     scene = wt.Scene.load(p["scene"])
@@ -61,18 +62,12 @@ def run(ctx) -> None:
             return wt.mobility_map(scene, tank, cell=p["cell"], headings=p["headings"],
                                    region=region, device=dev.alias, workers=w)  # fmt: skip
 
-        m = one()  # warm-up: kernel loads, BVH build
-        walls, device_s = [], []
-        for _ in range(p["repeats"]):
-            wp.synchronize_device(dev)
-            t0 = time.perf_counter()
-            m = one()
-            wp.synchronize_device(dev)
-            walls.append(time.perf_counter() - t0)
-            device_s.append(m.seconds["evaluate"])
+        maps = []  # every call's map: the first is bench.timed's warm-up (loads, BVH build)
+        wall = bench.timed(lambda maps=maps: maps.append(one()), dev, p["repeats"])
+        m = maps[-1]
+        dev_s = statistics.median(x.seconds["evaluate"] for x in maps[1:])
         n = m.grid.cells * m.grid.headings
         extra = dict(workers=w, cells=m.grid.cells, evaluations=n)
-        wall, dev_s = statistics.median(walls), statistics.median(device_s)
         ctx.record("mobility_map(), whole call", n / wall, "cell-headings/s", **extra)
         ctx.record("device work (fleet + tables + layers)", n / dev_s, "cell-headings/s", **extra)
         ctx.record("2 km x 2 km x 16 headings at 1 m at the device-work rate",

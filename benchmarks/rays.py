@@ -1,10 +1,11 @@
-"""``rays``: vertical rays/s against the scene's ``wp.Mesh``, per BVH constructor.
+"""``rays``: vertical rays/s, per ray backend and BVH constructor.
 
-``bench.bench_rays`` on ``rays`` uniform random points: ``ray_heights_device`` (Morton sort
-inside: what users call), the bare ``mesh_query_ray`` kernel on the same points in random order
-and pre-sorted (no sort cost: the bound). Median of ``repeats`` synchronised runs after a
-warm-up; the BVH build is in ``setup``, not here. Both ray backends in one run (``backend``:
-the heightfield lookup, #16, and the mesh's BVH per constructor).
+``bench.bench_rays`` on ``rays`` uniform random points: ``ray_heights_device`` as users call
+it (Morton sort inside where it pays, ``ordering.sort_pays``), the bare ray kernel (one ray a
+thread: ``mesh_query_ray`` or the heightfield lookup) on the same points in random order and
+pre-sorted (no sort cost: the bound). Median of ``repeats`` synchronised runs after a warm-up;
+the BVH build is in ``setup``, not here. Both ray backends in one run (``backend``: the
+heightfield lookup, #16, and the mesh's BVH per constructor).
 """
 
 from __future__ import annotations

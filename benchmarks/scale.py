@@ -53,6 +53,9 @@ def run(ctx) -> None:
     wt.ray_heights(scene, np.zeros((1, 2)), device=dev.alias)
     ctx.record("device tables (first ray call)", time.perf_counter() - start, "s")
     fleet = bench.random_fleet(scene, p["vehicles"])
+    # warm-ups: kernel loads (compiles), evaluators, allocations stay out of the one timed call
+    wt.evaluate(scene, bench.random_fleet(scene, 1000, seed=1), device=dev.alias)
+    wt.sweep(scene, wt.Routes.random(scene, 8, seed=1), steps=2, dt=0.2, seed=0, device=dev.alias)
     start = time.perf_counter()
     r = wt.evaluate(scene, fleet, device=dev.alias)
     wp.synchronize_device(dev)

@@ -1,7 +1,7 @@
 """The benchmark table, the common record format and the in-process runner.
 
 Every benchmark is a module of this package with ``defaults(ctx, quick) -> dict`` (its
-parameters and their defaults; ``quick`` gives the small size) and ``run(ctx) -> list[Record]``.
+parameters and their defaults; ``quick`` gives the small size) and ``run(ctx)`` (which records through ``ctx.record``).
 Timing always goes through :func:`warp_terrain.bench.timed` (warm-up, then the median of
 synchronised repeats); compile and build times are their own records, never inside a rate.
 

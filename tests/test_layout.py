@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import warp as wp
 from warp_terrain.kernels.evaluate import Outputs
 from warp_terrain.kernels.ground import TableOptions as KernelTableOptions
 
@@ -105,7 +104,6 @@ def test_schedule_is_a_constructor_argument():
     np.testing.assert_array_equal(
         queued.evaluate(fleet).heights, wt.evaluate(scene, fleet, device="cpu").heights
     )
-    assert wp.get_device("cpu").is_cpu
 
 
 def module_imports(path: Path) -> set[str]:

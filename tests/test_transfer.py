@@ -11,8 +11,8 @@ import warp as wp
 
 import warp_terrain as wt
 from warp_terrain import schedules, shards, transfer
-from warp_terrain.bench import random_fleet
-from warp_terrain.fleet import FLEET_FIELDS, Fleet
+from warp_terrain.bench import device_fleet, random_fleet
+from warp_terrain.fleet import Fleet
 from warp_terrain.result import OUTPUT_FIELDS, Result
 from warp_terrain.scene import Scene
 from warp_terrain.terrain import noise_heights
@@ -164,11 +164,7 @@ def _device_path(scene, fleet: dict, previous=None, device="cuda:0") -> Result:
     """``Evaluator.launch`` on device arrays of the fleet's float32 columns, all at once."""
     n = len(fleet["cx"])
     ev = wt.Evaluator(scene, device=device)
-    arrays = {
-        k: wp.array(np.broadcast_to(np.asarray(fleet[k], np.float32), (n,)).copy(), device=device)
-        for k in FLEET_FIELDS
-    }
-    arrays["max_pitch"] = arrays["max_roll"] = wp.array([np.inf], dtype=float, device=device)
+    arrays = device_fleet(fleet, device)
     prev = None if previous is None else wp.array(previous, dtype=wp.vec4, device=device)
     out = ev.launch(arrays, wt.DeviceResult.allocate(n, device), prev)
     return Result(**{k: getattr(out, k).numpy() for k in OUTPUT_FIELDS})
