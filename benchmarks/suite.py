@@ -64,6 +64,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "map",
         "mobility_map() over a region of proving_ground: cell-headings/s (#17)",
     ),
+    Benchmark(
+        "tune",
+        "tune",
+        "CUDA host pipeline: SLOTS x MIN_PIECES x MAX_PIECE swept on evaluate() (#21)",
+    ),
     Benchmark("batch", "batch", "one evaluate() larger than a launch (100 M vehicles on CUDA)"),
     Benchmark(
         "scale",

@@ -56,15 +56,19 @@ KERNEL_INPUTS = {
 def piece_bounds(
     n: int,
     chunk: int,
-    pieces: int = MIN_PIECES,
-    min_piece: int = MIN_PIECE,
-    max_piece: int = MAX_PIECE,
+    pieces: int | None = None,
+    min_piece: int | None = None,
+    max_piece: int | None = None,
 ) -> list[tuple[int, int]]:
     """``[start, stop)`` pieces covering ``range(n)``, all of one size but the last: at least
     ``pieces`` of them where each still holds ``min_piece`` vehicles, none longer than
-    ``chunk`` or ``max_piece``."""
+    ``chunk`` or ``max_piece`` (``None``: the module's ``MIN_PIECES``, ``MIN_PIECE``,
+    ``MAX_PIECE``, read at the call so a tuning run can set them)."""
     if n <= 0:
         return []
+    pieces = MIN_PIECES if pieces is None else pieces
+    min_piece = MIN_PIECE if min_piece is None else min_piece
+    max_piece = MAX_PIECE if max_piece is None else max_piece
     size = max(1, min(chunk, max_piece, max(min_piece, -(-n // pieces))))
     return [(a, min(a + size, n)) for a in range(0, n, size)]
 
@@ -136,10 +140,10 @@ class HostPipeline:
     """The slots of one evaluator for pieces of up to ``capacity`` vehicles (allocated once,
     reused by every later call that fits; a lock lets one call use them at a time)."""
 
-    def __init__(self, capacity: int, device, slots: int = SLOTS) -> None:
+    def __init__(self, capacity: int, device, slots: int | None = None) -> None:
         self.capacity = capacity
         self.device = device
-        self.slots = [Slot(capacity, device) for _ in range(slots)]
+        self.slots = [Slot(capacity, device) for _ in range(SLOTS if slots is None else slots)]
         self.lock = threading.Lock()
         wp.synchronize_device(device)  # the allocations, before the slots' streams use them
 
