@@ -173,3 +173,54 @@ def test_pictures_are_true_top_views_from_the_projects_rays(tmp_path, monkeypatc
     plot.scene_png(scene, tmp_path / "scene.png")
     for name in ("s.png", "scene.png"):
         assert 10_000 < (tmp_path / name).stat().st_size < 1_000_000
+
+
+# -- issue #23 item 5: Warp quiet in the API too; messages printed as they are -----------------
+
+API_SCRIPT = """
+import numpy as np
+import warp_terrain as wt
+scene = wt.Scene.load("flat_crater")
+fleet = dict(cx=[0.0, 3.0], cz=[0.0, 1.0], heading_deg=0.0, length=6.5, width=3.3, clearance=0.45)
+wt.evaluate(scene, fleet, device=None)
+wt.ray_heights(scene, np.zeros((2, 2)))
+"""
+
+
+def _python(script: str, **env: str) -> subprocess.CompletedProcess:
+    import os
+
+    environ = {k: v for k, v in os.environ.items() if k != "WARP_TERRAIN_VERBOSE"}
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300, env={**environ, **env})  # fmt: skip
+
+
+def test_the_api_prints_nothing_unless_asked():
+    quiet = _python(API_SCRIPT)
+    assert quiet.returncode == 0, quiet.stderr
+    assert quiet.stdout == "" and quiet.stderr == ""  # no banner, module loads, CUDA warning
+    loud = _python(API_SCRIPT, WARP_TERRAIN_VERBOSE="1")
+    assert loud.returncode == 0, loud.stderr
+    assert "Warp " in loud.stdout + loud.stderr and "Module " in loud.stdout + loud.stderr
+
+
+def test_a_log_level_set_before_import_is_kept():
+    script = "import warp as wp\nwp.config.log_level = wp.LOG_DEBUG\nimport warp_terrain\n"
+    done = _python(script + "print(wp.config.log_level == wp.LOG_DEBUG)")
+    assert done.stdout.strip() == "True", done.stderr
+
+
+def test_bracketed_text_is_printed_intact(tmp_path):
+    """rich markup would eat "[ms]", "[deg]" and any bracketed file name (issue #23)."""
+    res = runner.invoke(app, ["bench", "--device", "cpu", "--scene", "flat_crater", "--rays",
+                              "1000", "--vehicles", "1000", "--repeats", "1"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert "median [ms]" in res.output
+    res = runner.invoke(app, ["evaluate", "[red]scene[/red].toml", "--random", "3"])
+    assert res.exit_code == 2 and "[red]scene[/red].toml" in res.output, res.output
+    res = runner.invoke(app, ["scene", "show", "flat_crater"])
+    assert "bounds x [m]" in res.output and "\\[" not in res.output
+    fleet = tmp_path / "fleet.csv"
+    fleet.write_text("cx,cz,heading_deg,length,width,clearance,max_pitch\n0,0,0,6.5,3.3,0.45,20\n")
+    res = runner.invoke(app, ["evaluate", "flat_crater", str(fleet), "--device", "cpu"])
+    assert res.exit_code == 2 and "did you mean 'max_pitch_deg' [deg]?" in res.output, res.output

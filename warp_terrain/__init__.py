@@ -10,6 +10,8 @@ if not (_Path(__file__).parent / "kernels").is_dir():
     if (_root / "kernels" / "evaluate.py").is_file():
         __path__.append(str(_root))
 
+# first: Warp quiet unless WARP_TERRAIN_VERBOSE=1 (configured on import, warp_init.py)
+from . import warp_init as _warp_init  # noqa: F401, I001
 from .enums import Branch, Flags, Status
 from .evaluate import evaluate, evaluate_device
 from .evaluator import Evaluator

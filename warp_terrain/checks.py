@@ -14,6 +14,28 @@ import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def plain(value: Any) -> Any:
+    """``value`` with NumPy scalars and arrays as Python numbers and lists (inside tuples and
+    lists too), for messages: ``np.float32(nan)`` becomes ``nan``."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (tuple, list)):
+        return type(value)(plain(v) for v in value)
+    return value
+
+
+def shown(value: Any) -> str:
+    """How a message shows a value: its ``repr`` (strings quoted) with NumPy numbers plain
+    (:func:`plain`): ``1.5``, ``nan``, ``(0.0, inf)``, ``'abc'``."""
+    return repr(plain(value))
+
 
 #: Host bytes a random vehicle costs from drawing to the written table (fleet, result, table).
 BYTES_PER_VEHICLE = 256

@@ -20,6 +20,7 @@ import numpy as np
 import warp as wp
 
 from .fleet import FLEET_FIELDS, LIMIT_FIELDS, check_rule, numeric_field
+from .warp_init import init as init_warp
 
 #: Degrees to radians as the float32 both paths multiply by (``np.radians`` rounds alike).
 DEG_TO_RAD = np.float32(math.pi / 180.0)
@@ -40,7 +41,7 @@ def device_array(name: str, value: Any) -> wp.array:
     if isinstance(value, wp.array):
         return value
     if hasattr(value, "__dlpack__"):
-        wp.init()  # wp.from_dlpack needs the runtime (no-op once initialised)
+        init_warp()  # wp.from_dlpack needs the runtime (quiet; no-op once initialised)
         return wp.from_dlpack(value)
     raise TypeError(
         f"{name} must be a wp.array, a DLPack tensor (torch, JAX, NumPy) or a number, "

@@ -18,6 +18,7 @@ from .enums import FeatureKind
 from .features import Crater, Ridge
 from .heightfield import heightfield_struct, uses_heightfield
 from .scene import Scene
+from .warp_init import init as init_warp
 
 #: BVH constructor used when none is given, per device type. Measured on the H100 with the
 #: 2.2M-triangle proving_ground (benchmarks/RESULTS.md): cuBQL builds 5x faster than SAH and
@@ -56,7 +57,9 @@ class DeviceScene:
 
 
 def resolve_device(device: str | wp.context.Device | None) -> wp.context.Device:
-    """``None`` -> Warp's preferred device (CUDA if present, else CPU)."""
+    """``None`` -> Warp's preferred device (CUDA if present, else CPU). Initialises Warp
+    quietly on first use (:func:`warp_terrain.warp_init.init`)."""
+    init_warp()
     try:
         return wp.get_device(device)
     except (RuntimeError, ValueError) as e:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from .checks import shown
 from .device_arrays import DEG_TO_RAD
 from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import FLEET_FIELDS, LIMIT_FIELDS, Fleet
@@ -87,7 +88,9 @@ class Evaluator:
         if schedule is None:
             schedule = default_schedule(self.device, self.options.multipass)
         elif not isinstance(schedule, Schedule):
-            raise TypeError(f"schedule must be a warp_terrain.schedules.Schedule, got {schedule!r}")
+            raise TypeError(
+                f"schedule must be a warp_terrain.schedules.Schedule, got {shown(schedule)}"
+            )
         elif self.options.multipass not in (None, schedule.multipass):
             raise ValueError(f"multipass={self.options.multipass} contradicts schedule={schedule}")
         self.schedule = schedule

@@ -11,19 +11,21 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+from .checks import shown
+
 
 def _check_finite(obj: object, name: str, value: float | None) -> None:
     if value is None:
         return
     if not isinstance(value, (int, float, np.floating, np.integer)) or isinstance(value, bool):
-        raise TypeError(f"{type(obj).__name__}.{name} must be a number, got {value!r}")
+        raise TypeError(f"{type(obj).__name__}.{name} must be a number, got {shown(value)}")
     if not math.isfinite(float(value)):
-        raise ValueError(f"{type(obj).__name__}.{name} must be finite, got {value!r}")
+        raise ValueError(f"{type(obj).__name__}.{name} must be finite, got {shown(value)}")
 
 
 def _check_positive(obj: object, name: str, value: float) -> None:
     if value <= 0:
-        raise ValueError(f"{type(obj).__name__}.{name} must be > 0 m, got {value!r}")
+        raise ValueError(f"{type(obj).__name__}.{name} must be > 0 m, got {shown(value)}")
 
 
 @dataclass(frozen=True)
@@ -60,7 +62,7 @@ class Ridge:
             _check_positive(self, name, getattr(self, name))
         for name in ("top_length", "top_width"):
             if getattr(self, name) < 0:
-                raise ValueError(f"Ridge.{name} must be >= 0 m, got {getattr(self, name)!r}")
+                raise ValueError(f"Ridge.{name} must be >= 0 m, got {shown(getattr(self, name))}")
 
     def to_dict(self) -> dict:
         return {"kind": "ridge", **asdict(self)}
@@ -139,7 +141,7 @@ class Crater:
         _check_positive(self, "depth", self.depth)
         for name in ("rim_height", "rim_width"):
             if getattr(self, name) < 0:
-                raise ValueError(f"Crater.{name} must be >= 0 m, got {getattr(self, name)!r}")
+                raise ValueError(f"Crater.{name} must be >= 0 m, got {shown(getattr(self, name))}")
         if self.rim_height > 0 and self.rim_width <= 0:
             raise ValueError("Crater.rim_width must be > 0 m when rim_height > 0")
 
@@ -172,7 +174,7 @@ def feature_from_dict(d: dict) -> Feature:
     kind = d.pop("kind", None)
     cls = {"ridge": Ridge, "crater": Crater}.get(kind)
     if cls is None:
-        raise ValueError(f"feature kind must be 'ridge' or 'crater', got {kind!r}")
+        raise ValueError(f"feature kind must be 'ridge' or 'crater', got {shown(kind)}")
     names = {f.name for f in fields(cls)}
     unknown = set(d) - names
     if unknown:

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .checks import shown
 from .shards import part_bounds, worker_pool
 
 #: The vehicle fields every fleet has (the kernels' ``FleetArrays``, limits aside).
@@ -203,7 +204,7 @@ def read_fleet_table(path: str | os.PathLike):
         raise FileNotFoundError(f"fleet file {str(path)!r} does not exist or is not a file")
     suffix = path.suffix.lower()
     if suffix not in (".csv", ".parquet", ".pq"):
-        raise ValueError(f"fleet file must be .csv or .parquet, got {path.name!r}")
+        raise ValueError(f"fleet file must be .csv or .parquet, got {shown(path.name)}")
     try:
         if suffix != ".csv":
             return pd.read_parquet(path)
@@ -339,5 +340,5 @@ def check_field(name: str, a: np.ndarray, ok: np.ndarray, what: str, owner: str 
         item = "vehicle" if owner == "fleet" else owner
         raise ValueError(
             f"{owner} field {name!r} {what}: {len(bad)} bad value(s), first {item} "
-            f"{int(bad[0])} = {a[bad[0]]!r}"
+            f"{int(bad[0])} = {shown(a[bad[0]])}"
         )

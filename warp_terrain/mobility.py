@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from .checks import shown
 from .enums import Status
 from .progress import progress_reporter
 from .scene import Scene
@@ -109,7 +110,7 @@ class Vehicle:
             if v is not None and not math.isfinite(float(v)):
                 raise ValueError(f"vehicle {self.label}: {k} must be finite or None (off)")
         if self.name is not None and not isinstance(self.name, str):
-            raise TypeError(f"vehicle name must be a string, got {self.name!r}")
+            raise TypeError(f"vehicle name must be a string, got {shown(self.name)}")
 
     @property
     def label(self) -> str:
@@ -439,12 +440,14 @@ def map_grid(
             x0, z0, x1, z1 = (float(v) for v in region)
         except (TypeError, ValueError):
             raise TypeError(
-                f"region must be four numbers (x0, z0, x1, z1) [m], got {region!r}"
+                f"region must be four numbers (x0, z0, x1, z1) [m], got {shown(region)}"
             ) from None
         if not all(math.isfinite(v) for v in (x0, z0, x1, z1)):
-            raise ValueError(f"region must be finite, got {region!r}")
+            raise ValueError(f"region must be finite, got {shown(region)}")
         if not (x1 > x0 and z1 > z0):
-            raise ValueError(f"region (x0, z0, x1, z1) needs x1 > x0 and z1 > z0, got {region!r}")
+            raise ValueError(
+                f"region (x0, z0, x1, z1) needs x1 > x0 and z1 > z0, got {shown(region)}"
+            )
         slack = 1e-6 * max(1.0, abs(sx0), abs(sx1), abs(sz0), abs(sz1))
         if x0 < sx0 - slack or z0 < sz0 - slack or x1 > sx1 + slack or z1 > sz1 + slack:
             raise ValueError(
@@ -472,10 +475,10 @@ def check_lattice(cell: Any, headings: Any) -> tuple[float, int]:
     from .options import int_option
 
     if isinstance(cell, (bool, np.bool_)) or not isinstance(cell, (int, float, np.number)):
-        raise TypeError(f"cell must be a number of metres, got {cell!r}")
+        raise TypeError(f"cell must be a number of metres, got {shown(cell)}")
     cell = float(cell)
     if not (math.isfinite(cell) and cell > 0):
-        raise ValueError(f"cell must be a finite number > 0 m, got {cell!r}")
+        raise ValueError(f"cell must be a finite number > 0 m, got {shown(cell)}")
     if isinstance(headings, (int, np.integer)) and not isinstance(headings, bool):
         if headings > MAX_HEADINGS:
             raise ValueError(

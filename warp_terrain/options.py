@@ -33,6 +33,8 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from .checks import shown
+
 #: K, obstruction samples per corner pair (4 K rays a special vehicle).
 MAX_SAMPLES = 4096
 #: Side of the SPEC §9 hull lattice (hull_grid² rays a vehicle).
@@ -65,7 +67,7 @@ def int_option(name: str, value: Any, minimum: int = 0, maximum: int | None = No
     """``value`` as an int in [minimum, maximum]: TypeError if it is not an integer (a bool is
     not), ValueError naming the bound if it is outside."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an integer, got {value!r}")
+        raise TypeError(f"{name} must be an integer, got {shown(value)}")
     value = int(value)
     if value < minimum or (maximum is not None and value > maximum):
         bound = f"[{minimum:,}, {maximum:,}]" if maximum is not None else f">= {minimum:,}"
@@ -79,7 +81,7 @@ def bool_option(name: str, value: Any, none_ok: bool = False) -> bool | None:
         return None
     if not isinstance(value, (bool, np.bool_)):
         raise TypeError(
-            f"{name} must be True or False{' or None' if none_ok else ''}, got {value!r}"
+            f"{name} must be True or False{' or None' if none_ok else ''}, got {shown(value)}"
         )
     return bool(value)
 
@@ -116,7 +118,7 @@ def check_chunk_size(chunk_size: Any) -> int | None:
 def seed_value(seed: Any) -> int:
     """A sweep seed (any int, not a bool) taken mod 2**32."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"seed must be an integer, got {seed!r}")
+        raise TypeError(f"seed must be an integer, got {shown(seed)}")
     return int(seed) % 2**32
 
 
@@ -168,9 +170,9 @@ class TableOptions:
     def __post_init__(self) -> None:
         _set(self, "samples", int_option("samples", self.samples, 1, MAX_SAMPLES))
         if not _is_number(self.tol):
-            raise TypeError(f"tol must be a number of metres, got {self.tol!r}")
+            raise TypeError(f"tol must be a number of metres, got {shown(self.tol)}")
         if not (math.isfinite(self.tol) and self.tol >= 0):
-            raise ValueError(f"tol must be a finite number >= 0 m, got {self.tol!r}")
+            raise ValueError(f"tol must be a finite number >= 0 m, got {shown(self.tol)}")
         _set(self, "tol", float(self.tol))
         _set(self, "hull_check", bool_option("hull_check", self.hull_check))
         _set(self, "hull_grid", int_option("hull_grid", self.hull_grid, 1, MAX_HULL_GRID))
@@ -231,7 +233,7 @@ class EvaluateOptions(TableOptions):
             from .device_scene import BVH_CONSTRUCTORS
 
             if self.bvh not in BVH_CONSTRUCTORS:
-                raise ValueError(f"bvh must be one of {BVH_CONSTRUCTORS}, got {self.bvh!r}")
+                raise ValueError(f"bvh must be one of {BVH_CONSTRUCTORS}, got {shown(self.bvh)}")
 
     def key(self) -> tuple:
         """What an :class:`~warp_terrain.Evaluator` is made of (its cache key, with the device)."""
@@ -267,9 +269,9 @@ class SweepOptions(TableOptions):
         steps = int_option("steps", self.steps, 0, MAX_STEPS)
         _set(self, "steps", steps)
         if not _is_number(self.dt):
-            raise TypeError(f"dt must be a number of seconds, got {self.dt!r}")
+            raise TypeError(f"dt must be a number of seconds, got {shown(self.dt)}")
         if not (math.isfinite(self.dt) and self.dt > 0):
-            raise ValueError(f"dt must be a finite number > 0 s, got {self.dt!r}")
+            raise ValueError(f"dt must be a finite number > 0 s, got {shown(self.dt)}")
         _set(self, "dt", float(self.dt))
         seed_value(self.seed)
         _set(self, "seed", int(self.seed))

@@ -25,6 +25,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .checks import shown
 from .features import Crater, Ridge
 
 
@@ -40,9 +41,9 @@ def sample_heights(
     from .rays import ray_heights
 
     if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)):
-        raise TypeError(f"resolution must be an integer, got {resolution!r}")
+        raise TypeError(f"resolution must be an integer, got {shown(resolution)}")
     if resolution < 2:
-        raise ValueError(f"resolution must be >= 2, got {resolution!r}")
+        raise ValueError(f"resolution must be >= 2, got {shown(resolution)}")
     (x0, z0), (x1, z1) = bounds if bounds is not None else scene.bounds
     step = max(x1 - x0, z1 - z0) / resolution
     nx, nz = max(2, round((x1 - x0) / step)), max(2, round((z1 - z0) / step))

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from . import terrain
+from .checks import shown
 from .features import Crater, Feature, Ridge
 
 #: Largest float32 rounding error [m] of a local vertex coordinate before a Scene warns.
@@ -284,9 +285,9 @@ class Scene:
         cell = terrain.check_positive("cell", cell)
         origin = terrain.check_pair("origin", origin)
         if isinstance(crater_cells, bool) or not isinstance(crater_cells, (int, np.integer)):
-            raise TypeError(f"crater_cells must be an integer, got {crater_cells!r}")
+            raise TypeError(f"crater_cells must be an integer, got {shown(crater_cells)}")
         if crater_cells < 1:
-            raise ValueError(f"crater_cells must be >= 1, got {crater_cells!r}")
+            raise ValueError(f"crater_cells must be >= 1, got {shown(crater_cells)}")
         feats = _as_features(features)
         size, _ = terrain.heightfield_size(h.shape, cell, origin, feats, crater_cells, cap=False)
         if size <= terrain.MAX_VERTICES:
@@ -477,7 +478,7 @@ def resolve_origin(spec: OriginSpec, world: np.ndarray) -> tuple[float, float, f
     vertices (see :class:`Scene`)."""
     if isinstance(spec, str):
         if spec != "auto":
-            raise ValueError(f'local_origin must be "auto" or (x0, y0, z0) [m], got {spec!r}')
+            raise ValueError(f'local_origin must be "auto" or (x0, y0, z0) [m], got {shown(spec)}')
         lo, hi = world.min(axis=0), world.max(axis=0)
         out = []
         for a, b in zip(lo.tolist(), hi.tolist(), strict=True):
@@ -489,11 +490,13 @@ def resolve_origin(spec: OriginSpec, world: np.ndarray) -> tuple[float, float, f
     try:
         vals = [float(c) for c in spec]
     except (TypeError, ValueError):
-        raise TypeError(f'local_origin must be "auto" or (x0, y0, z0) [m], got {spec!r}') from None
+        raise TypeError(
+            f'local_origin must be "auto" or (x0, y0, z0) [m], got {shown(spec)}'
+        ) from None
     if len(vals) != 3 or any(isinstance(c, bool) for c in spec):
-        raise TypeError(f'local_origin must be "auto" or (x0, y0, z0) [m], got {spec!r}')
+        raise TypeError(f'local_origin must be "auto" or (x0, y0, z0) [m], got {shown(spec)}')
     if not all(math.isfinite(c) for c in vals):
-        raise ValueError(f"local_origin must be finite, got {spec!r}")
+        raise ValueError(f"local_origin must be finite, got {shown(spec)}")
     return vals[0], vals[1], vals[2]
 
 

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from . import terrain
+from .checks import shown
 from .features import Crater, Ridge, feature_from_dict
 
 if sys.version_info >= (3, 11):
@@ -78,22 +79,22 @@ def resolve(path_or_name: str | os.PathLike) -> Path:
 
 def _num(where: str, v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise TypeError(f"{where} must be a number, got {v!r}")
+        raise TypeError(f"{where} must be a number, got {shown(v)}")
     if not math.isfinite(float(v)):
-        raise ValueError(f"{where} must be finite, got {v!r}")
+        raise ValueError(f"{where} must be finite, got {shown(v)}")
     return float(v)
 
 
 def _positive(where: str, v: Any) -> float:
     x = _num(where, v)
     if x <= 0:
-        raise ValueError(f"{where} must be > 0, got {v!r}")
+        raise ValueError(f"{where} must be > 0, got {shown(v)}")
     return x
 
 
 def _pair(where: str, v: Any, positive: bool = False) -> tuple[float, float]:
     if not isinstance(v, list) or len(v) != 2:
-        raise TypeError(f"{where} must be a list of two numbers [x, z], got {v!r}")
+        raise TypeError(f"{where} must be a list of two numbers [x, z], got {shown(v)}")
     f = _positive if positive else _num
     return f(f"{where}[0]", v[0]), f(f"{where}[1]", v[1])
 
@@ -106,9 +107,9 @@ def _str(where: str, v: Any) -> str:
 
 def _int(where: str, v: Any, lo: int = 0) -> int:
     if isinstance(v, bool) or not isinstance(v, int):
-        raise TypeError(f"{where} must be an integer, got {v!r}")
+        raise TypeError(f"{where} must be an integer, got {shown(v)}")
     if v < lo:
-        raise ValueError(f"{where} must be >= {lo}, got {v!r}")
+        raise ValueError(f"{where} must be >= {lo}, got {shown(v)}")
     return v
 
 
@@ -423,7 +424,7 @@ def scene_from_dict(doc: dict, base_dir: Path | str = ".", default_name: str = "
             heights = terrain.flat_heights(nz, nx, height)
         else:
             if _num("terrain.amplitude", t["amplitude"]) < 0:
-                raise ValueError(f"terrain.amplitude must be >= 0, got {t['amplitude']!r}")
+                raise ValueError(f"terrain.amplitude must be >= 0, got {shown(t['amplitude'])}")
             heights = terrain.noise_heights(
                 nz,
                 nx,
@@ -477,7 +478,7 @@ def _origin(where: str, v: Any) -> Any:
         return v
     if not isinstance(v, list) or len(v) != 3:
         raise TypeError(
-            f'{where} must be "auto" or a list of three numbers [x0, y0, z0], got {v!r}'
+            f'{where} must be "auto" or a list of three numbers [x0, y0, z0], got {shown(v)}'
         )
     return [_num(f"{where}[{i}]", c) for i, c in enumerate(v)]
 

@@ -20,6 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .checks import shown
 from .features import Crater, Ridge
 
 #: Default fine cells per crater radius in the refined patches (fine cell <= Rc / 16).
@@ -95,25 +96,25 @@ def valid_cells(heights: np.ndarray) -> np.ndarray:
 def check_positive(name: str, value: object) -> float:
     """A finite number > 0 (not bool), else TypeError/ValueError naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a number, got {value!r}")
+        raise TypeError(f"{name} must be a number, got {shown(value)}")
     v = float(value)
     if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+        raise ValueError(f"{name} must be finite, got {shown(value)}")
     if v <= 0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
+        raise ValueError(f"{name} must be > 0, got {shown(value)}")
     return v
 
 
 def check_pair(name: str, value: object) -> tuple[float, float]:
     """A pair of finite numbers ``(x, z)``."""
     if not isinstance(value, (tuple, list, np.ndarray)) or len(value) != 2:
-        raise TypeError(f"{name} must be a pair [x, z] of numbers, got {value!r}")
+        raise TypeError(f"{name} must be a pair [x, z] of numbers, got {shown(value)}")
     out = []
     for v in value:
         if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-            raise TypeError(f"{name} must be a pair [x, z] of numbers, got {value!r}")
+            raise TypeError(f"{name} must be a pair [x, z] of numbers, got {shown(value)}")
         if not math.isfinite(float(v)):
-            raise ValueError(f"{name} must be finite, got {value!r}")
+            raise ValueError(f"{name} must be finite, got {shown(value)}")
         out.append(float(v))
     return out[0], out[1]
 

@@ -4,40 +4,46 @@ from __future__ import annotations
 
 import typer
 from rich.console import Console
+from rich.text import Text
 
-console = Console()
+#: The one console every command prints with. ``markup=False``: messages, table cells and
+#: titles are printed as they are, so units such as "[ms]" and "[deg]" and file names with
+#: brackets survive (rich would read them as markup tags and drop them).
+console = Console(markup=False)
+
+#: The command line's exit codes: README.md's table (tests/test_cli_exit_codes.py holds the
+#: two to each other). Usage errors typer finds (an unknown option, a missing argument) are
+#: bad input too.
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_CODES = {
+    EXIT_OK: "success",
+    EXIT_FAILURE: "a failure while working: an I/O error writing results (full disk, a file "
+    "gone), out of memory (host or device)",
+    EXIT_BAD_INPUT: "bad input, found before any work: an option, a scene, fleet or DEM file "
+    "(missing, unreadable, bad content), an output path that is not writable",
+}
 
 
 def quiet_warp(verbose: bool = False) -> None:
-    """Initialise Warp; unless ``verbose``, without its banner, module-load lines or the CUDA
-    driver warning of machines without a GPU (a C-level write to stderr, silenced here)."""
-    import os
-    import sys
+    """Initialise Warp (:func:`warp_terrain.warp_init.init`); unless ``verbose`` (or
+    ``WARP_TERRAIN_VERBOSE=1``), without its banner, module-load lines or the CUDA driver
+    warning of machines without a GPU."""
+    from .. import warp_init
 
-    import warp as wp
-
-    wp.config.log_level = wp.LOG_INFO if verbose else wp.LOG_WARNING
-    if verbose:
-        wp.init()
-        return
-    sys.stderr.flush()
-    saved = os.dup(2)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 2)
-            try:
-                wp.init()
-            finally:
-                os.dup2(saved, 2)
-    finally:
-        os.close(saved)
+    warp_init.init(verbose or None)
 
 
-def fail(message: object, code: int = 2) -> None:
-    """Print a one-line error and exit: code 2 for bad input, 1 for a failure while working
-    (an I/O error, a full disk, out of memory)."""
-    console.print(f"[red]error:[/red] {message}", highlight=False, soft_wrap=True)
+def fail(message: object, code: int = EXIT_BAD_INPUT) -> None:
+    """Print a one-line error and exit with ``code`` (:data:`EXIT_CODES`): bad input by
+    default, :data:`EXIT_FAILURE` for a failure while working (an I/O error, a full disk, out
+    of memory)."""
+    console.print(Text("error:", style="red"), str(message), highlight=False, soft_wrap=True)
     raise typer.Exit(code)
+
+
+def warn(message: object) -> None:
+    """Print a one-line warning (the command goes on)."""
+    console.print(Text("warning:", style="yellow"), str(message), highlight=False, soft_wrap=True)
 
 
 #: How loaded scenes answer rays (``warp-terrain --rays``; ``Scene.with_ray_backend``).
@@ -56,4 +62,4 @@ def load_or_exit(name_or_path: str):
     except (OSError, ValueError, TypeError) as e:
         fail(e)
     except MemoryError as e:
-        fail(f"out of memory building scene {name_or_path!r}: {e}", code=1)
+        fail(f"out of memory building scene {name_or_path!r}: {e}", code=EXIT_FAILURE)

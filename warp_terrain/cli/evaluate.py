@@ -9,7 +9,8 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from .common import console, load_or_exit
+from ..checks import shown
+from .common import EXIT_FAILURE, console, load_or_exit
 from .common import fail as _fail
 
 
@@ -46,7 +47,7 @@ def evaluate_command(
     if (fleet is None) == (random is None):
         _fail("give either a FLEET file or --random N (not both)")
     if output.suffix.lower() not in (".parquet", ".csv"):
-        _fail(f"--output must end in .parquet or .csv, got {output.name!r}")
+        _fail(f"--output must end in .parquet or .csv, got {shown(output.name)}")
     try:
         if random is not None:
             int_option("--random", random, 1, MAX_VEHICLES)
@@ -75,7 +76,7 @@ def evaluate_command(
     except (ValueError, TypeError, OSError) as e:
         _fail(str(e))
     except MemoryError as e:
-        _fail(f"out of memory: {e}", code=1)
+        _fail(f"out of memory: {e}", code=EXIT_FAILURE)
     try:
         with atomic_path(output) as tmp:
             if output.suffix.lower() == ".csv":
@@ -83,7 +84,7 @@ def evaluate_command(
             else:
                 result.to_parquet(tmp, fl, seed=seed if random is not None else None)
     except OSError as e:
-        _fail(f"cannot write --output {output}: {e}", code=1)
+        _fail(f"cannot write --output {output}: {e}", code=EXIT_FAILURE)
     counts = result.counts()
     t = Table(
         title=f"{len(result):,} vehicles on {sc.name} in {seconds:.2f} s (first call "

@@ -19,7 +19,7 @@ import typer
 from rich.table import Table
 
 from ..options import TableOptions
-from .common import console, fail, load_or_exit
+from .common import EXIT_FAILURE, console, fail, load_or_exit
 
 
 def map_command(
@@ -120,7 +120,7 @@ def map_command(
     except (ValueError, TypeError) as e:
         fail(str(e))
     except (OSError, MemoryError) as e:
-        fail(str(e), code=1)
+        fail(str(e), code=EXIT_FAILURE)
     written = []
     t2 = time.perf_counter()
     try:
@@ -135,7 +135,7 @@ def map_command(
                 written.append(str(out / f"{stem}.png"))
         written.append(write_summary(maps, out / "map_summary.parquet"))
     except OSError as e:
-        fail(f"cannot write to --out {out}: {e}", code=1)
+        fail(f"cannot write to --out {out}: {e}", code=EXIT_FAILURE)
     files_s = time.perf_counter() - t2
 
     g = maps[0].grid
@@ -147,14 +147,14 @@ def map_command(
     t.add_row("cells x headings", *[f"{g.nz:,} x {g.nx:,} x {g.headings}"] * n)
     shares = [m.class_shares() for m in maps]
     for cls, label in (("GO", "GO"), ("PARTIAL", "partly GO"), ("NO_GO", "NO-GO")):
-        t.add_row(f"{label} \\[% of area]", *[f"{s[cls]:.2%}" for s in shares])
+        t.add_row(f"{label} [% of area]", *[f"{s[cls]:.2%}" for s in shares])
     for cause in CAUSES:
         t.add_row(
-            f"  cause {cause.name.lower().replace('_', ' ')} \\[%]",
+            f"  cause {cause.name.lower().replace('_', ' ')} [%]",
             *[f"{(m.cause == cause).mean():.2%}" for m in maps],
         )
     if start is not None:
-        t.add_row("reachable from start \\[%]", *[f"{m.reachable.mean():.2%}" for m in maps])
+        t.add_row("reachable from start [%]", *[f"{m.reachable.mean():.2%}" for m in maps])
     t.add_row("evaluations/s", *[f"{evaluations / m.seconds['evaluate']:,.0f}" for m in maps])
     console.print(t)
     console.print(

@@ -16,7 +16,7 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
-from .common import console, fail, load_or_exit
+from .common import EXIT_FAILURE, console, fail, load_or_exit
 
 scene_app = typer.Typer(
     help="Scenes: list the bundled ones, show or export one.",
@@ -42,11 +42,11 @@ def summary_tables(
         t.add_row("triangles", f"{len(scene.faces):,}")
     else:
         t.add_row("mesh", scene.size_text)
-    t.add_row("bounds x \\[m]", f"[{x0:g}, {x1:g}]")
-    t.add_row("bounds z \\[m]", f"[{z0:g}, {z1:g}]")
+    t.add_row("bounds x [m]", f"[{x0:g}, {x1:g}]")
+    t.add_row("bounds z [m]", f"[{z0:g}, {z1:g}]")
     y0 = scene.local_origin[1]
-    t.add_row("height y \\[m]", f"[{scene.y_range[0] + y0:g}, {scene.y_range[1] + y0:g}]")
-    t.add_row("ray top \\[m]", f"{scene.top:g}")
+    t.add_row("height y [m]", f"[{scene.y_range[0] + y0:g}, {scene.y_range[1] + y0:g}]")
+    t.add_row("ray top [m]", f"{scene.top:g}")
     if scene.terrain is not None:
         t.add_row("terrain", str(scene.terrain.get("kind")))
     t.add_row("rays", scene.rays)
@@ -55,7 +55,7 @@ def summary_tables(
         "features", f"{len(scene.features)} ({n_r} ridges, {len(scene.features) - n_r} craters)"
     )
     if build_s is not None:
-        t.add_row("build \\[s]", f"{build_s:.2f}")
+        t.add_row("build [s]", f"{build_s:.2f}")
     ft = Table(title="features (governing order)")
     for col in ("#", "kind", "cx", "cz", "size", "height / depth", "yaw / rim"):
         ft.add_column(col, justify="right" if col not in ("kind", "size") else "left")
@@ -106,6 +106,13 @@ def show(
     max_features: Annotated[int, typer.Option(help="rows of the feature table to print")] = 40,
 ) -> None:
     """Print a scene's summary (triangles, bounds, features); optionally draw it to a PNG."""
+    from ..checks import atomic_path, check_output_file
+
+    if png is not None:
+        try:  # before any work: a bad --png is bad input
+            check_output_file(png, "--png")
+        except OSError as e:
+            fail(e)
     t0 = time.perf_counter()
     scene = load_or_exit(name_or_path)
     build_s = time.perf_counter() - t0
@@ -114,15 +121,15 @@ def show(
     if scene.features:
         console.print(features)
     if png is not None:
-        from ..checks import atomic_path, check_output_file
         from ..plot import scene_png
 
         try:
-            check_output_file(png, "--png")
             with atomic_path(png) as tmp:
                 scene_png(scene, tmp, resolution=resolution)
-        except (OSError, ValueError) as e:
-            fail(e, code=1 if isinstance(e, OSError) else 2)
+        except ValueError as e:
+            fail(e)
+        except OSError as e:
+            fail(f"cannot write --png {png}: {e}", code=EXIT_FAILURE)
         console.print(f"wrote {png}")
 
 
@@ -146,5 +153,5 @@ def export(
     except ValueError as e:
         fail(e)
     except OSError as e:
-        fail(e, code=1)
+        fail(e, code=EXIT_FAILURE)
     console.print(f"wrote {out} ({scene.size_text})")

@@ -17,7 +17,8 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
-from .common import console, fail, load_or_exit
+from ..checks import shown
+from .common import EXIT_FAILURE, console, fail, load_or_exit, warn
 
 #: Blocked steps by cause: table label -> ``SweepResult.summary()`` key.
 CAUSE_LABELS = {
@@ -101,11 +102,11 @@ def sweep_command(
     from ..sweep import Routes, sweep
 
     def show_warning(message, category, *args, **kwargs) -> None:
-        console.print(f"[yellow]warning:[/yellow] {message}", highlight=False, soft_wrap=True)
+        warn(message)
 
     # every option checked (the same checks as the API's) before the scene is built
     if engine not in ("local", "ray"):
-        fail(f"--engine must be local or ray, got {engine!r}")
+        fail(f"--engine must be local or ray, got {shown(engine)}")
     if engine == "local" and (address is not None or resume):
         fail("--address and --resume need --engine ray")
     try:
@@ -161,7 +162,7 @@ def sweep_command(
     except (ValueError, TypeError, ImportError, ConnectionError) as e:
         fail(str(e))
     except (OSError, MemoryError) as e:  # a full disk while checkpointing, ...
-        fail(str(e), code=1)
+        fail(str(e), code=EXIT_FAILURE)
     parquet = out / "sweep.parquet"
     try:
         with atomic_path(parquet) as tmp:
@@ -174,7 +175,7 @@ def sweep_command(
                 sweep_png(sc, result, tmp)
         plot_s = time.perf_counter() - t2
     except OSError as e:
-        fail(f"cannot write to --out {out}: {e}", code=1)
+        fail(f"cannot write to --out {out}: {e}", code=EXIT_FAILURE)
 
     s = result.summary()
     t = Table(title=f"sweep on {sc.name} ({result.device})", show_header=False)
@@ -188,19 +189,19 @@ def sweep_command(
             f"{x['chunks_run']:,} / {x['chunks_loaded']:,} of {x['chunk_routes']:,} routes",
         )
     t.add_row("route-steps", f"{s['route_steps']:,}")
-    t.add_row("stepping \\[s]", f"{result.seconds:.2f}")
+    t.add_row("stepping [s]", f"{result.seconds:.2f}")
     t.add_row("route-steps/s", f"{s['route_steps_per_s']:,.0f}")
     t.add_row("blocked steps", f"{s['blocked_pct']:.2f} %")
     for label, key in CAUSE_LABELS.items():
         t.add_row(f"  {label}", f"{s[key]:.3g} %")
-    t.add_row("mean distance \\[m]", f"{s['mean_distance_m']:.1f}")
+    t.add_row("mean distance [m]", f"{s['mean_distance_m']:.1f}")
     for name in ("max_pitch", "max_roll"):
         t.add_row(
-            f"max |{name[4:]}| p50/p90/p99/max \\[deg]",
+            f"max |{name[4:]}| p50/p90/p99/max [deg]",
             " / ".join(f"{s[f'{name}_p{q}_deg']:.2f}" for q in (50, 90, 99, 100)),
         )
     t.add_row(
-        "time: load / sweep+compile / picture \\[s]",
+        "time: load / sweep+compile / picture [s]",
         f"{load_s:.1f} / {total_s:.1f} / {plot_s:.1f}",
     )
     console.print(t)

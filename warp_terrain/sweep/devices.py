@@ -10,6 +10,7 @@ import warp as wp
 from ..device_scene import resolve_device
 from ..options import SweepOptions, check_workers
 from ..progress import progress_reporter
+from ..warp_init import init as init_warp
 from .local import run_local
 from .result import SweepResult, merge_results
 from .routes import Routes
@@ -22,6 +23,7 @@ def device_list(device) -> list:
             raise ValueError("device list is empty")
         return [resolve_device(d) for d in device]
     if device == "cuda:all":
+        init_warp()
         cuda = [d for d in wp.get_devices() if d.is_cuda]
         if not cuda:
             raise ValueError('device "cuda:all": no CUDA device here')

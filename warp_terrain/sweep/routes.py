@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from ..checks import BYTES_PER_ROUTE, check_memory
+from ..checks import BYTES_PER_ROUTE, check_memory, shown
 from ..fleet import check_field, numeric_field
 from ..options import MAX_ROUTES, int_option, seed_value
 from ..scene import Scene
@@ -208,7 +208,7 @@ class Routes:
         n = int_option("n", n, 1, MAX_ROUTES)
         check_memory(f"{n:,} routes", n * BYTES_PER_ROUTE, "sweep fewer routes")
         if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 0):
-            raise ValueError(f"margin must be a finite number >= 0 m, got {margin!r}")
+            raise ValueError(f"margin must be a finite number >= 0 m, got {shown(margin)}")
         (x0, z0), (x1, z1) = scene.bounds
         if x1 - x0 <= 2 * margin or z1 - z0 <= 2 * margin:
             raise ValueError(
