@@ -70,7 +70,8 @@ def _arrays(fleet, device="cpu", dtype=wp.float32):
 def test_unknown_keys_name_the_allowed_ones(scene):
     fleet = _arrays(random_fleet(scene, 10))
     for key in ("max_pitch", "heading"):  # radians-era name, a typo
-        with pytest.raises(ValueError, match=rf"unknown field\(s\) \['{key}'\].*max_pitch_deg"):
+        with pytest.raises(ValueError, match=rf"unknown field\(s\) \['{key}'\]; did you mean "
+                                             rf"'{key}_deg'.*max_pitch_deg"):  # fmt: skip
             wt.evaluate_device(scene, dict(fleet, **{key: 0.3}))
 
 

@@ -92,7 +92,7 @@ def test_fuzz_fleets(scene, fleet):
     try:
         result = wt.evaluate(scene, fleet, device="cpu", workers=1)
     except EXPECTED as e:
-        assert str(e)  # a message, naming the problem
+        assert str(e) and "np." not in str(e), e  # a message naming the problem, plain numbers
         event("refused")
         return
     event("evaluated")
@@ -168,8 +168,9 @@ def test_fuzz_evaluate_options(scene, kw):
     )
     try:
         result = wt.evaluate(scene, fleet, device="cpu", chunk_size=chunk_size, **kw)
-    except EXPECTED:
+    except EXPECTED as e:
         assert not valid, kw
+        assert "np." not in str(e), e  # plain numbers (not np.float32(nan); issue #23)
         event("refused")
         return
     event("evaluated")
@@ -205,7 +206,8 @@ def test_fuzz_sweep_options(scene, kw):
     workers = kw["workers"]
     try:
         opts = SweepOptions(**kw)
-    except EXPECTED:
+    except EXPECTED as e:
+        assert "np." not in str(e), e
         event("refused")
         return
     assert 0 <= opts.steps <= 2**30 and 1 <= opts.chunk_steps <= 2**30

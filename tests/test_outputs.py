@@ -66,6 +66,15 @@ def test_misspelt_vehicle_fields_are_refused_not_carried():
     for name, near in (("max_pitch", "max_pitch_deg"), ("heading", "heading_deg"), ("CX", "cx")):
         with pytest.raises(ValueError, match=f"did you mean '{near}'"):
             wt.evaluate(scene, dict(fleet, **{name: 1.0}), device="cpu")
+    # the field replaced by a unit-less name (issue #23: 'heading' got "missing heading_deg")
+    for name, near in (("heading", "heading_deg"), ("pitch", "max_pitch_deg"),
+                       ("roll_deg", "max_roll_deg"), ("length_m", "length")):  # fmt: skip
+        renamed = {(name if k == near else k): v for k, v in dict(fleet, **{near: 5.0}).items()}
+        with pytest.raises(ValueError, match=rf"'{name}' is not a vehicle field; did you mean "
+                                             rf"'{near}' \[(m|deg)\]\?"):  # fmt: skip
+            wt.evaluate(scene, renamed, device="cpu")
+    table = pd.DataFrame(dict(fleet, label="a", id=np.arange(4), yaw_rate=0.0))
+    assert len(wt.evaluate(scene, table, device="cpu")) == 4  # names like no field: carried
     with pytest.raises(ValueError, match="'status' has the name of a result"):
         wt.evaluate(scene, dict(fleet, status=np.zeros(4)), device="cpu")
     with pytest.raises(ValueError, match="'id' must be 1-D of the fleet's length 4"):

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
-from .fleet import FLEET_FIELDS, LIMIT_FIELDS, check_rule, numeric_field
+from .fleet import FLEET_FIELDS, LIMIT_FIELDS, check_rule, numeric_field, vehicle_field_like
 from .warp_init import init as init_warp
 
 #: Degrees to radians as the float32 both paths multiply by (``np.radians`` rounds alike).
@@ -99,8 +99,10 @@ def device_fleet(fleet: Mapping[str, Any]) -> dict[str, wp.array]:
         raise TypeError(f"fleet must be a dict of device arrays, got {type(fleet).__name__}")
     unknown = [k for k in fleet if k not in DEVICE_FLEET_FIELDS]
     if unknown:
+        hints = {k: vehicle_field_like(k, DEVICE_FLEET_FIELDS) for k in unknown}
+        hint = "".join(f"; did you mean {v!r} for {k!r}?" for k, v in hints.items() if v)
         raise ValueError(
-            f"fleet has unknown field(s) {unknown}; allowed: {list(DEVICE_FLEET_FIELDS)} "
+            f"fleet has unknown field(s) {unknown}{hint} allowed: {list(DEVICE_FLEET_FIELDS)} "
             "(the limits are in degrees, inf = off)"
         )
     missing = [k for k in FLEET_FIELDS if k not in fleet]

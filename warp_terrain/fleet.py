@@ -156,20 +156,20 @@ class Fleet:
             raise TypeError(
                 f"fleet must be a Fleet, a dict of columns or a DataFrame, got {type(fleet).__name__}"
             )
+        extra = {k: v for k, v in fleet.items() if k not in UNITS}
+        for name in extra:  # a misspelt vehicle field would silently be ignored
+            near = vehicle_field_like(name)
+            if near:
+                raise ValueError(
+                    f"fleet column {name!r} is not a vehicle field; did you mean {near!r} "
+                    f"[{UNITS[near]}]? (other columns, such as ids or labels, are carried "
+                    f"through; vehicle fields: {list(UNITS)})"
+                )
         missing = [k for k in FLEET_FIELDS if k not in fleet]
         if missing:
             raise ValueError(
                 f"fleet is missing column(s) {missing}; required: {list(FLEET_FIELDS)}"
             )
-        extra = {k: v for k, v in fleet.items() if k not in UNITS}
-        for name in extra:  # a misspelt vehicle field would silently be ignored
-            near = difflib.get_close_matches(str(name).lower(), UNITS, n=1, cutoff=0.75)
-            if near:
-                raise ValueError(
-                    f"fleet column {name!r} is not a vehicle field; did you mean {near[0]!r} "
-                    f"[{UNITS[near[0]]}]? (other columns, such as ids or labels, are carried "
-                    f"through; vehicle fields: {list(UNITS)})"
-                )
         values = {k: fleet[k] for k in FLEET_FIELDS + LIMIT_FIELDS if k in fleet}
         built = cls.__new__(cls)
         built._set_fields(values, workers)
@@ -186,6 +186,26 @@ class Fleet:
         n = len(self)
         cols = {**self.extra, **{name: getattr(self, name) for name in UNITS}}
         return {k: np.broadcast_to(v, (n,)) for k, v in cols.items()}
+
+
+def _stem(name: str) -> str:
+    """A field name without its limit prefix and unit suffix: ``max_pitch_deg`` -> ``pitch``."""
+    name = name.lower().strip().replace(" ", "_").replace("-", "_")
+    for suffix in ("_deg", "_degrees", "_rad", "_radians", "_m"):
+        name = name.removesuffix(suffix)
+    return name.removeprefix("max_")
+
+
+def vehicle_field_like(name: Any, fields: Any = UNITS) -> str | None:
+    """The vehicle field (of ``fields``) a column name that is none looks like: a close
+    spelling (``heding_deg``), or the same name without its unit or limit prefix (``heading``,
+    ``pitch``, ``max_roll``, ``heading_rad``); ``None`` for names like nothing (``id``)."""
+    key = str(name).lower()
+    near = difflib.get_close_matches(key, list(fields), n=1, cutoff=0.75)
+    if near:
+        return near[0]
+    same = [f for f in fields if _stem(f) == _stem(key)]
+    return same[0] if same else None
 
 
 def read_fleet_table(path: str | os.PathLike):
