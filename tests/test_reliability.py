@@ -278,3 +278,63 @@ def test_scene_file_io_errors_are_one_line(tmp_path):
     assert res.exit_code == 2 and "Traceback" not in res.output, res.output
     res = runner.invoke(app, ["scene", "export", "flat_crater", "/proc/x/t.obj"])
     assert res.exit_code != 0 and "error" in res.output, res.output
+
+
+# -- issue #23 item 4: absurd values refused where they enter, not answered ------------------
+
+
+def test_heights_beyond_the_documented_limit_are_refused(tmp_path):
+    from warp_terrain.scene import MAX_LOCAL_COORDINATE, MAX_WORLD_COORDINATE
+
+    for h in (1e300, -2 * MAX_WORLD_COORDINATE):  # made y = inf with status OK before
+        with pytest.raises(ValueError, match=r"height y reaches .*MAX_WORLD_COORDINATE"):
+            wt.Scene.from_heightmap(np.full((5, 5), h), 1.0)
+    with pytest.raises(ValueError, match=r"x reaches 2e\+08 m"):
+        wt.Scene.from_heightmap(np.zeros((5, 5)), 1.0, origin=(2e8, 0.0))
+    with pytest.raises(ValueError, match="from the local origin .*MAX_LOCAL_COORDINATE"):
+        wt.Scene.from_heightmap(
+            np.zeros((5, 5)), 1.0, local_origin=(0, 2 * MAX_LOCAL_COORDINATE, 0)
+        )
+    # inside the limit: heights far from 0 are fine (the local origin takes them)
+    high = wt.Scene.from_heightmap(np.full((21, 21), 0.5 * MAX_WORLD_COORDINATE), 1.0)
+    fleet = dict(cx=[10.0], cz=[10.0], heading_deg=0.0, length=6.5, width=3.3, clearance=0.45)
+    res = wt.evaluate(high, fleet, device="cpu")
+    assert res.status[0] == wt.Status.OK and res.y[0] == np.float32(0.5 * MAX_WORLD_COORDINATE)
+    # through a file and the CLI: one line, exit code 2
+    np.save(tmp_path / "big.npy", np.full((5, 5), 1e300))
+    (tmp_path / "big.toml").write_text(
+        '[terrain]\nkind = "heightmap"\npath = "big.npy"\ncell = 1.0\n'
+    )
+    res = runner.invoke(app, ["scene", "show", str(tmp_path / "big.toml")])
+    assert res.exit_code == 2 and "height y reaches 1e+300 m" in res.output, res.output
+    assert res.output.count("\n") == 1 and res.output.startswith("error:")
+
+
+def test_previous_holds_poses_or_nan_rows(scene, fleet):
+    n = len(fleet["cx"])
+    first = wt.evaluate(scene, fleet, device="cpu")
+    none = np.full((n, 4), np.nan)  # no previous pose: what an illegal vehicle reports
+    np.testing.assert_array_equal(
+        wt.evaluate(scene, fleet, device="cpu", previous=none).heights, first.heights
+    )
+    for bad in (np.inf, -np.inf, 1e300):  # inf was returned as a pose before
+        prev = first.heights.astype(np.float64)
+        prev[3, 1] = bad
+        with pytest.raises(ValueError, match=r"previous heights of vehicle 3 are \[.*\] m"):
+            wt.evaluate(scene, fleet, device="cpu", previous=prev)
+    half = none.copy()
+    half[2, :2] = 0.0
+    with pytest.raises(ValueError, match=r"vehicle 2 are \[0.0, 0.0, nan, nan\] m"):
+        wt.evaluate(scene, fleet, device="cpu", previous=half)
+
+
+def test_field_messages_show_plain_numbers(scene, fleet):
+    for field, value, shown in (("length", np.nan, "= nan"), ("width", -1.0, "= -1.0")):
+        with pytest.raises(ValueError, match=f"first vehicle 0 {shown}$"):
+            wt.evaluate(scene, dict(fleet, **{field: np.float32(value)}), device="cpu")
+    with pytest.raises(ValueError, match="got nan$"):
+        wt.evaluate(scene, fleet, device="cpu", tol=np.float32(np.nan))
+    with pytest.raises(ValueError, match=r"got \(0.0, 0.0, nan, 1.0\)$"):
+        wt.mobility_map(
+            scene, wt.Vehicle(6.5, 3.3, 0.45), region=(0.0, 0.0, np.float32("nan"), 1.0)
+        )

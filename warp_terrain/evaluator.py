@@ -200,7 +200,7 @@ class Evaluator:
         n_workers = check_workers(workers)
         fleet = Fleet.from_any(fleet, workers=n_workers)
         n = len(fleet)
-        prev = previous_heights(previous, n)
+        prev = previous_heights(previous, n, self.scene.local_origin[1])
         if prev is not None:  # world -> local heights (#15)
             prev = self.scene.height_to_local(prev)
         result = Result.empty(n)
@@ -338,8 +338,14 @@ class Evaluator:
             wp.load_module(module, device=self.device)
 
 
-def previous_heights(previous, n: int) -> np.ndarray | None:
-    """``previous`` (a :class:`Result` or (n, 4) numbers) as (n, 4) float32 heights, or None."""
+def previous_heights(previous, n: int, y0: float = 0.0) -> np.ndarray | None:
+    """``previous`` (a :class:`Result` or (n, 4) numbers [m], world) as (n, 4) float32
+    heights, or None. A row is a pose (four finite heights within
+    ``scene.MAX_LOCAL_COORDINATE`` of the local origin's height ``y0``) or four NaN (no pose:
+    what an illegal vehicle reports without one); anything else (inf, a partly NaN row, a
+    height beyond the limit) is a ValueError naming the first such vehicle."""
+    from .scene import MAX_LOCAL_COORDINATE
+
     if previous is None:
         return None
     h = previous.heights if isinstance(previous, Result) else np.asarray(previous)
@@ -349,6 +355,16 @@ def previous_heights(previous, n: int) -> np.ndarray | None:
         )
     if h.shape != (n, 4):
         raise ValueError(f"previous must be a Result or ({n}, 4) heights, got shape {h.shape}")
+    with np.errstate(invalid="ignore"):
+        near = np.abs(np.asarray(h, np.float64) - y0) <= MAX_LOCAL_COORDINATE  # NaN, inf: no
+    good = near.all(axis=1) | np.isnan(h).all(axis=1)
+    if not good.all():
+        i = int(np.flatnonzero(~good)[0])
+        raise ValueError(
+            f"previous heights of vehicle {i} are {shown(h[i])} m: a previous pose is four "
+            f"finite heights within {MAX_LOCAL_COORDINATE:g} m of the scene's local origin "
+            f"height {y0:g} m, or four NaN for none ({int((~good).sum())} bad row(s))"
+        )
     return np.ascontiguousarray(h, np.float32)
 
 

@@ -34,6 +34,15 @@ FLOAT32_TOLERANCE = 1e-3
 #: ``local_origin="auto"`` rounds the centre of the mesh's bounding box to this step [m].
 AUTO_ORIGIN_STEP = 1000.0
 
+#: Largest world coordinate or height [m] a scene takes (float64: exact to ~1e-8 m there; every
+#: projected CRS fits, UTM northings reach 1e7 m): beyond it, a file's units or nodata value
+#: are wrong (a 1e300 m height grid made ``y = inf`` with status OK, issue #23).
+MAX_WORLD_COORDINATE = 1e8
+#: Largest local (``world - local_origin``) coordinate or height [m] a scene takes: the kernels'
+#: float32 hold it to 1 m and square it without overflow (the precision warning, above
+#: ``FLOAT32_TOLERANCE``, comes far earlier).
+MAX_LOCAL_COORDINATE = 1e7
+
 #: A local origin: ``"auto"`` or world ``(x0, y0, z0)`` [m].
 OriginSpec = str | Sequence[float]
 
@@ -99,7 +108,9 @@ class Scene:
         returns those points in float32 local coordinates."""
         self.features: list[Feature] = _as_features(features)
         self.name = name
+        check_coordinates(name, world)
         self.local_origin = resolve_origin(local_origin, world)
+        check_coordinates(name, world, self.local_origin)
         local = local32(world, self.local_origin)
         _check_precision(name, world, local, self.local_origin)
         xz = world[:, [0, 2]]
@@ -498,6 +509,35 @@ def resolve_origin(spec: OriginSpec, world: np.ndarray) -> tuple[float, float, f
     if not all(math.isfinite(c) for c in vals):
         raise ValueError(f"local_origin must be finite, got {shown(spec)}")
     return vals[0], vals[1], vals[2]
+
+
+#: Axis labels of (N, 3) points in messages, heights first (the usual culprit).
+_AXES = ((1, "height y"), (0, "x"), (2, "z"))
+
+
+def check_coordinates(name: str, world: np.ndarray, origin: Any = None) -> None:
+    """ValueError when (N, 3) ``world`` points [m] reach beyond :data:`MAX_WORLD_COORDINATE`
+    or, with ``origin``, lie beyond :data:`MAX_LOCAL_COORDINATE` of it (heights first)."""
+    lo, hi = world.min(axis=0), world.max(axis=0)
+    for axis, label in _AXES:
+        worst = max(abs(float(lo[axis])), abs(float(hi[axis])))
+        if origin is None and worst > MAX_WORLD_COORDINATE:
+            raise ValueError(
+                f"scene {name!r}: {label} reaches {worst:.6g} m, beyond the "
+                f"+-{MAX_WORLD_COORDINATE:g} m warp_terrain takes (warp_terrain.scene."
+                "MAX_WORLD_COORDINATE); check the terrain's units and nodata value"
+            )
+        if origin is None:
+            continue
+        far = max(abs(float(lo[axis]) - origin[axis]), abs(float(hi[axis]) - origin[axis]))
+        if far > MAX_LOCAL_COORDINATE:
+            raise ValueError(
+                f"scene {name!r}: {label} reaches {far:.6g} m from the local origin "
+                "({:.9g}, {:.9g}, {:.9g}), beyond the ".format(*origin)
+                + f"+-{MAX_LOCAL_COORDINATE:g} m the float32 kernels take (warp_terrain.scene."
+                'MAX_LOCAL_COORDINATE); use local_origin="auto" or a point near the terrain, '
+                "or cut the terrain into tiles"
+            )
 
 
 def float32_error(magnitude: float) -> float:
