@@ -338,3 +338,50 @@ def test_field_messages_show_plain_numbers(scene, fleet):
         wt.mobility_map(
             scene, wt.Vehicle(6.5, 3.3, 0.45), region=(0.0, 0.0, np.float32("nan"), 1.0)
         )
+
+
+def test_launch_checks_its_arrays_before_any_kernel(scene, fleet):
+    """Evaluator.launch with arrays that do not fit (an ``out`` longer with ``previous`` has
+    segfaulted; a shorter one evaluated part of the fleet without a word)."""
+    import warp as wp
+
+    from warp_terrain.bench import device_fleet
+
+    ev = wt.Evaluator(scene, device="cpu")
+    n = len(fleet["cx"])
+    arrays = device_fleet(fleet, "cpu")
+
+    def out_of(m):
+        out = wt.DeviceResult.allocate(m, "cpu")
+        out.status.fill_(-7)  # a launch would overwrite it
+        return out
+
+    cases = [
+        (arrays, out_of(n + 3), None, None, rf"'cx' must be a float32 array of length {n + 3} "
+                                            rf"\(out's\) or 1 on cpu, got shape \({n},\)"),
+        (arrays, out_of(n - 2), None, None, rf"length {n - 2} .*got shape \({n},\)"),
+        (arrays, out_of(n), wp.zeros(n + 5, dtype=wp.vec4), None, rf"previous must be a \({n},\) vec4"),
+        (arrays, out_of(n), wp.zeros((n, 4), dtype=float), None, "previous .*float32"),
+        (dict(arrays, cz=wp.array(fleet["cz"], dtype=wp.float64)), out_of(n), None, None,
+         "'cz' must be a float32 .*float64"),
+        (dict(arrays, max_pitch_deg=arrays["max_pitch"]), out_of(n), None, None,
+         r"exactly the fields .*unknown \['max_pitch_deg'\]"),
+        ({k: v for k, v in arrays.items() if k != "width"}, out_of(n), None, None,
+         r"missing \['width'\]"),
+        (arrays, out_of(n), None, wp.zeros(n + 1, dtype=wp.int32), "order .*at most"),
+        (arrays, out_of(n), None, wp.zeros(n, dtype=wp.int64), "order .*int32"),
+    ]  # fmt: skip
+    for fl, out, prev, order, match in cases:
+        with pytest.raises(ValueError, match=match):
+            ev.launch(fl, out, prev, order=order)
+        assert (out.status.numpy() == -7).all()  # nothing ran
+    out = out_of(n)
+    out.y = wp.zeros(n, dtype=wp.float64)
+    with pytest.raises(ValueError, match=rf"out.y must be a \({n},\) float32"):
+        ev.launch(arrays, out)
+    with pytest.raises(TypeError, match="DeviceResult"):
+        ev.launch(arrays, {"y": out.y})
+    good = ev.launch(arrays, out_of(n), wp.zeros(n, dtype=wp.vec4))
+    np.testing.assert_array_equal(
+        good.status.numpy(), wt.evaluate(scene, fleet, device="cpu").status
+    )

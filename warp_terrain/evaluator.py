@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -21,10 +22,21 @@ from .ordering import SORT_MIN_COUNT, morton_order, sort_pays
 from .progress import progress_reporter
 from .result import DeviceResult, Result, provenance
 from .scene import Scene
-from .schedules import Batch, Kernels, Schedule, Scratch, default_schedule, fleet_arrays
+from .schedules import (
+    KERNEL_FLEET_FIELDS,
+    Batch,
+    Kernels,
+    Schedule,
+    Scratch,
+    default_schedule,
+    fleet_arrays,
+)
 from .shards import shard_bounds, worker_pool
 from .tiles import Tile, guided_weights, spatial_tiles
 from .transfer import HostPipeline, piece_bounds
+
+#: :data:`KERNEL_FLEET_FIELDS` as a set (``check_launch``).
+KERNEL_FLEET_SET = frozenset(KERNEL_FLEET_FIELDS)
 
 #: Vehicles per launch. Bounds device memory (about 80 bytes a vehicle in flight); the CUDA
 #: host path cuts it further (``transfer.MAX_PIECE``, ``transfer.MIN_PIECES``).
@@ -127,6 +139,8 @@ class Evaluator:
         previous: wp.array | None = None,
         scratch: Scratch | None = None,
         order: wp.array | None = None,
+        *,
+        check: bool = True,
     ) -> DeviceResult:
         """Evaluate n vehicles already on the device; no host copies of the fleet or results.
 
@@ -143,9 +157,16 @@ class Evaluator:
                 concurrent caller.
             order: optional (m,) int32 input indices: evaluate just these m vehicles, in this
                 order (no sort here), writing their rows of ``out``. Concurrent callers may
-                share ``fleet`` and ``out`` when their orders are disjoint.
+                share ``fleet`` and ``out`` when their orders are disjoint. Its values are
+                not checked (that would read it back): each must be in [0, n).
+            check: check the arrays first (:meth:`check_launch`; a few microseconds). Pass
+                False only for arrays made to fit, as this class's own host paths do.
+
+        Raises:
+            TypeError, ValueError: with ``check``, an array of another length, dtype or
+                device than the fleet's (nothing is launched).
         """
-        pending = self.enqueue(fleet, out, previous, scratch, order)
+        pending = self.enqueue(fleet, out, previous, scratch, order, check=check)
         if pending is not None:
             pending.finish()
         return out
@@ -157,11 +178,15 @@ class Evaluator:
         previous: wp.array | None = None,
         scratch: Scratch | None = None,
         order: wp.array | None = None,
+        *,
+        check: bool = True,
     ):
         """:meth:`launch` queued on the device's current stream without its host wait: returns
         the schedule's :class:`~warp_terrain.schedules.Pending` (call its ``finish()`` once
         the stream is done; ``out`` is complete after that) or None (complete when the
         stream is)."""
+        if check:
+            self.check_launch(fleet, out, previous, order)
         subset = order is not None
         n = order.shape[0] if subset else out.y.shape[0]
         if n == 0:
@@ -179,6 +204,59 @@ class Evaluator:
                 )
         return self.schedule.enqueue(self.kernels, n, self._batch(fleet, out, previous), order,
                                      subset, scratch)  # fmt: skip
+
+    def check_launch(
+        self,
+        fleet: dict[str, wp.array],
+        out: DeviceResult,
+        previous: wp.array | None = None,
+        order: wp.array | None = None,
+    ) -> None:
+        """Raise TypeError / ValueError unless :meth:`launch`'s arrays fit together on this
+        evaluator's device: ``out`` n long in :attr:`DeviceResult.DTYPES`; every kernel fleet
+        field (``KERNEL_FLEET_FIELDS``) a float32 array of length n or 1; ``previous`` (n,)
+        vec4; ``order`` 1-D int32 of at most n. A kernel would read or write past the end of
+        a shorter array (a crash, or garbage) or leave a longer one's tail unevaluated."""
+        dev = self.device
+        if not isinstance(out, DeviceResult):
+            raise TypeError(f"out must be a warp_terrain.DeviceResult, got {type(out).__name__}")
+        if not isinstance(out.y, wp.array):
+            raise TypeError(f"out.y must be a wp.array, got {type(out.y).__name__}")
+        n = out.y.shape[0]
+        if not isinstance(fleet, Mapping):
+            raise TypeError(f"fleet must be a dict of wp.arrays, got {type(fleet).__name__}")
+        names = set(fleet)
+        if names != KERNEL_FLEET_SET:
+            raise ValueError(
+                f"fleet must have exactly the fields {list(KERNEL_FLEET_FIELDS)} (limits in "
+                f"radians); missing {sorted(KERNEL_FLEET_SET - names)}, unknown "
+                f"{sorted(names - KERNEL_FLEET_SET)}"
+            )
+        for k in KERNEL_FLEET_FIELDS:
+            a = fleet[k]
+            if not (isinstance(a, wp.array) and a.dtype == wp.float32 and a.ndim == 1
+                    and a.shape[0] in (1, n) and a.device == dev):  # fmt: skip
+                raise ValueError(
+                    f"fleet field {k!r} must be a float32 array of length {n} (out's) or 1 on "
+                    f"{dev}, got {_describe(a)}"
+                )
+        out.check(n, dev)
+        if previous is not None and not (
+            isinstance(previous, wp.array) and previous.dtype == wp.vec4
+            and previous.shape == (n,) and previous.device == dev
+        ):  # fmt: skip
+            raise ValueError(
+                f"previous must be a ({n},) vec4 array (out's length) on {dev}, got "
+                f"{_describe(previous)}"
+            )
+        if order is not None and not (
+            isinstance(order, wp.array) and order.dtype == wp.int32 and order.ndim == 1
+            and order.shape[0] <= n and order.device == dev
+        ):  # fmt: skip
+            raise ValueError(
+                f"order must be a 1-D int32 array of at most {n} (out's length) indices on "
+                f"{dev}, got {_describe(order)}"
+            )
 
     def _batch(self, fleet: dict[str, wp.array], out: DeviceResult, previous) -> Batch:
         """The kernels' per-batch arguments (previous heights empty when none)."""
@@ -278,7 +356,7 @@ class Evaluator:
             start, stop = b
             arrays = self._fleet_arrays(fleet, start, stop, dev)
             out = DeviceResult.wrap(result, start, stop, dev)
-            self.launch(arrays, out, self._previous(prev, start, stop, dev))
+            self.launch(arrays, out, self._previous(prev, start, stop, dev), check=False)
             report(stop - start)
 
         if n_workers > 1 and len(bounds) > 1:
@@ -336,6 +414,13 @@ class Evaluator:
 
         for module in (*self.schedule.modules(), morton):
             wp.load_module(module, device=self.device)
+
+
+def _describe(a: Any) -> str:
+    """``shape (5,) float64 on cpu``, or the type of something that is no ``wp.array``."""
+    if not isinstance(a, wp.array):
+        return type(a).__name__
+    return f"shape {a.shape} {wp.types.type_repr(a.dtype)} on {a.device}"
 
 
 def previous_heights(previous, n: int, y0: float = 0.0) -> np.ndarray | None:

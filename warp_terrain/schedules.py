@@ -40,11 +40,16 @@ SAMPLE_ROWS_PER = 16
 STRIDING_THREADS = 1 << 19
 
 
+#: The fields of the kernels' :class:`FleetArrays` (``Evaluator.launch``'s fleet): limits in
+#: radians.
+KERNEL_FLEET_FIELDS = (*FLEET_FIELDS, "max_pitch", "max_roll")
+
+
 def fleet_arrays(fleet: dict[str, wp.array]) -> FleetArrays:
-    """The kernels' :class:`FleetArrays` struct of a dict of ``fleet.FLEET_FIELDS`` +
-    ``max_pitch``, ``max_roll`` device arrays (no copies)."""
+    """The kernels' :class:`FleetArrays` struct of a dict of :data:`KERNEL_FLEET_FIELDS`
+    device arrays (no copies)."""
     arrays = FleetArrays()
-    for k in (*FLEET_FIELDS, "max_pitch", "max_roll"):
+    for k in KERNEL_FLEET_FIELDS:
         setattr(arrays, k, fleet[k])
     return arrays
 

@@ -227,7 +227,7 @@ class HostPipeline:
                 previous = slot.dev_prev[:m]
                 wp.copy(previous, slot.host_prev, count=m, stream=slot.stream)
                 self.bytes[0] += 16 * m
-            pending = self.evaluator.enqueue(arrays, out, previous, slot.scratch)
+            pending = self.evaluator.enqueue(arrays, out, previous, slot.scratch, check=False)
             self._download(slot, m)
             if slot.stream is not None:
                 slot.stream.record_event(slot.event)
