@@ -385,3 +385,42 @@ def test_launch_checks_its_arrays_before_any_kernel(scene, fleet):
     np.testing.assert_array_equal(
         good.status.numpy(), wt.evaluate(scene, fleet, device="cpu").status
     )
+
+
+def test_warp_running_out_of_memory_is_one_line(tmp_path, monkeypatch):
+    """Warp's allocation failure (a RuntimeError from its allocator; on a GPU, device memory)
+    was an 89-line traceback from ``warp-terrain map``."""
+    from warp._src.context import CpuDefaultAllocator
+
+    real = CpuDefaultAllocator.allocate
+
+    def small(self, size_in_bytes):  # a device with 1 MiB free: Warp's own failure
+        if size_in_bytes > 1 << 20:
+            raise RuntimeError(f"Failed to allocate {size_in_bytes} bytes on device 'cpu'")
+        return real(self, size_in_bytes)
+
+    monkeypatch.setattr(CpuDefaultAllocator, "allocate", small)
+    res = runner.invoke(app, ["map", "flat_crater", "--cell", "0.1", "--device", "cpu",
+                              "--no-png", "--no-progress", "--out", str(tmp_path / "m")])  # fmt: skip
+    assert res.exit_code == 1, res.output
+    assert res.output.startswith("error: out of memory: Failed to allocate ")
+    assert "--region" in res.output and "--cell" in res.output
+    assert res.output.count("\n") == 1 and "Traceback" not in res.output
+    import importlib
+
+    def on_a_full_gpu(*args, **kwargs):
+        raise RuntimeError("Failed to allocate 81920 bytes on device 'cuda:0'")
+
+    monkeypatch.setattr(importlib.import_module("warp_terrain.evaluate"), "evaluate", on_a_full_gpu)
+    res = runner.invoke(app, ["evaluate", "flat_crater", "--random", "10", "-o",
+                              str(tmp_path / "e.parquet")])  # fmt: skip
+    assert res.exit_code == 1 and "out of memory: Failed" in res.output and "fewer" in res.output
+    other = RuntimeError("a kernel bug")  # any other RuntimeError is not hidden
+
+    def broken(*args, **kwargs):
+        raise other
+
+    monkeypatch.setattr(importlib.import_module("warp_terrain.evaluate"), "evaluate", broken)
+    res = runner.invoke(app, ["evaluate", "flat_crater", "--random", "10", "-o",
+                              str(tmp_path / "e.parquet")])  # fmt: skip
+    assert res.exception is other

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+
 import typer
 from rich.console import Console
 from rich.text import Text
@@ -46,6 +49,26 @@ def warn(message: object) -> None:
     console.print(Text("warning:", style="yellow"), str(message), highlight=False, soft_wrap=True)
 
 
+def is_out_of_memory(e: BaseException) -> bool:
+    """A MemoryError, or Warp's allocation failure (a RuntimeError "Failed to allocate N bytes
+    on device 'D'", from the host or a GPU)."""
+    return isinstance(e, MemoryError) or (
+        isinstance(e, RuntimeError) and str(e).startswith("Failed to allocate")
+    )
+
+
+@contextlib.contextmanager
+def out_of_memory_fails(hint: str) -> Iterator[None]:
+    """Running out of memory inside (host or device, NumPy or Warp) is one ``error:`` line
+    ending in ``hint`` (what to make smaller) and :data:`EXIT_FAILURE`; other errors pass."""
+    try:
+        yield
+    except (MemoryError, RuntimeError) as e:
+        if not is_out_of_memory(e):
+            raise
+        fail(f"out of memory: {e or type(e).__name__}; {hint}", code=EXIT_FAILURE)
+
+
 #: How loaded scenes answer rays (``warp-terrain --rays``; ``Scene.with_ray_backend``).
 RAYS = {"backend": "auto"}
 
@@ -57,9 +80,8 @@ def load_or_exit(name_or_path: str):
     from ..scene import Scene
 
     try:
-        scene = Scene.load(name_or_path)
+        with out_of_memory_fails(f"building scene {name_or_path!r}: use a coarser cell"):
+            scene = Scene.load(name_or_path)
         return scene if RAYS["backend"] == "auto" else scene.with_ray_backend(RAYS["backend"])
     except (OSError, ValueError, TypeError) as e:
         fail(e)
-    except MemoryError as e:
-        fail(f"out of memory building scene {name_or_path!r}: {e}", code=EXIT_FAILURE)

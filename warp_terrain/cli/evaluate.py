@@ -10,7 +10,7 @@ import typer
 from rich.table import Table
 
 from ..checks import shown
-from .common import EXIT_FAILURE, console, load_or_exit
+from .common import EXIT_FAILURE, console, load_or_exit, out_of_memory_fails
 from .common import fail as _fail
 
 
@@ -64,19 +64,18 @@ def evaluate_command(
         table = random_fleet(sc, random, seed) if random is not None else read_fleet_table(fleet)
         fl = Fleet.from_any(table)
         start = time.perf_counter()
-        result = evaluate(
-            sc,
-            fl,
-            device=device,
-            options=options,
-            workers=workers,
-            progress=len(fl) >= 4_000_000,  # a bar for batches that take seconds
-        )
+        with out_of_memory_fails("evaluate fewer vehicles at a time"):
+            result = evaluate(
+                sc,
+                fl,
+                device=device,
+                options=options,
+                workers=workers,
+                progress=len(fl) >= 4_000_000,  # a bar for batches that take seconds
+            )
         seconds = time.perf_counter() - start
     except (ValueError, TypeError, OSError) as e:
         _fail(str(e))
-    except MemoryError as e:
-        _fail(f"out of memory: {e}", code=EXIT_FAILURE)
     try:
         with atomic_path(output) as tmp:
             if output.suffix.lower() == ".csv":

@@ -19,7 +19,7 @@ import typer
 from rich.table import Table
 
 from ..options import TableOptions
-from .common import EXIT_FAILURE, console, fail, load_or_exit
+from .common import EXIT_FAILURE, console, fail, load_or_exit, out_of_memory_fails
 
 
 def map_command(
@@ -110,16 +110,18 @@ def map_command(
     load_s = time.perf_counter() - t0
     try:
         t1 = time.perf_counter()
-        maps = mobility_map(sc, vehicles, cell=cell, headings=headings, region=region,
-                            device=device, samples=samples, tol=tol, hull_check=hull_check,
-                            workers=workers, progress=progress)  # fmt: skip
-        if start is not None:
-            for m in maps:
-                m.reach(start, start_heading, device=device)
+        with out_of_memory_fails("map a smaller --region, with a coarser --cell or fewer "
+                                 "--headings, or on --device cpu"):  # fmt: skip
+            maps = mobility_map(sc, vehicles, cell=cell, headings=headings, region=region,
+                                device=device, samples=samples, tol=tol, hull_check=hull_check,
+                                workers=workers, progress=progress)  # fmt: skip
+            if start is not None:
+                for m in maps:
+                    m.reach(start, start_heading, device=device)
         map_s = time.perf_counter() - t1
     except (ValueError, TypeError) as e:
         fail(str(e))
-    except (OSError, MemoryError) as e:
+    except OSError as e:
         fail(str(e), code=EXIT_FAILURE)
     written = []
     t2 = time.perf_counter()

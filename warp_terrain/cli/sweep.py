@@ -18,7 +18,7 @@ import typer
 from rich.table import Table
 
 from ..checks import shown
-from .common import EXIT_FAILURE, console, fail, load_or_exit, warn
+from .common import EXIT_FAILURE, console, fail, load_or_exit, out_of_memory_fails, warn
 
 #: Blocked steps by cause: table label -> ``SweepResult.summary()`` key.
 CAUSE_LABELS = {
@@ -142,7 +142,10 @@ def sweep_command(
             max_roll_deg=max_roll,
         )
         t1 = time.perf_counter()
-        with warnings.catch_warnings():
+        with (
+            out_of_memory_fails("sweep fewer --routes (or --record-every 0)"),
+            warnings.catch_warnings(),
+        ):
             # damaged or foreign checkpoint chunks: one line each, every time
             warnings.simplefilter("always", CheckpointWarning)
             warnings.showwarning = show_warning
@@ -161,7 +164,7 @@ def sweep_command(
         total_s = time.perf_counter() - t1
     except (ValueError, TypeError, ImportError, ConnectionError) as e:
         fail(str(e))
-    except (OSError, MemoryError) as e:  # a full disk while checkpointing, ...
+    except OSError as e:  # a full disk while checkpointing, ...
         fail(str(e), code=EXIT_FAILURE)
     parquet = out / "sweep.parquet"
     try:
