@@ -424,3 +424,14 @@ def test_warp_running_out_of_memory_is_one_line(tmp_path, monkeypatch):
     res = runner.invoke(app, ["evaluate", "flat_crater", "--random", "10", "-o",
                               str(tmp_path / "e.parquet")])  # fmt: skip
     assert res.exception is other
+
+
+def test_result_files_name_both_lengths_of_a_wrong_fleet(scene, fleet, tmp_path):
+    res = wt.evaluate(scene, fleet, device="cpu")
+    other = random_fleet(scene, 5, seed=3)
+    for write in (res.to_parquet, res.to_csv):
+        with pytest.raises(ValueError, match="fleet has 5 vehicles, this result 6"):
+            write(tmp_path / "r.out", wt.Fleet.from_any(other))
+    assert not list(tmp_path.iterdir())
+    table = res.to_pandas(fleet)  # a dict of columns does too
+    assert len(table) == 6 and (table["cx"].to_numpy() == fleet["cx"]).all()

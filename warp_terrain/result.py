@@ -132,14 +132,23 @@ class Result:
     def to_pandas(self, fleet=None):
         """A DataFrame with one row per vehicle; ``status``/``branch`` as category names.
 
-        With ``fleet`` (a :class:`Fleet`), its columns come first: its pass-through columns
-        (ids, labels) and the vehicle fields, a limit that is off (inf) as null (``<NA>``).
-        Units: :data:`RESULT_UNITS` and ``fleet.UNITS``.
+        With ``fleet`` (a :class:`Fleet`, or what :meth:`Fleet.from_any` takes) of this
+        result's length (ValueError naming both otherwise), its columns come first: its
+        pass-through columns (ids, labels) and the vehicle fields, a limit that is off (inf)
+        as null (``<NA>``). Units: :data:`RESULT_UNITS` and ``fleet.UNITS``.
         """
         import pandas as pd
 
+        from .fleet import Fleet
+
         cols = {}
         if fleet is not None:
+            fleet = Fleet.from_any(fleet)
+            if len(fleet) != len(self):
+                raise ValueError(
+                    f"fleet has {len(fleet):,} vehicles, this result {len(self):,}: pass the "
+                    "fleet the result was evaluated for"
+                )
             cols.update(fleet.to_dict())
             for k in OFF_WHEN_INF:
                 cols[k] = pd.array(np.where(np.isinf(cols[k]), np.nan, cols[k]), dtype="Float32")
