@@ -246,12 +246,15 @@ def test_bad_npz_and_mesh_files(tmp_path):
     (tmp_path / "empty.obj").write_text("# nothing\n")
     (tmp_path / "wall.obj").write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 3 4\n")
     (tmp_path / "junk.glb").write_bytes(b"\x00garbage")
-    for name, msg in [("empty.obj", "no triangles"), ("wall.obj", "degenerate"),
+    for name, msg in [("empty.obj", "no triangles"), ("wall.obj", "looks Z-up"),
                       ("junk.glb", "cannot read|no triangles")]:  # fmt: skip
         p = tmp_path / "m.toml"
         p.write_text(f'[terrain]\nkind = "mesh"\npath = "{name}"\n')
         with pytest.raises(ValueError, match=msg):
             Scene.load(p)
+    p.write_text('[terrain]\nkind = "mesh"\npath = "wall.obj"\nup = "y"\n')
+    with pytest.raises(ValueError, match="degenerate"):  # taken as it is: a wall
+        Scene.load(p)
     # the wall is fine once it is turned Z-up -> Y-up (it lies flat then)
     p.write_text('[terrain]\nkind = "mesh"\npath = "wall.obj"\nup = "z"\n')
     assert len(Scene.load(p).faces) == 2

@@ -86,3 +86,35 @@ def test_unknown_suffixes_and_bad_options(base, tmp_path):
         Scene.load(junk)
     with pytest.raises(FileNotFoundError, match="none.obj"):
         Scene.load(tmp_path / "none.obj")
+
+
+def test_a_z_up_mesh_is_refused_unless_up_is_given(base, tmp_path):
+    """A Z-up terrain read Y-up is a wall seen from above: it loaded silently (issue #23)."""
+    from typer.testing import CliRunner
+
+    from warp_terrain.cli import app
+
+    v = base.vertices.astype(np.float64)
+    p = tmp_path / "z.ply"
+    trimesh.Trimesh(np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1), base.faces,
+                    process=False).export(p)  # fmt: skip
+    with pytest.raises(ValueError, match=r"z.ply'?: the mesh looks Z-up: .* 60 m in x.*up='z'"):
+        Scene.load(p)
+    with pytest.raises(ValueError, match="looks Z-up"):
+        Scene.from_trimesh(trimesh.load(p))
+    np.testing.assert_allclose(Scene.load(p, up="z").vertices, base.vertices, atol=1e-6)
+    wall = Scene.load(p, up="y")  # asked for: taken as it is
+    assert wall.y_range[1] - wall.y_range[0] == pytest.approx(60.0)
+    # a Y-up terrain steeper than wide is not one: only more than Z_UP_RATIO x its width
+    from warp_terrain.scene_file import Z_UP_RATIO
+
+    tall = v.copy()
+    tall[:, 1] += np.where(tall[:, 0] > 0, 0.9 * Z_UP_RATIO * 60.0, 0.0)  # a cliff
+    assert len(Scene.from_trimesh(trimesh.Trimesh(tall, base.faces, process=False)).faces) > 0
+    runner = CliRunner()
+    res = runner.invoke(app, ["scene", "show", str(p)])
+    assert res.exit_code == 2 and "looks Z-up" in res.output and "--up z" in res.output
+    res = runner.invoke(app, ["--up", "z", "scene", "show", str(p)])
+    assert res.exit_code == 0 and "bounds z [m] │ [-30, 30]" in res.output, res.output
+    res = runner.invoke(app, ["--up", "z", "scene", "show", "flat_crater"])
+    assert res.exit_code == 2 and "--up is for mesh files" in res.output

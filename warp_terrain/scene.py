@@ -376,7 +376,7 @@ class Scene:
         mesh: Any,
         features: Sequence[Feature] = (),
         *,
-        up: str = "y",
+        up: str | None = None,
         resample: float | None = None,
         name: str = "mesh",
         crater_cells: int = terrain.DEFAULT_CRATER_CELLS,
@@ -384,7 +384,9 @@ class Scene:
     ) -> Scene:
         """A scene from a ``trimesh.Trimesh`` (or a ``trimesh.Scene``, its geometry joined), as
         a scene file's ``mesh`` base: ``up="z"`` maps a Z-up mesh ``(x, y, z)`` to
-        ``(x, z, -y)``; ``resample=CELL`` samples it on a heightfield grid (then craters may
+        ``(x, z, -y)``, ``up="y"`` takes it as it is, and ``up=None`` (default) does too but
+        refuses a mesh that looks Z-up (higher than ``scene_file.Z_UP_RATIO`` times its
+        narrower width); ``resample=CELL`` samples it on a heightfield grid (then craters may
         be carved); otherwise ridges only (:meth:`from_mesh`)."""
         from .scene_file import mesh_base_scene, trimesh_arrays
 

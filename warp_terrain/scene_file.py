@@ -346,11 +346,29 @@ def trimesh_arrays(where: str, mesh: Any) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)
 
 
-def check_up(up: Any) -> str:
-    """``up`` if it is "y" or "z", else ValueError."""
-    if up not in ("y", "z"):
+def check_up(up: Any) -> str | None:
+    """``up`` if it is "y", "z" or None (not given), else ValueError."""
+    if up not in ("y", "z", None):
         raise ValueError(f'terrain.up must be "y" or "z", got {up!r}')
     return up
+
+
+#: A mesh loaded without ``up`` whose height (Y extent) is more than this many times its
+#: narrower horizontal extent looks Z-up (a terrain read as a wall, seen from above) and is
+#: refused: terrains are wider than they are high.
+Z_UP_RATIO = 2.0
+
+
+def check_orientation(where: str, vertices: np.ndarray) -> None:
+    """ValueError when Y-up ``vertices`` (N, 3) look like a Z-up terrain read as Y-up (see
+    :data:`Z_UP_RATIO`), naming the extents and the fix."""
+    x, y, z = (vertices.max(axis=0) - vertices.min(axis=0)).tolist()
+    if y > Z_UP_RATIO * min(x, z):
+        raise ValueError(
+            f"{where}: the mesh looks Z-up: read Y-up it spans {x:.6g} m in x, {z:.6g} m in z "
+            f"and {y:.6g} m in height y (a wall, seen from above); load it with up='z' "
+            "(scene file: up = \"z\"; CLI: --up z), or up='y' if it is Y-up"
+        )
 
 
 def y_up(vertices: np.ndarray, up: str) -> np.ndarray:
@@ -365,18 +383,23 @@ def mesh_base_scene(
     faces: np.ndarray,
     features,
     *,
-    up: str = "y",
+    up: str | None = None,
     resample: float | None = None,
     name: str = "mesh",
     crater_cells: int = terrain.DEFAULT_CRATER_CELLS,
     local_origin: Any = "auto",
+    where: str | None = None,
 ):
     """A scene on a mesh base (what ``kind = "mesh"`` and ``Scene.from_trimesh`` build):
     ``up`` mapped, then resampled to a heightfield (``resample`` = cell [m]) or used as given
-    with ridges appended."""
+    with ridges appended. ``up=None`` (not given) is "y", but a mesh that looks Z-up then
+    (:func:`check_orientation`; ``where`` names the mesh there) is refused."""
     from .scene import Scene
 
-    v = y_up(np.asarray(vertices, np.float64), check_up(up))
+    up = check_up(up)
+    v = y_up(np.asarray(vertices, np.float64), up or "y")
+    if up is None:
+        check_orientation(where or f"mesh {name!r}", v)
     if resample is not None:
         cell = _positive("terrain.resample", resample)
         return _resampled(v, faces, cell, features, name, crater_cells, local_origin)
@@ -451,12 +474,13 @@ def scene_from_dict(doc: dict, base_dir: Path | str = ".", default_name: str = "
         spec["path"] = str(path)
         scene = Scene.from_heightmap(heights, cell, origin, features, holes=holes, **common)
     elif kind == "mesh":
-        up = check_up(_str("terrain.up", t.get("up", "y")))
+        up = check_up(_str("terrain.up", t["up"])) if "up" in t else None
         path = (base_dir / _str("terrain.path", t["path"])).resolve()
         spec["path"] = str(path)
         v, f = load_mesh_file("terrain", path)
         resample = _positive("terrain.resample", t["resample"]) if "resample" in t else None
-        scene = mesh_base_scene(v, f, features, up=up, resample=resample, **common)
+        scene = mesh_base_scene(v, f, features, up=up, resample=resample,
+                                where=f"terrain.path {str(path)!r}", **common)  # fmt: skip
     else:  # dem
         path = (base_dir / _str("terrain.path", t["path"])).resolve()
         spec["path"] = str(path)

@@ -14,12 +14,12 @@ Examples::
 from __future__ import annotations
 
 from enum import Enum
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
 from ..heightfield import RAY_BACKENDS
-from .common import RAYS, console, fail, load_or_exit, quiet_warp
+from .common import MESH, RAYS, console, fail, load_or_exit, quiet_warp
 from .evaluate import bench_command, evaluate_command
 from .map import map_command
 from .scene import scene_app
@@ -31,6 +31,9 @@ __all__ = ["app", "console", "fail", "load_or_exit", "quiet_warp"]
 #: ``--rays``: the choices of warp_terrain.heightfield.RAY_BACKENDS.
 RayBackend = Enum("RayBackend", {b: b for b in RAY_BACKENDS}, type=str)
 
+
+#: ``--up``: a mesh file's up axis.
+UpAxis = Enum("UpAxis", {a: a for a in ("y", "z")}, type=str)
 
 # rich_markup_mode=None: help text is plain text, so units such as [m] and [deg] (and
 # typer's own [default: ...]) are printed, not read as rich markup tags.
@@ -75,9 +78,17 @@ def main(
             "built from a height grid, else a BVH over the mesh; or force one"
         ),
     ] = RayBackend.auto,
+    up: Annotated[
+        Optional[UpAxis],  # noqa: UP045 (typer needs Optional on 3.10)
+        typer.Option(
+            help="mesh files: their up axis (z maps a Z-up (x, y, z) to (x, z, -y)); default y, "
+            "refusing a mesh that looks Z-up"
+        ),
+    ] = None,
 ) -> None:
     """warp_terrain command line."""
     RAYS["backend"] = rays.value
+    MESH["up"] = None if up is None else up.value
     quiet_warp(verbose)
 
 

@@ -71,6 +71,26 @@ def out_of_memory_fails(hint: str) -> Iterator[None]:
 
 #: How loaded scenes answer rays (``warp-terrain --rays``; ``Scene.with_ray_backend``).
 RAYS = {"backend": "auto"}
+#: The up axis of mesh files (``warp-terrain --up``; ``Scene.load(mesh, up=...)``): None = not
+#: given ("y", refusing a mesh that looks Z-up).
+MESH = {"up": None}
+
+
+def load_options(name_or_path: str) -> dict:
+    """The ``Scene.load`` keywords the global options give for ``name_or_path``; ``--up`` for
+    anything but a mesh file is bad input."""
+    from pathlib import Path
+
+    from ..scene_file import mesh_suffixes
+
+    if MESH["up"] is None:
+        return {}
+    if Path(name_or_path).suffix.lower() not in mesh_suffixes():
+        fail(
+            f"--up is for mesh files ({' '.join(mesh_suffixes())}), not {name_or_path!r} "
+            '(a scene file sets up = "z" in its [terrain] table)'
+        )
+    return {"up": MESH["up"]}
 
 
 def load_or_exit(name_or_path: str):
@@ -81,7 +101,7 @@ def load_or_exit(name_or_path: str):
 
     try:
         with out_of_memory_fails(f"building scene {name_or_path!r}: use a coarser cell"):
-            scene = Scene.load(name_or_path)
+            scene = Scene.load(name_or_path, **load_options(name_or_path))
         return scene if RAYS["backend"] == "auto" else scene.with_ray_backend(RAYS["backend"])
     except (OSError, ValueError, TypeError) as e:
         fail(e)
