@@ -65,4 +65,12 @@ def test_bench_prints_rates():
     )  # fmt: skip
     assert res.exit_code == 0, res.output
     assert "rays/s" in res.output and "vehicles/s" in res.output
+    # each row says how rays were answered: a heightfield scene has no BVH (issue #23)
+    assert res.output.count("rays=heightfield") == 3 and "bvh=" not in res.output
+    assert "heightfield build" in res.output and "BVH build" not in res.output
+    mesh = runner.invoke(
+        app, ["--rays", "mesh", "bench", "--device", "cpu", "--scene", "flat_crater", "--rays",
+              "2000", "--vehicles", "500", "--repeats", "1"],
+    )  # fmt: skip
+    assert mesh.output.count("bvh=sah") == 3 and "BVH build" in mesh.output, mesh.output
     assert runner.invoke(app, ["bench", "--rays", "0"]).exit_code == 2

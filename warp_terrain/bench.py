@@ -17,6 +17,7 @@ import warp as wp
 from .device_scene import DEFAULT_BVH, device_scene, resolve_device
 from .evaluator import Evaluator
 from .fleet import FLEET_FIELDS, corner_points
+from .heightfield import uses_heightfield
 from .kernels.rays import ray_heights_kernel
 from .ordering import morton_order
 from .rays import ray_heights_device
@@ -108,6 +109,15 @@ def setup_times(scene: Scene, device, bvh: str | None = None) -> dict[str, float
     return out
 
 
+def ray_label(scene: Scene, device, bvh: str | None = None) -> str:
+    """How ``scene`` answers rays on ``device``, for bench rows: ``rays=heightfield``, or
+    ``bvh=sah`` (the BVH constructor) for a mesh."""
+    if uses_heightfield(scene):
+        return "rays=heightfield"
+    dev = resolve_device(device)
+    return f"bvh={bvh or DEFAULT_BVH['cuda' if dev.is_cuda else 'cpu']}"
+
+
 def bench_rays(
     scene: Scene, n: int, device=None, repeats: int = 5, bvh: str | None = None
 ) -> list[Row]:
@@ -131,7 +141,7 @@ def bench_rays(
             device=dev,
         )
 
-    label = bvh or DEFAULT_BVH["cuda" if dev.is_cuda else "cpu"]
+    label = ray_label(scene, dev, bvh)
     rows = [
         Row(
             "ray_heights (as called: Morton sort inside where it pays)",
@@ -139,7 +149,7 @@ def bench_rays(
             n,
             timed(lambda: ray_heights_device(scene, pts, out=out, bvh=bvh), dev, repeats),
             "rays",
-            f"bvh={label}",
+            label,
         ),
         Row(
             "bare ray kernel, random order",
@@ -147,7 +157,7 @@ def bench_rays(
             n,
             timed(lambda: bare(pts), dev, repeats),
             "rays",
-            f"bvh={label}",
+            label,
         ),
         Row(
             "bare ray kernel, pre-sorted input",
@@ -155,7 +165,7 @@ def bench_rays(
             n,
             timed(lambda: bare(sorted_pts), dev, repeats),
             "rays",
-            f"bvh={label}",
+            label,
         ),
     ]
     return rows

@@ -116,6 +116,7 @@ def bench_command(
     from .. import bench
     from ..checks import BYTES_PER_VEHICLE, check_memory
     from ..device_scene import resolve_device
+    from ..heightfield import uses_heightfield
     from ..options import MAX_VEHICLES, check_workers, int_option
 
     try:
@@ -143,7 +144,8 @@ def bench_command(
         )
     console.print(t)
     console.print(
-        f"{per_vehicle:.2f} rays per vehicle; BVH build {setup['bvh_build_s']:.2f} s; kernel "
+        f"{per_vehicle:.2f} rays per vehicle; {'heightfield' if uses_heightfield(sc) else 'BVH'} "
+        f"build {setup['bvh_build_s']:.2f} s; kernel "
         f"load {sum(v for k, v in setup.items() if k.startswith('load_')):.2f} s (compile when "
         "not cached)"
     )
