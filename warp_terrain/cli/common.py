@@ -22,8 +22,9 @@ EXIT_CODES = {
     EXIT_OK: "success",
     EXIT_FAILURE: "a failure while working: an I/O error writing results (full disk, a file "
     "gone), out of memory (host or device)",
-    EXIT_BAD_INPUT: "bad input, found before any work: an option, a scene, fleet or DEM file "
-    "(missing, unreadable, bad content), an output path that is not writable",
+    EXIT_BAD_INPUT: "bad input: an option or argument (typer's usage errors too), a scene, "
+    "fleet, mesh or DEM file (missing, unreadable, bad content), an output path that is not "
+    "writable (checked before any work)",
 }
 
 
