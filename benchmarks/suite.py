@@ -335,10 +335,23 @@ def check_names(names: Iterable[str]) -> list[Benchmark]:
     return [b for b in BENCHMARKS if b in chosen]
 
 
+def init_warp() -> None:
+    """Initialise Warp without the CUDA driver warning of a machine without a GPU (through
+    warp_terrain's quiet start; a ``--lib`` checkout from before it: plain ``wp.init``)."""
+    import warp as wp
+
+    try:
+        from warp_terrain.warp_init import init
+    except ImportError:
+        init = wp.init
+    init()
+
+
 def check_overrides(chosen: list[Benchmark], device: str | None, overrides: dict[str, str]):
     """Every ``-p`` key must be a parameter of at least one chosen benchmark."""
     import warp as wp
 
+    init_warp()
     known: set[str] = set()
     for b in chosen:
         dev = wp.get_device("cpu" if b.cpu_only else device)
@@ -440,6 +453,7 @@ def run_suite(
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING  # no init banner or module-load lines
+    init_warp()
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     status = 0
     for b in chosen:

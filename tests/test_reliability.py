@@ -305,6 +305,8 @@ def test_heights_beyond_the_documented_limit_are_refused(tmp_path):
     (tmp_path / "big.toml").write_text(
         '[terrain]\nkind = "heightmap"\npath = "big.npy"\ncell = 1.0\n'
     )
+    with pytest.raises(ValueError, match=r"big\.npy': scene 'big': height y reaches 1e\+300 m"):
+        wt.Scene.load(tmp_path / "big.npy", cell=1.0)  # a file's messages name the file
     res = runner.invoke(app, ["scene", "show", str(tmp_path / "big.toml")])
     assert res.exit_code == 2 and "height y reaches 1e+300 m" in res.output, res.output
     assert res.output.count("\n") == 1 and res.output.startswith("error:")

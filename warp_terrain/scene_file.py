@@ -198,9 +198,14 @@ def load_scene(path_or_name: str | os.PathLike, **options: Any):
             f"reads .toml scene files, meshes ({' '.join(mesh_suffixes())}), DEM rasters "
             f"({' '.join(RASTER_SUFFIXES)}) and heightmaps ({' '.join(ARRAY_SUFFIXES)})"
         )
-    return scene_from_dict(
-        file_document(path, kind, options), base_dir=path.parent, default_name=path.stem
-    )
+    try:
+        return scene_from_dict(
+            file_document(path, kind, options), base_dir=path.parent, default_name=path.stem
+        )
+    except (ValueError, TypeError) as e:  # name the file where the message does not
+        if path.name in str(e) or str(path) in str(e):
+            raise
+        raise type(e)(f"{str(path)!r}: {e}") from None
 
 
 def file_document(path: Path, kind: str, options: dict[str, Any]) -> dict:
