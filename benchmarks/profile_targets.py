@@ -61,16 +61,20 @@ def main(names: list[str]) -> None:
         cols["cx"], cols["cz"] = cols["cx"] - origin[0], cols["cz"] - origin[1]
         return {k: wp.array(np.asarray(v, np.float32), device=dev) for k, v in cols.items()}
 
+    fleet_hf, fleet_mesh = fleet(hf), fleet(mesh)
+    routes = wt.Routes.random(hf, ROUTES, seed=1)
     work = {
         "rays_hf": lambda: wt.ray_heights_device(hf, xz),
-        "eval_hf": lambda f=fleet(hf): wt.evaluate_device(hf, f),
-        "eval_mesh": lambda f=fleet(mesh): wt.evaluate_device(mesh, f, bvh=BVH),
-        "sweep_hf": lambda r=wt.Routes.random(hf, ROUTES, seed=1): wt.sweep(
-            hf, r, steps=20, dt=0.2, device=dev
-        ),
+        "eval_hf": lambda: wt.evaluate_device(hf, fleet_hf),
+        "eval_mesh": lambda: wt.evaluate_device(mesh, fleet_mesh, bvh=BVH),
+        "sweep_hf": lambda: wt.sweep(hf, routes, steps=20, dt=0.2, device=dev),
         "map_hf": lambda: wt.mobility_map(
-            hf, wt.Vehicle(6.9, 3.4, 0.45, max_pitch_deg=30.0), 1.0, 16,
-            _centre_square(hf, MAP_SIDE), dev,
+            hf,
+            wt.Vehicle(6.9, 3.4, 0.45, max_pitch_deg=30.0),
+            1.0,
+            16,
+            _centre_square(hf, MAP_SIDE),
+            dev,
         ),  # fmt: skip
     }
     for name in names or list(work):
