@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from .blocks import block_dim
 from .device_arrays import as_float32, device_array
 from .device_scene import device_scene, resolve_device
 from .kernels.rays import ray_heights_kernel
@@ -87,6 +88,7 @@ def ray_heights_device(
         inputs=[ds.terrain, x, z, order],
         outputs=[out],
         device=dev,
+        block_dim=block_dim("rays", dev),
     )
     return out
 

@@ -24,6 +24,7 @@ from typing import Any
 
 import warp as wp
 
+from .blocks import block_dim
 from .fleet import FLEET_FIELDS
 from .kernels import pipeline
 from .kernels.evaluate import FleetArrays, evaluate_kernel
@@ -314,6 +315,7 @@ class OneKernel(Schedule):
             inputs=[kernels.terrain, kernels.table, batch.vehicles, batch.previous, order],
             outputs=[batch.outputs],
             device=kernels.device,
+            block_dim=block_dim("evaluate", kernels.device),
         )
 
 
@@ -384,6 +386,7 @@ class MultiPass(Schedule):
             inputs=[kernels.terrain, kernels.table, batch.vehicles, order],
             outputs=[per_vehicle.prefix("corner_heights", batch.size), per_vehicle.governing],
             device=kernels.device,
+            block_dim=block_dim("corner_rays", kernels.device),
         )
         return per_vehicle.prefix("corner_heights", batch.size, wp.vec4)
 
@@ -399,6 +402,7 @@ class MultiPass(Schedule):
             ],
             outputs=[per_vehicle.special, batch.outputs],
             device=kernels.device,
+            block_dim=block_dim("ordinary", kernels.device),
         )
 
     def _list_special(self, kernels, n, order, per_vehicle, special) -> wp.array:
@@ -445,6 +449,7 @@ class MultiPass(Schedule):
                         special.vehicles, rows, n, first, last, threads],
                 outputs=[special.sample_heights],
                 device=kernels.device,
+                block_dim=block_dim("sample_rays", kernels.device),
             )  # fmt: skip  # pass 3
         threads = end - begin if exact else min(end - begin, STRIDING_THREADS)
         if threads > 0:
@@ -456,6 +461,7 @@ class MultiPass(Schedule):
                         begin, end, threads, special.sample_heights],
                 outputs=[batch.outputs],
                 device=kernels.device,
+                block_dim=block_dim("special", kernels.device),
             )  # fmt: skip  # pass 4
 
 

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from ..blocks import block_dim
 from ..device_scene import device_scene
 from ..kernels.sweep import (
     TRAJ_VALUES,
@@ -229,7 +230,7 @@ class _Runner:
             self.waypoints = wp.empty((cap, host.waypoints.shape[1]), dtype=wp.vec2, device=dev)
         else:
             self.waypoints = wp.array(host.waypoints, dtype=wp.vec2, device=dev)
-        self.graphs: dict[int, Any] = {}
+        self.graphs: dict[tuple[int, int | None], Any] = {}
         self.ds = device_scene(plan.scene, dev)
 
     def run(self, report: Callable[[int], None]) -> None:
@@ -285,16 +286,19 @@ class _Runner:
                 ],
                 outputs=[traj, traj_blocked],
                 device=dev,
+                block_dim=block_dim("sweep", dev),
             )
             wp.launch(advance_kernel, dim=1, inputs=[self.step_begin, plan.chunk_steps], device=dev)
 
         graph = None
         if dev.is_cuda:
-            graph = self.graphs.get(m)
-            if graph is None:
+            key = (m, block_dim("sweep", dev))  # a graph holds its launches' block size
+            graph = self.graphs.get(key)
+            if graph is None:  # the module at that block size is loaded before the capture
+                wp.load_module(sweep_kernel.module, device=dev, block_dim=key[1])
                 with wp.ScopedCapture(device=dev) as capture:
                     launch_chunk()
-                graph = self.graphs[m] = capture.graph
+                graph = self.graphs[key] = capture.graph
         for k0 in range(0, plan.steps, plan.chunk_steps):
             if graph is not None:
                 wp.capture_launch(graph)
