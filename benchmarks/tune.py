@@ -12,6 +12,10 @@
   ``steps`` for ``sweep``. The warm-up call compiles the module at that block size. A block
   size a kernel cannot launch at (too many registers) is recorded as ``failed``.
 
+* ``part=sort``: the Morton sort on or off (``ordering.sort_pays`` decides it for ``None``):
+  ``ray_heights_device`` on ``rays`` points and ``Evaluator.launch`` on 1 M vehicles (one
+  kernel and multi-pass), each with ``sort=False`` and ``sort=True``.
+
 The module values are restored after. CUDA only.
 """
 
@@ -23,7 +27,7 @@ import sys
 def defaults(device, quick: bool) -> dict:
     return {
         "scene": "proving_ground",
-        "part": ["pipeline", "blocks"],
+        "part": ["sort", "pipeline", "blocks"],
         "vehicles": [1_000_000] if quick else [1_000_000, 16_000_000],
         "slots": [2, 3, 4],
         "min_pieces": [2, 4, 8],
@@ -55,6 +59,8 @@ def run(ctx) -> None:
 
     scene = wt.Scene.load(ctx.params["scene"])
     for backend, sc in ctx.scenes(scene):
+        if "sort" in ctx.params["part"]:
+            tune_sort(ctx, sc, backend)
         if "pipeline" in ctx.params["part"]:
             tune_pipeline(ctx, sc, backend)
         if "blocks" in ctx.params["part"]:
@@ -87,6 +93,34 @@ def tune_pipeline(ctx, scene, backend: str) -> None:
     finally:
         transfer.SLOTS, transfer.MIN_PIECES, transfer.MAX_PIECE = saved
         ev._pipeline = None
+
+
+def tune_sort(ctx, scene, backend: str) -> None:
+    import numpy as np
+    import warp as wp
+
+    import warp_terrain as wt
+    from warp_terrain import bench
+    from warp_terrain.schedules import Scratch
+
+    p, dev = ctx.params, ctx.device.alias
+    n = 1_000_000
+    arrays = bench.device_fleet(bench.random_fleet(scene, n), dev)
+    out = wt.DeviceResult.allocate(n, dev)
+    scratch = Scratch.allocate(n, dev)
+    origin = np.asarray(scene.local_origin, dtype=np.float64)[[0, 2]]
+    xz = wp.array(bench.random_points(scene, p["rays"]) - origin, dtype=float, device=dev)
+    for sort in (False, True):
+        call = lambda s=sort: wt.ray_heights_device(scene, xz, sort=s)  # noqa: E731
+        seconds = bench.timed(call, dev, p["repeats"])
+        ctx.record("ray_heights_device, sort", p["rays"] / seconds, "rays/s", sort=sort,
+                   backend=backend)  # fmt: skip
+        for multipass in (False, True):
+            ev = wt.Evaluator(scene, device=dev, sort=sort, multipass=multipass)
+            call = lambda ev=ev: ev.launch(arrays, out, scratch=scratch)  # noqa: E731
+            seconds = bench.timed(call, dev, p["repeats"])
+            ctx.record("Evaluator.launch, sort", n / seconds, "vehicles/s", sort=sort,
+                       multipass=multipass, backend=backend)  # fmt: skip
 
 
 def tune_blocks(ctx, scene, backend: str) -> None:
