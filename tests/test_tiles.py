@@ -157,8 +157,9 @@ def test_sort_pays_where_the_sort_buys_coherence():
     cpu, cuda = SimpleNamespace(is_cpu=True), SimpleNamespace(is_cpu=False)
     big, small = SORT_MIN_COUNT, SORT_MIN_COUNT - 1
     assert sort_pays(big, None, cpu, heightfield=False)  # a BVH walk gains coherence
-    assert sort_pays(big, None, cuda, heightfield=True)  # so do a GPU's grid reads
-    assert not sort_pays(big, None, cpu, heightfield=True)  # one CPU thread's do not
+    assert sort_pays(big, None, cuda, heightfield=False)
+    assert not sort_pays(big, None, cpu, heightfield=True)  # an O(1) lookup gains nothing
+    assert not sort_pays(big, None, cuda, heightfield=True)  # the sort costs more on a GPU
     assert not sort_pays(small, None, cuda, heightfield=False)
     assert sort_pays(small, True, cpu, heightfield=True) and not sort_pays(1, True, cpu, False)
     assert not sort_pays(big, False, cuda, heightfield=False)

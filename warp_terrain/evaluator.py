@@ -50,7 +50,7 @@ class Evaluator:
         tol: height tolerance [m] (SPEC §2).
         hull_check: SPEC §9 hull check on a ``hull_grid`` x ``hull_grid`` lattice (1..64).
         sort: process vehicles in Morton order of their centres (``None``: where it pays,
-            ``ordering.sort_pays``: large batches, except a heightfield on the CPU).
+            ``ordering.sort_pays``: large BVH batches, never a heightfield).
         bvh: terrain BVH constructor (see :func:`warp_terrain.device_scene.device_scene`).
         multipass: run the tables as the four passes of kernels/pipeline.py (corner rays four
             threads per vehicle in Morton order; the vehicles no feature governs in input

@@ -211,7 +211,7 @@ class EvaluateOptions(TableOptions):
 
     Attributes:
         sort: process vehicles in Morton order of their centres (``None``: where it pays,
-            ``ordering.sort_pays``: large batches, except a heightfield on the CPU).
+            ``ordering.sort_pays``: large BVH batches, never a heightfield).
             Results are in input order either way.
         bvh: terrain BVH constructor, one of ``device_scene.BVH_CONSTRUCTORS`` (``None``: the
             device's default).

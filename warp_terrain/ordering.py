@@ -12,11 +12,13 @@ SORT_MIN_COUNT = 8192
 
 def sort_pays(n: int, sort: bool | None, device, heightfield: bool) -> bool:
     """Visit n queries in Morton order? ``sort`` if given; else (``None``) where the sort buys
-    more coherence than it costs: n >= :data:`SORT_MIN_COUNT`, except a heightfield on the CPU
-    (an O(1) lookup: one thread gained 8-12% unsorted, ``benchmarks/README.md``)."""
+    more coherence than it costs: a BVH walk of n >= :data:`SORT_MIN_COUNT` queries, never a
+    heightfield's O(1) lookup (one CPU thread gained 8-12% unsorted; on CUDA the keys and the
+    radix sort, ~2 ms for 16 M points, cost more than the sorted grid reads save: docs/notes.md,
+    "GPU run (#21)"). ``device`` is kept for rules that differ by device."""
     if sort is not None:
         return bool(sort) and n > 1
-    return n >= SORT_MIN_COUNT and not (heightfield and device.is_cpu)
+    return n >= SORT_MIN_COUNT and not heightfield
 
 
 def morton_scale(bounds: tuple[tuple[float, float], tuple[float, float]]) -> tuple[float, ...]:
