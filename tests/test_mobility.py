@@ -314,22 +314,23 @@ def test_geotiff_keeps_the_dem_georeference(tmp_path):
     m = wt.mobility_map(scene, TANK, cell=4.0, headings=40, device="cpu",
                         region=(x0 + 10, z0 + 10, x0 + 50, z0 + 30))  # fmt: skip
     path = write_raster(m, tmp_path / "map", scene)
-    assert path.endswith(".tif")
+    assert path.endswith(".vrt")
     with rasterio.open(path) as src:
         assert src.crs.to_string() == "EPSG:32633"
-        # north-up: the top-left corner is the region's west edge and northing -z0
-        assert src.transform == Affine(4.0, 0, x0 + 10, 0, -4.0, -(z0 + 10))
-        assert (src.height, src.width) == (5, 10)
+        # the region snaps outward to the 4 m cells counted from the DEM's north-west corner:
+        # x0 + 10 = west + 11 -> west + 8, x0 + 50 = west + 51 -> west + 52 (11 columns)
+        assert src.transform == Affine(4.0, 0, west + 8, 0, -4.0, north - 8)
+        assert (src.height, src.width) == (6, 11)
         names = list(src.descriptions)
         assert "heading_mask_bits_0_31" in names and "max_abs_pitch_deg" in names
         lo = src.read(names.index("heading_mask_bits_0_31") + 1).astype(np.uint64)
         hi = src.read(names.index("heading_mask_bits_32_63") + 1).astype(np.uint64)
         np.testing.assert_array_equal(lo | (hi << np.uint64(32)), m.heading_mask)
         pitch = src.read(names.index("max_abs_pitch_deg") + 1)
-        np.testing.assert_array_equal(pitch, m.max_abs_pitch_deg.astype(np.float64))
+        np.testing.assert_array_equal(pitch, m.max_abs_pitch_deg)
         meta = json.loads(src.tags()["warp_terrain"])
         assert meta["grid"]["headings"] == 40 and meta["vehicle"]["length"] == 6.9
-        assert src.tags(1)["unit"] == "1"
+        assert src.units[0] == "1"
     assert (m.heading_mask == np.uint64(2**40 - 1)).all()  # a gentle plane: all GO
 
 

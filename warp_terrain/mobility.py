@@ -12,6 +12,11 @@ Grid convention: row ``r`` (0 .. nz-1) runs along +z, column ``q`` (0 .. nx-1) a
 world coordinates and its lattice point (where the vehicle centre is put) is its centre. So
 row 0 is the top of a true top view (z down the page) and, for a DEM scene (easting x,
 northing -z), a north-up raster.
+
+On a georeferenced (DEM) scene the lattice is the DEM's own pixel grid (:func:`map_grid`):
+by default one cell per DEM pixel, centred on its sample, so a map's raster has the DEM's
+transform and shape; a ``cell`` that is a whole number of pixels keeps its cell edges on pixel
+edges; a region snaps outward to those edges.
 """
 
 from __future__ import annotations
@@ -358,7 +363,7 @@ class MobilityMap:
 def mobility_map(
     scene: Scene,
     vehicle: Vehicle | dict | list,
-    cell: float = 1.0,
+    cell: float | None = None,
     headings: int = 16,
     region: tuple[float, float, float, float] | None = None,
     device: str | None = None,
@@ -384,12 +389,11 @@ def mobility_map(
         vehicle: a :class:`Vehicle`, a dict of its fields (``length, width, clearance``
             [m], optional ``max_pitch_deg, max_roll_deg`` [deg], ``name``), or a list of
             them (one map each, returned as a list).
-        cell: lattice spacing [m], > 0.
+        cell: lattice spacing [m], > 0 (default: the DEM's pixel on a georeferenced scene,
+            else 1 m).
         headings: H, headings ``h * 360 / H`` [deg] per cell, 1..64.
-        region: ``(x0, z0, x1, z1)`` world rectangle [m] inside ``scene.bounds`` (default:
-            the scene's bounds). It holds ``floor((x1 - x0) / cell)`` columns from x0 and
-            ``floor((z1 - z0) / cell)`` rows from z0 (a remainder narrower than a cell at the
-            far edges is left out).
+        region: ``(x0, z0, x1, z1)`` world rectangle [m] (default: the whole scene); see
+            :func:`map_grid` for how it becomes a lattice.
         device: ``"cpu"``, ``"cuda:N"`` or ``None`` (CUDA if present, else CPU).
         samples, tol, hull_check, hull_grid: the table options of :func:`warp_terrain.evaluate`.
         chunk_size: evaluations per launch (default 1 M on the CPU, 16 M on CUDA; rounded
@@ -425,34 +429,57 @@ def mobility_map(
     return maps if many else maps[0]
 
 
+def dem_pixels(scene: Scene) -> tuple[float, float, float, int, int] | None:
+    """``(west, north, pixel, nx, nz)`` of a georeferenced scene's height grid: world x of
+    its west edge, world z (= -northing) of its north edge, pixel size [m] and pixel counts;
+    ``None`` for a scene without one (no CRS transform or no height grid)."""
+    if scene.transform is None or scene.heightfield is None:
+        return None
+    a, _, c, _, e, f = scene.transform
+    unit = scene.crs_unit_m
+    nz, nx = scene.heightfield[0].shape
+    return c * unit, -f * unit, a * unit, nx, nz
+
+
 def map_grid(
-    scene: Scene, cell: float, headings: int, region: tuple[float, float, float, float] | None
+    scene: Scene,
+    cell: float | None,
+    headings: int,
+    region: tuple[float, float, float, float] | None,
 ) -> Grid:
     """The :class:`Grid` of a map; ValueError/TypeError naming a bad ``cell``, ``headings``
-    or ``region``."""
+    or ``region``.
+
+    On a georeferenced scene (:func:`dem_pixels`) the lattice starts at the DEM's north-west
+    corner and steps by ``cell`` (default: the pixel, so one cell per pixel centred on its
+    sample): a region, inside the DEM's extent (pixel edges), snaps outward to the lattice's
+    cell edges, and cells that would reach past the DEM's east or south edge are left out. So
+    a ``cell`` of k pixels has its edges on every k-th pixel edge. Elsewhere (default cell
+    1 m) the lattice starts at the region's corner (default: ``scene.bounds``) and holds
+    ``floor((x1 - x0) / cell)`` columns and ``floor((z1 - z0) / cell)`` rows (a remainder
+    narrower than a cell at the far edges is left out).
+    """
+    pixels = dem_pixels(scene)
+    if cell is None:
+        cell = 1.0 if pixels is None else pixels[2]
     cell, headings = check_lattice(cell, headings)
-    (sx0, sz0), (sx1, sz1) = scene.bounds
+    if pixels is None:
+        (sx0, sz0), (sx1, sz1) = scene.bounds
+    else:
+        west, north, pixel, pnx, pnz = pixels
+        sx0, sz0, sx1, sz1 = west, north, west + pnx * pixel, north + pnz * pixel
     if region is None:
         x0, z0, x1, z1 = float(sx0), float(sz0), float(sx1), float(sz1)
     else:
-        try:
-            x0, z0, x1, z1 = (float(v) for v in region)
-        except (TypeError, ValueError):
-            raise TypeError(
-                f"region must be four numbers (x0, z0, x1, z1) [m], got {region!r}"
-            ) from None
-        if not all(math.isfinite(v) for v in (x0, z0, x1, z1)):
-            raise ValueError(f"region must be finite, got {region!r}")
-        if not (x1 > x0 and z1 > z0):
-            raise ValueError(f"region (x0, z0, x1, z1) needs x1 > x0 and z1 > z0, got {region!r}")
-        slack = 1e-6 * max(1.0, abs(sx0), abs(sx1), abs(sz0), abs(sz1))
-        if x0 < sx0 - slack or z0 < sz0 - slack or x1 > sx1 + slack or z1 > sz1 + slack:
-            raise ValueError(
-                f"region {tuple(region)} is not inside the scene {scene.name!r}'s bounds "
-                f"x [{sx0:g}, {sx1:g}], z [{sz0:g}, {sz1:g}] m"
-            )
-    nx = int(math.floor((x1 - x0) / cell + 1e-9))
-    nz = int(math.floor((z1 - z0) / cell + 1e-9))
+        x0, z0, x1, z1 = _check_region(region, scene.name, (sx0, sz0, sx1, sz1))
+    if pixels is None:
+        nx = int(math.floor((x1 - x0) / cell + 1e-9))
+        nz = int(math.floor((z1 - z0) / cell + 1e-9))
+    else:
+        (x0, nx), (z0, nz) = (
+            _snap(lo, hi, start, end, cell) for lo, hi, start, end in
+            ((x0, x1, sx0, sx1), (z0, z1, sz0, sz1))
+        )  # fmt: skip
     if nx < 1 or nz < 1:
         raise ValueError(
             f"the region is {x1 - x0:g} x {z1 - z0:g} m, narrower than one cell of {cell:g} m: "
@@ -466,11 +493,45 @@ def map_grid(
     return Grid(x0=x0, z0=z0, cell=cell, nx=nx, nz=nz, headings=headings)
 
 
-def check_lattice(cell: Any, headings: Any) -> tuple[float, int]:
-    """``(cell, headings)`` checked: a finite number > 0 m and an integer in [1, 64]
-    (TypeError for a wrong type, ValueError naming the bound)."""
+def _check_region(region: Any, name: str, bounds: tuple[float, ...]) -> tuple[float, ...]:
+    """``region`` as four floats inside ``bounds`` (x0, z0, x1, z1), else TypeError/ValueError."""
+    sx0, sz0, sx1, sz1 = bounds
+    try:
+        x0, z0, x1, z1 = (float(v) for v in region)
+    except (TypeError, ValueError):
+        raise TypeError(
+            f"region must be four numbers (x0, z0, x1, z1) [m], got {region!r}"
+        ) from None
+    if not all(math.isfinite(v) for v in (x0, z0, x1, z1)):
+        raise ValueError(f"region must be finite, got {region!r}")
+    if not (x1 > x0 and z1 > z0):
+        raise ValueError(f"region (x0, z0, x1, z1) needs x1 > x0 and z1 > z0, got {region!r}")
+    slack = 1e-6 * max(1.0, abs(sx0), abs(sx1), abs(sz0), abs(sz1))
+    if x0 < sx0 - slack or z0 < sz0 - slack or x1 > sx1 + slack or z1 > sz1 + slack:
+        raise ValueError(
+            f"region {tuple(region)} is not inside the scene {name!r}'s bounds "
+            f"x [{sx0:g}, {sx1:g}], z [{sz0:g}, {sz1:g}] m"
+        )
+    return x0, z0, x1, z1
+
+
+def _snap(lo: float, hi: float, start: float, end: float, cell: float) -> tuple[float, int]:
+    """``(first cell's edge, cells)`` of the lattice ``start + i cell`` covering [lo, hi]
+    (outward to cell edges, a hair of float noise forgiven), cells past ``end`` left out."""
+    eps = 1e-6
+    last = math.floor((end - start) / cell + eps)
+    i0 = max(0, math.floor((lo - start) / cell + eps))
+    i1 = min(last, math.ceil((hi - start) / cell - eps))
+    return start + i0 * cell, i1 - i0
+
+
+def check_lattice(cell: Any, headings: Any) -> tuple[float | None, int]:
+    """``(cell, headings)`` checked: a finite number > 0 m (or ``None``: the default) and an
+    integer in [1, 64] (TypeError for a wrong type, ValueError naming the bound)."""
     from .options import int_option
 
+    if cell is None:
+        return None, check_lattice(1.0, headings)[1]
     if isinstance(cell, (bool, np.bool_)) or not isinstance(cell, (int, float, np.number)):
         raise TypeError(f"cell must be a number of metres, got {cell!r}")
     cell = float(cell)
@@ -661,67 +722,160 @@ def metadata_json(meta: dict[str, Any]) -> str:
     return json.dumps(_json_safe(meta), allow_nan=False)
 
 
-def raster_bands(m: MobilityMap) -> list[tuple[str, np.ndarray]]:
-    """The layers as float64 bands of a GeoTIFF (every value exact: a heading mask of more
-    than 32 headings is split into its low and high 32 bits)."""
+#: Each layer's band in a georeferenced map raster: (NumPy dtype, nodata or None). The nodata
+#: value marks a cell where the layer has no value: no legal heading (max |pitch|, |roll|),
+#: no feature, no illegal heading (``cause`` OK).
+LAYER_BANDS: dict[str, tuple[str, float | int | None]] = {
+    "legal_fraction": ("float32", None),
+    "legal_count": ("uint8", None),
+    "heading_mask": ("uint32", None),  # narrowed to the headings by raster_bands
+    "max_abs_pitch_deg": ("float32", math.nan),
+    "max_abs_roll_deg": ("float32", math.nan),
+    "cause": ("uint8", int(Status.OK)),
+    "feature": ("int32", -1),
+    "map_class": ("uint8", None),
+    "reachable": ("uint8", None),
+}
+#: GDAL's names of the band dtypes (VRT ``dataType``).
+GDAL_TYPES = {"uint8": "Byte", "uint16": "UInt16", "uint32": "UInt32", "int32": "Int32",
+              "float32": "Float32"}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Band:
+    """One band of a map raster: ``name`` (the layer, or ``heading_mask_bits_0_31`` /
+    ``_32_63`` of a mask of more than 32 headings), ``data`` (nz, nx) in its ``dtype``,
+    ``nodata`` (None: every cell has a value) and GDAL ``unit``."""
+
+    name: str
+    data: np.ndarray
+    nodata: float | int | None
+    unit: str
+
+    @property
+    def dtype(self) -> str:
+        return str(self.data.dtype)
+
+
+def raster_bands(m: MobilityMap) -> list[Band]:
+    """The layers as raster bands, each in the smallest dtype that holds it exactly
+    (:data:`LAYER_BANDS`; the heading mask in uint8/16/32 by the headings, or its low and high
+    32 bits as two uint32 bands beyond 32)."""
     bands = []
     for name, a in m.layers().items():
-        if name == "heading_mask" and m.grid.headings > 32:
-            bands.append(("heading_mask_bits_0_31", (a & np.uint64(0xFFFFFFFF)).astype(float)))
-            bands.append(("heading_mask_bits_32_63", (a >> np.uint64(32)).astype(float)))
-        else:
-            bands.append((name, a.astype(np.float64)))
+        dtype, nodata = LAYER_BANDS[name]
+        unit = LAYER_UNITS[name]
+        if name == "heading_mask":
+            h = m.grid.headings
+            if h > 32:
+                low = a & np.uint64(0xFFFFFFFF)
+                bands.append(Band("heading_mask_bits_0_31", low.astype(np.uint32), None, unit))
+                high = (a >> np.uint64(32)).astype(np.uint32)
+                bands.append(Band("heading_mask_bits_32_63", high, None, unit))
+                continue
+            dtype = "uint8" if h <= 8 else "uint16" if h <= 16 else "uint32"
+        bands.append(Band(name, a.astype(dtype), nodata, unit))
     return bands
+
+
+def map_transform(grid: Grid, scene: Scene | None):
+    """The north-up ``rasterio.Affine`` of a map's raster in its scene's CRS units: on a
+    georeferenced scene, computed from the DEM's own transform (the default grid gets it
+    unchanged; a cell of k pixels, its pixel size times k), else from the grid in metres."""
+    from rasterio.transform import Affine
+
+    g = grid
+    pixels = None if scene is None else dem_pixels(scene)
+    if pixels is None:
+        return Affine(g.cell, 0.0, g.x0, 0.0, -g.cell, -g.z0)  # north-up: northing = -z
+    a, _, c, _, e, f = scene.transform
+    west, north, pixel, _, _ = pixels
+    k = g.cell / pixel
+    k = round(k) if abs(k - round(k)) <= 1e-9 * k else k  # whole pixels: exact products
+    q0 = round((g.x0 - west) / g.cell) * k
+    r0 = round((g.z0 - north) / g.cell) * k
+    return Affine(a * k, 0.0, c + q0 * a, 0.0, e * k, f + r0 * e)
 
 
 def write_raster(m: MobilityMap, path: str | os.PathLike, scene: Scene | None = None) -> str:
     """Write every layer of ``m`` with its grid and :meth:`MobilityMap.metadata`.
 
-    ``path`` without a suffix gets one: a GeoTIFF (``.tif``, float64 bands named by layer,
-    deflate-compressed, the scene's CRS, north-up: easting x, northing -z) when ``scene``
-    carries a georeference (a DEM scene) and rasterio is installed; otherwise NumPy ``.npz``
-    (each layer in its own dtype, ``metadata`` a JSON string). Returns the path written
-    (atomically)."""
+    When ``scene`` carries a georeference (a DEM scene) and rasterio is installed (or
+    ``path`` ends in ``.vrt``): one single-band GeoTIFF per band of :func:`raster_bands`
+    (``<stem>.<band>.tif``: its own dtype, nodata, GDAL unit and description, deflate, the
+    scene's CRS, north-up on :func:`map_transform`: the DEM's pixel grid) and ``<stem>.vrt``
+    stacking them (GDAL's VRT: one file of every band, each in its dtype, that rasterio,
+    GDAL and QGIS open). A GeoTIFF holds one dtype for all its bands, hence one per band.
+    Otherwise NumPy ``.npz`` (each layer in its own dtype, ``metadata`` a JSON string).
+    ``path`` without a suffix gets ``.vrt`` or ``.npz``. Returns the path written (each file
+    atomically)."""
     from .checks import atomic_path
 
     path = os.fspath(path)
+    stem, suffix = os.path.splitext(path)
+    if suffix.lower() in (".tif", ".tiff"):
+        raise ValueError(
+            f"{path!r}: a map's layers have dtypes of their own and a GeoTIFF holds one dtype "
+            f"for all its bands: give {stem + '.vrt'!r} (a VRT of one GeoTIFF per layer) or a "
+            "path without a suffix"
+        )
     geo = scene is not None and scene.crs is not None
     if geo:
         try:
             import rasterio  # noqa: F401
         except ImportError:
             geo = False
-    suffix = ".tif" if geo else ".npz"
-    if not os.path.splitext(path)[1]:
+    if not suffix:
+        suffix = ".vrt" if geo else ".npz"
         path += suffix
     meta = metadata_json(m.metadata())
-    with atomic_path(path) as tmp:
-        if path.endswith((".tif", ".tiff")):
-            _write_geotiff(m, tmp, scene, meta)
-        else:
-            with open(tmp, "wb") as f:
-                np.savez_compressed(f, **m.layers(), metadata=np.array(meta))
+    if suffix.lower() == ".vrt":
+        _write_geotiffs(m, stem, scene, meta)
+        return path
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez_compressed(f, **m.layers(), metadata=np.array(meta))
     return path
 
 
-def _write_geotiff(m: MobilityMap, path, scene: Scene | None, meta: str) -> None:
+def _write_geotiffs(m: MobilityMap, stem: str, scene: Scene | None, meta: str) -> None:
+    """``<stem>.<band>.tif`` for every band and ``<stem>.vrt`` over them (see write_raster)."""
+    import xml.etree.ElementTree as ET
+
     import rasterio
-    from rasterio.transform import Affine
+
+    from .checks import atomic_path
 
     g = m.grid
-    bands = raster_bands(m)
-    profile = dict(
-        driver="GTiff", height=g.nz, width=g.nx, count=len(bands), dtype="float64",
-        crs=None if scene is None else scene.crs, compress="deflate",
-        transform=Affine(g.cell, 0.0, g.x0, 0.0, -g.cell, -g.z0),  # north-up: northing = -z
-    )  # fmt: skip
-    with rasterio.open(path, "w", **profile) as dst:
-        for i, (name, a) in enumerate(bands, start=1):
-            dst.write(a, i)
-            dst.set_band_description(i, name)
-            unit = LAYER_UNITS.get(name, LAYER_UNITS["heading_mask"])
-            dst.update_tags(i, unit=unit)
-        dst.update_tags(warp_terrain=meta)
+    crs = None if scene is None else scene.crs
+    transform = map_transform(g, scene)
+    vrt = ET.Element("VRTDataset", rasterXSize=str(g.nx), rasterYSize=str(g.nz))
+    if crs is not None:
+        ET.SubElement(vrt, "SRS").text = rasterio.crs.CRS.from_user_input(crs).to_wkt()
+    ET.SubElement(vrt, "GeoTransform").text = ", ".join(repr(v) for v in transform.to_gdal())
+    md = ET.SubElement(vrt, "Metadata")
+    ET.SubElement(md, "MDI", key="warp_terrain").text = meta
+    for i, b in enumerate(raster_bands(m), start=1):
+        tif = f"{stem}.{b.name}.tif"
+        profile = dict(
+            driver="GTiff", height=g.nz, width=g.nx, count=1, dtype=b.dtype, crs=crs,
+            transform=transform, nodata=b.nodata, compress="deflate",
+        )  # fmt: skip
+        with atomic_path(tif) as tmp, rasterio.open(tmp, "w", **profile) as dst:
+            dst.write(b.data, 1)
+            dst.set_band_description(1, b.name)
+            dst.set_band_unit(1, b.unit)
+            dst.update_tags(warp_terrain=meta)
+        band = ET.SubElement(vrt, "VRTRasterBand", dataType=GDAL_TYPES[b.dtype], band=str(i))
+        ET.SubElement(band, "Description").text = b.name
+        if b.nodata is not None:
+            ET.SubElement(band, "NoDataValue").text = repr(float(b.nodata))
+        ET.SubElement(band, "UnitType").text = b.unit
+        source = ET.SubElement(band, "SimpleSource")
+        ET.SubElement(source, "SourceFilename", relativeToVRT="1").text = os.path.basename(tif)
+        ET.SubElement(source, "SourceBand").text = "1"
+    ET.indent(vrt)
+    with atomic_path(stem + ".vrt") as tmp:
+        ET.ElementTree(vrt).write(tmp, encoding="utf-8", xml_declaration=False)
 
 
 def write_summary(maps: list[MobilityMap], path: str | os.PathLike) -> str:

@@ -53,8 +53,11 @@ class Scene:
         crs: a DEM scene's coordinate reference system (``"EPSG:32633"``, or WKT when it has
             no EPSG code), or ``None``. World ``x`` is the easting, ``z`` the *negated*
             northing (right-handed, Y up; SPEC §1), ``y`` the raster's height.
-        transform: a DEM scene's affine pixel -> map transform ``(a, b, c, d, e, f)`` as
-            rasterio/GDAL give it (of the raster as read, after resampling), or ``None``.
+        transform: a DEM scene's affine pixel -> map transform ``(a, 0, c, 0, e, f)`` of its
+            height grid (north-up, ``a > 0 > e``, in the CRS's units; after any resampling:
+            ``heightfield``'s sample (r, q) sits at the centre of pixel (r, q)), or ``None``.
+        crs_unit_m: metres per unit of the CRS (1.0; 0.3048006096... for US survey feet):
+            world x = easting x crs_unit_m, z = -northing x crs_unit_m.
         name: a label (the bundled scene's name or the file stem), for pictures and tables.
         terrain: the ``[terrain]`` table the scene was loaded from (paths absolute), or ``None``.
         crater_cells: fine cells per crater radius used by the crater refinement.
@@ -115,6 +118,7 @@ class Scene:
         self.crater_cells: int = terrain.DEFAULT_CRATER_CELLS
         self.crs: str | None = None
         self.transform: tuple[float, float, float, float, float, float] | None = None
+        self.crs_unit_m: float = 1.0
         #: How rays are answered (warp_terrain.heightfield.RAY_BACKENDS): "auto" = the
         #: heightfield lookup where the scene has a height grid, else the mesh's BVH.
         self.ray_backend: str = "auto"

@@ -462,12 +462,15 @@ def scene_from_dict(doc: dict, base_dir: Path | str = ".", default_name: str = "
         cell = _positive("terrain.cell", t["cell"]) if "cell" in t else None
         resampling = _str("terrain.resampling", t.get("resampling", "bilinear"))
         band = _int("terrain.band", t.get("band", 1), 1)
-        heights, cell, origin, georef = read_dem("terrain", path, cell, resampling, band)
-        scene = Scene.from_heightmap(heights, cell, origin, features, holes=True, **common)
+        dem = read_dem("terrain", path, cell, resampling, band)
+        scene = Scene.from_heightmap(
+            dem.heights, dem.cell, dem.origin, features, holes=True, **common
+        )
+        georef = dem
     scene.terrain = spec
     scene.crater_cells = crater_cells
     if georef is not None:
-        scene.crs, scene.transform = georef
+        scene.crs, scene.transform, scene.crs_unit_m = georef.crs, georef.transform, georef.unit_m
     return scene
 
 
@@ -510,6 +513,48 @@ def _resampled(v, f, cell, features, name, crater_cells, local_origin="auto"):
 
 # ----------------------------------------------------------------------------- DEM rasters
 
+#: Metres per unit of the length units a DEM's CRS (PROJ ``units``/``vunits``) or its band
+#: (GDAL's unit type) may name, lower-cased. Any other unit is refused.
+LENGTH_UNITS_M = {
+    "m": 1.0, "metre": 1.0, "meter": 1.0, "metres": 1.0, "meters": 1.0,
+    "ft": 0.3048, "foot": 0.3048, "feet": 0.3048, "international foot": 0.3048,
+    "us-ft": 1200 / 3937, "us survey foot": 1200 / 3937, "us_survey_foot": 1200 / 3937,
+    "ftus": 1200 / 3937, "foot_us": 1200 / 3937,
+}  # fmt: skip
+#: Resampling methods that interpolate the raster at each new pixel centre (no antialiasing
+#: kernel widened to the scale, GDAL's XSCALE = YSCALE = 1: bilinear is exact on a plane);
+#: the others (average, min, max, med, mode, ...) aggregate the pixels a new pixel covers.
+POINT_RESAMPLING = ("nearest", "bilinear", "cubic", "cubic_spline", "lanczos")
+#: A ``cell=`` divides a raster's extent when ``extent / cell`` is this close to an integer
+#: (relative): the far edge is then misplaced by far less than a float32 height's noise.
+DIVIDES_RTOL = 1e-9
+
+
+@dataclasses.dataclass(frozen=True)
+class DemGrid:
+    """A DEM raster read as a heightfield (what :func:`read_dem` returns).
+
+    Attributes:
+        heights: (nz, nx) float64 [m], north-up (row 0 north, column 0 west), NaN at nodata.
+        cell: the square cell [m] (world).
+        origin: world ``(x, z)`` of ``heights[0, 0]``'s centre [m] (x = easting, z =
+            -northing, in metres).
+        crs: the CRS string (``"EPSG:32633"``, or WKT), or ``None``.
+        transform: the north-up affine ``(a, 0, c, 0, e, f)`` of ``heights`` in the CRS's
+            units (``a > 0 > e``): pixel (row r, column q) has its centre at easting
+            ``c + (q + 0.5) a``, northing ``f + (r + 0.5) e``.
+        unit_m: metres per CRS unit (1 for metres; 0.3048006096... for US survey feet).
+        vertical_m: metres per unit of the raster's values.
+    """
+
+    heights: np.ndarray
+    cell: float
+    origin: tuple[float, float]
+    crs: str | None
+    transform: tuple[float, float, float, float, float, float]
+    unit_m: float
+    vertical_m: float
+
 
 def read_dem(
     where: str,
@@ -517,21 +562,27 @@ def read_dem(
     cell: float | None = None,
     resampling: str = "bilinear",
     band: int = 1,
-) -> tuple[np.ndarray, float, tuple[float, float], tuple[str | None, tuple]]:
+) -> DemGrid:
     """A DEM raster (GeoTIFF, ASCII grid, ... anything GDAL reads) as a heightfield, via rasterio.
 
     Each pixel's value is the height at its centre. World ``x`` = easting, ``z`` = -northing
-    (right-handed, Y up), so ``heights[iz, ix]`` is row ``iz`` of a north-up raster.
+    (right-handed, Y up), both in metres: a CRS in feet or US survey feet is converted, and so
+    are the heights (in the unit of the band's GDAL unit type, else of the CRS's vertical
+    part, else of its horizontal unit). A raster without a CRS is taken to be in metres.
 
     Args:
-        cell: resample to square cells of this size [the CRS's unit, m] on read (rasterio's
-            ``out_shape``); ``None`` keeps the raster's pixels, which must then be square.
+        cell: resample to square cells of this size [m] with rasterio's warp machinery
+            (``rasterio.warp.reproject``) onto the exact transform that keeps the raster's
+            extent: origin at its north-west corner, ``extent / cell`` cells per side. A cell
+            that does not divide both sides is refused, naming the nearest cells that do.
+            ``None`` keeps the raster's pixels, which must then be square.
         resampling: a ``rasterio.enums.Resampling`` name ("bilinear", "cubic", "average"...).
         band: the 1-based band holding the heights.
 
-    Returns:
-        ``(heights (nz, nx) float64, NaN at nodata; cell [m]; (x, z) of heights[0, 0] [m];
-        (crs string or None, affine (a, b, c, d, e, f) of the raster as read))``.
+    Raises:
+        ValueError naming the file: unreadable, truncated or corrupt; geographic, rotated or in
+        a unit other than metres and feet; non-square pixels without ``cell``; a non-dividing
+        cell. FileNotFoundError; ImportError without rasterio.
     """
     try:
         import rasterio
@@ -555,12 +606,7 @@ def read_dem(
         if band > src.count:
             raise ValueError(f"{where}.band {band}: {path.name} has {src.count} band(s)")
         crs = src.crs.to_string() if src.crs else None
-        if src.crs is not None and src.crs.is_geographic:
-            raise ValueError(
-                f"{where}.path: {path.name} is in a geographic CRS ({crs}, degrees); reproject "
-                "it to a projected CRS in metres first (e.g. gdalwarp -t_srs EPSG:326NN for "
-                "UTM zone NN)"
-            )
+        unit_m, vertical_m = _dem_units(where, path, src, band)
         t = src.transform
         if t.b != 0 or t.d != 0:
             raise ValueError(
@@ -568,35 +614,145 @@ def read_dem(
                 "warp it north-up first (gdalwarp)"
             )
         px, py = abs(t.a), abs(t.e)
-        if cell is None:
-            if not math.isclose(px, py, rel_tol=1e-9):
-                raise ValueError(
-                    f"{where}: {path.name} has non-square pixels {px:g} x {py:g}; give cell "
-                    "= a square cell size to resample to"
-                )
-            cell, shape = px, (src.height, src.width)
-        else:
-            shape = (
-                max(2, round(src.height * py / cell)),
-                max(2, round(src.width * px / cell)),
+        west, north = min(t.c, t.c + src.width * t.a), max(t.f, t.f + src.height * t.e)
+        native = cell is None or (
+            math.isclose(px, py, rel_tol=1e-9) and math.isclose(cell, px * unit_m, rel_tol=1e-9)
+        )
+        if cell is None and not math.isclose(px, py, rel_tol=1e-9):
+            raise ValueError(
+                f"{where}: {path.name} has non-square pixels {px:g} x {py:g}; give cell "
+                "= a square cell size to resample to"
             )
+        if native:
+            step, shape = px, (src.height, src.width)
+        else:
+            step = cell / unit_m
+            shape = _dividing_shape(where, path.name, src.width * px, src.height * py, step,
+                                    unit_m)  # fmt: skip
         _check_grid(f"{where}.path {path.name}", shape[0], shape[1], "pass a larger cell")
-        data = src.read(band, out_shape=shape, resampling=method, masked=True)
-        # the transform of the raster as read: pixels scaled by the resampling (b = d = 0)
-        a, c = t.a * src.width / shape[1], t.c
-        e, f = t.e * src.height / shape[0], t.f
-    heights = np.asarray(np.ma.filled(data.astype(np.float64), np.nan))
+        target = rasterio.Affine(step, 0.0, west, 0.0, -step, north)
+        try:
+            data = _read_band(src, band, shape, target, method, native)
+        except MemoryError:
+            raise
+        except Exception as e:  # RasterioIOError, WarpOperationError, GDAL's CPLE_* errors
+            raise ValueError(
+                f"{where}.path: cannot read {str(path)!r}: the raster is truncated or corrupt "
+                f"({_gdal_reason(e)})"
+            ) from None
+    heights = data * vertical_m if vertical_m != 1.0 else data
+    transform = tuple(float(v) for v in tuple(target)[:6])
+    cell_m = float(step * unit_m)
+    # pixel centres: easting west + (q + 0.5) step, northing north - (r + 0.5) step; z = -northing
+    origin = (float((west + 0.5 * step) * unit_m), float(-(north - 0.5 * step) * unit_m))
+    return DemGrid(heights, cell_m, origin, crs, transform, unit_m, vertical_m)
+
+
+def _read_band(src, band: int, shape, target, method, native: bool) -> np.ndarray:
+    """(nz, nx) float64 heights of ``band`` on the north-up grid ``target`` of ``shape``, NaN
+    where the raster has no value: the pixels as stored (flipped north-up) when ``native``,
+    else resampled by ``rasterio.warp.reproject`` (:data:`POINT_RESAMPLING` at the pixel
+    centres)."""
+    import rasterio
+    from rasterio.warp import reproject
+
+    if native:
+        data = src.read(band, masked=True)
+        heights = np.asarray(np.ma.filled(data.astype(np.float64), np.nan))
+        if src.transform.a < 0:
+            heights = heights[:, ::-1]
+        if src.transform.e > 0:
+            heights = heights[::-1, :]
+    else:
+        heights = np.full(shape, np.nan, np.float64)
+        reproject(
+            source=rasterio.band(src, band), destination=heights, src_transform=src.transform,
+            src_crs=src.crs, src_nodata=src.nodata, dst_transform=target, dst_crs=src.crs,
+            dst_nodata=np.nan, resampling=method,
+            **({"XSCALE": 1, "YSCALE": 1} if method.name in POINT_RESAMPLING else {}),
+        )  # fmt: skip
     heights[~np.isfinite(heights)] = np.nan
-    # pixel centres: easting c + (col + 0.5) a, northing f + (row + 0.5) e; z = -northing
-    if a < 0:
-        heights = heights[:, ::-1]
-    if e > 0:
-        heights = heights[::-1, :]
-    nz, nx = heights.shape
-    west = c + (0.5 * a if a > 0 else (nx - 0.5) * a)
-    north = f + (0.5 * e if e < 0 else (nz - 0.5) * e)
-    transform = (float(a), 0.0, float(c), 0.0, float(e), float(f))
-    return heights, float(cell), (float(west), float(-north)), (crs, transform)
+    return np.ascontiguousarray(heights)
+
+
+def _dem_units(where: str, path: Path, src, band: int) -> tuple[float, float]:
+    """(metres per horizontal CRS unit, metres per unit of the band's values) of an open
+    raster; ValueError for a geographic CRS or a unit that is not a known length."""
+    crs = src.crs
+    if crs is None:
+        horizontal, vunits = 1.0, None  # no CRS: metres (docs/scene_format.md)
+    else:
+        if crs.is_geographic:
+            raise ValueError(
+                f"{where}.path: {path.name} is in a geographic CRS ({crs.to_string()}, "
+                "degrees); reproject it to a projected CRS in metres first (e.g. gdalwarp "
+                "-t_srs EPSG:326NN for UTM zone NN)"
+            )
+        try:
+            _, horizontal = crs.linear_units_factor
+        except Exception:  # rasterio's CRSError: no linear unit
+            raise ValueError(
+                f"{where}.path: {path.name}'s CRS ({crs.to_string()}) states no linear unit; "
+                "reproject it to a projected CRS in metres (gdalwarp -t_srs EPSG:...)"
+            ) from None
+        vunits = crs.to_dict().get("vunits")
+    unit = (src.units[band - 1] or "").strip() if src.units else ""
+    if unit:
+        vertical = LENGTH_UNITS_M.get(unit.lower())
+        if vertical is None:
+            raise ValueError(
+                f"{where}.band {band}: {path.name}'s heights are in {unit!r}, not a length "
+                f"unit warp_terrain converts ({', '.join(sorted(LENGTH_UNITS_M))}); set the "
+                "band's unit (gdal_edit.py -units m) or convert the heights"
+            )
+    elif vunits:
+        vertical = LENGTH_UNITS_M.get(str(vunits).lower())
+        if vertical is None:
+            raise ValueError(
+                f"{where}.path: {path.name}'s vertical CRS unit {vunits!r} is not one "
+                f"warp_terrain converts ({', '.join(sorted(LENGTH_UNITS_M))})"
+            )
+    else:  # heights in the horizontal unit (docs/scene_format.md)
+        vertical = horizontal
+    return float(horizontal), float(vertical)
+
+
+def _dividing_shape(
+    where: str, name: str, width: float, height: float, step: float, unit_m: float
+) -> tuple[int, int]:
+    """``(nz, nx)`` cells of ``step`` (CRS units) covering a ``width`` x ``height`` extent
+    exactly; ValueError naming the nearest cells [m] that do when ``step`` does not divide
+    both sides."""
+    from fractions import Fraction
+
+    nx, nz = width / step, height / step
+    if all(abs(n - round(n)) <= DIVIDES_RTOL * n and round(n) >= 1 for n in (nx, nz)):
+        return round(nz), round(nx)
+    m = unit_m
+    head = (
+        f"{where}.cell {step * m:g} m does not divide {name}'s extent {width * m:g} x "
+        f"{height * m:g} m ({nx:.6g} x {nz:.6g} cells)"
+    )
+    ratio = Fraction(width / height).limit_denominator(10**6)
+    p, q = ratio.numerator, ratio.denominator
+    if not math.isclose(p / q, width / height, rel_tol=DIVIDES_RTOL):
+        raise ValueError(f"{head}, and no square cell divides both sides: crop the raster")
+    k = width / (p * step)  # cells = width / (p k) for whole k
+    options = sorted({max(1, math.floor(k)), max(1, math.ceil(k))})
+    near = " or ".join(f"{width * m / (p * j):.12g} m ({p * j} x {q * j} cells)" for j in options)
+    raise ValueError(f"{head}: give a cell that does, the nearest being {near}")
+
+
+def _gdal_reason(e: BaseException) -> str:
+    """The innermost message of a rasterio/GDAL exception chain, on one line."""
+    reason = str(e)
+    seen = set()
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if str(e):
+            reason = str(e)
+        e = e.__cause__ or e.__context__
+    return " ".join(reason.split())
 
 
 # ----------------------------------------------------------------------------- save

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Annotated, Optional
+
 import typer
 from rich.console import Console
 
@@ -44,14 +46,33 @@ def fail(message: object, code: int = 2) -> None:
 RAYS = {"backend": "auto"}
 
 
-def load_or_exit(name_or_path: str):
-    """``Scene.load`` with bad input (or an unreadable file) reported as a one-line error and
-    exit code 2; running out of memory while building it, exit code 1. The scene answers rays
-    as ``--rays`` says."""
+#: What the loader's cell option does (one text for every command that loads a scene).
+LOAD_CELL_HELP = (
+    "resample a DEM raster to square cells of this size [m] on load (a cell that divides the "
+    "raster's extent; default: its own pixels), or the cell of a .npy/.npz heightmap"
+)
+#: The loader's cell option: ``--cell`` (and ``--dem-cell``) where a command has no other
+#: ``--cell``; ``warp-terrain map``, whose ``--cell`` is the map's lattice, takes
+#: :data:`DemCell` (``--dem-cell`` only).
+LoadCell = Annotated[
+    Optional[float],  # noqa: UP045 (typer needs Optional on 3.10)
+    typer.Option("--cell", "--dem-cell", help=LOAD_CELL_HELP),
+]
+DemCell = Annotated[
+    Optional[float],  # noqa: UP045
+    typer.Option("--dem-cell", help=LOAD_CELL_HELP),
+]
+
+
+def load_or_exit(name_or_path: str, cell: float | None = None):
+    """``Scene.load`` (with ``cell=`` when given: :data:`LoadCell`) with bad input (or an
+    unreadable, truncated or corrupt file) reported as a one-line error and exit code 2;
+    running out of memory while building it, exit code 1. The scene answers rays as
+    ``--rays`` says."""
     from ..scene import Scene
 
     try:
-        scene = Scene.load(name_or_path)
+        scene = Scene.load(name_or_path, **({} if cell is None else {"cell": cell}))
         return scene if RAYS["backend"] == "auto" else scene.with_ray_backend(RAYS["backend"])
     except (OSError, ValueError, TypeError) as e:
         fail(e)

@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from .common import console, load_or_exit
+from .common import LoadCell, console, load_or_exit
 from .common import fail as _fail
 
 
@@ -33,6 +33,7 @@ def evaluate_command(
     output: Annotated[
         Path, typer.Option("--output", "-o", help="Result table (.parquet or .csv).")
     ] = Path("results/evaluate.parquet"),
+    cell: LoadCell = None,
 ) -> None:
     """Fit every vehicle of a fleet to a scene; write one row per vehicle."""
 
@@ -58,7 +59,7 @@ def evaluate_command(
         check_output_file(output, "--output")
     except (ValueError, TypeError, OSError) as e:
         _fail(str(e))
-    sc = load_or_exit(scene)
+    sc = load_or_exit(scene, cell)
     try:
         table = random_fleet(sc, random, seed) if random is not None else read_fleet_table(fleet)
         fl = Fleet.from_any(table)
@@ -110,6 +111,7 @@ def bench_command(
     vehicles: Annotated[int, typer.Option(help="Random vehicles per run.")] = 500_000,
     repeats: Annotated[int, typer.Option(help="Timed repeats (median reported).")] = 5,
     workers: Annotated[int | None, typer.Option(help="CPU threads for evaluate().")] = None,
+    cell: LoadCell = None,
 ) -> None:
     """Measure rays/s and vehicles/s on this machine (median of repeats, after warm-up)."""
 
@@ -127,7 +129,7 @@ def bench_command(
         dev = resolve_device(device)
     except (ValueError, TypeError) as e:
         _fail(str(e))
-    sc = load_or_exit(scene)
+    sc = load_or_exit(scene, cell)
     setup = bench.setup_times(sc, dev)
     rows = bench.bench_rays(sc, rays, dev, repeats)
     eval_rows, per_vehicle = bench.bench_evaluate(sc, vehicles, dev, repeats, workers=workers)

@@ -19,11 +19,12 @@ import typer
 from rich.table import Table
 
 from ..options import TableOptions
-from .common import console, fail, load_or_exit
+from .common import DemCell, console, fail, load_or_exit
 
 
 def map_command(
     scene: Annotated[str, typer.Argument(help="bundled scene name or scene file")],
+    dem_cell: DemCell = None,
     length: Annotated[
         list[float], typer.Option(help="hull length [m]; repeat for several vehicle types")
     ] = [6.9],  # noqa: B006 (typer's list default)
@@ -39,7 +40,13 @@ def map_command(
         Optional[list[float]],  # noqa: UP045
         typer.Option(help="roll limit [deg] (default off): one, or one per vehicle"),
     ] = None,
-    cell: Annotated[float, typer.Option(help="lattice spacing [m]")] = 1.0,
+    cell: Annotated[
+        Optional[float],  # noqa: UP045
+        typer.Option(
+            help="lattice spacing [m] (default: a DEM's pixel, so the map overlays it pixel "
+            "for pixel; else 1 m)"
+        ),
+    ] = None,
     headings: Annotated[int, typer.Option(help="headings per cell, evenly spaced, 1..64")] = 16,
     region: Annotated[
         Optional[tuple[float, float, float, float]],  # noqa: UP045
@@ -66,7 +73,8 @@ def map_command(
     progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
 ) -> None:
     """Map where a vehicle can stand (and go) over a scene: OUT/map.png, a raster of every
-    layer (OUT/map.tif for a georeferenced DEM scene, else OUT/map.npz) and
+    layer (for a georeferenced DEM scene OUT/map.vrt over one GeoTIFF per layer,
+    OUT/map.<layer>.tif, on the DEM's pixel grid; else OUT/map.npz) and
     OUT/map_summary.parquet (share of the area per class and per cause)."""
     from ..checks import atomic_path, check_output_dir
     from ..mobility import (
@@ -106,7 +114,7 @@ def map_command(
     except (ValueError, TypeError, OSError) as e:
         fail(str(e))
     t0 = time.perf_counter()
-    sc = load_or_exit(scene)
+    sc = load_or_exit(scene, dem_cell)
     load_s = time.perf_counter() - t0
     try:
         t1 = time.perf_counter()

@@ -16,7 +16,7 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
-from .common import console, fail, load_or_exit
+from .common import LoadCell, console, fail, load_or_exit
 
 scene_app = typer.Typer(
     help="Scenes: list the bundled ones, show or export one.",
@@ -104,10 +104,11 @@ def show(
         int, typer.Option(help="samples along the longer side of the picture")
     ] = 800,
     max_features: Annotated[int, typer.Option(help="rows of the feature table to print")] = 40,
+    cell: LoadCell = None,
 ) -> None:
     """Print a scene's summary (triangles, bounds, features); optionally draw it to a PNG."""
     t0 = time.perf_counter()
-    scene = load_or_exit(name_or_path)
+    scene = load_or_exit(name_or_path, cell)
     build_s = time.perf_counter() - t0
     summary, features = summary_tables(scene, build_s, max_features)
     console.print(summary)
@@ -132,6 +133,7 @@ def export(
     out: Annotated[
         Path, typer.Argument(help="output mesh; format by extension (obj, ply, stl, glb)")
     ],
+    cell: LoadCell = None,
 ) -> None:
     """Write a scene's mesh in any format trimesh writes (Y up)."""
     from ..checks import check_output_file
@@ -140,7 +142,7 @@ def export(
         check_output_file(out, "OUT")
     except OSError as e:
         fail(e)
-    scene = load_or_exit(name_or_path)
+    scene = load_or_exit(name_or_path, cell)
     try:
         scene.export(out)
     except ValueError as e:

@@ -17,7 +17,7 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
-from .common import console, fail, load_or_exit
+from .common import LoadCell, console, fail, load_or_exit
 
 #: Blocked steps by cause: table label -> ``SweepResult.summary()`` key.
 CAUSE_LABELS = {
@@ -35,6 +35,7 @@ def sweep_command(
     scene: Annotated[
         str, typer.Option(help="bundled scene name or TOML scene file")
     ] = "proving_ground",
+    cell: LoadCell = None,
     device: Annotated[
         Optional[str],  # noqa: UP045 (typer needs Optional on 3.10)
         typer.Option(help="Warp device: cpu, cuda:0, ... (default: CUDA if present, else cpu)"),
@@ -126,7 +127,7 @@ def sweep_command(
     except (ValueError, TypeError, OSError) as e:
         fail(str(e))
     t0 = time.perf_counter()
-    sc = load_or_exit(scene)
+    sc = load_or_exit(scene, cell)
     load_s = time.perf_counter() - t0
     try:
         rt = Routes.random(
