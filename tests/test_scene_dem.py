@@ -139,3 +139,126 @@ def test_missing_rasterio_names_the_extra(dem, monkeypatch):
     monkeypatch.setitem(sys.modules, "rasterio", None)  # import rasterio -> ImportError
     with pytest.raises(ImportError, match=r'pip install "warp-terrain\[geo\]"'):
         Scene.load(dem)
+
+
+# ----------------------------------------------------------------------------- #23: exact grids
+
+P5 = 5.0  # a 200 x 160 m raster of 5 m pixels (40 x 32)
+
+
+def _plane(e, n):
+    """Height [m] of a tilted plane at easting e, northing n."""
+    return 100.0 + 0.03 * (e - WEST) - 0.02 * (NORTH - n)
+
+
+@pytest.fixture(scope="module")
+def plane_dem(tmp_path_factory):
+    r, c = np.mgrid[0:32, 0:40].astype(np.float64)
+    data = _plane(WEST + (c + 0.5) * P5, NORTH - (r + 0.5) * P5)
+    path = tmp_path_factory.mktemp("plane") / "plane.tif"
+    with rasterio.open(
+        path, "w", driver="GTiff", height=32, width=40, count=1, dtype="float64",
+        crs="EPSG:32633", transform=Affine(P5, 0, WEST, 0, -P5, NORTH),
+    ) as dst:  # fmt: skip
+        dst.write(data, 1)
+    return path
+
+
+@pytest.mark.parametrize("cell", [8.0, 2.5, 4.0, 40 / 7])  # 40 / 7: not whole pixels
+def test_cell_resampling_is_exact_on_a_plane(plane_dem, cell):
+    s = Scene.load(plane_dem, cell=cell)
+    h, got, corner = s.heightfield
+    nz, nx = round(160 / cell), round(200 / cell)
+    assert h.shape == (nz, nx) and got == cell
+    # the extent kept: the same north-west corner, the cells filling it exactly
+    assert s.transform == (cell, 0.0, WEST, 0.0, -cell, NORTH)
+    assert corner == pytest.approx((WEST + cell / 2, -NORTH + cell / 2), abs=1e-9)
+    # every sample is the plane at its pixel centre (bilinear of a plane is exact) ...
+    r, c = np.mgrid[0:nz, 0:nx]
+    e, n = WEST + (c + 0.5) * cell, NORTH - (r + 0.5) * cell
+    inside = (e > WEST + P5 / 2) & (e < WEST + 200 - P5 / 2)
+    inside &= (n < NORTH - P5 / 2) & (n > NORTH - 160 + P5 / 2)
+    np.testing.assert_allclose(h[inside], _plane(e, n)[inside], atol=1e-9)
+    # ... and so is the scene's height at any point (x = easting, z = -northing)
+    rng = np.random.default_rng(7)
+    lo, hi = P5 / 2 + cell, 160 - P5 / 2 - cell
+    pe = WEST + rng.uniform(lo, 200 - lo, 200)
+    pn = NORTH - rng.uniform(lo, hi, 200)
+    y = wt.ray_heights(s, np.stack([pe, -pn], 1), device="cpu")
+    np.testing.assert_allclose(y, _plane(pe, pn), atol=2e-4)  # float32 noise at 100 m
+
+
+def test_non_dividing_cell_is_refused_naming_the_nearest(plane_dem):
+    # 200 x 160 m: square cells that divide both sides are 40 / k m (5k x 4k cells)
+    with pytest.raises(ValueError, match=r"cell 1\.5 m does not divide plane\.tif's extent "
+                       r"200 x 160 m .*nearest being 1\.53846153846 m \(130 x 104 cells\) or "
+                       r"1\.48148148148 m \(135 x 108 cells\)"):  # fmt: skip
+        Scene.load(plane_dem, cell=1.5)
+    assert Scene.load(plane_dem, cell=200 / 130).heightfield[0].shape == (104, 130)
+
+
+def test_feet_crs_is_converted(tmp_path):
+    ft = 1200 / 3937  # the US survey foot [m]
+    heights = np.full((6, 50), 100.0)  # 500 ft x 60 ft, 100 ft high
+
+    def write(name, crs, unit=None):
+        path = tmp_path / name
+        with rasterio.open(
+            path, "w", driver="GTiff", height=6, width=50, count=1, dtype="float32", crs=crs,
+            transform=Affine(10.0, 0, 6_500_000.0, 0, -10.0, 1_850_000.0),
+        ) as dst:  # fmt: skip
+            dst.write(heights.astype(np.float32), 1)
+            if unit:
+                dst.set_band_unit(1, unit)
+        return path
+
+    s = Scene.load(write("ft.tif", "EPSG:2229"))
+    assert s.crs == "EPSG:2229" and s.crs_unit_m == pytest.approx(ft, rel=1e-12)
+    h, cell, corner = s.heightfield
+    assert cell == pytest.approx(10 * ft)
+    (x0, _), (x1, _) = s.bounds
+    assert (x1 - x0) + cell == pytest.approx(500 * ft)  # 152.4 m wide, not 500 (nor 490)
+    assert corner[0] == pytest.approx(6_500_005.0 * ft)
+    np.testing.assert_allclose(h, 100 * ft)  # heights in the CRS's unit, converted
+    assert s.transform == (10.0, 0.0, 6_500_000.0, 0.0, -10.0, 1_850_000.0)  # the CRS's feet
+    # the band's own unit says metres: the heights are kept
+    np.testing.assert_allclose(Scene.load(write("m.tif", "EPSG:2229", "metre")).heightfield[0],
+                               100.0)  # fmt: skip
+    # cell= is in metres on a feet raster: 500 ft / 25 cells
+    assert Scene.load(write("ft2.tif", "EPSG:2229"), cell=20 * ft).heightfield[0].shape == (3, 25)
+    with pytest.raises(ValueError, match=r"heights are in 'furlong', not a length unit"):
+        Scene.load(write("fur.tif", "EPSG:2229", "furlong"))
+
+
+def test_truncated_raster_names_the_file(dem, tmp_path):
+    from typer.testing import CliRunner
+
+    from warp_terrain.cli import app
+
+    bad = tmp_path / "cut.tif"
+    data = dem.read_bytes()
+    bad.write_bytes(data[: len(data) // 2])
+    for options in ({}, {"cell": 20.0}):  # a plain read and a warp
+        with pytest.raises(ValueError, match=r"cut\.tif.*truncated or corrupt") as e:
+            Scene.load(bad, **options)
+        assert "\n" not in str(e.value) and "See previous exception" not in str(e.value)
+    for argv in (["scene", "show", str(bad)], ["scene", "show", str(bad), "--cell", "20"]):
+        r = CliRunner().invoke(app, argv)
+        assert r.exit_code == 2, r.output
+        lines = r.output.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error:") and "cut.tif" in lines[0]
+
+
+def test_cli_cell_resamples_the_dem(dem):
+    from typer.testing import CliRunner
+
+    from warp_terrain.cli import app
+
+    r = CliRunner().invoke(app, ["scene", "show", str(dem), "--cell", "20"])
+    assert r.exit_code == 0, r.output
+    assert "32 x 32" in r.output or "1,024" in r.output, r.output
+    r = CliRunner().invoke(app, ["scene", "show", str(dem), "--cell", "30"])
+    assert (
+        r.exit_code == 2
+        and "nearest being 30.4761904762 m (21 x 21 cells) or 29.0909090909 m" in r.output
+    ), r.output
