@@ -224,6 +224,10 @@ def test_feet_crs_is_converted(tmp_path):
     # the band's own unit says metres: the heights are kept
     np.testing.assert_allclose(Scene.load(write("m.tif", "EPSG:2229", "metre")).heightfield[0],
                                100.0)  # fmt: skip
+    # a compound CRS whose vertical part (NAVD88 height, EPSG:5703) is in metres: kept too
+    v = Scene.load(write("v.tif", "EPSG:2229+5703"))
+    np.testing.assert_allclose(v.heightfield[0], 100.0)
+    assert v.heightfield[1] == pytest.approx(10 * ft)
     # cell= is in metres on a feet raster: 500 ft / 25 cells
     assert Scene.load(write("ft2.tif", "EPSG:2229"), cell=20 * ft).heightfield[0].shape == (3, 25)
     with pytest.raises(ValueError, match=r"heights are in 'furlong', not a length unit"):
@@ -249,7 +253,7 @@ def test_truncated_raster_names_the_file(dem, tmp_path):
         assert len(lines) == 1 and lines[0].startswith("error:") and "cut.tif" in lines[0]
 
 
-def test_cli_cell_resamples_the_dem(dem):
+def test_cli_cell_resamples_the_dem(dem, tmp_path):
     from typer.testing import CliRunner
 
     from warp_terrain.cli import app
@@ -257,6 +261,11 @@ def test_cli_cell_resamples_the_dem(dem):
     r = CliRunner().invoke(app, ["scene", "show", str(dem), "--cell", "20"])
     assert r.exit_code == 0, r.output
     assert "32 x 32" in r.output or "1,024" in r.output, r.output
+    out = tmp_path / "e.csv"
+    argv = ["evaluate", str(dem), "--random", "20", "--device", "cpu", "-o", str(out)]
+    r = CliRunner().invoke(app, [*argv, "--cell", "20"])
+    assert r.exit_code == 0, r.output
+    assert out.is_file()
     r = CliRunner().invoke(app, ["scene", "show", str(dem), "--cell", "30"])
     assert (
         r.exit_code == 2

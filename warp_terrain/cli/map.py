@@ -24,7 +24,6 @@ from .common import DemCell, console, fail, load_or_exit
 
 def map_command(
     scene: Annotated[str, typer.Argument(help="bundled scene name or scene file")],
-    dem_cell: DemCell = None,
     length: Annotated[
         list[float], typer.Option(help="hull length [m]; repeat for several vehicle types")
     ] = [6.9],  # noqa: B006 (typer's list default)
@@ -47,6 +46,7 @@ def map_command(
             "for pixel; else 1 m)"
         ),
     ] = None,
+    dem_cell: DemCell = None,
     headings: Annotated[int, typer.Option(help="headings per cell, evenly spaced, 1..64")] = 16,
     region: Annotated[
         Optional[tuple[float, float, float, float]],  # noqa: UP045
