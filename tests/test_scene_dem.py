@@ -271,3 +271,26 @@ def test_cli_cell_resamples_the_dem(dem, tmp_path):
         r.exit_code == 2
         and "nearest being 30.4761904762 m (21 x 21 cells) or 29.0909090909 m" in r.output
     ), r.output
+
+
+def test_south_up_and_crs_less_rasters_resample_alike(tmp_path):
+    d = np.arange(32 * 40, dtype=np.float64).reshape(32, 40)
+
+    def write(name, data, transform, crs):
+        with rasterio.open(
+            tmp_path / name, "w", driver="GTiff", height=32, width=40, count=1,
+            dtype="float64", crs=crs, transform=transform,
+        ) as dst:  # fmt: skip
+            dst.write(data, 1)
+        return tmp_path / name
+
+    north_up = write("n.tif", d, Affine(P5, 0, WEST, 0, -P5, NORTH), "EPSG:32633")
+    south_up = write("s.tif", d[::-1], Affine(P5, 0, WEST, 0, P5, NORTH - 160), "EPSG:32633")
+    no_crs = write("c.tif", d, Affine(P5, 0, WEST, 0, -P5, NORTH), None)
+    for options in ({}, {"cell": 10.0}):
+        want = Scene.load(north_up, **options)
+        for path in (south_up, no_crs):
+            s = Scene.load(path, **options)
+            assert s.transform == want.transform  # north-up, the same corner
+            np.testing.assert_array_equal(s.heightfield[0], want.heightfield[0])
+    assert Scene.load(no_crs).crs is None

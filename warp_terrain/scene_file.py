@@ -525,6 +525,8 @@ LENGTH_UNITS_M = {
 #: kernel widened to the scale, GDAL's XSCALE = YSCALE = 1: bilinear is exact on a plane);
 #: the others (average, min, max, med, mode, ...) aggregate the pixels a new pixel covers.
 POINT_RESAMPLING = ("nearest", "bilinear", "cubic", "cubic_spline", "lanczos")
+#: The CRS a raster without one is warped in (source and target alike: nothing reprojected).
+NO_CRS_STAND_IN = "EPSG:3857"
 #: A ``cell=`` divides a raster's extent when ``extent / cell`` is this close to an integer
 #: (relative): the far edge is then misplaced by far less than a float32 height's noise.
 DIVIDES_RTOL = 1e-9
@@ -633,9 +635,7 @@ def read_dem(
         target = rasterio.Affine(step, 0.0, west, 0.0, -step, north)
         try:
             data = _read_band(src, band, shape, target, method, native)
-        except MemoryError:
-            raise
-        except Exception as e:  # RasterioIOError, WarpOperationError, GDAL's CPLE_* errors
+        except _read_errors() as e:
             raise ValueError(
                 f"{where}.path: cannot read {str(path)!r}: the raster is truncated or corrupt "
                 f"({_gdal_reason(e)})"
@@ -665,14 +665,29 @@ def _read_band(src, band: int, shape, target, method, native: bool) -> np.ndarra
             heights = heights[::-1, :]
     else:
         heights = np.full(shape, np.nan, np.float64)
+        # rasterio's warp needs a CRS: a raster without one is warped within a stand-in (the
+        # same on both sides, so no reprojection: the transforms alone place the pixels)
+        crs = src.crs or NO_CRS_STAND_IN
         reproject(
             source=rasterio.band(src, band), destination=heights, src_transform=src.transform,
-            src_crs=src.crs, src_nodata=src.nodata, dst_transform=target, dst_crs=src.crs,
+            src_crs=crs, src_nodata=src.nodata, dst_transform=target, dst_crs=crs,
             dst_nodata=np.nan, resampling=method,
             **({"XSCALE": 1, "YSCALE": 1} if method.name in POINT_RESAMPLING else {}),
         )  # fmt: skip
     heights[~np.isfinite(heights)] = np.nan
     return np.ascontiguousarray(heights)
+
+
+def _read_errors() -> tuple[type[BaseException], ...]:
+    """The exceptions rasterio raises when a raster's data cannot be read (a truncated or
+    corrupt file): its I/O and warp errors and GDAL's own (``CPLE_*``)."""
+    from rasterio.errors import RasterioIOError, WarpOperationError
+
+    try:
+        from rasterio._err import CPLE_BaseError
+    except ImportError:  # pragma: no cover (rasterio moved it)
+        return RasterioIOError, WarpOperationError
+    return RasterioIOError, WarpOperationError, CPLE_BaseError
 
 
 def _dem_units(where: str, path: Path, src, band: int) -> tuple[float, float]:

@@ -134,7 +134,10 @@ def map_command(
     try:
         for i, m in enumerate(maps):
             stem = "map" if n == 1 else f"map_{i}"
-            written.append(write_raster(m, out / stem, sc))
+            raster = write_raster(m, out / stem, sc)
+            if raster.endswith(".vrt"):  # over one GeoTIFF a layer
+                raster += f" (over {stem}.<layer>.tif)"
+            written.append(raster)
             if png:
                 from ..mobility_plot import map_png
 
