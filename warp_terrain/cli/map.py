@@ -50,7 +50,10 @@ def map_command(
     headings: Annotated[int, typer.Option(help="headings per cell, evenly spaced, 1..64")] = 16,
     region: Annotated[
         Optional[tuple[float, float, float, float]],  # noqa: UP045
-        typer.Option(help="x0 z0 x1 z1: the world rectangle to map [m] (default: the scene)"),
+        typer.Option(
+            help="x0 z0 x1 z1: the world rectangle to map [m] (default: the scene; on a DEM "
+            "snapped outward to the cells counted from its north-west corner)"
+        ),
     ] = None,
     start: Annotated[
         Optional[tuple[float, float]],  # noqa: UP045
