@@ -19,7 +19,7 @@ import typer
 from rich.table import Table
 
 from ..options import TableOptions
-from .common import console, fail, load_or_exit
+from .common import DemCell, console, fail, load_or_exit
 
 
 def map_command(
@@ -39,11 +39,21 @@ def map_command(
         Optional[list[float]],  # noqa: UP045
         typer.Option(help="roll limit [deg] (default off): one, or one per vehicle"),
     ] = None,
-    cell: Annotated[float, typer.Option(help="lattice spacing [m]")] = 1.0,
+    cell: Annotated[
+        Optional[float],  # noqa: UP045
+        typer.Option(
+            help="lattice spacing [m] (default: a DEM's pixel, so the map overlays it pixel "
+            "for pixel; else 1 m)"
+        ),
+    ] = None,
+    dem_cell: DemCell = None,
     headings: Annotated[int, typer.Option(help="headings per cell, evenly spaced, 1..64")] = 16,
     region: Annotated[
         Optional[tuple[float, float, float, float]],  # noqa: UP045
-        typer.Option(help="x0 z0 x1 z1: the world rectangle to map [m] (default: the scene)"),
+        typer.Option(
+            help="x0 z0 x1 z1: the world rectangle to map [m] (default: the scene; on a DEM "
+            "snapped outward to the cells counted from its north-west corner)"
+        ),
     ] = None,
     start: Annotated[
         Optional[tuple[float, float]],  # noqa: UP045
@@ -66,7 +76,8 @@ def map_command(
     progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
 ) -> None:
     """Map where a vehicle can stand (and go) over a scene: OUT/map.png, a raster of every
-    layer (OUT/map.tif for a georeferenced DEM scene, else OUT/map.npz) and
+    layer (for a georeferenced DEM scene OUT/map.vrt over one GeoTIFF per layer,
+    OUT/map.<layer>.tif, on the DEM's pixel grid; else OUT/map.npz) and
     OUT/map_summary.parquet (share of the area per class and per cause)."""
     from ..checks import atomic_path, check_output_dir
     from ..mobility import (
@@ -106,7 +117,7 @@ def map_command(
     except (ValueError, TypeError, OSError) as e:
         fail(str(e))
     t0 = time.perf_counter()
-    sc = load_or_exit(scene)
+    sc = load_or_exit(scene, dem_cell)
     load_s = time.perf_counter() - t0
     try:
         t1 = time.perf_counter()
@@ -126,7 +137,10 @@ def map_command(
     try:
         for i, m in enumerate(maps):
             stem = "map" if n == 1 else f"map_{i}"
-            written.append(write_raster(m, out / stem, sc))
+            raster = write_raster(m, out / stem, sc)
+            if raster.endswith(".vrt"):  # over one GeoTIFF a layer
+                raster += f" (over {stem}.<layer>.tif)"
+            written.append(raster)
             if png:
                 from ..mobility_plot import map_png
 
