@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .gis import AZIMUTH_FIELD, resolve_azimuth
 from .shards import part_bounds, worker_pool
 
 #: The vehicle fields every fleet has (the kernels' ``FleetArrays``, limits aside).
@@ -45,6 +46,10 @@ class Fleet:
         max_pitch_deg, max_roll_deg: trafficability limits [deg] (SPEC §9); inf = off.
         extra: other columns (ids, labels: any dtype, shape (V,) or (1,)), carried through
             to result tables and files unchanged.
+
+    ``azimuth_deg=`` (a column ``azimuth_deg`` for :meth:`from_any`) gives the heading as an
+    azimuth instead [deg, clockwise from north]: ``heading_deg = azimuth_deg - 90``
+    (:mod:`warp_terrain.gis`); pass ``heading_deg=None`` with it. Both given is an error.
     """
 
     cx: np.ndarray
@@ -69,6 +74,7 @@ class Fleet:
         max_roll_deg: Any = math.inf,
         *,
         extra: Mapping[str, Any] | None = None,
+        azimuth_deg: Any = None,
     ) -> None:
         values = dict(
             cx=cx,
@@ -79,8 +85,9 @@ class Fleet:
             clearance=clearance,
             max_pitch_deg=max_pitch_deg,
             max_roll_deg=max_roll_deg,
+            azimuth_deg=azimuth_deg,
         )
-        self._set_fields(values, 1)
+        self._set_fields(resolve_azimuth(values), 1)
         self._set_extra(extra or {})
 
     def _set_fields(self, values: dict[str, Any], workers: int) -> None:
@@ -155,10 +162,13 @@ class Fleet:
             raise TypeError(
                 f"fleet must be a Fleet, a dict of columns or a DataFrame, got {type(fleet).__name__}"
             )
+        if AZIMUTH_FIELD in fleet:  # the heading as an azimuth (gis.resolve_azimuth)
+            fleet = resolve_azimuth(dict(fleet))
         missing = [k for k in FLEET_FIELDS if k not in fleet]
         if missing:
             raise ValueError(
-                f"fleet is missing column(s) {missing}; required: {list(FLEET_FIELDS)}"
+                f"fleet is missing column(s) {missing}; required: {list(FLEET_FIELDS)} "
+                f"({AZIMUTH_FIELD!r} may stand for 'heading_deg')"
             )
         extra = {k: v for k, v in fleet.items() if k not in UNITS}
         for name in extra:  # a misspelt vehicle field would silently be ignored

@@ -1,5 +1,6 @@
 """Picture of a mobility map (:class:`warp_terrain.mobility.MobilityMap`), a true top view
-(x right, z down the page: :func:`warp_terrain.plot.top_view`).
+(x right, z down the page, or easting/northing north up on a georeferenced scene:
+:func:`warp_terrain.plot.top_view`).
 
 Left: the terrain shaded in grey from the project's own rays (``plot.draw_terrain``), the
 cells coloured GO / PARTIAL / NO-GO, the features outlined and labelled, and, after
@@ -15,7 +16,7 @@ import os
 
 import numpy as np
 
-from .plot import draw_features, draw_terrain, top_view
+from .plot import draw_features, draw_terrain, page_xy, top_view
 
 #: Colour of each class (RGB) and its legend label.
 CLASS_STYLE = {
@@ -51,7 +52,9 @@ def map_png(
     g = m.grid
     bounds = g.bounds
     (x0, z0), (x1, z1) = bounds
-    extent = (x0, x1, z1, z0)  # row 0 (smallest z) at the top of the page
+    (left, right), (bottom, top) = page_xy(scene, [x0, x1], [z1, z0])
+    extent = (left, right, bottom, top)  # row 0 (smallest z) at the top of the page
+    north_up = scene.crs is not None  # easting/northing axes (plot.page_xy)
     aspect = (z1 - z0) / (x1 - x0)
     fig = Figure(figsize=(14.0, max(4.5, min(12.0, 6.2 * aspect + 1.4))), dpi=dpi)
     FigureCanvasAgg(fig)
@@ -76,10 +79,10 @@ def map_png(
     for a in (ax, axp):
         inside = [f for f in scene.features if _near(f, bounds)]
         if len(inside) == len(scene.features):
-            draw_features(a, scene.features, labels=labels)
+            draw_features(a, scene.features, labels=labels, north_up=north_up)
         else:  # a region: its features, labelled by their numbers in the scene
-            _draw_some(a, scene.features, inside, labels)
-        top_view(a, bounds)
+            _draw_some(a, scene.features, inside, labels, north_up)
+        top_view(a, bounds, scene.crs)
 
     handles = [Patch(fc=(*rgb, CLASS_ALPHA), ec="none", label=f"{label}: {share:.1%}")
                for (rgb, label), share in zip(CLASS_STYLE.values(),
@@ -87,17 +90,18 @@ def map_png(
     if m.reachable is not None:
         s = m.reach_start
         if m.reachable.any():
-            ax.contour(g.xs, g.zs, m.reachable.astype(float), levels=[0.5], colors=REACH_COLOR,
-                       linewidths=1.2)  # fmt: skip
+            ax.contour(*page_xy(scene, g.xs, g.zs), m.reachable.astype(float), levels=[0.5],
+                       colors=REACH_COLOR, linewidths=1.2)  # fmt: skip
         L = 0.04 * max(x1 - x0, z1 - z0)
         psi = math.radians(g.headings_deg[s["heading_index"]])
+        start = page_xy(scene, s["x"], s["z"])
         ax.annotate(
             "",
-            (s["x"] + L * math.cos(psi), s["z"] + L * math.sin(psi)),
-            (s["x"], s["z"]),
+            page_xy(scene, s["x"] + L * math.cos(psi), s["z"] + L * math.sin(psi)),
+            start,
             arrowprops=dict(arrowstyle="->", color=REACH_COLOR, lw=1.5),
         )
-        ax.plot([s["x"]], [s["z"]], "o", color=REACH_COLOR, ms=5)
+        ax.plot(*start, "o", color=REACH_COLOR, ms=5)
         share = float(m.reachable.mean())
         handles.append(Line2D([], [], color=REACH_COLOR, marker="o", ms=4,
                               label=f"reachable from the start: {share:.1%}"))  # fmt: skip
@@ -124,13 +128,14 @@ def _near(f, bounds) -> bool:
     return x0 - r <= f.cx <= x1 + r and z0 - r <= f.cz <= z1 + r
 
 
-def _draw_some(ax, features, inside, labels) -> None:
-    """Outline the features of ``inside`` labelled by their index in ``features``."""
+def _draw_some(ax, features, inside, labels, north_up=False) -> None:
+    """Outline the features of ``inside`` labelled by their index in ``features``
+    (``north_up``: see :func:`warp_terrain.plot.draw_features`)."""
     import matplotlib.patheffects as pe
 
     ids = {id(f): i for i, f in enumerate(features)}
-    draw_features(ax, inside, labels=False)
+    draw_features(ax, inside, labels=False, north_up=north_up)
     if labels:
         for f in inside:
-            ax.annotate(str(ids[id(f)]), (f.cx, f.cz), fontsize=6, ha="center", va="center",
+            ax.annotate(str(ids[id(f)]), (f.cx, -f.cz if north_up else f.cz), fontsize=6, ha="center", va="center",
                         path_effects=[pe.withStroke(linewidth=1.5, foreground="white")])  # fmt: skip

@@ -2,7 +2,9 @@
 
 Every picture is a true top view of the right-handed Y-up frame: x to the right, **z down the
 page** (+Y toward the viewer), so headings (from +X toward +Z) turn clockwise on the page.
-:func:`top_view` sets that up on an ``Axes``.
+:func:`top_view` sets that up on an ``Axes``. On a georeferenced scene (``scene.crs``: a DEM)
+the axes are easting and northing [m] instead, north up, with plain tick labels (no offset):
+the page point of world ``(x, z)`` is ``(x, -z)`` (:func:`page_xy`), the same picture.
 
 The drawing functions take a matplotlib ``Axes`` so later pictures (sweeps, trajectories) can
 draw the terrain underneath their own layers::
@@ -53,14 +55,34 @@ def sample_heights(
     return xs, zs, H.reshape(nz, nx).astype(np.float64)
 
 
-def top_view(ax, bounds) -> None:
+def page_xy(scene, x, z) -> tuple[np.ndarray, np.ndarray]:
+    """Page (data) coordinates of world ``(x, z)`` [m] in a picture of ``scene``: ``(x, z)``,
+    or ``(easting, northing) = (x, -z)`` on a georeferenced scene (float64 arrays)."""
+    if getattr(scene, "crs", None) is None:
+        return np.asarray(x, np.float64), np.asarray(z, np.float64)
+    from .gis import easting_northing
+
+    return easting_northing(x, z)
+
+
+def top_view(ax, bounds, crs: str | None = None) -> None:
     """Limits, labels and aspect of a true top view of the Y-up frame on ``ax``: x right, z
-    down the page, metres."""
+    down the page, metres; ``bounds`` world ``((x0, z0), (x1, z1))``. With a ``crs`` (a
+    georeferenced scene's, drawn in :func:`page_xy` coordinates): easting right, northing
+    up (north up), tick labels in plain metres without an offset."""
     (x0, z0), (x1, z1) = bounds
     ax.set_xlim(x0, x1)
-    ax.set_ylim(z1, z0)  # z grows down the page
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("z [m] (down the page: top view, Y up)")
+    if crs is None:
+        ax.set_ylim(z1, z0)  # z grows down the page
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("z [m] (down the page: top view, Y up)")
+    else:
+        from .gis import crs_label
+
+        ax.set_ylim(-z1, -z0)  # northing = -z grows up the page: the same top view
+        ax.set_xlabel(f"easting [m] ({crs_label(crs)})")
+        ax.set_ylabel("northing [m]")
+        ax.ticklabel_format(useOffset=False, style="plain")
     ax.set_aspect("equal")
 
 
@@ -96,9 +118,12 @@ def draw_terrain(
         vert_exag=exaggeration, dx=dx, dy=dz, blend_mode="soft",
     )  # fmt: skip
     rgba[..., 3] = finite
-    extent = (xs[0] - dx / 2, xs[-1] + dx / 2, zs[-1] + dz / 2, zs[0] - dz / 2)
-    im = ax.imshow(rgba, origin="upper", extent=extent, interpolation="nearest")
-    top_view(ax, ((extent[0], extent[3]), (extent[1], extent[2])))
+    (left, right), (bottom, top) = page_xy(
+        scene, [xs[0] - dx / 2, xs[-1] + dx / 2], [zs[-1] + dz / 2, zs[0] - dz / 2]
+    )  # row 0 (the smallest z, the most northing) at the top of the page
+    im = ax.imshow(rgba, origin="upper", extent=(left, right, bottom, top), interpolation="nearest")
+    top_view(ax, ((xs[0] - dx / 2, zs[0] - dz / 2), (xs[-1] + dx / 2, zs[-1] + dz / 2)),
+             scene.crs)  # fmt: skip
     if colorbar:
         sm = cm.ScalarMappable(norm=norm, cmap=cmap)
         ax.figure.colorbar(sm, ax=ax, label="height y [m]", shrink=0.75, pad=0.02)
@@ -123,27 +148,35 @@ def ridge_outlines(ridge: Ridge) -> tuple[np.ndarray, np.ndarray]:
 
 
 def draw_features(
-    ax, features: Sequence[Ridge | Crater], *, labels: bool = True, color: str = "k"
+    ax,
+    features: Sequence[Ridge | Crater],
+    *,
+    labels: bool = True,
+    color: str = "k",
+    north_up: bool = False,
 ) -> None:
     """Outline ridges (footprint and top rectangles) and craters (Rc circle, rim dashed) on
-    ``ax``, labelled by their index in governing order."""
+    ``ax``, labelled by their index in governing order; ``north_up``: in easting/northing
+    page coordinates (a georeferenced scene's picture, :func:`page_xy`)."""
     import matplotlib.patheffects as pe
     from matplotlib.patches import Circle, Polygon
 
+    flip = np.array([1.0, -1.0 if north_up else 1.0])
     for i, f in enumerate(features):
+        centre = (f.cx, f.cz * flip[1])
         if isinstance(f, Ridge):
             foot, top = ridge_outlines(f)
-            ax.add_patch(Polygon(foot, closed=True, fill=False, ec=color, lw=0.8))
-            ax.add_patch(Polygon(top, closed=True, fill=False, ec=color, lw=0.5, ls="--"))
+            ax.add_patch(Polygon(foot * flip, closed=True, fill=False, ec=color, lw=0.8))
+            ax.add_patch(Polygon(top * flip, closed=True, fill=False, ec=color, lw=0.5, ls="--"))
         else:
-            ax.add_patch(Circle((f.cx, f.cz), f.radius, fill=False, ec=color, lw=0.8))
+            ax.add_patch(Circle(centre, f.radius, fill=False, ec=color, lw=0.8))
             if f.rim_height > 0:
                 r = f.radius + f.rim_width
-                ax.add_patch(Circle((f.cx, f.cz), r, fill=False, ec=color, lw=0.5, ls="--"))
+                ax.add_patch(Circle(centre, r, fill=False, ec=color, lw=0.5, ls="--"))
         if labels:
             ax.annotate(
                 str(i),
-                (f.cx, f.cz),
+                centre,
                 fontsize=6,
                 ha="center",
                 va="center",
@@ -171,8 +204,8 @@ def scene_png(
     FigureCanvasAgg(fig)  # the Agg backend, without touching pyplot's global state
     ax = fig.add_subplot()
     draw_terrain(ax, scene, resolution=resolution, bounds=bounds)
-    draw_features(ax, scene.features, labels=labels)
-    top_view(ax, bounds if bounds is not None else scene.bounds)
+    draw_features(ax, scene.features, labels=labels, north_up=scene.crs is not None)
+    top_view(ax, bounds if bounds is not None else scene.bounds, scene.crs)
     ax.set_title(
         title
         if title is not None

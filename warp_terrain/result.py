@@ -134,9 +134,14 @@ class Result:
 
         With ``fleet`` (a :class:`Fleet`), its columns come first: its pass-through columns
         (ids, labels) and the vehicle fields, a limit that is off (inf) as null (``<NA>``).
-        Units: :data:`RESULT_UNITS` and ``fleet.UNITS``.
+        On a georeferenced scene (:attr:`provenance` ``crs``) the table with a fleet ends
+        with ``easting``, ``northing`` [m] and ``azimuth_deg`` [deg clockwise from north]
+        (:mod:`warp_terrain.gis`), kept beside ``cx``, ``cz`` and ``heading_deg``.
+        Units: :data:`RESULT_UNITS`, ``fleet.UNITS`` and ``gis.GIS_UNITS``.
         """
         import pandas as pd
+
+        from .gis import GEOMETRY_COLUMN, GIS_UNITS, check_free, crs_of, gis_columns
 
         cols = {}
         if fleet is not None:
@@ -151,18 +156,29 @@ class Result:
                 cols.update({c: a[:, k] for k, c in enumerate(o.table_columns)})
             else:
                 cols[o.name] = a
+        if fleet is not None and crs_of(self) is not None:
+            check_free(cols, (*GIS_UNITS, GEOMETRY_COLUMN), "result table")
+            cols.update(gis_columns("", fleet.cx, fleet.cz, fleet.heading_deg))
         return pd.DataFrame(cols)
 
     def to_parquet(self, path: str | Path, fleet=None, **metadata: Any) -> Path:
         """Write the table (see :meth:`to_pandas`) as Parquet, with units in the Arrow field
         metadata and :attr:`provenance` (plus ``metadata``, e.g. ``seed=``) in the schema
-        metadata (:func:`write_parquet`); returns the path."""
+        metadata (:func:`write_parquet`); returns the path. On a georeferenced scene, with a
+        fleet, the file is GeoParquet: a ``geometry`` column of the vehicles' centres as
+        points (easting, northing) in the scene's CRS."""
         from .fleet import UNITS
+        from .gis import GIS_UNITS, Geometry, crs_of
 
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        units = {**UNITS, **RESULT_UNITS}
-        write_parquet(self.to_pandas(fleet), path, units, {**self.provenance, **metadata})
+        units = {**UNITS, **RESULT_UNITS, **GIS_UNITS}
+        df = self.to_pandas(fleet)
+        crs = crs_of(self)
+        geometry = None
+        if fleet is not None and crs is not None:
+            geometry = Geometry.points(crs, df["easting"].to_numpy(), df["northing"].to_numpy())
+        write_parquet(df, path, units, {**self.provenance, **metadata}, geometry)
         return path
 
     def to_csv(self, path: str | Path, fleet=None) -> Path:
@@ -270,8 +286,9 @@ def _scene_digest(scene) -> str:
 
 def provenance(scene, device, options: Mapping[str, Any], **more: Any) -> dict[str, Any]:
     """What made a result: ``scene`` (name), ``scene_sha256`` (:func:`scene_sha256`),
-    ``options``, ``device``, ``version`` (warp_terrain's), ``warp_version`` and ``more``
-    (e.g. ``seed``)."""
+    ``options``, ``device``, ``version`` (warp_terrain's), ``warp_version``, ``crs`` (the
+    scene's, only for a georeferenced scene: the tables' easting/northing and GeoParquet read
+    it) and ``more`` (e.g. ``seed``)."""
     import warp as wp
 
     from . import __version__
@@ -283,20 +300,31 @@ def provenance(scene, device, options: Mapping[str, Any], **more: Any) -> dict[s
         "device": str(device),
         "version": __version__,
         "warp_version": wp.__version__,
+        **({"crs": scene.crs} if getattr(scene, "crs", None) is not None else {}),
         **more,
     }
 
 
 def write_parquet(
-    df, path: str | Path, units: Mapping[str, str | None], metadata: Mapping[str, Any]
+    df,
+    path: str | Path,
+    units: Mapping[str, str | None],
+    metadata: Mapping[str, Any],
+    geometry=None,
 ) -> None:
     """Write DataFrame ``df`` to Parquet: ``units[column]`` as each Arrow field's ``unit``
     metadata, and each ``metadata`` item as schema metadata ``warp_terrain.<key>`` = its JSON
-    (inf and NaN, e.g. a limit that is off, as null)."""
+    (inf and NaN, e.g. a limit that is off, as null). With ``geometry`` (a
+    :class:`warp_terrain.gis.Geometry`, one per row) the file is GeoParquet: that column last,
+    as ``geometry``, and the ``geo`` file metadata."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    from .gis import GEOMETRY_COLUMN, geo_metadata
+
     table = pa.Table.from_pandas(df, preserve_index=False)
+    if geometry is not None:
+        table = table.append_column(GEOMETRY_COLUMN, geometry.wkb)
     fields = [
         f.with_metadata({b"unit": units[f.name].encode()}) if units.get(f.name) else f
         for f in table.schema
@@ -304,6 +332,8 @@ def write_parquet(
     meta = dict(table.schema.metadata or {})
     for k, v in metadata.items():
         meta[f"warp_terrain.{k}".encode()] = json.dumps(_json_safe(v), allow_nan=False).encode()
+    if geometry is not None:
+        meta[b"geo"] = geo_metadata({GEOMETRY_COLUMN: geometry})
     schema = pa.schema(fields, metadata=meta)
     pq.write_table(pa.Table.from_arrays(table.columns, schema=schema), str(path))
 

@@ -451,8 +451,9 @@ class Scene:
         if any(self.local_origin):
             extra += ", local origin ({:.9g}, {:.9g}, {:.9g})".format(*self.local_origin)
         if self.crs is not None:
-            crs = self.crs if len(self.crs) <= 40 else self.crs[:37] + "..."
-            extra += f", crs {crs}"
+            from .gis import crs_label
+
+            extra += f", crs {crs_label(self.crs)}"
         mesh = (
             f"{len(self.vertices)} vertices, {len(self.faces)} triangles" if self.has_mesh
             else "no mesh"

@@ -1,6 +1,7 @@
 """Picture of a route sweep: a sample of the routes over the shaded terrain (a top view, z down
-the page: :func:`warp_terrain.plot.top_view`), coloured by max |pitch|, with a height colour
-bar; histograms of max pitch and max roll, and the blocked steps by cause.
+the page, or easting/northing north up on a georeferenced scene:
+:func:`warp_terrain.plot.top_view`), coloured by max |pitch|, with a height colour bar;
+histograms of max pitch and max roll, and the blocked steps by cause.
 
 matplotlib is imported only inside :func:`sweep_png`; the file is drawn with the Agg canvas
 (no pyplot). The default picture is about 0.7 MB.
@@ -12,7 +13,7 @@ import os
 
 import numpy as np
 
-from .plot import draw_features, draw_terrain, top_view
+from .plot import draw_features, draw_terrain, page_xy, top_view
 from .scene import Scene
 from .sweep import BLOCKED_BY_CAUSE, SweepResult
 
@@ -63,7 +64,8 @@ def sweep_png(
     )  # fmt: skip
     ax = fig.add_subplot(grid[:, 0])
     draw_terrain(ax, scene, resolution=resolution)
-    draw_features(ax, scene.features, labels=False, color="0.15")
+    north_up = scene.crs is not None  # easting/northing axes (plot.page_xy)
+    draw_features(ax, scene.features, labels=False, color="0.15", north_up=north_up)
 
     drawn = np.arange(n)
     if n > MAX_DRAWN_ROUTES:
@@ -76,6 +78,7 @@ def sweep_png(
     else:
         xs = np.stack([result.start_cx[drawn], result.final_cx[drawn]], axis=1)
         zs = np.stack([result.start_cz[drawn], result.final_cz[drawn]], axis=1)
+    xs, zs = page_xy(scene, xs, zs)
     hi = float(np.percentile(pitch_deg, 99)) if n else 1.0
     norm = Normalize(0.0, max(hi, 1e-3))
     lines = LineCollection(
@@ -88,17 +91,18 @@ def sweep_png(
         shrink=0.6, pad=0.07, aspect=40,
     )  # fmt: skip
     if len(drawn) <= MAX_START_DOTS:
-        ax.scatter(result.start_cx[drawn], result.start_cz[drawn], s=5, c="white", lw=0, zorder=3)
+        ax.scatter(*page_xy(scene, result.start_cx[drawn], result.start_cz[drawn]), s=5,
+                   c="white", lw=0, zorder=3)  # fmt: skip
     if traj is not None and traj.blocked[drawn].any():
         r, t = np.nonzero(traj.blocked[drawn])
         r = drawn[r]
         if len(r) > MAX_BLOCKED_MARKS:
             keep = np.linspace(0, len(r) - 1, MAX_BLOCKED_MARKS).round().astype(int)
             r, t = r[keep], t[keep]
-        ax.scatter(traj.cx[r, t], traj.cz[r, t], s=10, marker="x", c="red", lw=0.6, zorder=4,
-                   label="blocked (recorded steps of drawn routes)")  # fmt: skip
+        ax.scatter(*page_xy(scene, traj.cx[r, t], traj.cz[r, t]), s=10, marker="x", c="red",
+                   lw=0.6, zorder=4, label="blocked (recorded steps of drawn routes)")  # fmt: skip
         ax.legend(loc="upper right", fontsize=8)
-    top_view(ax, scene.bounds)
+    top_view(ax, scene.bounds, scene.crs)
     ax.set_title(
         title
         or f"{scene.name}: {n:,} routes x {result.steps} steps (dt {result.dt:g} s, seed "

@@ -14,8 +14,10 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
+from ..gis import crs_label
 from .common import console, fail, load_or_exit
 
 scene_app = typer.Typer(
@@ -27,6 +29,12 @@ scene_app = typer.Typer(
 
 def _fmt(v: object) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _coord(v: float) -> str:
+    """A map coordinate [m] in full (``4100640``, ``512005.5``; ``:g`` would print
+    ``4.10064e+06``)."""
+    return f"{float(v):.3f}".rstrip("0").rstrip(".")
 
 
 def summary_tables(
@@ -42,8 +50,13 @@ def summary_tables(
         t.add_row("triangles", f"{len(scene.faces):,}")
     else:
         t.add_row("mesh", scene.size_text)
-    t.add_row("bounds x \\[m]", f"[{x0:g}, {x1:g}]")
-    t.add_row("bounds z \\[m]", f"[{z0:g}, {z1:g}]")
+    if scene.crs is None:
+        t.add_row("bounds x \\[m]", f"[{x0:g}, {x1:g}]")
+        t.add_row("bounds z \\[m]", f"[{z0:g}, {z1:g}]")
+    else:  # georeferenced: easting = x, northing = -z (warp_terrain.gis)
+        t.add_row("crs", escape(crs_label(scene.crs)))
+        t.add_row("easting \\[m]", f"[{_coord(x0)}, {_coord(x1)}]")
+        t.add_row("northing \\[m]", f"[{_coord(-z1)}, {_coord(-z0)}]")
     y0 = scene.local_origin[1]
     t.add_row("height y \\[m]", f"[{scene.y_range[0] + y0:g}, {scene.y_range[1] + y0:g}]")
     t.add_row("ray top \\[m]", f"{scene.top:g}")
@@ -57,7 +70,8 @@ def summary_tables(
     if build_s is not None:
         t.add_row("build \\[s]", f"{build_s:.2f}")
     ft = Table(title="features (governing order)")
-    for col in ("#", "kind", "cx", "cz", "size", "height / depth", "yaw / rim"):
+    at = ("cx", "cz") if scene.crs is None else ("easting", "northing")
+    for col in ("#", "kind", *at, "size", "height / depth", "yaw / rim"):
         ft.add_column(col, justify="right" if col not in ("kind", "size") else "left")
     shown = scene.features if max_features is None else scene.features[:max_features]
     if len(shown) < len(scene.features):
@@ -75,7 +89,12 @@ def summary_tables(
             size = f"Rc {f.radius:g}"
             hd = f"D {f.depth:g}"
             extra = f"{f.rim_height:g} x {f.rim_width:g}" if f.rim_height > 0 else "-"
-        ft.add_row(str(i), f.kind, _fmt(float(f.cx)), _fmt(float(f.cz)), size, hd, extra)
+        pos = (
+            (_fmt(float(f.cx)), _fmt(float(f.cz)))
+            if scene.crs is None
+            else (_coord(f.cx), _coord(-f.cz))
+        )
+        ft.add_row(str(i), f.kind, *pos, size, hd, extra)
     return t, ft
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..enums import Status
+from ..gis import GIS_UNITS, gis_columns
 from ..kernels.sweep import TRAJ_VALUES
 from ..scene import Scene
 from .routes import ROUTE_FIELDS, Routes
@@ -66,6 +67,12 @@ RESULT_COLUMNS: dict[str, str | None] = {
     "final_roll": "rad",
     "last_status": None,
     "reached_goal": None,
+}
+
+#: Columns that follow ``RESULT_COLUMNS`` on a georeferenced scene (:mod:`warp_terrain.gis`:
+#: easting = x, northing = -z, azimuth = heading + 90 mod 360), with their units.
+GIS_COLUMNS: dict[str, str] = {
+    f"{end}_{k}": unit for end in ("start", "final") for k, unit in GIS_UNITS.items()
 }
 
 #: Blocked-step counters by cause (their :class:`Status`), summing to ``blocked_steps``.
@@ -168,8 +175,15 @@ class SweepResult:
         total = self.route_steps
         return float(self.blocked_steps.sum(dtype=np.int64)) / total if total else 0.0
 
+    @property
+    def crs(self) -> str | None:
+        """The scene's CRS (``provenance["crs"]``) when it is georeferenced, else ``None``."""
+        return self.provenance.get("crs")
+
     def to_pandas(self):
-        """One row per route (columns ``RESULT_COLUMNS``; ``last_status`` as its name)."""
+        """One row per route (columns ``RESULT_COLUMNS``; ``last_status`` as its name); on a
+        georeferenced scene (:attr:`crs`) then ``GIS_COLUMNS``: start and final easting,
+        northing [m] and azimuth [deg clockwise from north] (:mod:`warp_terrain.gis`)."""
         import pandas as pd
 
         cols = {k: getattr(self, k) for k in RESULT_COLUMNS}
@@ -178,16 +192,29 @@ class SweepResult:
             [names.get(int(s), str(int(s))) for s in self.last_status],
             categories=[s.name for s in Status],
         )
+        if self.crs is not None:
+            for end in ("start", "final"):
+                cols.update(gis_columns(f"{end}_", *(getattr(self, f"{end}_{k}")
+                                                     for k in ("cx", "cz", "heading_deg"))))  # fmt: skip
         return pd.DataFrame(cols)
 
     def to_parquet(self, path: str | Path) -> None:
         """Write :meth:`to_pandas` to a Parquet file: units in the Arrow field metadata
-        (``RESULT_COLUMNS``), :attr:`provenance` and steps, dt, seed in the schema metadata
-        (``warp_terrain.<key>``, JSON)."""
+        (``RESULT_COLUMNS``, ``GIS_COLUMNS``), :attr:`provenance` and steps, dt, seed in the
+        schema metadata (``warp_terrain.<key>``, JSON). On a georeferenced scene the file is
+        GeoParquet: ``geometry`` holds each route's final position as a point (easting,
+        northing) in the scene's CRS (every sweep has one, with or without a trajectory)."""
+        from ..gis import Geometry
         from ..result import write_parquet
 
         meta = {**self.provenance, "steps": self.steps, "dt": self.dt, "seed": self.seed}
-        write_parquet(self.to_pandas(), path, RESULT_COLUMNS, meta)
+        df = self.to_pandas()
+        geometry = None
+        if self.crs is not None:
+            geometry = Geometry.points(
+                self.crs, df["final_easting"].to_numpy(), df["final_northing"].to_numpy()
+            )
+        write_parquet(df, path, {**RESULT_COLUMNS, **GIS_COLUMNS}, meta, geometry)
 
     def summary(self) -> dict[str, float]:
         """Headline numbers, rounded, each key naming its unit: routes, route-steps, stepping

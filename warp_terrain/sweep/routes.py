@@ -10,6 +10,7 @@ import numpy as np
 
 from ..checks import BYTES_PER_ROUTE, check_memory
 from ..fleet import check_field, numeric_field
+from ..gis import resolve_azimuth
 from ..options import MAX_ROUTES, int_option, seed_value
 from ..scene import Scene
 
@@ -38,7 +39,9 @@ class Routes:
 
     Attributes:
         cx, cz: start centre [m], world coordinates, float64.
-        heading_deg: start heading ψ [deg], from +X toward +Z.
+        heading_deg: start heading ψ [deg], from +X toward +Z (default 0). ``azimuth_deg=``
+            gives it as an azimuth instead [deg, clockwise from north]: ``heading_deg =
+            azimuth_deg - 90`` (:mod:`warp_terrain.gis`); both given is an error.
         speed: v [m/s], >= 0; each step moves v·dt.
         length, width: hull sizes [m], > 0. clearance: belly height [m], >= 0.
         max_pitch_deg, max_roll_deg: SPEC §9 limits [deg]; inf = off.
@@ -71,7 +74,7 @@ class Routes:
         self,
         cx: Any,
         cz: Any,
-        heading_deg: Any = 0.0,
+        heading_deg: Any = None,
         speed: Any = 5.0,
         length: Any = 7.0,
         width: Any = 3.5,
@@ -85,11 +88,15 @@ class Routes:
         waypoint_count: Any = None,
         waypoint_radius: Any = 5.0,
         route_id: Any = None,
+        azimuth_deg: Any = None,
     ) -> None:
+        if heading_deg is None and azimuth_deg is None:
+            heading_deg = 0.0
         values = dict(
             cx=cx,
             cz=cz,
             heading_deg=heading_deg,
+            azimuth_deg=azimuth_deg,
             speed=speed,
             length=length,
             width=width,
@@ -100,7 +107,7 @@ class Routes:
             block_turn_deg=block_turn_deg,
             waypoint_radius=waypoint_radius,
         )
-        arrays = {k: _float_field(k, v) for k, v in values.items()}
+        arrays = {k: _float_field(k, v) for k, v in resolve_azimuth(values, "routes").items()}
         sizes = {k: len(a) for k, a in arrays.items() if len(a) != 1}
         wps = None
         if waypoints is not None:
