@@ -42,8 +42,8 @@ def dem_scene(tmp_path_factory):
 
 
 def _fleet(**heading):
-    k = len(next(iter(heading.values())))
-    return wt.Fleet.from_any({"cx": [E0] * k, "cz": [-N0] * k, **heading, **VEHICLE})
+    """Vehicles at (E0, N0) (a position shared by all: length-1 fields)."""
+    return wt.Fleet.from_any({"cx": E0, "cz": -N0, **heading, **VEHICLE})
 
 
 # -- the heading <-> azimuth relation ------------------------------------------------------------
@@ -73,6 +73,10 @@ def test_vehicle_pointing_north_climbs_the_north_slope(dem_scene):
     a = math.atan(SLOPE)
     np.testing.assert_allclose(res.pitch, [a, 0, -a, 0], atol=2e-5)
     np.testing.assert_allclose(res.roll, [0, a, 0, -a], atol=2e-5)
+    df = res.to_pandas(_fleet(azimuth_deg=az))  # shared fields broadcast to the fleet
+    np.testing.assert_array_equal(df["azimuth_deg"], az)
+    np.testing.assert_array_equal(df["heading_deg"], [-90.0, 0.0, 90.0, 180.0])
+    np.testing.assert_array_equal(df["northing"], [N0] * 4)
     by_heading = wt.evaluate(dem_scene, _fleet(heading_deg=[-90.0, 0.0, 90.0, 180.0]), device="cpu")
     np.testing.assert_array_equal(by_heading.pitch, res.pitch)
     np.testing.assert_array_equal(by_heading.roll, res.roll)
@@ -213,6 +217,31 @@ def test_sweep_table_and_geoparquet(dem_scene, tmp_path):
     pts = _decode_points(table.column("geometry").to_pylist())
     np.testing.assert_array_equal(pts, df[["final_easting", "final_northing"]].to_numpy())
     assert table.schema.field("final_northing").metadata == {b"unit": b"m"}
+    # the route lines: start, then the points recorded at steps 5 and 10
+    geo = json.loads(pq.read_schema(path).metadata[b"geo"])
+    assert geo["columns"]["route"]["geometry_types"] == ["LineString"]
+    assert table.schema.names[-2:] == ["geometry", "route"]
+    north = _decode_line(table.column("route")[0].as_py())
+    np.testing.assert_allclose(north, [[E0, N0], [E0, N0 + 5], [E0, N0 + 10]], atol=1e-3)
+
+
+def test_sweep_route_line_ends_at_the_final_position(dem_scene, tmp_path):
+    """steps 10, recorded every 3 (steps 3, 6, 9): the line's last vertex is the final pose."""
+    routes = Routes(cx=E0, cz=-N0, azimuth_deg=90.0, speed=5.0)
+    res = sweep(dem_scene, routes, steps=10, dt=0.2, device="cpu", record_every=3)
+    res.to_parquet(tmp_path / "s.parquet")
+    line = _decode_line(pq.read_table(tmp_path / "s.parquet").column("route")[0].as_py())
+    expect = [[E0 + d, N0] for d in (0.0, 3.0, 6.0, 9.0, 10.0)]
+    np.testing.assert_allclose(line, expect, atol=1e-3)
+    no_traj = sweep(dem_scene, routes, steps=2, dt=0.2, device="cpu")
+    no_traj.to_parquet(tmp_path / "n.parquet")
+    assert "route" not in pq.read_schema(tmp_path / "n.parquet").names
+
+
+def _decode_line(b: bytes) -> np.ndarray:
+    order, kind, n = struct.unpack_from("<BII", b)
+    assert (order, kind, len(b)) == (1, 2, 9 + 16 * n)
+    return np.array(struct.unpack_from(f"<{2 * n}d", b, 9)).reshape(n, 2)
 
 
 def test_wkb_linestrings_decode():

@@ -158,7 +158,7 @@ class Result:
                 cols[o.name] = a
         if fleet is not None and crs_of(self) is not None:
             check_free(cols, (*GIS_UNITS, GEOMETRY_COLUMN), "result table")
-            cols.update(gis_columns("", fleet.cx, fleet.cz, fleet.heading_deg))
+            cols.update(gis_columns("", cols["cx"], cols["cz"], cols["heading_deg"]))
         return pd.DataFrame(cols)
 
     def to_parquet(self, path: str | Path, fleet=None, **metadata: Any) -> Path:
@@ -315,16 +315,19 @@ def write_parquet(
     """Write DataFrame ``df`` to Parquet: ``units[column]`` as each Arrow field's ``unit``
     metadata, and each ``metadata`` item as schema metadata ``warp_terrain.<key>`` = its JSON
     (inf and NaN, e.g. a limit that is off, as null). With ``geometry`` (a
-    :class:`warp_terrain.gis.Geometry`, one per row) the file is GeoParquet: that column last,
-    as ``geometry``, and the ``geo`` file metadata."""
+    :class:`warp_terrain.gis.Geometry`, one per row, or a dict of them by column name, the
+    primary one ``"geometry"``) the file is GeoParquet: those columns last and the ``geo``
+    file metadata."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     from .gis import GEOMETRY_COLUMN, geo_metadata
 
     table = pa.Table.from_pandas(df, preserve_index=False)
-    if geometry is not None:
-        table = table.append_column(GEOMETRY_COLUMN, geometry.wkb)
+    if geometry is not None and not isinstance(geometry, Mapping):
+        geometry = {GEOMETRY_COLUMN: geometry}
+    for name, g in (geometry or {}).items():
+        table = table.append_column(name, g.wkb)
     fields = [
         f.with_metadata({b"unit": units[f.name].encode()}) if units.get(f.name) else f
         for f in table.schema
@@ -333,7 +336,7 @@ def write_parquet(
     for k, v in metadata.items():
         meta[f"warp_terrain.{k}".encode()] = json.dumps(_json_safe(v), allow_nan=False).encode()
     if geometry is not None:
-        meta[b"geo"] = geo_metadata({GEOMETRY_COLUMN: geometry})
+        meta[b"geo"] = geo_metadata(geometry)
     schema = pa.schema(fields, metadata=meta)
     pq.write_table(pa.Table.from_arrays(table.columns, schema=schema), str(path))
 

@@ -75,6 +75,9 @@ GIS_COLUMNS: dict[str, str] = {
     f"{end}_{k}": unit for end in ("start", "final") for k, unit in GIS_UNITS.items()
 }
 
+#: The GeoParquet column of each route's line (with a trajectory; :meth:`SweepResult.route_lines`).
+ROUTE_COLUMN = "route"
+
 #: Blocked-step counters by cause (their :class:`Status`), summing to ``blocked_steps``.
 BLOCKED_BY_CAUSE = {
     "blocked_belly_strike": Status.BELLY_STRIKE,
@@ -202,19 +205,36 @@ class SweepResult:
         """Write :meth:`to_pandas` to a Parquet file: units in the Arrow field metadata
         (``RESULT_COLUMNS``, ``GIS_COLUMNS``), :attr:`provenance` and steps, dt, seed in the
         schema metadata (``warp_terrain.<key>``, JSON). On a georeferenced scene the file is
-        GeoParquet: ``geometry`` holds each route's final position as a point (easting,
-        northing) in the scene's CRS (every sweep has one, with or without a trajectory)."""
-        from ..gis import Geometry
+        GeoParquet in the scene's CRS: ``geometry`` (the primary column) holds each route's
+        final position as a point (easting, northing), which every sweep has; with a
+        trajectory, ``route`` holds its line (:meth:`route_lines`)."""
+        from ..gis import GEOMETRY_COLUMN, Geometry
         from ..result import write_parquet
 
         meta = {**self.provenance, "steps": self.steps, "dt": self.dt, "seed": self.seed}
         df = self.to_pandas()
         geometry = None
         if self.crs is not None:
-            geometry = Geometry.points(
+            geometry = {GEOMETRY_COLUMN: Geometry.points(
                 self.crs, df["final_easting"].to_numpy(), df["final_northing"].to_numpy()
-            )
+            )}  # fmt: skip
+            if self.trajectory is not None:
+                geometry[ROUTE_COLUMN] = Geometry.lines(self.crs, *self.route_lines())
         write_parquet(df, path, {**RESULT_COLUMNS, **GIS_COLUMNS}, meta, geometry)
+
+    def route_lines(self) -> tuple[np.ndarray, np.ndarray]:
+        """(R, P) float64 easting and northing [m] of each route's line: the start, every
+        recorded point of :attr:`trajectory`, and the final position when the last step was
+        not recorded (``steps`` not a multiple of ``record_every``)."""
+        from ..gis import easting_northing
+
+        t = self.trajectory
+        xs = [self.start_cx[:, None], t.cx]
+        zs = [self.start_cz[:, None], t.cz]
+        if len(t.step) == 0 or t.step[-1] != self.steps:
+            xs.append(self.final_cx[:, None])
+            zs.append(self.final_cz[:, None])
+        return easting_northing(np.concatenate(xs, axis=1), np.concatenate(zs, axis=1))
 
     def summary(self) -> dict[str, float]:
         """Headline numbers, rounded, each key naming its unit: routes, route-steps, stepping
