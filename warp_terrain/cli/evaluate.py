@@ -18,9 +18,9 @@ def evaluate_command(
     fleet: Annotated[
         Path | None,
         typer.Argument(
-            help="Fleet table (.csv or .parquet) with cx, cz, heading_deg, length, "
-            "width, clearance [, max_pitch_deg, max_roll_deg; empty = off]; other columns "
-            "(ids, labels) are copied to the output."
+            help="Fleet table (.csv or .parquet) with cx, cz, heading_deg (or azimuth_deg, "
+            "clockwise from north), length, width, clearance [, max_pitch_deg, max_roll_deg; "
+            "empty = off]; other columns (ids, labels) are copied to the output."
         ),
     ] = None,
     random: Annotated[int | None, typer.Option(help="Evaluate N random vehicles instead.")] = None,
