@@ -346,3 +346,24 @@ def test_scene_show_prints_easting_northing(dem_scene):
     assert "northing [m]" in text and f"[{NORTH - N * PIXEL + 5:.0f}, {NORTH - 5:.0f}]" in text
     assert "crs" in text and CRS_TEXT in text
     assert "bounds z" not in text and "-41" not in text
+
+
+def test_cli_evaluate_azimuth_fleet_to_geoparquet(dem_scene, tmp_path):
+    """`warp-terrain evaluate dem.tif fleet.csv` with an azimuth_deg column: GeoParquet out."""
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from warp_terrain.cli import app
+
+    src, out = tmp_path / "fleet.csv", tmp_path / "out.parquet"
+    pd.DataFrame(dict(cx=E0, cz=-N0, azimuth_deg=[0.0, 90.0], **VEHICLE)).to_csv(src, index=False)
+    dem = dem_scene.terrain["path"]
+    res = CliRunner().invoke(
+        app, ["evaluate", str(dem), str(src), "--device", "cpu", "-o", str(out)]
+    )
+    assert res.exit_code == 0, res.output
+    _check_geo(out, ["Point"])
+    df = pd.read_parquet(out)
+    np.testing.assert_array_equal(df["heading_deg"], [-90.0, 0.0])
+    np.testing.assert_array_equal(df["azimuth_deg"], [0.0, 90.0])
+    np.testing.assert_allclose(df["pitch"], [math.atan(SLOPE), 0.0], atol=2e-5)
