@@ -10,7 +10,7 @@ import typer
 from rich.table import Table
 
 from ..checks import shown
-from .common import EXIT_FAILURE, console, load_or_exit, out_of_memory_fails
+from .common import EXIT_FAILURE, LoadCell, console, load_or_exit, out_of_memory_fails
 from .common import fail as _fail
 
 
@@ -19,9 +19,9 @@ def evaluate_command(
     fleet: Annotated[
         Path | None,
         typer.Argument(
-            help="Fleet table (.csv or .parquet) with cx, cz, heading_deg, length, "
-            "width, clearance [, max_pitch_deg, max_roll_deg; empty = off]; other columns "
-            "(ids, labels) are copied to the output."
+            help="Fleet table (.csv or .parquet) with cx, cz, heading_deg (or azimuth_deg, "
+            "clockwise from north), length, width, clearance [, max_pitch_deg, max_roll_deg; "
+            "empty = off]; other columns (ids, labels) are copied to the output."
         ),
     ] = None,
     random: Annotated[int | None, typer.Option(help="Evaluate N random vehicles instead.")] = None,
@@ -34,6 +34,7 @@ def evaluate_command(
     output: Annotated[
         Path, typer.Option("--output", "-o", help="Result table (.parquet or .csv).")
     ] = Path("results/evaluate.parquet"),
+    cell: LoadCell = None,
 ) -> None:
     """Fit every vehicle of a fleet to a scene; write one row per vehicle."""
 
@@ -59,7 +60,7 @@ def evaluate_command(
         check_output_file(output, "--output")
     except (ValueError, TypeError, OSError) as e:
         _fail(str(e))
-    sc = load_or_exit(scene)
+    sc = load_or_exit(scene, cell)
     try:
         table = random_fleet(sc, random, seed) if random is not None else read_fleet_table(fleet)
         fl = Fleet.from_any(table)
@@ -110,6 +111,7 @@ def bench_command(
     vehicles: Annotated[int, typer.Option(help="Random vehicles per run.")] = 500_000,
     repeats: Annotated[int, typer.Option(help="Timed repeats (median reported).")] = 5,
     workers: Annotated[int | None, typer.Option(help="CPU threads for evaluate().")] = None,
+    cell: LoadCell = None,
 ) -> None:
     """Measure rays/s and vehicles/s on this machine (median of repeats, after warm-up)."""
 
@@ -128,7 +130,7 @@ def bench_command(
         dev = resolve_device(device)
     except (ValueError, TypeError) as e:
         _fail(str(e))
-    sc = load_or_exit(scene)
+    sc = load_or_exit(scene, cell)
     setup = bench.setup_times(sc, dev)
     rows = bench.bench_rays(sc, rays, dev, repeats)
     eval_rows, per_vehicle = bench.bench_evaluate(sc, vehicles, dev, repeats, workers=workers)
