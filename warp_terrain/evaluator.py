@@ -163,8 +163,9 @@ class Evaluator:
                 False only for arrays made to fit, as this class's own host paths do.
 
         Raises:
-            TypeError, ValueError: with ``check``, an array of another length, dtype or
-                device than the fleet's (nothing is launched).
+            TypeError, ValueError: with ``check``, a missing or unknown fleet field, or an
+                array of another length than ``out``'s, dtype or device (nothing is
+                launched).
         """
         pending = self.enqueue(fleet, out, previous, scratch, order, check=check)
         if pending is not None:
