@@ -367,3 +367,31 @@ def test_cli_evaluate_azimuth_fleet_to_geoparquet(dem_scene, tmp_path):
     np.testing.assert_array_equal(df["heading_deg"], [-90.0, 0.0])
     np.testing.assert_array_equal(df["azimuth_deg"], [0.0, 90.0])
     np.testing.assert_allclose(df["pitch"], [math.atan(SLOPE), 0.0], atol=2e-5)
+
+
+def test_feet_crs_tables_and_pictures_are_in_the_crs_unit(tmp_path):
+    """EPSG:2229 (US survey feet): world x/z are metres, easting/northing and the GeoParquet
+    geometry are the CRS's own feet (the raster's coordinates), as are the picture's axes."""
+    ft = 1200 / 3937
+    west, north = 6_500_000.0, 1_850_000.0
+    path = tmp_path / "ft.tif"
+    with rasterio.open(
+        path, "w", driver="GTiff", height=30, width=30, count=1, dtype="float32",
+        crs="EPSG:2229", transform=Affine(10.0, 0, west, 0, -10.0, north),
+    ) as dst:  # fmt: skip
+        dst.write(np.full((30, 30), 50.0, np.float32), 1)
+    scene = wt.Scene.load(path)
+    e_ft, n_ft = west + 150.0, north - 120.0  # inside the raster, in feet
+    fleet = wt.Fleet.from_any({"cx": e_ft * ft, "cz": -n_ft * ft, "heading_deg": 0.0, **VEHICLE})
+    res = wt.evaluate(scene, fleet, device="cpu")
+    assert res.status[0] == wt.Status.OK
+    df = res.to_pandas(fleet)
+    np.testing.assert_allclose(df["easting"], e_ft, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(df["northing"], n_ft, rtol=0, atol=1e-6)
+    out = res.to_parquet(tmp_path / "ft.parquet", fleet)
+    pts = _decode_points(pq.read_table(out).column("geometry").to_pylist())
+    np.testing.assert_allclose(pts, [[e_ft, n_ft]], rtol=0, atol=1e-6)
+    ax = _axes(scene)
+    assert ax.get_xlim() == pytest.approx((west + 5, west + 295), abs=10.0)  # feet, not metres
+    assert ax.get_ylim() == pytest.approx((north - 295, north - 5), abs=10.0)
+    assert ax.get_xlabel().startswith("easting [0.3048006 m]")

@@ -1,9 +1,11 @@
 """Frames for GIS users: easting/northing, azimuth and GeoParquet (the one place of each rule).
 
 The scene's frame is right-handed with Y up (SPEC §1); on a georeferenced scene (one with a
-``crs``: a DEM) world ``x`` is the easting and ``z`` the *negated* northing::
+``crs``: a DEM) world ``x`` is the easting and ``z`` the *negated* northing, in metres;
+easting and northing are in the CRS's own linear unit (``scene.crs_unit_m`` metres each:
+1 for UTM, 0.3048006 for US survey feet)::
 
-    easting = x        northing = -z
+    easting = x / crs_unit_m        northing = -z / crs_unit_m
 
 A heading ψ (SPEC §1: the direction ``(cos ψ, sin ψ)`` in ``(x, z)``, from +X toward +Z) is
 therefore, in ``(easting, northing)``, the direction ``(cos ψ, -sin ψ)``; an azimuth α
@@ -74,15 +76,31 @@ def resolve_azimuth(values: dict[str, Any], owner: str = "fleet") -> dict[str, A
     return values
 
 
-def easting_northing(x: Any, z: Any) -> tuple[np.ndarray, np.ndarray]:
-    """World ``(x, z)`` [m] -> ``(easting, northing)`` [m], float64: ``(x, -z)``."""
-    return np.asarray(x, np.float64), -np.asarray(z, np.float64)
+def easting_northing(x: Any, z: Any, unit_m: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """World ``(x, z)`` [m] -> ``(easting, northing)`` in CRS units of ``unit_m`` metres
+    (:func:`crs_unit_of`), float64: ``(x, -z) / unit_m``."""
+    x, z = np.asarray(x, np.float64), np.asarray(z, np.float64)
+    if unit_m == 1.0:
+        return x, -z
+    return x / unit_m, -z / unit_m
 
 
-def gis_columns(prefix: str, x: Any, z: Any, heading_deg: Any) -> dict[str, np.ndarray]:
+def crs_unit_of(source: Any) -> float:
+    """Metres per CRS unit of a scene (``crs_unit_m``) or a result (``provenance``
+    ``crs_unit_m``, written only when it is not 1); 1.0 when neither says."""
+    unit = getattr(source, "crs_unit_m", None)
+    if unit is None:
+        unit = (getattr(source, "provenance", None) or {}).get("crs_unit_m", 1.0)
+    return float(unit)
+
+
+def gis_columns(
+    prefix: str, x: Any, z: Any, heading_deg: Any, unit_m: float = 1.0
+) -> dict[str, np.ndarray]:
     """The georeferenced columns of one position: ``{prefix}easting``, ``{prefix}northing``
-    [m] (float64) and ``{prefix}azimuth_deg`` [deg] (float32)."""
-    e, n = easting_northing(x, z)
+    (float64, CRS units of ``unit_m`` metres: metres for UTM) and ``{prefix}azimuth_deg``
+    [deg] (float32)."""
+    e, n = easting_northing(x, z, unit_m)
     return {
         f"{prefix}easting": e,
         f"{prefix}northing": n,

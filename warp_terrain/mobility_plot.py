@@ -82,7 +82,7 @@ def map_png(
             draw_features(a, scene.features, labels=labels, north_up=north_up)
         else:  # a region: its features, labelled by their numbers in the scene
             _draw_some(a, scene.features, inside, labels, north_up)
-        top_view(a, bounds, scene.crs)
+        top_view(a, bounds, scene.crs, scene.crs_unit_m)
 
     handles = [Patch(fc=(*rgb, CLASS_ALPHA), ec="none", label=f"{label}: {share:.1%}")
                for (rgb, label), share in zip(CLASS_STYLE.values(),

@@ -60,28 +60,32 @@ def page_xy(scene, x, z) -> tuple[np.ndarray, np.ndarray]:
     or ``(easting, northing) = (x, -z)`` on a georeferenced scene (float64 arrays)."""
     if getattr(scene, "crs", None) is None:
         return np.asarray(x, np.float64), np.asarray(z, np.float64)
-    from .gis import easting_northing
+    from .gis import crs_unit_of, easting_northing
 
-    return easting_northing(x, z)
+    return easting_northing(x, z, crs_unit_of(scene))
 
 
-def top_view(ax, bounds, crs: str | None = None) -> None:
+def top_view(ax, bounds, crs: str | None = None, unit_m: float = 1.0) -> None:
     """Limits, labels and aspect of a true top view of the Y-up frame on ``ax``: x right, z
-    down the page, metres; ``bounds`` world ``((x0, z0), (x1, z1))``. With a ``crs`` (a
+    down the page, metres; ``bounds`` world ``((x0, z0), (x1, z1))`` [m]. With a ``crs`` (a
     georeferenced scene's, drawn in :func:`page_xy` coordinates): easting right, northing
-    up (north up), tick labels in plain metres without an offset."""
+    up (north up), in the CRS's unit of ``unit_m`` metres (``scene.crs_unit_m``), tick labels
+    plain, without an offset."""
     (x0, z0), (x1, z1) = bounds
-    ax.set_xlim(x0, x1)
     if crs is None:
+        ax.set_xlim(x0, x1)
         ax.set_ylim(z1, z0)  # z grows down the page
         ax.set_xlabel("x [m]")
         ax.set_ylabel("z [m] (down the page: top view, Y up)")
     else:
-        from .gis import crs_label
+        from .gis import crs_label, easting_northing
 
-        ax.set_ylim(-z1, -z0)  # northing = -z grows up the page: the same top view
-        ax.set_xlabel(f"easting [m] ({crs_label(crs)})")
-        ax.set_ylabel("northing [m]")
+        (e0, e1), (n1, n0) = easting_northing([x0, x1], [z0, z1], unit_m)
+        ax.set_xlim(e0, e1)
+        ax.set_ylim(n0, n1)  # northing = -z grows up the page: the same top view
+        unit = "m" if unit_m == 1.0 else f"{unit_m:.7g} m"
+        ax.set_xlabel(f"easting [{unit}] ({crs_label(crs)})")
+        ax.set_ylabel(f"northing [{unit}]")
         ax.ticklabel_format(useOffset=False, style="plain")
     ax.set_aspect("equal")
 
@@ -123,7 +127,7 @@ def draw_terrain(
     )  # row 0 (the smallest z, the most northing) at the top of the page
     im = ax.imshow(rgba, origin="upper", extent=(left, right, bottom, top), interpolation="nearest")
     top_view(ax, ((xs[0] - dx / 2, zs[0] - dz / 2), (xs[-1] + dx / 2, zs[-1] + dz / 2)),
-             scene.crs)  # fmt: skip
+             scene.crs, scene.crs_unit_m)  # fmt: skip
     if colorbar:
         sm = cm.ScalarMappable(norm=norm, cmap=cmap)
         ax.figure.colorbar(sm, ax=ax, label="height y [m]", shrink=0.75, pad=0.02)
@@ -205,7 +209,7 @@ def scene_png(
     ax = fig.add_subplot()
     draw_terrain(ax, scene, resolution=resolution, bounds=bounds)
     draw_features(ax, scene.features, labels=labels, north_up=scene.crs is not None)
-    top_view(ax, bounds if bounds is not None else scene.bounds, scene.crs)
+    top_view(ax, bounds if bounds is not None else scene.bounds, scene.crs, scene.crs_unit_m)
     ax.set_title(
         title
         if title is not None

@@ -141,7 +141,7 @@ class Result:
         """
         import pandas as pd
 
-        from .gis import GEOMETRY_COLUMN, GIS_UNITS, check_free, crs_of, gis_columns
+        from .gis import GEOMETRY_COLUMN, GIS_UNITS, check_free, crs_of, crs_unit_of, gis_columns
 
         cols = {}
         if fleet is not None:
@@ -158,7 +158,8 @@ class Result:
                 cols[o.name] = a
         if fleet is not None and crs_of(self) is not None:
             check_free(cols, (*GIS_UNITS, GEOMETRY_COLUMN), "result table")
-            cols.update(gis_columns("", cols["cx"], cols["cz"], cols["heading_deg"]))
+            unit = crs_unit_of(self)
+            cols.update(gis_columns("", cols["cx"], cols["cz"], cols["heading_deg"], unit))
         return pd.DataFrame(cols)
 
     def to_parquet(self, path: str | Path, fleet=None, **metadata: Any) -> Path:
@@ -301,6 +302,7 @@ def provenance(scene, device, options: Mapping[str, Any], **more: Any) -> dict[s
         "version": __version__,
         "warp_version": wp.__version__,
         **({"crs": scene.crs} if getattr(scene, "crs", None) is not None else {}),
+        **({"crs_unit_m": scene.crs_unit_m} if getattr(scene, "crs_unit_m", 1.0) != 1.0 else {}),
         **more,
     }
 

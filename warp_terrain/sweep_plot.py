@@ -102,7 +102,7 @@ def sweep_png(
         ax.scatter(*page_xy(scene, traj.cx[r, t], traj.cz[r, t]), s=10, marker="x", c="red",
                    lw=0.6, zorder=4, label="blocked (recorded steps of drawn routes)")  # fmt: skip
         ax.legend(loc="upper right", fontsize=8)
-    top_view(ax, scene.bounds, scene.crs)
+    top_view(ax, scene.bounds, scene.crs, scene.crs_unit_m)
     ax.set_title(
         title
         or f"{scene.name}: {n:,} routes x {result.steps} steps (dt {result.dt:g} s, seed "

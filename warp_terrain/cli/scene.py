@@ -17,7 +17,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from ..gis import crs_label
+from ..gis import crs_label, easting_northing
 from .common import LoadCell, console, fail, load_or_exit
 
 scene_app = typer.Typer(
@@ -53,10 +53,12 @@ def summary_tables(
     if scene.crs is None:
         t.add_row("bounds x \\[m]", f"[{x0:g}, {x1:g}]")
         t.add_row("bounds z \\[m]", f"[{z0:g}, {z1:g}]")
-    else:  # georeferenced: easting = x, northing = -z (warp_terrain.gis)
+    else:  # georeferenced: in the CRS's unit (warp_terrain.gis)
+        (e0, e1), (n0, n1) = easting_northing([x0, x1], [z1, z0], scene.crs_unit_m)
+        unit = "m" if scene.crs_unit_m == 1.0 else f"{scene.crs_unit_m:.7g} m"
         t.add_row("crs", escape(crs_label(scene.crs)))
-        t.add_row("easting \\[m]", f"[{_coord(x0)}, {_coord(x1)}]")
-        t.add_row("northing \\[m]", f"[{_coord(-z1)}, {_coord(-z0)}]")
+        t.add_row(f"easting \\[{unit}]", f"[{_coord(e0)}, {_coord(e1)}]")
+        t.add_row(f"northing \\[{unit}]", f"[{_coord(n0)}, {_coord(n1)}]")
     y0 = scene.local_origin[1]
     t.add_row("height y \\[m]", f"[{scene.y_range[0] + y0:g}, {scene.y_range[1] + y0:g}]")
     t.add_row("ray top \\[m]", f"{scene.top:g}")
@@ -92,7 +94,7 @@ def summary_tables(
         pos = (
             (_fmt(float(f.cx)), _fmt(float(f.cz)))
             if scene.crs is None
-            else (_coord(f.cx), _coord(-f.cz))
+            else tuple(_coord(float(v)) for v in easting_northing(f.cx, f.cz, scene.crs_unit_m))
         )
         ft.add_row(str(i), f.kind, *pos, size, hd, extra)
     return t, ft

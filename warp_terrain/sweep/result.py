@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..enums import Status
-from ..gis import GIS_UNITS, gis_columns
+from ..gis import GIS_UNITS, crs_unit_of, gis_columns
 from ..kernels.sweep import TRAJ_VALUES
 from ..scene import Scene
 from .routes import ROUTE_FIELDS, Routes
@@ -196,9 +196,10 @@ class SweepResult:
             categories=[s.name for s in Status],
         )
         if self.crs is not None:
+            unit = crs_unit_of(self)
             for end in ("start", "final"):
                 cols.update(gis_columns(f"{end}_", *(getattr(self, f"{end}_{k}")
-                                                     for k in ("cx", "cz", "heading_deg"))))  # fmt: skip
+                                                     for k in ("cx", "cz", "heading_deg")), unit))  # fmt: skip
         return pd.DataFrame(cols)
 
     def to_parquet(self, path: str | Path) -> None:
@@ -226,7 +227,7 @@ class SweepResult:
         """(R, P) float64 easting and northing [m] of each route's line: the start, every
         recorded point of :attr:`trajectory`, and the final position when the last step was
         not recorded (``steps`` not a multiple of ``record_every``)."""
-        from ..gis import easting_northing
+        from ..gis import crs_unit_of, easting_northing
 
         t = self.trajectory
         xs = [self.start_cx[:, None], t.cx]
@@ -234,7 +235,8 @@ class SweepResult:
         if len(t.step) == 0 or t.step[-1] != self.steps:
             xs.append(self.final_cx[:, None])
             zs.append(self.final_cz[:, None])
-        return easting_northing(np.concatenate(xs, axis=1), np.concatenate(zs, axis=1))
+        x, z = np.concatenate(xs, axis=1), np.concatenate(zs, axis=1)
+        return easting_northing(x, z, crs_unit_of(self))
 
     def summary(self) -> dict[str, float]:
         """Headline numbers, rounded, each key naming its unit: routes, route-steps, stepping
