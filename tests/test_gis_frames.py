@@ -389,7 +389,9 @@ def test_feet_crs_tables_and_pictures_are_in_the_crs_unit(tmp_path):
     np.testing.assert_allclose(df["easting"], e_ft, rtol=0, atol=1e-6)
     np.testing.assert_allclose(df["northing"], n_ft, rtol=0, atol=1e-6)
     out = res.to_parquet(tmp_path / "ft.parquet", fleet)
-    pts = _decode_points(pq.read_table(out).column("geometry").to_pylist())
+    table = pq.read_table(out)
+    assert table.schema.field("easting").metadata == {b"unit": b"0.3048006 m"}
+    pts = _decode_points(table.column("geometry").to_pylist())
     np.testing.assert_allclose(pts, [[e_ft, n_ft]], rtol=0, atol=1e-6)
     ax = _axes(scene)
     assert ax.get_xlim() == pytest.approx((west + 5, west + 295), abs=10.0)  # feet, not metres

@@ -94,6 +94,18 @@ def crs_unit_of(source: Any) -> float:
     return float(unit)
 
 
+def unit_label(unit_m: float) -> str:
+    """The unit of easting/northing in a CRS of ``unit_m`` metres a unit: ``"m"``, or e.g.
+    ``"0.3048006 m"`` (US survey feet), as table metadata and picture axes write it."""
+    return "m" if unit_m == 1.0 else f"{unit_m:.7g} m"
+
+
+def gis_units(unit_m: float, prefix: str = "") -> dict[str, str]:
+    """:data:`GIS_UNITS` of the columns ``{prefix}easting`` ... in a CRS of ``unit_m``."""
+    units = {**GIS_UNITS, "easting": unit_label(unit_m), "northing": unit_label(unit_m)}
+    return {f"{prefix}{k}": u for k, u in units.items()}
+
+
 def gis_columns(
     prefix: str, x: Any, z: Any, heading_deg: Any, unit_m: float = 1.0
 ) -> dict[str, np.ndarray]:

@@ -78,12 +78,12 @@ def top_view(ax, bounds, crs: str | None = None, unit_m: float = 1.0) -> None:
         ax.set_xlabel("x [m]")
         ax.set_ylabel("z [m] (down the page: top view, Y up)")
     else:
-        from .gis import crs_label, easting_northing
+        from .gis import crs_label, easting_northing, unit_label
 
         (e0, e1), (n1, n0) = easting_northing([x0, x1], [z0, z1], unit_m)
         ax.set_xlim(e0, e1)
         ax.set_ylim(n0, n1)  # northing = -z grows up the page: the same top view
-        unit = "m" if unit_m == 1.0 else f"{unit_m:.7g} m"
+        unit = unit_label(unit_m)
         ax.set_xlabel(f"easting [{unit}] ({crs_label(crs)})")
         ax.set_ylabel(f"northing [{unit}]")
         ax.ticklabel_format(useOffset=False, style="plain")

@@ -169,11 +169,11 @@ class Result:
         fleet, the file is GeoParquet: a ``geometry`` column of the vehicles' centres as
         points (easting, northing) in the scene's CRS."""
         from .fleet import UNITS
-        from .gis import GIS_UNITS, Geometry, crs_of
+        from .gis import Geometry, crs_of, crs_unit_of, gis_units
 
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        units = {**UNITS, **RESULT_UNITS, **GIS_UNITS}
+        units = {**UNITS, **RESULT_UNITS, **gis_units(crs_unit_of(self))}
         df = self.to_pandas(fleet)
         crs = crs_of(self)
         geometry = None

@@ -17,7 +17,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from ..gis import crs_label, easting_northing
+from ..gis import crs_label, easting_northing, unit_label
 from .common import LoadCell, console, fail, load_or_exit
 
 scene_app = typer.Typer(
@@ -55,7 +55,7 @@ def summary_tables(
         t.add_row("bounds z \\[m]", f"[{z0:g}, {z1:g}]")
     else:  # georeferenced: in the CRS's unit (warp_terrain.gis)
         (e0, e1), (n0, n1) = easting_northing([x0, x1], [z1, z0], scene.crs_unit_m)
-        unit = "m" if scene.crs_unit_m == 1.0 else f"{scene.crs_unit_m:.7g} m"
+        unit = unit_label(scene.crs_unit_m)
         t.add_row("crs", escape(crs_label(scene.crs)))
         t.add_row(f"easting \\[{unit}]", f"[{_coord(e0)}, {_coord(e1)}]")
         t.add_row(f"northing \\[{unit}]", f"[{_coord(n0)}, {_coord(n1)}]")

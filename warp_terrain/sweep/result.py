@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..enums import Status
-from ..gis import GIS_UNITS, crs_unit_of, gis_columns
+from ..gis import GIS_UNITS, crs_unit_of, gis_columns, gis_units
 from ..kernels.sweep import TRAJ_VALUES
 from ..scene import Scene
 from .routes import ROUTE_FIELDS, Routes
@@ -221,7 +221,9 @@ class SweepResult:
             )}  # fmt: skip
             if self.trajectory is not None:
                 geometry[ROUTE_COLUMN] = Geometry.lines(self.crs, *self.route_lines())
-        write_parquet(df, path, {**RESULT_COLUMNS, **GIS_COLUMNS}, meta, geometry)
+        unit = crs_unit_of(self)
+        units = {**RESULT_COLUMNS, **gis_units(unit, "start_"), **gis_units(unit, "final_")}
+        write_parquet(df, path, units, meta, geometry)
 
     def route_lines(self) -> tuple[np.ndarray, np.ndarray]:
         """(R, P) float64 easting and northing [m] of each route's line: the start, every
