@@ -5,6 +5,9 @@
 #   bash benchmarks/device_call.sh bench NAME...    # NAMEs vs .device/base -> $OUT/bench.jsonl
 #   bash benchmarks/device_call.sh both SECS NAME... # the tests (at most SECS s), then NAMEs
 #                                                    # (no baseline) in what is left of $TOTAL (580) s
+#   bash benchmarks/device_call.sh profile SECS [ARGS] # `tune` (at most SECS s; ARGS: its -p ...),
+#                                                    # then Nsight Compute over profile_targets.py
+#                                                    # in what is left of $TOTAL -> $OUT/ncu.txt
 # Warp comes from /tmp/site (install.sh); warp_terrain from this tree's root.
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
@@ -27,4 +30,16 @@ case $what in
     echo "benchmarks: ${left} s left"
     timeout "$left" python3 -m benchmarks "$@" --device cuda:0 --out "$OUT/bench.jsonl" 2>&1 \
       | tee "$OUT/bench.log" | grep -v "^Module\|^   " | tail -120 ;;
+  profile)
+    secs=$1; shift
+    timeout "$secs" python3 -m benchmarks tune "$@" --device cuda:0 --out "$OUT/tune.jsonl" 2>&1 \
+      | tee "$OUT/tune.log" | grep -v "^Module" | tail -80
+    left=$((${TOTAL:-580} - SECONDS))
+    echo "ncu: ${left} s left"
+    timeout "$left" ncu --profile-from-start off --clock-control none --launch-count 60 \
+      --section SpeedOfLight --section Occupancy --section LaunchStats \
+      --section MemoryWorkloadAnalysis --section WarpStateStats \
+      python3 benchmarks/profile_targets.py ${WORKLOADS:-} > "$OUT/ncu.txt" 2>&1
+    grep -E "^  [a-z_]+.*\(|Duration|Registers Per|Achieved Occupancy|Memory Throughput|Compute \(SM\) Throughput|profiled" \
+      "$OUT/ncu.txt" | tail -150 ;;
 esac
