@@ -29,7 +29,16 @@ case $what in
     left=$((${TOTAL:-580} - SECONDS))
     echo "benchmarks: ${left} s left"
     timeout "$left" python3 -m benchmarks "$@" --device cuda:0 --out "$OUT/bench.jsonl" 2>&1 \
-      | tee "$OUT/bench.log" | grep -v "^Module\|^   " | tail -120 ;;
+      | tee "$OUT/bench.log" | grep -v "^Module\|^   " | tail -120
+    left=$((${TOTAL:-580} - SECONDS))
+    if [[ -n ${NCU:-} && $left -gt 45 ]]; then  # NCU="rays_hf eval_hf": profile those too
+      echo "ncu: ${left} s left"
+      timeout "$left" ncu --profile-from-start off --clock-control none --launch-count 40 \
+        --section SpeedOfLight --section Occupancy --section LaunchStats \
+        python3 benchmarks/profile_targets.py $NCU > "$OUT/ncu.txt" 2>&1
+      grep -E "^  [a-z_]+.*\(|Duration|Registers Per|Achieved Occupancy|Memory Throughput" \
+        "$OUT/ncu.txt" | tail -60
+    fi ;;
   profile)
     secs=$1; shift
     timeout "$secs" python3 -m benchmarks tune "$@" --device cuda:0 --out "$OUT/tune.jsonl" 2>&1 \
