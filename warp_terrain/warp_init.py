@@ -44,15 +44,27 @@ def configure(verbose: bool | None = None) -> None:
         wp.config.log_level = wp.LOG_WARNING
 
 
+def cuda_driver_present() -> bool:
+    """Whether the NVIDIA driver's library loads here (``libcuda.so.1`` / ``nvcuda.dll``)."""
+    import ctypes
+
+    try:
+        ctypes.CDLL("nvcuda.dll" if sys.platform == "win32" else "libcuda.so.1")
+    except OSError:
+        return False
+    return True
+
+
 def init(verbose: bool | None = None) -> None:
     """Initialise Warp once; unless ``verbose`` (``None``: :data:`VERBOSE_ENV`), without the
     CUDA driver warning of machines without a GPU (a C-level write to stderr, silenced for
-    the call). A no-op once Warp is initialised."""
+    the call). Where a driver is present nothing is silenced: what Warp says about it then
+    (an old driver, a failed context) matters. A no-op once Warp is initialised."""
     if initialized():
         return
     verbose = verbose_requested() if verbose is None else verbose
     configure(verbose)
-    if verbose:
+    if verbose or cuda_driver_present():
         wp.init()
         return
     sys.stderr.flush()
