@@ -17,9 +17,15 @@ Warp's ``int`` is int32: an integer option larger than its bound here would wrap
 (``samples=2**31`` became 0 obstruction samples), so every one is checked against the bounds
 below before anything runs, and the message names the bound.
 
-Adding an option: a field (with its check and docstring line) on the class it belongs to; if a
+Every field is declared with :func:`option`: its help text, unit and limits (an integer's
+bounds) are the one table that the checks here, the command line's flags (generated from the
+fields by ``cli/common.py`` ``option_flags``) and their ``--help`` read.
+
+Adding an option: an :func:`option` field (with its check) on the class it belongs to; if a
 kernel reads it, the same field on the kernel struct (``kernels/ground.py`` ``TableOptions``),
-which :meth:`TableOptions.kernel_struct` fills by name.
+which :meth:`TableOptions.kernel_struct` fills by name. Every command taking that class gets
+its flag; the public functions' keyword shortcuts are held to the fields by
+tests/test_options_table.py.
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any, TypeVar
 
@@ -63,6 +69,12 @@ DEFAULT_CHUNK_STEPS = 50
 # -- checks of single values -------------------------------------------------------------------
 
 
+def int_bounds(minimum: int, maximum: int | None) -> str:
+    """An integer's bounds in words: ``"an integer in [1, 4,096]"`` or ``"an integer >= 0"``."""
+    bound = f"in [{minimum:,}, {maximum:,}]" if maximum is not None else f">= {minimum:,}"
+    return f"an integer {bound}"
+
+
 def int_option(name: str, value: Any, minimum: int = 0, maximum: int | None = None) -> int:
     """``value`` as an int in [minimum, maximum]: TypeError if it is not an integer (a bool is
     not), ValueError naming the bound if it is outside."""
@@ -70,8 +82,7 @@ def int_option(name: str, value: Any, minimum: int = 0, maximum: int | None = No
         raise TypeError(f"{name} must be an integer, got {shown(value)}")
     value = int(value)
     if value < minimum or (maximum is not None and value > maximum):
-        bound = f"[{minimum:,}, {maximum:,}]" if maximum is not None else f">= {minimum:,}"
-        raise ValueError(f"{name} must be an integer in {bound}, got {value:,}")
+        raise ValueError(f"{name} must be {int_bounds(minimum, maximum)}, got {value:,}")
     return value
 
 
@@ -142,11 +153,78 @@ def check_scene(scene: Any):
     raise TypeError(f"scene must be a warp_terrain.Scene, got {type(scene).__name__}{hint}")
 
 
+# -- the options table: every field's help, unit and limits ---------------------------------
+
+
+def option(
+    default: Any = dataclasses.MISSING,
+    *,
+    help: str,
+    unit: str | None = None,
+    minimum: int | None = None,
+    maximum: int | None = None,
+    limits: str | Callable[[], str] | None = None,
+) -> Any:
+    """A field of an options dataclass and its row of the options table (field metadata).
+
+    Args:
+        default: the default (none: the option is required).
+        help: what the option is, in words (the CLI's help text, without unit or limits).
+        unit: its unit (``"m"``, ``"s"``, ``"bytes"``), or None.
+        minimum, maximum: an integer option's bounds, checked by :func:`int_field` (maximum
+            None: no upper bound).
+        limits: the accepted values in words (or a callable returning them) where they are not
+            an integer's bounds; for an integer, overrides the words of its bounds.
+    """
+    meta = {"help": help, "unit": unit, "minimum": minimum, "maximum": maximum, "limits": limits}
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def option_limits(f: dataclasses.Field) -> str | None:
+    """A field's accepted values in words (:func:`option`'s ``limits``, or its integer bounds)."""
+    limits = f.metadata.get("limits")
+    if callable(limits):
+        return limits()
+    if limits is None and f.metadata.get("minimum") is not None:
+        return int_bounds(f.metadata["minimum"], f.metadata["maximum"])
+    return limits
+
+
+def option_help(f: dataclasses.Field) -> str:
+    """A field's help text with its unit and limits, e.g. ``"height tolerance of every
+    comparison (SPEC §2) [m]; a finite number >= 0"`` (the CLI flag's help)."""
+    unit, limits = f.metadata.get("unit"), option_limits(f)
+    return f.metadata["help"] + (f" [{unit}]" if unit else "") + (f"; {limits}" if limits else "")
+
+
+def option_field(cls: type, name: str) -> dataclasses.Field:
+    """The field ``name`` of options dataclass ``cls``."""
+    return next(f for f in fields(cls) if f.name == name)
+
+
+def int_field(obj: Any, name: str) -> int | None:
+    """Field ``name`` of ``obj`` checked against the bounds of its :func:`option` (None passes
+    where that is the default), and set to the plain int."""
+    f = option_field(type(obj), name)
+    value = getattr(obj, name)
+    if value is None and f.default is None:
+        return None
+    value = int_option(name, value, f.metadata["minimum"], f.metadata["maximum"])
+    _set(obj, name, value)
+    return value
+
+
 # -- option objects ----------------------------------------------------------------------------
 
 
 def _set(obj: Any, name: str, value: Any) -> None:
     object.__setattr__(obj, name, value)  # normalise a field of a frozen dataclass
+
+
+def _bvh_limits() -> str:
+    from .device_scene import BVH_CONSTRUCTORS
+
+    return f"one of {', '.join(BVH_CONSTRUCTORS)} (default: the device's)"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -162,20 +240,33 @@ class TableOptions:
             with ``hull_check``.
     """
 
-    samples: int = 16
-    tol: float = 1e-4
-    hull_check: bool = False
-    hull_grid: int = 4
+    samples: int = option(
+        16, help="obstruction samples K per corner pair (SPEC §3)", minimum=1, maximum=MAX_SAMPLES
+    )
+    tol: float = option(
+        1e-4,
+        help="height tolerance of every comparison (SPEC §2)",
+        unit="m",
+        limits="a finite number >= 0",
+    )
+    hull_check: bool = option(False, help="the SPEC §9 hull-strike check")
+    hull_grid: int = option(
+        4,
+        help="side of the hull-check lattice (hull_grid² rays a vehicle; read only with the "
+        "hull check)",
+        minimum=1,
+        maximum=MAX_HULL_GRID,
+    )
 
     def __post_init__(self) -> None:
-        _set(self, "samples", int_option("samples", self.samples, 1, MAX_SAMPLES))
+        int_field(self, "samples")
         if not _is_number(self.tol):
             raise TypeError(f"tol must be a number of metres, got {shown(self.tol)}")
         if not (math.isfinite(self.tol) and self.tol >= 0):
             raise ValueError(f"tol must be a finite number >= 0 m, got {shown(self.tol)}")
         _set(self, "tol", float(self.tol))
         _set(self, "hull_check", bool_option("hull_check", self.hull_check))
-        _set(self, "hull_grid", int_option("hull_grid", self.hull_grid, 1, MAX_HULL_GRID))
+        int_field(self, "hull_grid")
 
     @property
     def kernel_hull_grid(self) -> int:
@@ -221,9 +312,15 @@ class EvaluateOptions(TableOptions):
             Results never depend on it (on CUDA: up to float rounding, ~1e-5 m).
     """
 
-    sort: bool | None = None
-    bvh: str | None = None
-    multipass: bool | None = None
+    sort: bool | None = option(
+        None,
+        help="process vehicles in Morton order of their centres (default: where it pays); "
+        "results are in input order either way",
+    )
+    bvh: str | None = option(None, help="terrain BVH constructor", limits=_bvh_limits)
+    multipass: bool | None = option(
+        None, help="the multi-pass launch (default: on CUDA); results never depend on it"
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -256,18 +353,40 @@ class SweepOptions(TableOptions):
         max_record_bytes: trajectory memory limit [bytes], >= 0 (:meth:`check_record_memory`).
     """
 
-    steps: int
-    dt: float
-    seed: int = 0
-    record_every: int = 0
-    workers: int | None = None
-    chunk_steps: int = DEFAULT_CHUNK_STEPS
-    chunk_routes: int | None = None
-    max_record_bytes: int = DEFAULT_MAX_RECORD_BYTES
+    steps: int = option(help="steps per route", minimum=0, maximum=MAX_STEPS)
+    dt: float = option(help="step duration", unit="s", limits="a finite number > 0")
+    seed: int = option(0, help="the sweep's seed", limits="any integer, taken mod 2**32")
+    record_every: int = option(
+        0,
+        help="record the pose every this many steps (0: no trajectory)",
+        minimum=0,
+        maximum=MAX_STEPS,
+        limits="an integer in [0, steps]",
+    )
+    workers: int | None = option(
+        None,
+        help="CPU threads (default: every core); never changes a result",
+        minimum=1,
+        maximum=MAX_WORKERS,
+    )
+    chunk_steps: int = option(
+        DEFAULT_CHUNK_STEPS,
+        help="steps per launch (the progress bar moves between launches)",
+        minimum=1,
+        maximum=MAX_STEPS,
+    )
+    chunk_routes: int | None = option(
+        None,
+        help="routes per launch or Ray task (default: by device)",
+        minimum=1,
+        maximum=MAX_CHUNK_ROUTES,
+    )
+    max_record_bytes: int = option(
+        DEFAULT_MAX_RECORD_BYTES, help="trajectory memory limit", unit="bytes", minimum=0
+    )
 
     def __post_init__(self) -> None:
-        steps = int_option("steps", self.steps, 0, MAX_STEPS)
-        _set(self, "steps", steps)
+        steps = int_field(self, "steps")
         if not _is_number(self.dt):
             raise TypeError(f"dt must be a number of seconds, got {shown(self.dt)}")
         if not (math.isfinite(self.dt) and self.dt > 0):
@@ -275,21 +394,16 @@ class SweepOptions(TableOptions):
         _set(self, "dt", float(self.dt))
         seed_value(self.seed)
         _set(self, "seed", int(self.seed))
-        record_every = int_option("record_every", self.record_every, 0, MAX_STEPS)
+        record_every = int_field(self, "record_every")
         if record_every > steps:
             raise ValueError(
                 f"record_every={record_every} is more than steps={steps}: nothing to record"
             )
-        _set(self, "record_every", record_every)
-        if self.workers is not None:
-            _set(self, "workers", check_workers(self.workers))
-        if self.chunk_routes is not None:
-            chunk_routes = int_option("chunk_routes", self.chunk_routes, 1, MAX_CHUNK_ROUTES)
-            _set(self, "chunk_routes", chunk_routes)
+        int_field(self, "workers")
+        int_field(self, "chunk_routes")
         super().__post_init__()
-        _set(self, "chunk_steps", int_option("chunk_steps", self.chunk_steps, 1, MAX_STEPS))
-        max_bytes = int_option("max_record_bytes", self.max_record_bytes, 0)
-        _set(self, "max_record_bytes", max_bytes)
+        int_field(self, "chunk_steps")
+        int_field(self, "max_record_bytes")
 
     @property
     def n_records(self) -> int:
