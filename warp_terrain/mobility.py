@@ -37,6 +37,7 @@ import warp as wp
 
 from .checks import shown
 from .enums import Status
+from .options import EvaluateOptions, TableOptions
 from .progress import progress_reporter
 from .scene import Scene
 
@@ -376,6 +377,7 @@ def mobility_map(
     chunk_size: int | None = None,
     workers: int | None = None,
     progress: bool | Any = False,
+    options: TableOptions | None = None,
 ) -> MobilityMap | list[MobilityMap]:
     """The mobility map of ``vehicle`` (or one map per vehicle of a list) over ``region``.
 
@@ -402,12 +404,14 @@ def mobility_map(
         workers: CPU threads (default: every core); results never depend on it.
         progress: ``True`` for a progress bar (on a terminal), or a callable given the
             evaluations done so far.
+        options: ``samples, tol, hull_check, hull_grid`` as one
+            :class:`~warp_terrain.options.TableOptions` (then leave those keywords unset).
 
     Returns:
         A :class:`MobilityMap`, or a list of them for a list of vehicles.
     """
     from .device_scene import resolve_device
-    from .options import TableOptions, check_chunk_size, check_scene, check_workers
+    from .options import check_chunk_size, check_scene, check_workers, resolve_options
 
     t_start = time.perf_counter()
     check_scene(scene)
@@ -416,15 +420,17 @@ def mobility_map(
     if not vehicles:
         raise ValueError("vehicle list is empty: give at least one vehicle")
     grid = map_grid(scene, cell, headings, region)
-    table = TableOptions(samples=samples, tol=tol, hull_check=hull_check, hull_grid=hull_grid)
+    keywords = dict(samples=samples, tol=tol, hull_check=hull_check, hull_grid=hull_grid)
+    table = resolve_options(TableOptions, options, keywords)
     dev = resolve_device(device)
     chunk = check_chunk_size(chunk_size) or DEFAULT_CHUNK["cuda" if dev.is_cuda else "cpu"]
     n_workers = check_workers(workers) if dev.is_cpu else 1
-    options = table.table_dict()
+    # the lattice fleet is built cell by cell: Morton sorting it would not pay
+    evaluator_options = EvaluateOptions(**table.table_dict(), sort=False)
     maps = []
     for v in vehicles:
         t0 = time.perf_counter()
-        m = _map_one(scene, v, grid, dev, options, chunk, n_workers, progress)
+        m = _map_one(scene, v, grid, dev, evaluator_options, chunk, n_workers, progress)
         m.seconds["total"] = time.perf_counter() - (t0 if maps else t_start)
         maps.append(m)
     return maps if many else maps[0]
@@ -547,8 +553,11 @@ def check_lattice(cell: Any, headings: Any) -> tuple[float | None, int]:
     return cell, int_option("headings", headings, 1, MAX_HEADINGS)
 
 
-def _map_one(scene, vehicle, grid, dev, options, chunk, n_workers, progress) -> MobilityMap:
-    """One vehicle's map on device ``dev`` (see :func:`mobility_map`)."""
+def _map_one(
+    scene, vehicle, grid, dev, options: EvaluateOptions, chunk, n_workers, progress
+) -> MobilityMap:
+    """One vehicle's map on device ``dev`` with the evaluator's ``options`` (see
+    :func:`mobility_map`)."""
     from . import evaluate_device
     from .kernels import mobility as k
     from .result import DeviceResult, provenance
@@ -587,8 +596,7 @@ def _map_one(scene, vehicle, grid, dev, options, chunk, n_workers, progress) -> 
                                                             cols["heading_deg"]],
             device=dev,
         )  # fmt: skip
-        res = evaluate_device(scene, {**cols, **shared}, out=out.view(a, b), sort=False,
-                              **options)  # fmt: skip
+        res = evaluate_device(scene, {**cols, **shared}, out=out.view(a, b), options=options)
         wp.launch(
             k.cell_layers_kernel, dim=c1 - c0,
             inputs=[c0, H, res.status, res.pitch, res.roll, res.feature],
@@ -622,7 +630,8 @@ def _map_one(scene, vehicle, grid, dev, options, chunk, n_workers, progress) -> 
     shape = (grid.nz, grid.nx)
     host = {k_: v.numpy().reshape(shape) for k_, v in layers.items()}
     count = host["legal_count"].astype(np.int32)
-    prov = provenance(scene, dev.alias, {**options, "cell": grid.cell, "headings": H})
+    table = options.table_dict()
+    prov = provenance(scene, dev.alias, {**table, "cell": grid.cell, "headings": H})
     return MobilityMap(
         vehicle=vehicle,
         grid=grid,

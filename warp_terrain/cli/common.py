@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
-from typing import Annotated, Optional
+import dataclasses
+import functools
+import inspect
+from collections.abc import Callable, Iterator, Mapping
+from typing import Annotated, Any, Optional, get_type_hints
 
 import typer
 from rich.console import Console
@@ -127,3 +130,63 @@ def load_or_exit(name_or_path: str, cell: float | None = None):
         return scene if RAYS["backend"] == "auto" else scene.with_ray_backend(RAYS["backend"])
     except (OSError, ValueError, TypeError) as e:
         fail(e)
+
+
+def option_flags(
+    cls: type,
+    defaults: Mapping[str, Any] | None = None,
+    extra_help: Mapping[str, str] | None = None,
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Decorator: one ``--flag`` per field of the options dataclass ``cls``
+    (:class:`~warp_terrain.options.TableOptions` and its subclasses), generated from the field:
+    its name (``hull_grid`` -> ``--hull-grid``, a bool ``--hull-check/--no-hull-check``), type,
+    default and help with unit and limits (:func:`warp_terrain.options.option_help`).
+
+    The command takes the flags' values as one ``options`` parameter, a dict by field name
+    (``cls(**options)`` inside its own checks: a bad value is the options' own message).
+
+    Args:
+        cls: the options dataclass.
+        defaults: the command's own default of some fields (e.g. ``{"steps": 500}``).
+        extra_help: text added to some fields' help (what the flag does in this command).
+    """
+    from ..options import option_help
+
+    defaults, extra_help = dict(defaults or {}), dict(extra_help or {})
+    hints = get_type_hints(cls)
+    flags = []
+    for f in dataclasses.fields(cls):
+        default = defaults.get(f.name, f.default)
+        help_text = option_help(f) + (f"; {extra_help[f.name]}" if f.name in extra_help else "")
+        kind = Optional[hints[f.name]] if default is None else hints[f.name]  # noqa: UP045
+        flags.append(
+            inspect.Parameter(
+                f.name,
+                inspect.Parameter.KEYWORD_ONLY,
+                default=inspect.Parameter.empty if default is dataclasses.MISSING else default,
+                annotation=Annotated[kind, typer.Option(help=help_text)],
+            )
+        )
+    unknown = (set(defaults) | set(extra_help)) - {p.name for p in flags}
+    if unknown:
+        raise ValueError(f"option_flags: {sorted(unknown)} are not fields of {cls.__name__}")
+
+    def decorate(command: Callable[..., Any]) -> Callable[..., Any]:
+        own_hints = get_type_hints(command, include_extras=True)
+        own = [
+            p.replace(annotation=own_hints.get(p.name, p.annotation))
+            for p in inspect.signature(command).parameters.values()
+            if p.name != "options"
+        ]
+
+        @functools.wraps(command)
+        def wrapper(**kwargs: Any) -> Any:
+            values = {p.name: kwargs.pop(p.name) for p in flags}
+            return command(**kwargs, options=values)
+
+        params = own + flags
+        wrapper.__signature__ = inspect.Signature(params)  # what typer reads
+        wrapper.__annotations__ = {p.name: p.annotation for p in params}
+        return wrapper
+
+    return decorate

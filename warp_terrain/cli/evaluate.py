@@ -10,10 +10,19 @@ import typer
 from rich.table import Table
 
 from ..checks import shown
-from .common import EXIT_FAILURE, LoadCell, console, load_or_exit, out_of_memory_fails
+from ..options import EvaluateOptions
+from .common import (
+    EXIT_FAILURE,
+    LoadCell,
+    console,
+    load_or_exit,
+    option_flags,
+    out_of_memory_fails,
+)
 from .common import fail as _fail
 
 
+@option_flags(EvaluateOptions)
 def evaluate_command(
     scene: Annotated[str, typer.Argument(help="Bundled scene name or scene TOML path.")],
     fleet: Annotated[
@@ -27,14 +36,12 @@ def evaluate_command(
     random: Annotated[int | None, typer.Option(help="Evaluate N random vehicles instead.")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the random fleet.")] = 0,
     device: Annotated[str | None, typer.Option(help="cpu, cuda or cuda:N (default: best).")] = None,
-    samples: Annotated[int, typer.Option(help="Obstruction samples K per corner pair.")] = 16,
-    tol: Annotated[float, typer.Option(help="Height tolerance [m].")] = 1e-4,
-    hull_check: Annotated[bool, typer.Option(help="SPEC §9 hull-strike check.")] = False,
     workers: Annotated[int | None, typer.Option(help="CPU threads (default: all cores).")] = None,
     output: Annotated[
         Path, typer.Option("--output", "-o", help="Result table (.parquet or .csv).")
     ] = Path("results/evaluate.parquet"),
     cell: LoadCell = None,
+    options: dict | None = None,  # the EvaluateOptions flags, by field (option_flags)
 ) -> None:
     """Fit every vehicle of a fleet to a scene; write one row per vehicle."""
 
@@ -42,7 +49,7 @@ def evaluate_command(
     from ..checks import BYTES_PER_VEHICLE, atomic_path, check_memory, check_output_file
     from ..evaluate import evaluate
     from ..fleet import Fleet, read_fleet_table
-    from ..options import MAX_VEHICLES, EvaluateOptions, check_workers, int_option
+    from ..options import MAX_VEHICLES, check_workers, int_option
 
     # every option checked before the scene is built or anything runs
     if (fleet is None) == (random is None):
@@ -55,7 +62,7 @@ def evaluate_command(
             check_memory(
                 f"--random {random:,} vehicles", random * BYTES_PER_VEHICLE, "evaluate fewer"
             )
-        options = EvaluateOptions(samples=samples, tol=tol, hull_check=hull_check)
+        options = EvaluateOptions(**options)
         check_workers(workers)
         check_output_file(output, "--output")
     except (ValueError, TypeError, OSError) as e:

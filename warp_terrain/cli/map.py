@@ -19,9 +19,18 @@ import typer
 from rich.table import Table
 
 from ..options import TableOptions
-from .common import EXIT_FAILURE, DemCell, console, fail, load_or_exit, out_of_memory_fails
+from .common import (
+    EXIT_FAILURE,
+    DemCell,
+    console,
+    fail,
+    load_or_exit,
+    option_flags,
+    out_of_memory_fails,
+)
 
 
+@option_flags(TableOptions)
 def map_command(
     scene: Annotated[str, typer.Argument(help="bundled scene name or scene file")],
     length: Annotated[
@@ -64,9 +73,6 @@ def map_command(
         Optional[str],  # noqa: UP045
         typer.Option(help="Warp device: cpu, cuda:0, ... (default: CUDA if present, else cpu)"),
     ] = None,
-    samples: Annotated[int, typer.Option(help="obstruction samples K per corner pair")] = 16,
-    tol: Annotated[float, typer.Option(help="height tolerance [m]")] = 1e-4,
-    hull_check: Annotated[bool, typer.Option(help="SPEC §9 hull-strike check")] = False,
     workers: Annotated[
         Optional[int],  # noqa: UP045
         typer.Option(help="CPU threads (default: all cores)"),
@@ -74,6 +80,7 @@ def map_command(
     out: Annotated[Path, typer.Option(help="output folder")] = Path("results/map"),
     png: Annotated[bool, typer.Option(help="draw map.png")] = True,
     progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
+    options: dict | None = None,  # the TableOptions flags, by field (option_flags)
 ) -> None:
     """Map where a vehicle can stand (and go) over a scene: OUT/map.png, a raster of every
     layer (for a georeferenced DEM scene OUT/map.vrt over one GeoTIFF per layer,
@@ -112,7 +119,7 @@ def map_command(
         if n > 1:  # "vehicle 0: 6.9 x 3.4 m, clearance 0.45 m", ...
             vehicles = [replace(v, name=f"vehicle {i}: {v.label}") for i, v in enumerate(vehicles)]
         check_lattice(cell, headings)
-        TableOptions(samples=samples, tol=tol, hull_check=hull_check)
+        table = TableOptions(**options)
         check_output_dir(out, "--out")
     except (ValueError, TypeError, OSError) as e:
         fail(str(e))
@@ -124,8 +131,8 @@ def map_command(
         with out_of_memory_fails("map a smaller --region, with a coarser --cell or fewer "
                                  "--headings, or on --device cpu"):  # fmt: skip
             maps = mobility_map(sc, vehicles, cell=cell, headings=headings, region=region,
-                                device=device, samples=samples, tol=tol, hull_check=hull_check,
-                                workers=workers, progress=progress)  # fmt: skip
+                                device=device, options=table, workers=workers,
+                                progress=progress)  # fmt: skip
             if start is not None:
                 for m in maps:
                     m.reach(start, start_heading, device=device)

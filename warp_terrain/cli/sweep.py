@@ -18,12 +18,14 @@ import typer
 from rich.table import Table
 
 from ..checks import shown
+from ..options import SweepOptions
 from .common import (
     EXIT_FAILURE,
     LoadCell,
     console,
     fail,
     load_or_exit,
+    option_flags,
     out_of_memory_fails,
     warn,
 )
@@ -36,11 +38,21 @@ CAUSE_LABELS = {
 }
 
 
+@option_flags(
+    SweepOptions,
+    defaults={"steps": 500, "dt": 0.2, "record_every": 10},
+    extra_help={
+        "steps": "at least 1 here",
+        "seed": "also of the random starts and headings",
+        "record_every": "capped at --steps here",
+        "workers": "with --engine ray: CPU cores per Ray task (default 1)",
+        "chunk_routes": "with --engine ray: routes per Ray task",
+    },
+)
 def sweep_command(
     routes: Annotated[
         int, typer.Option(help="number of routes (random starts and headings)")
     ] = 10_000,
-    steps: Annotated[int, typer.Option(help="steps per route")] = 500,
     scene: Annotated[
         str, typer.Option(help="bundled scene name or TOML scene file")
     ] = "proving_ground",
@@ -49,8 +61,6 @@ def sweep_command(
         Optional[str],  # noqa: UP045 (typer needs Optional on 3.10)
         typer.Option(help="Warp device: cpu, cuda:0, ... (default: CUDA if present, else cpu)"),
     ] = None,
-    seed: Annotated[int, typer.Option(help="seed of starts and of every route's steering")] = 0,
-    dt: Annotated[float, typer.Option(help="step duration [s]")] = 0.2,
     speed: Annotated[float, typer.Option(help="vehicle speed [m/s]")] = 5.0,
     heading_noise: Annotated[float, typer.Option(help="heading noise std per step [deg]")] = 2.0,
     block_turn: Annotated[
@@ -64,21 +74,6 @@ def sweep_command(
     max_roll: Annotated[
         Optional[float],  # noqa: UP045
         typer.Option(help="roll limit [deg] (SPEC §9; default off)"),
-    ] = None,
-    record_every: Annotated[
-        int, typer.Option(help="record the trajectory every this many steps (0: none)")
-    ] = 10,
-    workers: Annotated[
-        Optional[int],  # noqa: UP045
-        typer.Option(
-            help="CPU threads (default: all cores); with --engine ray: CPU cores per Ray task "
-            "(default 1)"
-        ),
-    ] = None,
-    chunk_steps: Annotated[int, typer.Option(help="steps per kernel launch")] = 50,
-    chunk_routes: Annotated[
-        Optional[int],  # noqa: UP045
-        typer.Option(help="routes per launch; with --engine ray: routes per Ray task"),
     ] = None,
     engine: Annotated[
         str,
@@ -101,13 +96,14 @@ def sweep_command(
     out: Annotated[Path, typer.Option(help="output folder")] = Path("results"),
     png: Annotated[bool, typer.Option(help="draw sweep.png")] = True,
     progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
+    options: dict | None = None,  # the SweepOptions flags, by field (option_flags)
 ) -> None:
     """Sweep random routes across a scene; write OUT/sweep.parquet and OUT/sweep.png."""
     import warnings
 
     from ..checks import BYTES_PER_ROUTE, atomic_path, check_memory, check_output_dir
     from ..distributed import CheckpointWarning
-    from ..options import MAX_ROUTES, SweepOptions, int_option
+    from ..options import MAX_ROUTES, int_option
     from ..sweep import Routes, sweep
 
     def show_warning(message, category, *args, **kwargs) -> None:
@@ -121,17 +117,9 @@ def sweep_command(
     try:
         int_option("--routes", routes, 1, MAX_ROUTES)
         check_memory(f"--routes {routes:,}", routes * BYTES_PER_ROUTE, "sweep fewer routes")
-        int_option("--steps", steps, 1)
-        int_option("--record-every", record_every, 0)
-        options = SweepOptions(
-            steps=steps,
-            dt=dt,
-            seed=seed,
-            record_every=min(record_every, steps),
-            workers=workers,
-            chunk_steps=chunk_steps,
-            chunk_routes=chunk_routes,
-        )
+        steps = int_option("--steps", options["steps"], 1)
+        record_every = int_option("--record-every", options["record_every"], 0)
+        options = SweepOptions(**{**options, "record_every": min(record_every, steps)})
         check_output_dir(out, "--out")
     except (ValueError, TypeError, OSError) as e:
         fail(str(e))
@@ -142,7 +130,7 @@ def sweep_command(
         rt = Routes.random(
             sc,
             routes,
-            seed=seed,
+            seed=options.seed,
             speed=speed,
             clearance=clearance,
             heading_noise_deg=heading_noise,
