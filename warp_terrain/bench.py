@@ -19,6 +19,7 @@ from .evaluator import Evaluator
 from .fleet import FLEET_FIELDS, corner_points
 from .heightfield import uses_heightfield
 from .kernels.rays import ray_heights_kernel
+from .options import EvaluateOptions, TableOptions
 from .ordering import morton_order
 from .rays import ray_heights_device
 from .result import DeviceResult
@@ -176,10 +177,11 @@ def bench_evaluate(
     n: int,
     device=None,
     repeats: int = 5,
-    samples: int = 16,
+    options: TableOptions | None = None,
     workers: int | None = None,
 ) -> tuple[list[Row], float]:
-    """vehicles/s of the tables on n random vehicles; returns (rows, mean rays per vehicle).
+    """vehicles/s of the tables with ``options`` (default :class:`TableOptions`) on n random
+    vehicles; returns (rows, mean rays per vehicle).
 
     Rows: the device-array path (``Evaluator.launch``, Morton sort inside; the device's default
     and the other of one kernel / multi-pass), the host path
@@ -188,7 +190,11 @@ def bench_evaluate(
     """
     dev = resolve_device(device)
     fleet = random_fleet(scene, n)
-    ev = Evaluator(scene, device=dev, samples=samples, sort=True)
+    table = (options or TableOptions()).table_dict()
+    tables = f"K={table['samples']}" + (
+        f", hull_grid={table['hull_grid']}" if table["hull_check"] else ""
+    )
+    ev = Evaluator(scene, device=dev, options=EvaluateOptions(**table, sort=True))
     arrays = device_fleet(fleet, dev)
     out = DeviceResult.allocate(n, dev)
     scratch = Scratch.allocate(n, dev)
@@ -202,10 +208,11 @@ def bench_evaluate(
             n,
             t_launch,
             "vehicles",
-            f"K={samples}, multipass={ev.multipass}",
+            f"{tables}, multipass={ev.multipass}",
         )
     ]
-    other = Evaluator(scene, device=dev, samples=samples, sort=True, multipass=not ev.multipass)
+    other_options = EvaluateOptions(**table, sort=True, multipass=not ev.multipass)
+    other = Evaluator(scene, device=dev, options=other_options)
     t_other = timed(lambda: other.launch(arrays, out, scratch=scratch), dev, repeats)
     rows.append(
         Row(
@@ -214,7 +221,7 @@ def bench_evaluate(
             n,
             t_other,
             "vehicles",
-            f"K={samples}, multipass={other.multipass}",
+            f"{tables}, multipass={other.multipass}",
         )
     )
     t_host = timed(lambda: ev.evaluate(fleet, workers=workers), dev, repeats)

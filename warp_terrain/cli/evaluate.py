@@ -10,7 +10,7 @@ import typer
 from rich.table import Table
 
 from ..checks import shown
-from ..options import EvaluateOptions
+from ..options import EvaluateOptions, TableOptions
 from .common import (
     EXIT_FAILURE,
     LoadCell,
@@ -111,6 +111,7 @@ def evaluate_command(
     console.print(f"wrote {output}")
 
 
+@option_flags(TableOptions)
 def bench_command(
     device: Annotated[str | None, typer.Option(help="cpu, cuda or cuda:N (default: best).")] = None,
     scene: Annotated[str, typer.Option(help="Scene to cast against.")] = "proving_ground",
@@ -119,6 +120,7 @@ def bench_command(
     repeats: Annotated[int, typer.Option(help="Timed repeats (median reported).")] = 5,
     workers: Annotated[int | None, typer.Option(help="CPU threads for evaluate().")] = None,
     cell: LoadCell = None,
+    options: dict | None = None,  # the TableOptions flags, by field (option_flags)
 ) -> None:
     """Measure rays/s and vehicles/s on this machine (median of repeats, after warm-up)."""
 
@@ -134,13 +136,16 @@ def bench_command(
         check_memory(f"--rays {rays:,}", rays * 32, "cast fewer")
         check_memory(f"--vehicles {vehicles:,}", vehicles * BYTES_PER_VEHICLE, "use fewer")
         check_workers(workers)
+        table = TableOptions(**options)
         dev = resolve_device(device)
     except (ValueError, TypeError) as e:
         _fail(str(e))
     sc = load_or_exit(scene, cell)
     setup = bench.setup_times(sc, dev)
     rows = bench.bench_rays(sc, rays, dev, repeats)
-    eval_rows, per_vehicle = bench.bench_evaluate(sc, vehicles, dev, repeats, workers=workers)
+    eval_rows, per_vehicle = bench.bench_evaluate(
+        sc, vehicles, dev, repeats, options=table, workers=workers
+    )
     t = Table(title=f"warp_terrain bench on {dev.alias} ({dev.name}), {sc.name}: {sc.size_text}")
     for col in ("what", "count", "median [ms]", "rate"):
         t.add_column(col, justify="left" if col == "what" else "right")
