@@ -263,3 +263,10 @@ def test_mobility_map_options_equals_keywords():
         wt.mobility_map(scene, v, **common, samples=3, options=TableOptions())
     with pytest.raises(TypeError, match="TableOptions"):
         wt.mobility_map(scene, v, **common, options=dict(samples=3))
+
+
+def test_option_flags_refuses_a_name_that_is_no_field():
+    from warp_terrain.cli.common import option_flags
+
+    with pytest.raises(ValueError, match="stepz"):
+        option_flags(SweepOptions, defaults={"stepz": 5})

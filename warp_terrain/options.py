@@ -112,11 +112,13 @@ def available_cores() -> int:
 
 
 def check_workers(workers: Any) -> int:
-    """CPU threads: ``workers`` in [1, ``MAX_WORKERS``], or every core this process may use
-    (:func:`available_cores`) for ``None``."""
+    """CPU threads: ``workers`` within the bounds of :attr:`SweepOptions.workers` ([1,
+    ``MAX_WORKERS``]), or every core this process may use (:func:`available_cores`) for
+    ``None``."""
     if workers is None:
         return available_cores()
-    return int_option("workers", workers, 1, MAX_WORKERS)
+    meta = option_field(SweepOptions, "workers").metadata
+    return int_option("workers", workers, meta["minimum"], meta["maximum"])
 
 
 def check_chunk_size(chunk_size: Any) -> int | None:
