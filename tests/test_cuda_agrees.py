@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import warp as wp
+from spec_oracle import corner_points
 from test_crater_visibility import crowded_scene
 from test_evaluate import compare_with_oracle, random_fleet
 
@@ -27,15 +28,30 @@ def scene_of(name: str, backend: str) -> wt.Scene:
     return SCENES[name].with_ray_backend(backend)
 
 
-def assert_agree(cpu: wt.Result, cuda: wt.Result, share: float = 0.999) -> None:
+def assert_agree(cpu: wt.Result, cuda: wt.Result, scene=None, fleet=None, share=0.999) -> None:
     """Decisions equal on >= ``share`` of the vehicles (a float32 tie at a threshold may
-    differ), heights of those within 2e-4 m."""
+    differ), heights of those within 2e-4 m, except (at most 1 in 10,000) a vehicle with a
+    corner on a step of the surface, where the two BVHs (cuBQL on CUDA, SAH on the CPU) may
+    return either side: the CPU's own rays within 2 mm of such a corner differ by > 5 cm."""
     same = np.ones(len(cpu.status), dtype=bool)
     for k in DECISIONS:
         same &= getattr(cpu, k) == getattr(cuda, k)
     assert same.mean() >= share, f"decisions agree on {same.mean():.4%} only"
-    np.testing.assert_allclose(cuda.heights[same], cpu.heights[same], atol=2e-4)
-    np.testing.assert_allclose(cuda.y[same], cpu.y[same], atol=2e-4)
+    off = same & ~np.all(np.isclose(cuda.heights, cpu.heights, atol=2e-4, equal_nan=True), axis=1)
+    off |= same & ~np.isclose(cuda.y, cpu.y, atol=2e-4, equal_nan=True)
+    if off.any():
+        assert off.mean() <= 1e-4 and scene is not None, f"{off.sum()} vehicles' heights differ"
+        assert all(on_a_step(scene, fleet, i) for i in np.flatnonzero(off)), "heights differ"
+
+
+def on_a_step(scene, fleet, i: int) -> bool:
+    """Whether a corner of vehicle ``i`` lies within 2 mm of a step in the surface."""
+    keys = ("cx", "cz", "heading_deg", "length", "width")
+    corners = corner_points(*(np.asarray(fleet[k], np.float64)[i : i + 1] for k in keys))[0]
+    d = np.array([[dx, dz] for dx in (-2e-3, 0, 2e-3) for dz in (-2e-3, 0, 2e-3)])
+    h = wt.ray_heights(scene, (corners[:, None, :] + d).reshape(-1, 2), device="cpu")
+    h = h.reshape(4, len(d))
+    return bool(np.any(np.nanmax(h, axis=1) - np.nanmin(h, axis=1) > 0.05))
 
 
 @pytest.mark.parametrize("backend", ["heightfield", "mesh"])
@@ -46,7 +62,7 @@ def test_cuda_evaluate_agrees_with_cpu(name, backend, multipass):
     fleet = random_fleet(scene, 20_000, seed=31)
     cpu = wt.evaluate(scene, fleet, device="cpu", workers=1)
     cuda = wt.evaluate(scene, fleet, device=CUDA, multipass=multipass)
-    assert_agree(cpu, cuda)
+    assert_agree(cpu, cuda, scene, fleet)
     assert (cpu.branch != wt.Branch.NORMAL).sum() > 100  # the tables ran, not just flat ground
 
 

@@ -50,12 +50,13 @@ def test_first_call_of_a_fresh_process_through_numpy_dlpack():
 
 def test_first_call_of_a_fresh_process_through_torch():
     pytest.importorskip("torch")
-    code = FIRST_CALL.replace(
+    code = FIRST_CALL.format(api="torch tensors").replace(  # format first: the code has {k: ...}
         "dev = dict(fleet, max_pitch_deg=np.float32(12.0))",
         "import torch\ndev = {k: torch.from_numpy(np.asarray(v)) for k, v in fleet.items()}\n"
         "dev['max_pitch_deg'] = 12.0",
     )
-    _run_fresh(code.format(api="torch tensors"))
+    assert "import torch" in code
+    _run_fresh(code)
 
 
 @pytest.fixture(scope="module")
