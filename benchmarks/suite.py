@@ -69,6 +69,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "tune",
         "CUDA host pipeline: SLOTS x MIN_PIECES x MAX_PIECE swept on evaluate() (#21)",
     ),
+    Benchmark(
+        "host-path",
+        "host_path",
+        "evaluate() from host arrays: each host step in ns a vehicle (checks, result, pipeline)",
+    ),
     Benchmark("batch", "batch", "one evaluate() larger than a launch (100 M vehicles on CUDA)"),
     Benchmark(
         "scale",
