@@ -106,52 +106,99 @@ def test_schedule_is_a_constructor_argument():
     )
 
 
-def module_imports(path: Path) -> set[str]:
-    """The warp_terrain modules ``path`` imports at module level (not inside functions)."""
-    name = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+def module_name(path: Path) -> str:
+    """The dotted module name of a file of the package (``__init__.py`` names its package)."""
+    rel = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(rel[:-1] if rel[-1] == "__init__" else rel)
+
+
+def is_module(name: str) -> bool:
+    """Whether the dotted ``name`` is a module or package of the source tree."""
+    base = PACKAGE.parent / name.replace(".", "/")
+    return base.is_dir() or base.with_suffix(".py").is_file()
+
+
+def module_imports(path: Path) -> set[tuple[str, int]]:
+    """The warp_terrain modules ``path`` imports, as (module, line), at any depth: module
+    level, inside functions and methods, relative and absolute, ``from . import x`` naming
+    the module ``x``, the package face ``warp_terrain`` included. The kernels (a separate
+    namespace the host imports, importing nothing of the host) are left out."""
+    name = module_name(path)
     package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
-    if path.name == "__init__.py":
-        name = package
     found = set()
-    for node in ast.parse(path.read_text(encoding="utf-8")).body:
-        if isinstance(node, ast.ImportFrom) and node.level:
-            base = package.split(".")
-            base = base[: len(base) - node.level + 1]
-            target = ".".join(base + ([node.module] if node.module else []))
-            for alias in node.names:  # `from . import x` may name a module
-                sub = f"{target}.{alias.name}"
-                found.add(sub if (PACKAGE.parent / sub.replace(".", "/")).exists()
-                          or (PACKAGE.parent / (sub.replace(".", "/") + ".py")).exists()
-                          else target)  # fmt: skip
-        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("warp_terrain"):
-            found.add(node.module)
-    return {m for m in found if not m.startswith("warp_terrain.kernels") and m != name}
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            # `from . import x` may name a module x rather than a name of the package
+            subs = [f"{target}.{a.name}" for a in node.names]
+            targets = [t for t in subs if is_module(t)] or [target]
+        else:
+            continue
+        for t in targets:
+            if t == "warp_terrain" or t.startswith("warp_terrain."):
+                found.add((t, node.lineno))
+    return {
+        (m, line) for m, line in found if not m.startswith("warp_terrain.kernels") and m != name
+    }
+
+
+def import_graph() -> dict[str, dict[str, int]]:
+    """Each module of the package (kernels and bundled scenes left out) to the package's
+    modules it imports at any depth, with the line of one such import."""
+    graph: dict[str, dict[str, int]] = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if "kernels" in path.parts or "scenes" in path.parts:
+            continue
+        graph[module_name(path)] = dict(sorted(module_imports(path)))
+    return graph
+
+
+def find_cycle(graph: dict[str, dict[str, int]]) -> list[str] | None:
+    """One import cycle of ``graph`` as a list of modules (first == last), or None."""
+    state: dict[str, int] = {}
+
+    def visit(m: str, stack: list[str]) -> list[str] | None:
+        if state.get(m) == 1:
+            return [*stack[stack.index(m) :], m]
+        if state.get(m) == 2 or m not in graph:
+            return None
+        state[m] = 1
+        for n in sorted(graph[m]):
+            cycle = visit(n, [*stack, m])
+            if cycle:
+                return cycle
+        state[m] = 2
+        return None
+
+    for m in sorted(graph):
+        cycle = visit(m, [])
+        if cycle:
+            return cycle
+    return None
+
+
+def test_find_cycle_finds_one():
+    """The checker itself: it reports a cycle through a function-level import."""
+    assert find_cycle({"a": {"b": 1}, "b": {"c": 3}, "c": {"a": 9}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b": 1}, "b": {"c": 3}, "c": {}}) is None
 
 
 def test_no_import_cycles():
-    """Module-level imports among warp_terrain's modules form no cycle (the sweep package
-    and the Ray engine, the CLI modules and their app used to)."""
-    graph = {}
-    for path in PACKAGE.rglob("*.py"):
-        if "kernels" in path.parts or "scenes" in path.parts:
-            continue
-        rel = path.relative_to(PACKAGE.parent).with_suffix("").parts
-        name = ".".join(rel[:-1] if rel[-1] == "__init__" else rel)
-        graph[name] = module_imports(path)
+    """Imports among warp_terrain's modules form no cycle, counting imports inside functions
+    and methods and the package face itself (nothing below ``warp_terrain/__init__.py``
+    imports it). The sweep package and the Ray engine, the CLI modules and their app, the
+    scene and its files, the fleet and its results used to."""
+    graph = import_graph()
     assert "warp_terrain.sweep.local" in graph["warp_terrain.distributed"]
-    state: dict[str, int] = {}
-
-    def visit(m: str, stack: list[str]) -> None:
-        if state.get(m) == 1:
-            raise AssertionError("import cycle: " + " -> ".join([*stack, m]))
-        if state.get(m) == 2 or m not in graph:
-            return
-        state[m] = 1
-        for n in sorted(graph[m]):
-            # a package's own __init__ importing its submodules is not a cycle
-            if not m.startswith(n + ".") or n == "warp_terrain":
-                visit(n, [*stack, m])
-        state[m] = 2
-
-    for m in sorted(graph):
-        visit(m, [])
+    assert "warp_terrain.scene" in graph["warp_terrain"]
+    cycle = find_cycle(graph)
+    if cycle:
+        hops = [f"{a} (line {graph[a][b]})" for a, b in zip(cycle, cycle[1:], strict=False)]
+        raise AssertionError("import cycle: " + " -> ".join([*hops, cycle[-1]]))
