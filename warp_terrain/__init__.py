@@ -12,6 +12,7 @@ if not (_Path(__file__).parent / "kernels").is_dir():
 
 # first: Warp quiet unless WARP_TERRAIN_VERBOSE=1 (configured on import, warp_init.py)
 from . import warp_init as _warp_init  # noqa: F401, I001
+from ._version import __version__
 from .enums import Branch, Flags, Status
 from .evaluate import evaluate, evaluate_device
 from .evaluator import Evaluator
@@ -22,8 +23,6 @@ from .rays import ray_heights, ray_heights_device
 from .result import DeviceResult, Result
 from .scene import Scene
 from .sweep import Routes, SweepResult, Trajectory, sweep
-
-__version__ = "0.1.0"
 
 __all__ = [
     "Branch",

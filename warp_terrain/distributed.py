@@ -319,7 +319,7 @@ def _sweep_params(scene: Scene, routes: Routes, options: SweepOptions) -> dict:
     once Ray is up): compared before any work, so a changed parameter is named up front."""
     import warp as wp
 
-    from . import __version__
+    from ._version import __version__
 
     params = {
         "routes": len(routes),

@@ -549,7 +549,7 @@ def check_lattice(cell: Any, headings: Any) -> tuple[float | None, int]:
 
 def _map_one(scene, vehicle, grid, dev, options, chunk, n_workers, progress) -> MobilityMap:
     """One vehicle's map on device ``dev`` (see :func:`mobility_map`)."""
-    from . import evaluate_device
+    from .evaluate import evaluate_device
     from .kernels import mobility as k
     from .result import DeviceResult, provenance
 

@@ -301,7 +301,7 @@ def provenance(scene, device, options: Mapping[str, Any], **more: Any) -> dict[s
     it) and ``more`` (e.g. ``seed``)."""
     import warp as wp
 
-    from . import __version__
+    from ._version import __version__
 
     return {
         "scene": scene.name,

@@ -53,7 +53,7 @@ def _version(value: bool) -> None:
     if value:
         import warp as wp
 
-        from .. import __version__
+        from .._version import __version__
 
         typer.echo(f"warp-terrain {__version__} (warp-lang {wp.__version__})")
         raise typer.Exit()
