@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 
 from .checks import shown
-from .gis import AZIMUTH_FIELD, resolve_azimuth
+from .gis import AZIMUTH_FIELD, heading_from_azimuth
+from .outputs import RESULT_UNITS
 from .shards import part_bounds, worker_pool
 
 #: The vehicle fields every fleet has (the kernels' ``FleetArrays``, limits aside).
@@ -123,8 +124,6 @@ class Fleet:
     def _set_extra(self, extra: Mapping[str, Any]) -> None:
         """Check and set the pass-through columns: 1-D, the fleet's length (or 1), and not
         named like a result column."""
-        from .result import RESULT_UNITS
-
         n = len(self)
         columns = {}
         for name, value in extra.items():
@@ -163,7 +162,7 @@ class Fleet:
             raise TypeError(
                 f"fleet must be a Fleet, a dict of columns or a DataFrame, got {type(fleet).__name__}"
             )
-        if AZIMUTH_FIELD in fleet:  # the heading as an azimuth (gis.resolve_azimuth)
+        if AZIMUTH_FIELD in fleet:  # the heading as an azimuth (resolve_azimuth)
             fleet = resolve_azimuth(dict(fleet))
         extra = {k: v for k, v in fleet.items() if k not in UNITS}
         for name in extra:  # a misspelt vehicle field would silently be ignored
@@ -372,3 +371,21 @@ def check_field(name: str, a: np.ndarray, ok: np.ndarray, what: str, owner: str 
             f"{owner} field {name!r} {what}: {len(bad)} bad value(s), first {item} "
             f"{int(bad[0])} = {shown(a[bad[0]])}"
         )
+
+
+def resolve_azimuth(values: dict[str, Any], owner: str = "fleet") -> dict[str, Any]:
+    """``values`` (a fleet's or routes' fields) with an :data:`AZIMUTH_FIELD` entry replaced
+    by the ``heading_deg`` it means; a ``None`` entry counts as absent. ValueError when both
+    are given (``owner`` names the container), or when the azimuth is not finite."""
+    az = values.pop(AZIMUTH_FIELD, None)
+    if az is None:
+        return values
+    if values.get("heading_deg") is not None:
+        raise ValueError(
+            f"{owner} has both 'heading_deg' and '{AZIMUTH_FIELD}': give one (azimuth_deg = "
+            "heading_deg + 90, clockwise from north; heading_deg from +X toward +Z, SPEC §1)"
+        )
+    a = numeric_column(AZIMUTH_FIELD, az, owner)
+    check_finite(AZIMUTH_FIELD, a, owner, inf_ok=())
+    values["heading_deg"] = heading_from_azimuth(a)
+    return values

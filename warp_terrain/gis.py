@@ -56,26 +56,6 @@ def heading_from_azimuth(azimuth_deg: Any) -> np.ndarray:
     return (np.asarray(azimuth_deg, np.float64) - 90.0).astype(np.float32)
 
 
-def resolve_azimuth(values: dict[str, Any], owner: str = "fleet") -> dict[str, Any]:
-    """``values`` (a fleet's or routes' fields) with an :data:`AZIMUTH_FIELD` entry replaced
-    by the ``heading_deg`` it means; a ``None`` entry counts as absent. ValueError when both
-    are given (``owner`` names the container), or when the azimuth is not finite."""
-    from .fleet import check_finite, numeric_column
-
-    az = values.pop(AZIMUTH_FIELD, None)
-    if az is None:
-        return values
-    if values.get("heading_deg") is not None:
-        raise ValueError(
-            f"{owner} has both 'heading_deg' and '{AZIMUTH_FIELD}': give one (azimuth_deg = "
-            "heading_deg + 90, clockwise from north; heading_deg from +X toward +Z, SPEC §1)"
-        )
-    a = numeric_column(AZIMUTH_FIELD, az, owner)
-    check_finite(AZIMUTH_FIELD, a, owner, inf_ok=())
-    values["heading_deg"] = heading_from_azimuth(a)
-    return values
-
-
 def easting_northing(x: Any, z: Any, unit_m: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """World ``(x, z)`` [m] -> ``(easting, northing)`` in CRS units of ``unit_m`` metres
     (:func:`crs_unit_of`), float64: ``(x, -z) / unit_m``."""

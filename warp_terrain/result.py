@@ -7,7 +7,6 @@ import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from enum import IntEnum
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -15,71 +14,19 @@ import numpy as np
 import warp as wp
 
 from .enums import Branch, Status
-
-
-@dataclass(frozen=True)
-class Output:
-    """One per-vehicle output of the tables: a row of :data:`OUTPUTS`.
-
-    Attributes:
-        name: the field of :class:`Result`, :class:`DeviceResult` and the kernels' ``Outputs``.
-        dtype: NumPy scalar type (float32 or int32).
-        shape: the shape of one vehicle's value: ``()`` or ``(4,)`` (a corner each).
-        unit: ``"m"``, ``"rad"``, or ``None`` for a code or a count (Arrow field metadata).
-        doc: what it holds.
-        columns: its columns in result tables and files (default: ``(name,)``).
-        codes: the enum whose names a table shows instead of the codes (a category column).
-    """
-
-    name: str
-    dtype: type
-    shape: tuple[int, ...]
-    unit: str | None
-    doc: str
-    columns: tuple[str, ...] = ()
-    codes: type[IntEnum] | None = None
-
-    @property
-    def table_columns(self) -> tuple[str, ...]:
-        return self.columns or (self.name,)
-
-    @property
-    def warp_dtype(self):
-        """The Warp dtype of one vehicle's value (``vec4`` for four float32)."""
-        scalar = {np.float32: wp.float32, np.int32: wp.int32}[self.dtype]
-        return wp.vec4 if self.shape == (4,) else scalar
-
-    def describe(self) -> str:
-        """``(V, 4) float32 [m] ...``: the docstring line of this output."""
-        shape = ", ".join(("V", *map(str, self.shape)))
-        unit = f" [{self.unit}]" if self.unit else ""
-        return f"({shape}{',' if len(self.shape) == 0 else ''}) {np.dtype(self.dtype)}{unit} {self.doc}"
-
-
-#: The per-vehicle outputs, in order: the one list that :class:`Result`, :class:`DeviceResult`,
-#: the result table's columns and units (:data:`RESULT_UNITS`) are made from. The kernels'
-#: ``Outputs`` struct (kernels/evaluate.py) has the same fields (tests/test_outputs.py checks).
-OUTPUTS: tuple[Output, ...] = (
-    Output("heights", np.float32, (4,), "m",
-           "corner heights h0..h3 (SPEC §1 ids); the previous pose or NaN where ``status`` "
-           "is not OK.", columns=("h0", "h1", "h2", "h3")),
-    Output("y", np.float32, (), "m", "centre height (h0+h1+h2+h3)/4."),
-    Output("pitch", np.float32, (), "rad", "nose up positive."),
-    Output("roll", np.float32, (), "rad", "left side up positive."),
-    Output("status", np.int32, (), None, ":class:`Status` codes.", codes=Status),
-    Output("branch", np.int32, (), None, ":class:`Branch` codes: which rule and case ran.",
-           codes=Branch),
-    Output("flags", np.int32, (), None, ":class:`Flags` bits."),
-    Output("feature", np.int32, (), None,
-           "index of the governing feature in ``scene.features``, -1 for none."),
-    Output("rays", np.int32, (), None, "vertical rays cast for the vehicle."),
-)  # fmt: skip
-#: Names of :data:`OUTPUTS`, in order.
-OUTPUT_FIELDS = tuple(o.name for o in OUTPUTS)
-
-#: Columns of the result table (:meth:`Result.to_pandas`) after the fleet's, with their units
-#: (``None``: a code or a count). Parquet files carry them as Arrow field metadata ``unit``.
-RESULT_UNITS: dict[str, str | None] = {c: o.unit for o in OUTPUTS for c in o.table_columns}
+from .fleet import UNITS, Fleet
+from .gis import (
+    GEOMETRY_COLUMN,
+    GIS_UNITS,
+    Geometry,
+    check_free,
+    crs_of,
+    crs_unit_of,
+    geo_metadata,
+    gis_columns,
+    gis_units,
+)
+from .outputs import OUTPUT_FIELDS, OUTPUTS, RESULT_UNITS, Output  # noqa: F401 (re-exported)
 
 #: Columns whose +inf means "off" (SPEC §9 limits): written as null.
 OFF_WHEN_INF = ("max_pitch_deg", "max_roll_deg")
@@ -143,9 +90,6 @@ class Result:
         """
         import pandas as pd
 
-        from .fleet import Fleet
-        from .gis import GEOMETRY_COLUMN, GIS_UNITS, check_free, crs_of, crs_unit_of, gis_columns
-
         cols = {}
         if fleet is not None:
             fleet = Fleet.from_any(fleet)
@@ -177,9 +121,6 @@ class Result:
         metadata (:func:`write_parquet`); returns the path. On a georeferenced scene, with a
         fleet, the file is GeoParquet: a ``geometry`` column of the vehicles' centres as
         points (easting, northing) in the scene's CRS."""
-        from .fleet import UNITS
-        from .gis import Geometry, crs_of, crs_unit_of, gis_units
-
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         units = {**UNITS, **RESULT_UNITS, **gis_units(crs_unit_of(self))}
@@ -331,8 +272,6 @@ def write_parquet(
     file metadata."""
     import pyarrow as pa
     import pyarrow.parquet as pq
-
-    from .gis import GEOMETRY_COLUMN, geo_metadata
 
     table = pa.Table.from_pandas(df, preserve_index=False)
     if geometry is not None and not isinstance(geometry, Mapping):

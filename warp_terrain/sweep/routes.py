@@ -9,8 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..checks import BYTES_PER_ROUTE, check_memory, shown
-from ..fleet import check_field, numeric_field
-from ..gis import resolve_azimuth
+from ..fleet import check_field, numeric_field, resolve_azimuth
 from ..options import MAX_ROUTES, int_option, seed_value
 from ..scene import Scene
 
