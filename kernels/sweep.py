@@ -40,6 +40,9 @@ TRAJ_Y = wp.constant(2)
 TRAJ_PITCH = wp.constant(3)
 TRAJ_ROLL = wp.constant(4)
 TRAJ_VALUES = 5
+#: Bytes per recorded trajectory point (``traj_out``'s float32 values + ``traj_blocked_out``'s
+#: uint8), the memory check's unit (``SweepOptions.check_record_memory``).
+RECORD_BYTES = 4 * TRAJ_VALUES + 1
 
 
 @wp.struct

@@ -304,7 +304,7 @@ class SweepOptions(TableOptions):
     def check_record_memory(self, n: int) -> None:
         """ValueError when recording ``n`` routes' trajectories needs more than
         ``max_record_bytes`` (checked before anything runs)."""
-        from .sweep.result import RECORD_BYTES
+        from .kernels.sweep import RECORD_BYTES
 
         n_rec = self.n_records
         need = n * n_rec * RECORD_BYTES

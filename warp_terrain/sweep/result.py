@@ -11,12 +11,9 @@ import numpy as np
 
 from ..enums import Status
 from ..gis import GIS_UNITS, crs_unit_of, gis_columns, gis_units
-from ..kernels.sweep import TRAJ_VALUES
+from ..kernels.sweep import RECORD_BYTES  # noqa: F401 (re-exported; the kernels' record layout)
 from ..scene import Scene
 from .routes import ROUTE_FIELDS, Routes
-
-#: Bytes per recorded trajectory point: cx, cz, y, pitch, roll float32 + blocked uint8.
-RECORD_BYTES = 4 * TRAJ_VALUES + 1
 
 
 @dataclass
