@@ -60,11 +60,11 @@ from .options import (
     check_scene,
     int_option,
     seed_value,
+    sweep_options,
 )
 from .progress import progress_reporter as _progress
 from .result import scene_sha256
 from .scene import Scene
-from .sweep.api import sweep_options
 from .sweep.local import DEFAULT_CHUNK_ROUTES, run_local
 from .sweep.result import RESULT_COLUMNS, TRAJ_FIELDS, SweepResult, Trajectory, merge_results
 from .sweep.routes import ROUTE_FIELDS, Routes

@@ -352,6 +352,15 @@ def resolve_options(
     return options
 
 
+def sweep_options(options: SweepOptions | None, **keywords: Any) -> SweepOptions:
+    """The one :class:`~warp_terrain.options.SweepOptions` of a call: ``options``, or the
+    keyword options (``steps`` and ``dt`` needed then)."""
+    if options is None and (keywords["steps"] is None or keywords["dt"] is None):
+        missing = [k for k in ("steps", "dt") if keywords[k] is None]
+        raise TypeError(f"sweep needs {' and '.join(missing)} (or options=SweepOptions(...))")
+    return resolve_options(SweepOptions, options, keywords)
+
+
 def _same(value: Any, default: Any) -> bool:
     if default is dataclasses.MISSING:
         return value is None

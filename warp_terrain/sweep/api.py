@@ -7,12 +7,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from ..distributed import sweep_ray
 from ..options import (
     DEFAULT_CHUNK_STEPS,
     DEFAULT_MAX_RECORD_BYTES,
     SweepOptions,
     check_scene,
-    resolve_options,
+    sweep_options,
 )
 from ..scene import Scene
 from .devices import device_list, sweep_devices
@@ -98,8 +99,6 @@ def sweep(
                             max_record_bytes=max_record_bytes)  # fmt: skip
     options.check_record_memory(len(routes))
     if engine == "ray":
-        from ..distributed import sweep_ray  # optional (Ray), and it builds on this package
-
         result = sweep_ray(
             scene,
             routes,
@@ -120,12 +119,3 @@ def sweep(
     else:
         result = run_local(scene, routes, devices[0], options, progress)
     return with_provenance(result, scene, routes, options)
-
-
-def sweep_options(options: SweepOptions | None, **keywords: Any) -> SweepOptions:
-    """The one :class:`~warp_terrain.options.SweepOptions` of a call: ``options``, or the
-    keyword options (``steps`` and ``dt`` needed then)."""
-    if options is None and (keywords["steps"] is None or keywords["dt"] is None):
-        missing = [k for k in ("steps", "dt") if keywords[k] is None]
-        raise TypeError(f"sweep needs {' and '.join(missing)} (or options=SweepOptions(...))")
-    return resolve_options(SweepOptions, options, keywords)
