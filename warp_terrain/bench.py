@@ -17,12 +17,12 @@ import warp as wp
 from .device_scene import DEFAULT_BVH, device_scene, resolve_device
 from .evaluator import Evaluator
 from .fleet import FLEET_FIELDS, corner_points
-from .heightfield import uses_heightfield
 from .kernels.rays import ray_heights_kernel
 from .ordering import morton_order
 from .rays import ray_heights_device
 from .result import DeviceResult
 from .scene import Scene
+from .scene_model import uses_heightfield
 from .schedules import Scratch
 
 

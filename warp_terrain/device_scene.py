@@ -16,8 +16,9 @@ import warp as wp
 
 from .enums import FeatureKind
 from .features import Crater, Ridge
-from .heightfield import heightfield_struct, uses_heightfield
+from .heightfield import heightfield_struct
 from .scene import Scene
+from .scene_model import uses_heightfield
 from .warp_init import init as init_warp
 
 #: BVH constructor used when none is given, per device type. Measured on the H100 with the

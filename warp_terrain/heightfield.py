@@ -8,7 +8,8 @@ as a ``kernels.heightfield.Heightfield``: the coarse heights, the same patches w
 fine heights, and the ridges from the feature table. ``kernels/heightfield.py`` then reads a
 vertical ray's height in O(1) instead of traversing a BVH.
 
-Which one a scene uses: ``scene.ray_backend`` (:data:`RAY_BACKENDS`).
+Which one a scene uses: ``scene.ray_backend`` (:data:`~warp_terrain.scene_model.RAY_BACKENDS`,
+:func:`~warp_terrain.scene_model.uses_heightfield`).
 """
 
 from __future__ import annotations
@@ -18,35 +19,10 @@ import warp as wp
 
 from . import terrain
 from .features import Crater, Ridge
-from .scene import local32
 
-#: ``scene.ray_backend`` values: "auto" (a heightfield where the scene has one, else the
-#: mesh's BVH), "heightfield", "mesh".
-RAY_BACKENDS = ("auto", "heightfield", "mesh")
-
-
-def uses_heightfield(scene) -> bool:
-    """Does ``scene`` answer rays from its heightfield (``scene.ray_backend``)?"""
-    backend = getattr(scene, "ray_backend", "auto")
-    if backend not in RAY_BACKENDS:
-        raise ValueError(f"scene.ray_backend must be one of {RAY_BACKENDS}, got {backend!r}")
-    has_grid = getattr(scene, "heightfield", None) is not None
-    if backend == "heightfield" and not has_grid:
-        raise ValueError(
-            f"scene {scene.name!r} has no heightfield (it was built from a mesh): "
-            "ray_backend='heightfield' needs a height-grid scene; use 'auto' or 'mesh'"
-        )
-    if backend == "mesh" and not scene.has_mesh:
-        raise ValueError(scene._no_mesh() + "; ray_backend='mesh' needs the mesh")
-    return has_grid and backend != "mesh"
-
-
-def describe(scene) -> str:
-    """One line on how ``scene`` answers rays, for ``print(scene)`` and the CLI."""
-    if uses_heightfield(scene):
-        h, cell, _ = scene.heightfield
-        return f"heightfield lookup ({h.shape[1]} x {h.shape[0]} grid, {cell:g} m cells)"
-    return "BVH over the triangle mesh"
+# the backend choice lives with the scene model (which imports nothing of this module);
+# RAY_BACKENDS, describe and uses_heightfield are importable from here as before
+from .scene_model import RAY_BACKENDS, describe, local32, uses_heightfield  # noqa: F401
 
 
 def heightfield_struct(scene, device, feature_grid_builder):

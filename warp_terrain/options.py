@@ -34,6 +34,8 @@ from typing import Any, TypeVar
 import numpy as np
 
 from .checks import shown
+from .device_scene import BVH_CONSTRUCTORS
+from .scene_model import SceneModel
 
 #: K, obstruction samples per corner pair (4 K rays a special vehicle).
 MAX_SAMPLES = 4096
@@ -132,9 +134,7 @@ def check_scene(scene: Any):
     """``scene`` if it is a :class:`~warp_terrain.Scene`; a TypeError that says how to load
     one otherwise (a name or path is not loaded here: that would rebuild the scene and its BVH
     every call)."""
-    from .scene import Scene
-
-    if isinstance(scene, Scene):
+    if isinstance(scene, SceneModel):
         return scene
     hint = ""
     if isinstance(scene, (str, os.PathLike)):
@@ -230,8 +230,6 @@ class EvaluateOptions(TableOptions):
         _set(self, "sort", bool_option("sort", self.sort, none_ok=True))
         _set(self, "multipass", bool_option("multipass", self.multipass, none_ok=True))
         if self.bvh is not None:
-            from .device_scene import BVH_CONSTRUCTORS
-
             if self.bvh not in BVH_CONSTRUCTORS:
                 raise ValueError(f"bvh must be one of {BVH_CONSTRUCTORS}, got {shown(self.bvh)}")
 

@@ -15,14 +15,16 @@ import json
 import math
 import os
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import terrain
+from . import scene_build, terrain
 from .checks import shown
-from .features import Crater, Ridge, feature_from_dict
+from .features import Crater, Feature, Ridge, feature_from_dict
+from .scene_model import OriginSpec, S, SceneModel, resolve_origin, validate_mesh
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -168,9 +170,24 @@ def parse_toml(text: str, source: str = "<string>") -> dict:
         raise ValueError(f"{source}: malformed TOML: {e}") from None
 
 
-def load_scene(path_or_name: str | os.PathLike, **options: Any):
-    """A :class:`Scene` from a file or a bundled scene name, chosen by suffix (see
-    :meth:`Scene.load`): ``.toml`` scene files, mesh files, DEM rasters, heightmap arrays."""
+def load_scene(cls: type[S], path_or_name: str | os.PathLike, **options: Any) -> S:
+    """A scene from a file or a bundled scene name (``warp_terrain.scenes``), by suffix:
+
+    * ``.toml``: a scene file (``docs/scene_format.md``);
+    * a mesh file trimesh reads (``.obj .ply .stl .glb .gltf .off`` ...): a ``mesh`` base;
+    * a raster (``.tif .tiff .asc .img .vrt``): a ``dem`` base (``pip install
+      "warp-terrain[geo]"``);
+    * ``.npy`` / ``.npz``: a ``heightmap`` base (``cell=`` required).
+
+    ``options`` (not for ``.toml``) are that base's scene-file keys (``up="z"``,
+    ``resample=2.0``, ``cell=2.0``, ``resampling="cubic"``, ``band=1``, ``origin=[x, z]``,
+    ``key=``) and the top-level ones: ``name``, ``crater_cells``, ``local_origin`` and
+    ``features`` (a sequence of ``Ridge``/``Crater``, world coordinates).
+
+    Unknown names raise ``FileNotFoundError`` listing the bundled scenes; an unknown suffix
+    or unreadable file ``ValueError``; bad content ``ValueError``/``TypeError`` naming the
+    field.
+    """
     path = resolve(path_or_name)
     suffix = path.suffix.lower()
     if suffix == ".toml":
@@ -184,7 +201,7 @@ def load_scene(path_or_name: str | os.PathLike, **options: Any):
         except UnicodeDecodeError as e:
             raise ValueError(f"{path}: not UTF-8 text: {e}") from None
         return scene_from_dict(
-            parse_toml(text, str(path)), base_dir=path.parent, default_name=path.stem
+            cls, parse_toml(text, str(path)), base_dir=path.parent, default_name=path.stem
         )
     if suffix in RASTER_SUFFIXES:
         kind = "dem"
@@ -200,7 +217,7 @@ def load_scene(path_or_name: str | os.PathLike, **options: Any):
         )
     try:
         return scene_from_dict(
-            file_document(path, kind, options), base_dir=path.parent, default_name=path.stem
+            cls, file_document(path, kind, options), base_dir=path.parent, default_name=path.stem
         )
     except (ValueError, TypeError) as e:  # name the file where the message does not
         if path.name in str(e) or str(path) in str(e):
@@ -384,6 +401,7 @@ def y_up(vertices: np.ndarray, up: str) -> np.ndarray:
 
 
 def mesh_base_scene(
+    cls: type[S],
     vertices: np.ndarray,
     faces: np.ndarray,
     features,
@@ -394,27 +412,49 @@ def mesh_base_scene(
     crater_cells: int = terrain.DEFAULT_CRATER_CELLS,
     local_origin: Any = "auto",
     where: str | None = None,
-):
+) -> S:
     """A scene on a mesh base (what ``kind = "mesh"`` and ``Scene.from_trimesh`` build):
     ``up`` mapped, then resampled to a heightfield (``resample`` = cell [m]) or used as given
     with ridges appended. ``up=None`` (not given) is "y", but a mesh that looks Z-up then
     (:func:`check_orientation`; ``where`` names the mesh there) is refused."""
-    from .scene import Scene
-
     up = check_up(up)
     v = y_up(np.asarray(vertices, np.float64), up or "y")
     if up is None:
         check_orientation(where or f"mesh {name!r}", v)
     if resample is not None:
         cell = _positive("terrain.resample", resample)
-        return _resampled(v, faces, cell, features, name, crater_cells, local_origin)
-    return Scene.from_mesh(v, faces, features, name=name, local_origin=local_origin)
+        return _resampled(cls, v, faces, cell, features, name, crater_cells, local_origin)
+    return scene_build.from_mesh(cls, v, faces, features, name=name, local_origin=local_origin)
 
 
-def scene_from_dict(doc: dict, base_dir: Path | str = ".", default_name: str = "scene"):
-    """A :class:`Scene` from a parsed scene document (see ``docs/scene_format.md``)."""
-    from .scene import Scene
+def trimesh_scene(
+    cls: type[S],
+    mesh: Any,
+    features: Sequence[Feature] = (),
+    *,
+    up: str | None = None,
+    resample: float | None = None,
+    name: str = "mesh",
+    crater_cells: int = terrain.DEFAULT_CRATER_CELLS,
+    local_origin: OriginSpec = "auto",
+) -> S:
+    """A scene from a ``trimesh.Trimesh`` (or a ``trimesh.Scene``, its geometry joined), as
+    a scene file's ``mesh`` base: ``up="z"`` maps a Z-up mesh ``(x, y, z)`` to
+    ``(x, z, -y)``, ``up="y"`` takes it as it is, and ``up=None`` (default) does too but
+    refuses a mesh that looks Z-up (higher than ``scene_file.Z_UP_RATIO`` times its
+    narrower width); ``resample=CELL`` samples it on a heightfield grid (then craters may
+    be carved); otherwise ridges only (:meth:`from_mesh`)."""
+    v, f = trimesh_arrays("mesh", mesh)
+    return mesh_base_scene(
+        cls, v, f, features, up=up, resample=resample, name=name, crater_cells=crater_cells,
+        local_origin=local_origin,
+    )  # fmt: skip
 
+
+def scene_from_dict(
+    cls: type[S], doc: dict, base_dir: Path | str = ".", default_name: str = "scene"
+) -> S:
+    """A ``cls`` scene from a parsed scene document (see ``docs/scene_format.md``)."""
     base_dir = Path(base_dir)
     if not isinstance(doc, dict):
         raise TypeError(f"scene document must be a table, got {type(doc).__name__}")
@@ -463,7 +503,7 @@ def scene_from_dict(doc: dict, base_dir: Path | str = ".", default_name: str = "
                 seed=_int("terrain.seed", t["seed"]),
                 height=height,
             )
-        scene = Scene.from_heightmap(heights, cell, origin, features, **common)
+        scene = scene_build.from_heightmap(cls, heights, cell, origin, features, **common)
     elif kind == "heightmap":
         cell = _positive("terrain.cell", t["cell"])
         path = (base_dir / _str("terrain.path", t["path"])).resolve()
@@ -477,14 +517,16 @@ def scene_from_dict(doc: dict, base_dir: Path | str = ".", default_name: str = "
         except (TypeError, ValueError) as e:
             raise type(e)(str(e)) from None
         spec["path"] = str(path)
-        scene = Scene.from_heightmap(heights, cell, origin, features, holes=holes, **common)
+        scene = scene_build.from_heightmap(
+            cls, heights, cell, origin, features, holes=holes, **common
+        )
     elif kind == "mesh":
         up = check_up(_str("terrain.up", t["up"])) if "up" in t else None
         path = (base_dir / _str("terrain.path", t["path"])).resolve()
         spec["path"] = str(path)
         v, f = load_mesh_file("terrain", path)
         resample = _positive("terrain.resample", t["resample"]) if "resample" in t else None
-        scene = mesh_base_scene(v, f, features, up=up, resample=resample,
+        scene = mesh_base_scene(cls, v, f, features, up=up, resample=resample,
                                 where=f"terrain.path {str(path)!r}", **common)  # fmt: skip
     else:  # dem
         path = (base_dir / _str("terrain.path", t["path"])).resolve()
@@ -493,8 +535,8 @@ def scene_from_dict(doc: dict, base_dir: Path | str = ".", default_name: str = "
         resampling = _str("terrain.resampling", t.get("resampling", "bilinear"))
         band = _int("terrain.band", t.get("band", 1), 1)
         dem = read_dem("terrain", path, cell, resampling, band)
-        scene = Scene.from_heightmap(
-            dem.heights, dem.cell, dem.origin, features, holes=True, **common
+        scene = scene_build.from_heightmap(
+            cls, dem.heights, dem.cell, dem.origin, features, holes=True, **common
         )
         georef = dem
     scene.terrain = spec
@@ -515,11 +557,9 @@ def _origin(where: str, v: Any) -> Any:
     return [_num(f"{where}[{i}]", c) for i, c in enumerate(v)]
 
 
-def _resampled(v, f, cell, features, name, crater_cells, local_origin="auto"):
-    """A heightfield scene sampled from a (world, float64) mesh by vertical rays on a ``cell``
-    grid."""
-    from .scene import Scene, validate_mesh
-
+def _resampled(cls, v, f, cell, features, name, crater_cells, local_origin="auto"):
+    """A heightfield ``cls`` scene sampled from a (world, float64) mesh by vertical rays on a
+    ``cell`` grid."""
     v, f = validate_mesh(v, f)
     (x0, z0), (x1, z1) = v[:, [0, 2]].min(axis=0), v[:, [0, 2]].max(axis=0)
     nx, nz = int((x1 - x0) / cell + 1e-9) + 1, int((z1 - z0) / cell + 1e-9) + 1
@@ -535,8 +575,8 @@ def _resampled(v, f, cell, features, name, crater_cells, local_origin="auto"):
             f"terrain.resample: the mesh does not cover its bounding rectangle "
             f"({int(miss.sum())} of {miss.size} grid points miss); use it without resample"
         )
-    return Scene.from_heightmap(
-        H, cell, (float(x0), float(z0)), features, name=name, crater_cells=crater_cells,
+    return scene_build.from_heightmap(
+        cls, H, cell, (float(x0), float(z0)), features, name=name, crater_cells=crater_cells,
         local_origin=local_origin,
     )  # fmt: skip
 
@@ -822,8 +862,9 @@ def _table(d: dict) -> str:
     return "".join(f"{k} = {_value(v)}\n" for k, v in d.items() if v is not None)
 
 
-def scene_to_toml(scene, path: str | os.PathLike | None = None) -> str:
-    """TOML text for ``scene``; relative paths are written relative to ``path``'s folder."""
+def scene_to_toml(scene: SceneModel, path: str | os.PathLike | None = None) -> str:
+    """The scene as TOML text (terrain table + features in order), see ``save_toml``;
+    relative paths are written relative to ``path``'s folder."""
     if scene.terrain is None:
         raise ValueError(
             f"scene {scene.name!r} has no recorded base terrain (built from arrays); "
@@ -851,16 +892,19 @@ def scene_to_toml(scene, path: str | os.PathLike | None = None) -> str:
 def _auto_origin(scene) -> tuple[float, float, float]:
     """The origin ``local_origin = "auto"`` would pick for ``scene``: from its world extent
     (what ``resolve_origin`` reads of the vertices; a scene without a mesh has one too)."""
-    from .scene import resolve_origin
-
     (x0, z0), (x1, z1) = scene.bounds
     y0 = scene.local_origin[1]
     lo, hi = scene.y_range
     return resolve_origin("auto", np.array([[x0, lo + y0, z0], [x1, hi + y0, z1]], np.float64))
 
 
-def save_scene(scene, path: str | os.PathLike) -> None:
-    """Write ``scene`` as a scene file (heights of an unrecorded heightfield go to ``.npz``)."""
+def save_scene(scene: SceneModel, path: str | os.PathLike) -> None:
+    """Write ``scene`` as a scene file that ``Scene.load`` turns back into this scene.
+
+    A scene loaded from a file re-uses its ``[terrain]`` table (paths made relative to the
+    new file); a ``from_heightmap`` scene writes its heights to ``<stem>.npz`` beside it.
+    Scenes built ``from_arrays``/``from_mesh`` without a file have no recorded base: ValueError.
+    """
     path = Path(path)
     if scene.terrain is None and scene.heightfield is not None:
         heights, cell, origin = scene.heightfield
@@ -875,3 +919,21 @@ def save_scene(scene, path: str | os.PathLike) -> None:
         if np.isnan(heights).any():
             scene.terrain["holes"] = True
     path.write_text(scene_to_toml(scene, path), encoding="utf-8")
+
+
+def export_mesh(scene: SceneModel, path: str | os.PathLike) -> None:
+    """Write the mesh in any format trimesh writes, chosen by the extension (Y up, world
+    coordinates)."""
+    import trimesh
+    from trimesh.exchange.export import _mesh_exporters
+
+    mesh = trimesh.Trimesh(scene.world_vertices(), scene.faces, process=False)
+    ext = os.path.splitext(os.fspath(path))[1].lower().lstrip(".")
+    if not ext:
+        raise ValueError(f"export path {os.fspath(path)!r} needs an extension (obj, ply, ...)")
+    if ext not in _mesh_exporters:
+        raise ValueError(
+            f"export: unsupported mesh format {ext!r}; trimesh writes "
+            f"{', '.join(sorted(_mesh_exporters))}"
+        )
+    mesh.export(os.fspath(path), file_type=ext)

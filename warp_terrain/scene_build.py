@@ -1,0 +1,152 @@
+"""The scene builders: a scene from mesh arrays, from a height grid (ridges laid as frusta,
+craters carved with local refinement) or from a base mesh (ridges only).
+
+Each takes the class to build as its first argument, ``cls`` (a
+:class:`~warp_terrain.scene_model.SceneModel` subclass: :class:`warp_terrain.Scene`, whose
+``from_arrays``, ``from_heightmap`` and ``from_mesh`` they are), so nothing here imports the
+public face. The meshes themselves are made by ``terrain.py``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from . import terrain
+from .checks import shown
+from .features import Crater, Feature, Ridge
+from .scene_model import OriginSpec, S, as_features, validate_mesh
+
+
+def from_arrays(
+    cls: type[S],
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    features: Sequence[Feature] = (),
+    name: str = "scene",
+    *,
+    local_origin: OriginSpec = "auto",
+) -> S:
+    """A scene from a mesh used as given (world coordinates); ``features`` are metadata for
+    the tables. ``local_origin``: see :class:`~warp_terrain.Scene`."""
+    return cls(vertices, faces, features, name=name, local_origin=local_origin)
+
+
+def from_heightmap(
+    cls: type[S],
+    heights: np.ndarray,
+    cell: float,
+    origin: tuple[float, float] = (0.0, 0.0),
+    features: Sequence[Feature] = (),
+    *,
+    name: str = "heightmap",
+    crater_cells: int = terrain.DEFAULT_CRATER_CELLS,
+    holes: bool = False,
+    local_origin: OriginSpec = "auto",
+) -> S:
+    """A scene from a base heightfield with ridges laid on and craters carved in.
+
+    Parameters
+    ----------
+    heights : (nz, nx) float
+        Base ground: ``heights[iz, ix]`` at ``x = origin[0] + ix*cell``,
+        ``z = origin[1] + iz*cell``; each cell is split along its (ix, iz)-(ix+1, iz+1)
+        diagonal.
+    cell : float
+        Grid spacing [m], > 0.
+    origin : (2,) float
+        ``(x, z)`` of ``heights[0, 0]`` [m].
+    features : sequence of Ridge / Crater
+        In governing order (SPEC §7). Each footprint must lie inside the grid.
+        Ridges are appended as closed frusta (SPEC §5); ``y_base=None`` becomes the base
+        ground's height at the centre. Craters (SPEC §6) replace the coarse cells of a square
+        (crater + rim + one cell) with a fine grid of cell <= ``Rc / crater_cells`` (and
+        <= ``2 wr / crater_cells`` with a rim) whose edge vertices lie on the coarse edges.
+    crater_cells : int
+        Fine cells per crater radius, >= 1.
+    holes : bool
+        NaN heights are nodata: a cell with a NaN corner gets no triangles (rays there
+        miss: ``NO_GROUND``); features may not touch them. Default: NaN is an error.
+    local_origin : "auto" or (3,) float
+        World origin of the local frame (see :class:`~warp_terrain.Scene`).
+
+    The mesh size (grid, crater patches, ridges) is checked against
+    ``terrain.MAX_VERTICES`` and feature heights against the scene's extent before
+    anything is built (``ValueError`` saying the numbers).
+    """
+    h = terrain.check_heights(heights, holes=holes)
+    cell = terrain.check_positive("cell", cell)
+    origin = terrain.check_pair("origin", origin)
+    if isinstance(crater_cells, bool) or not isinstance(crater_cells, (int, np.integer)):
+        raise TypeError(f"crater_cells must be an integer, got {shown(crater_cells)}")
+    if crater_cells < 1:
+        raise ValueError(f"crater_cells must be >= 1, got {shown(crater_cells)}")
+    feats = as_features(features)
+    size, _ = terrain.heightfield_size(h.shape, cell, origin, feats, crater_cells, cap=False)
+    if size <= terrain.MAX_VERTICES:
+        v, f, feats = terrain.heightfield_arrays(h, cell, origin, feats, crater_cells=crater_cells)
+        scene = cls(v, f, feats, name=name, local_origin=local_origin)
+    else:  # too large for a mesh: the heightfield lookup alone (#16)
+        scene = _grid_only(cls, h, cell, origin, feats, crater_cells, name, local_origin)
+    scene.heightfield = (h, cell, origin)
+    scene.crater_cells = int(crater_cells)
+    return scene
+
+
+def _grid_only(cls: type[S], h, cell, origin, features, crater_cells, name, local_origin) -> S:
+    """A heightfield scene without its triangle mesh (:attr:`has_mesh` False): the same
+    checks and extent as the mesh would have, nothing built but the crater patches'
+    extent."""
+    nz, nx = h.shape
+    if nz * nx > terrain.MAX_GRID_VERTICES:
+        raise ValueError(
+            f"{name}: a {nx} x {nz} grid is more than warp_terrain.terrain."
+            f"MAX_GRID_VERTICES = {terrain.MAX_GRID_VERTICES:,} vertices; use a coarser cell"
+        )
+    feats, rects, valid = terrain.heightfield_prepare(
+        h, cell, origin, features, crater_cells=crater_cells, where=name, cap=False
+    )
+    extent = terrain.heightfield_extent(h, cell, origin, feats, rects, valid, crater_cells)
+    scene = cls.__new__(cls)
+    scene._setup(extent, feats, name, local_origin)
+    scene._vertices = scene._faces = None
+    return scene
+
+
+def from_mesh(
+    cls: type[S],
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    features: Sequence[Feature] = (),
+    *,
+    name: str = "mesh",
+    local_origin: OriginSpec = "auto",
+) -> S:
+    """A scene from a base terrain mesh (Y up, world) with ridges appended as frusta (SPEC §5).
+
+    Craters cannot be carved into an arbitrary mesh: pass a heightfield
+    (:meth:`from_heightmap`), or resample the mesh first (``resample`` in a scene file).
+    ``y_base=None`` becomes the base mesh's highest surface at the ridge centre.
+    """
+    v, f = validate_mesh(vertices, faces)
+    feats = as_features(features)
+    for i, ft in enumerate(feats):
+        if isinstance(ft, Crater):
+            raise ValueError(
+                f"features[{i}]: craters need a heightfield base (flat, noise, heightmap, "
+                "dem, or a mesh with 'resample = CELL'); a mesh base takes ridges only"
+            )
+    lo, hi = v[:, [0, 2]].min(axis=0), v[:, [0, 2]].max(axis=0)
+    bounds = ((float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1])))
+    terrain.check_inside(feats, bounds)
+    terrain.check_feature_heights(feats, bounds, (float(v[:, 1].min()), float(v[:, 1].max())))
+    n_ridges = sum(isinstance(ft, Ridge) for ft in feats)
+    terrain.check_vertex_count(
+        name, len(v) + 8 * n_ridges,
+        f"base mesh {len(v):,}, {n_ridges} ridge(s) {8 * n_ridges:,}",
+        "simplify or crop the mesh",
+    )  # fmt: skip
+    feats = terrain.resolve_ridges(feats, lambda x, z: terrain.raycast_down(v, f, x, z))
+    v, f = terrain.append_ridges(v, f.astype(np.int64), feats)
+    return cls(v, f, feats, name=name, local_origin=local_origin)
