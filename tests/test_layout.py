@@ -106,23 +106,33 @@ def test_schedule_is_a_constructor_argument():
     )
 
 
+#: Where each part of the package lives: the kernels sit beside warp_terrain/ in a source
+#: checkout (warp_terrain/__init__.py adds them to its path) and inside it in a wheel.
+SOURCES = {"warp_terrain.kernels": Path(wt.kernels.__file__).parent, "warp_terrain": PACKAGE}
+
+
 def module_name(path: Path) -> str:
     """The dotted module name of a file of the package (``__init__.py`` names its package)."""
-    rel = path.relative_to(PACKAGE.parent).with_suffix("").parts
-    return ".".join(rel[:-1] if rel[-1] == "__init__" else rel)
+    for prefix, root in SOURCES.items():  # the kernels first: in a wheel they are under PACKAGE
+        if path.is_relative_to(root):
+            rel = path.relative_to(root).with_suffix("").parts
+            return ".".join((prefix, *(rel[:-1] if rel[-1] == "__init__" else rel)))
+    raise ValueError(f"{path} is not in the package")
 
 
 def is_module(name: str) -> bool:
     """Whether the dotted ``name`` is a module or package of the source tree."""
-    base = PACKAGE.parent / name.replace(".", "/")
-    return base.is_dir() or base.with_suffix(".py").is_file()
+    for prefix, root in SOURCES.items():
+        if name == prefix or name.startswith(prefix + "."):
+            base = root.joinpath(*name[len(prefix) :].split(".")[1:])
+            return base.is_dir() or base.with_suffix(".py").is_file()
+    return False
 
 
 def module_imports(path: Path) -> set[tuple[str, int]]:
     """The warp_terrain modules ``path`` imports, as (module, line), at any depth: module
     level, inside functions and methods, relative and absolute, ``from . import x`` naming
-    the module ``x``, the package face ``warp_terrain`` included. The kernels (a separate
-    namespace the host imports, importing nothing of the host) are left out."""
+    the module ``x``, the package face ``warp_terrain`` included."""
     name = module_name(path)
     package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
     found = set()
@@ -142,22 +152,16 @@ def module_imports(path: Path) -> set[tuple[str, int]]:
         else:
             continue
         for t in targets:
-            if t == "warp_terrain" or t.startswith("warp_terrain."):
+            if (t == "warp_terrain" or t.startswith("warp_terrain.")) and t != name:
                 found.add((t, node.lineno))
-    return {
-        (m, line) for m, line in found if not m.startswith("warp_terrain.kernels") and m != name
-    }
+    return found
 
 
 def import_graph() -> dict[str, dict[str, int]]:
-    """Each module of the package (kernels and bundled scenes left out) to the package's
-    modules it imports at any depth, with the line of one such import."""
-    graph: dict[str, dict[str, int]] = {}
-    for path in sorted(PACKAGE.rglob("*.py")):
-        if "kernels" in path.parts or "scenes" in path.parts:
-            continue
-        graph[module_name(path)] = dict(sorted(module_imports(path)))
-    return graph
+    """Each module of the package, the kernels included, to the package's modules it imports
+    at any depth, with the line of one such import."""
+    paths = {p for root in SOURCES.values() for p in root.rglob("*.py")}
+    return {module_name(p): dict(sorted(module_imports(p))) for p in sorted(paths)}
 
 
 def find_cycle(graph: dict[str, dict[str, int]]) -> list[str] | None:
@@ -198,6 +202,8 @@ def test_no_import_cycles():
     graph = import_graph()
     assert "warp_terrain.sweep.local" in graph["warp_terrain.distributed"]
     assert "warp_terrain.scene" in graph["warp_terrain"]
+    assert "warp_terrain.enums" in graph["warp_terrain.kernels.tables"]
+    assert "warp_terrain.kernels.ground" in graph["warp_terrain.options"]  # inside a method
     cycle = find_cycle(graph)
     if cycle:
         hops = [f"{a} (line {graph[a][b]})" for a, b in zip(cycle, cycle[1:], strict=False)]
