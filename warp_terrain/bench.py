@@ -17,6 +17,9 @@ import warp as wp
 from .device_scene import DEFAULT_BVH, device_scene, resolve_device
 from .evaluator import Evaluator
 from .fleet import FLEET_FIELDS, corner_points
+from .kernels import evaluate as k_eval
+from .kernels import morton as k_morton
+from .kernels import rays as k_rays
 from .kernels.rays import ray_heights_kernel
 from .ordering import morton_order
 from .rays import ray_heights_device
@@ -97,10 +100,6 @@ def setup_times(scene: Scene, device, bvh: str | None = None) -> dict[str, float
     """BVH build [s] and kernel module load/compile [s] (first use on this device)."""
     dev = resolve_device(device)
     ds = device_scene(scene, dev, bvh)
-    from .kernels import evaluate as k_eval
-    from .kernels import morton as k_morton
-    from .kernels import rays as k_rays
-
     out = {"bvh_build_s": ds.build_seconds}
     for name, module in (("rays", k_rays), ("morton", k_morton), ("evaluate", k_eval)):
         start = time.perf_counter()

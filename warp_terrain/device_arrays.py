@@ -20,6 +20,7 @@ import numpy as np
 import warp as wp
 
 from .fleet import FLEET_FIELDS, LIMIT_FIELDS, check_rule, numeric_field, vehicle_field_like
+from .kernels.convert import scale_to_float32_kernel
 from .warp_init import init as init_warp
 
 #: Degrees to radians as the float32 both paths multiply by (``np.radians`` rounds alike).
@@ -59,7 +60,6 @@ def as_float32(name: str, a: wp.array, scale: float = 1.0) -> wp.array:
         raise ValueError(f"{name} must hold numbers, got dtype {wp.types.type_repr(a.dtype)}")
     if a.dtype == wp.float32 and scale == 1.0:
         return a
-    from .kernels.convert import scale_to_float32_kernel
 
     flat = a if a.ndim == 1 else a.flatten()  # flatten needs a contiguous array
     out = wp.empty(flat.shape[0], dtype=float, device=a.device)

@@ -17,6 +17,9 @@ import warp as wp
 from .enums import FeatureKind
 from .features import Crater, Ridge
 from .heightfield import heightfield_struct
+from .kernels.features import FeatureGrid, FeatureParams
+from .kernels.ground import TERRAIN_HEIGHTFIELD, TERRAIN_MESH, Terrain
+from .kernels.heightfield import Heightfield
 from .scene import Scene
 from .scene_model import uses_heightfield
 from .warp_init import init as init_warp
@@ -88,10 +91,6 @@ def device_scene(
 
 
 def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
-    from warp_terrain.kernels.features import FeatureParams
-    from warp_terrain.kernels.ground import TERRAIN_HEIGHTFIELD, TERRAIN_MESH, Terrain
-    from warp_terrain.kernels.heightfield import Heightfield
-
     start = time.perf_counter()
     mesh = None  # a heightfield terrain needs no BVH
     if not uses_heightfield(scene):
@@ -159,8 +158,6 @@ def build_feature_grid(boxes: np.ndarray, device):
     (governing) order. Measured on the H100: a per-vehicle ``wp.Bvh`` query over 84 boxes took
     half of ``evaluate``'s time (benchmarks/RESULTS.md); a grid cell lookup is one read.
     """
-    from warp_terrain.kernels.features import FeatureGrid
-
     grid = FeatureGrid()
     if len(boxes) == 0:
         offsets, items = np.zeros(2, np.int32), np.zeros(0, np.int32)

@@ -50,7 +50,9 @@ from typing import Any
 
 import numpy as np
 
+from ._version import __version__
 from .checks import atomic_path, check_output_dir, remove_temporaries
+from .device_scene import resolve_device
 from .options import (
     DEFAULT_CHUNK_STEPS,
     DEFAULT_MAX_RECORD_BYTES,
@@ -295,7 +297,6 @@ def _run_chunk(scene_box, routes, device, options, index, before):
         scene = ray.get(ref)
         _SCENES.clear()
         _SCENES[key] = scene
-    from .device_scene import resolve_device
 
     return run_local(scene, routes, resolve_device(device), options)
 
@@ -318,8 +319,6 @@ def _sweep_params(scene: Scene, routes: Routes, options: SweepOptions) -> dict:
     """Everything a chunk's numbers depend on but the chunking and the device kind (known only
     once Ray is up): compared before any work, so a changed parameter is named up front."""
     import warp as wp
-
-    from ._version import __version__
 
     params = {
         "routes": len(routes),

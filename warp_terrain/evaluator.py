@@ -17,11 +17,12 @@ from .checks import shown
 from .device_arrays import DEG_TO_RAD
 from .device_scene import DeviceScene, device_scene, resolve_device
 from .fleet import FLEET_FIELDS, LIMIT_FIELDS, Fleet
+from .kernels import morton
 from .options import EvaluateOptions, check_chunk_size, check_scene, check_workers, resolve_options
 from .ordering import SORT_MIN_COUNT, morton_order, sort_pays
 from .progress import progress_reporter
 from .result import DeviceResult, Result, provenance
-from .scene import Scene
+from .scene import MAX_LOCAL_COORDINATE, Scene
 from .schedules import (
     KERNEL_FLEET_FIELDS,
     Batch,
@@ -411,8 +412,6 @@ class Evaluator:
 
     def _warm_up(self) -> None:
         """Load the kernel modules once before threads launch them concurrently."""
-        from .kernels import morton
-
         for module in (*self.schedule.modules(), morton):
             wp.load_module(module, device=self.device)
 
@@ -430,8 +429,6 @@ def previous_heights(previous, n: int, y0: float = 0.0) -> np.ndarray | None:
     ``scene.MAX_LOCAL_COORDINATE`` of the local origin's height ``y0``) or four NaN (no pose:
     what an illegal vehicle reports without one); anything else (inf, a partly NaN row, a
     height beyond the limit) is a ValueError naming the first such vehicle."""
-    from .scene import MAX_LOCAL_COORDINATE
-
     if previous is None:
         return None
     h = previous.heights if isinstance(previous, Result) else np.asarray(previous)

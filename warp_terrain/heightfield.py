@@ -19,6 +19,7 @@ import warp as wp
 
 from . import terrain
 from .features import Crater, Ridge
+from .kernels.heightfield import Heightfield, Patch
 
 # the backend choice lives with the scene model (which imports nothing of this module);
 # RAY_BACKENDS, describe and uses_heightfield are importable from here as before
@@ -31,8 +32,6 @@ def heightfield_struct(scene, device, feature_grid_builder):
     mesh's fine heights, every grid's vertex coordinates as the mesh has them, a grid over the
     patches (``feature_grid_builder(boxes, device)``) and the ridge frusta's vertices — and
     the device arrays it points at, which the caller must keep alive."""
-    from .kernels.heightfield import Heightfield, Patch
-
     heights, cell, origin = scene.heightfield
     x0, y0, z0 = scene.local_origin
     nz, nx = heights.shape

@@ -35,9 +35,15 @@ from typing import Any
 import numpy as np
 import warp as wp
 
-from .checks import shown
+from .checks import atomic_path, shown
+from .device_scene import resolve_device
 from .enums import Status
+from .evaluate import evaluate_device
+from .fleet import Fleet
+from .kernels import mobility as mobility_kernels
+from .options import TableOptions, check_chunk_size, check_scene, check_workers, int_option
 from .progress import progress_reporter
+from .result import DeviceResult, _json_safe, provenance, write_parquet
 from .scene import Scene
 
 #: Most headings a map takes: the heading mask is one uint64 a cell (bit h = heading h).
@@ -100,8 +106,6 @@ class Vehicle:
     name: str | None = None
 
     def __post_init__(self) -> None:
-        from .fleet import Fleet
-
         limits = {k: getattr(self, k) for k in ("max_pitch_deg", "max_roll_deg")}
         try:  # the fleet's own checks: numbers, finite, > 0, ...
             Fleet(
@@ -406,9 +410,6 @@ def mobility_map(
     Returns:
         A :class:`MobilityMap`, or a list of them for a list of vehicles.
     """
-    from .device_scene import resolve_device
-    from .options import TableOptions, check_chunk_size, check_scene, check_workers
-
     t_start = time.perf_counter()
     check_scene(scene)
     many = isinstance(vehicle, (list, tuple))
@@ -529,8 +530,6 @@ def _snap(lo: float, hi: float, start: float, end: float, cell: float) -> tuple[
 def check_lattice(cell: Any, headings: Any) -> tuple[float | None, int]:
     """``(cell, headings)`` checked: a finite number > 0 m (or ``None``: the default) and an
     integer in [1, 64] (TypeError for a wrong type, ValueError naming the bound)."""
-    from .options import int_option
-
     if cell is None:
         return None, check_lattice(1.0, headings)[1]
     if isinstance(cell, (bool, np.bool_)) or not isinstance(cell, (int, float, np.number)):
@@ -549,10 +548,6 @@ def check_lattice(cell: Any, headings: Any) -> tuple[float | None, int]:
 
 def _map_one(scene, vehicle, grid, dev, options, chunk, n_workers, progress) -> MobilityMap:
     """One vehicle's map on device ``dev`` (see :func:`mobility_map`)."""
-    from .evaluate import evaluate_device
-    from .kernels import mobility as k
-    from .result import DeviceResult, provenance
-
     H, n_cells = grid.headings, grid.cells
     cells_per_chunk = max(1, chunk // H)
     size = min(cells_per_chunk, n_cells) * H
@@ -582,7 +577,7 @@ def _map_one(scene, vehicle, grid, dev, options, chunk, n_workers, progress) -> 
         a, b = offset * H, (offset + c1 - c0) * H
         cols = {k_: v[a:b] for k_, v in fleet_cols.items()}
         wp.launch(
-            k.lattice_fleet_kernel, dim=b - a,
+            mobility_kernels.lattice_fleet_kernel, dim=b - a,
             inputs=[c0, grid.nx, H, xs, zs, hdeg], outputs=[cols["cx"], cols["cz"],
                                                             cols["heading_deg"]],
             device=dev,
@@ -590,7 +585,7 @@ def _map_one(scene, vehicle, grid, dev, options, chunk, n_workers, progress) -> 
         res = evaluate_device(scene, {**cols, **shared}, out=out.view(a, b), sort=False,
                               **options)  # fmt: skip
         wp.launch(
-            k.cell_layers_kernel, dim=c1 - c0,
+            mobility_kernels.cell_layers_kernel, dim=c1 - c0,
             inputs=[c0, H, res.status, res.pitch, res.roll, res.feature],
             outputs=list(layers.values()), device=dev,
         )  # fmt: skip
@@ -673,9 +668,6 @@ def reach_states(
         (nz, nx) uint64: bit h of cell (r, q) set when state ((r, q), h) is reachable (all
         zero when the start pose is illegal).
     """
-    from .device_scene import resolve_device
-    from .kernels import mobility as k
-
     mask = np.ascontiguousarray(legal_mask, np.uint64)
     if mask.ndim != 2:
         raise ValueError(f"legal_mask must be (nz, nx), got shape {mask.shape}")
@@ -703,7 +695,7 @@ def reach_states(
         changed.zero_()
         for _ in range(SWEEPS_PER_CHECK):
             wp.launch(
-                k.reach_kernel, dim=nx * nz,
+                mobility_kernels.reach_kernel, dim=nx * nz,
                 inputs=[nx, nz, headings, wp.uint64(full), sweeps % 2, move_dx, move_dz,
                         move_bit, legal],
                 outputs=[reached, changed], device=dev,
@@ -718,8 +710,6 @@ def reach_states(
 
 def metadata_json(meta: dict[str, Any]) -> str:
     """``meta`` as JSON (NumPy numbers as Python ones, inf/NaN as null)."""
-    from .result import _json_safe
-
     return json.dumps(_json_safe(meta), allow_nan=False)
 
 
@@ -810,8 +800,6 @@ def write_raster(m: MobilityMap, path: str | os.PathLike, scene: Scene | None = 
     Otherwise NumPy ``.npz`` (each layer in its own dtype, ``metadata`` a JSON string).
     ``path`` without a suffix gets ``.vrt`` or ``.npz``. Returns the path written (each file
     atomically)."""
-    from .checks import atomic_path
-
     path = os.fspath(path)
     stem, suffix = os.path.splitext(path)
     if suffix.lower() in (".tif", ".tiff"):
@@ -843,8 +831,6 @@ def _write_geotiffs(m: MobilityMap, stem: str, scene: Scene | None, meta: str) -
     import xml.etree.ElementTree as ET
 
     import rasterio
-
-    from .checks import atomic_path
 
     g = m.grid
     crs = None if scene is None else scene.crs
@@ -884,9 +870,6 @@ def write_summary(maps: list[MobilityMap], path: str | os.PathLike) -> str:
     metadata, provenance and each map's grid and vehicle as ``warp_terrain.*`` schema
     metadata) or CSV by suffix; written atomically. Returns the path."""
     import pandas as pd
-
-    from .checks import atomic_path
-    from .result import write_parquet
 
     path = os.fspath(path)
     df = pd.concat([m.summary() for m in maps], ignore_index=True)

@@ -16,6 +16,7 @@ import os
 
 import numpy as np
 
+from .mobility import MapClass
 from .plot import draw_features, draw_terrain, page_xy, top_view
 
 #: Colour of each class (RGB) and its legend label.
@@ -46,8 +47,6 @@ def map_png(
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
-
-    from .mobility import MapClass
 
     g = m.grid
     bounds = g.bounds

@@ -29,6 +29,8 @@ import numpy as np
 
 from .checks import shown
 from .features import Crater, Ridge
+from .gis import crs_label, crs_unit_of, easting_northing, unit_label
+from .rays import ray_heights
 
 
 def sample_heights(
@@ -40,8 +42,6 @@ def sample_heights(
     Returns ``(xs (nx,), zs (nz,), H (nz, nx))``; the longer side of ``bounds`` (default: the
     scene's) gets ``resolution`` samples, pixel centres.
     """
-    from .rays import ray_heights
-
     if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)):
         raise TypeError(f"resolution must be an integer, got {shown(resolution)}")
     if resolution < 2:
@@ -61,7 +61,6 @@ def page_xy(scene, x, z) -> tuple[np.ndarray, np.ndarray]:
     or ``(easting, northing) = (x, -z)`` on a georeferenced scene (float64 arrays)."""
     if getattr(scene, "crs", None) is None:
         return np.asarray(x, np.float64), np.asarray(z, np.float64)
-    from .gis import crs_unit_of, easting_northing
 
     return easting_northing(x, z, crs_unit_of(scene))
 
@@ -79,8 +78,6 @@ def top_view(ax, bounds, crs: str | None = None, unit_m: float = 1.0) -> None:
         ax.set_xlabel("x [m]")
         ax.set_ylabel("z [m] (down the page: top view, Y up)")
     else:
-        from .gis import crs_label, easting_northing, unit_label
-
         (e0, e1), (n1, n0) = easting_northing([x0, x1], [z0, z1], unit_m)
         ax.set_xlim(e0, e1)
         ax.set_ylim(n0, n1)  # northing = -z grows up the page: the same top view

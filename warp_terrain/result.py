@@ -13,6 +13,7 @@ from typing import Any, ClassVar
 import numpy as np
 import warp as wp
 
+from ._version import __version__
 from .enums import Branch, Status
 from .fleet import UNITS, Fleet
 from .gis import (
@@ -26,6 +27,7 @@ from .gis import (
     gis_columns,
     gis_units,
 )
+from .kernels.evaluate import Outputs
 from .outputs import OUTPUT_FIELDS, OUTPUTS, RESULT_UNITS, Output  # noqa: F401 (re-exported)
 
 #: Columns whose +inf means "off" (SPEC §9 limits): written as null.
@@ -199,8 +201,6 @@ class DeviceResult:
 
     def kernel_outputs(self):
         """The same arrays as the kernels' ``Outputs`` struct."""
-        from .kernels.evaluate import Outputs
-
         outputs = Outputs()
         for k in OUTPUT_FIELDS:
             setattr(outputs, k, getattr(self, k))
@@ -241,8 +241,6 @@ def provenance(scene, device, options: Mapping[str, Any], **more: Any) -> dict[s
     scene's, only for a georeferenced scene: the tables' easting/northing and GeoParquet read
     it) and ``more`` (e.g. ``seed``)."""
     import warp as wp
-
-    from ._version import __version__
 
     return {
         "scene": scene.name,

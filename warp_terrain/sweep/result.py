@@ -10,8 +10,17 @@ from pathlib import Path
 import numpy as np
 
 from ..enums import Status
-from ..gis import GIS_UNITS, crs_unit_of, gis_columns, gis_units
+from ..gis import (
+    GEOMETRY_COLUMN,
+    GIS_UNITS,
+    Geometry,
+    crs_unit_of,
+    easting_northing,
+    gis_columns,
+    gis_units,
+)
 from ..kernels.sweep import RECORD_BYTES  # noqa: F401 (re-exported; the kernels' record layout)
+from ..result import provenance, write_parquet
 from ..scene import Scene
 from .routes import ROUTE_FIELDS, Routes
 
@@ -206,9 +215,6 @@ class SweepResult:
         GeoParquet in the scene's CRS: ``geometry`` (the primary column) holds each route's
         final position as a point (easting, northing), which every sweep has; with a
         trajectory, ``route`` holds its line (:meth:`route_lines`)."""
-        from ..gis import GEOMETRY_COLUMN, Geometry
-        from ..result import write_parquet
-
         meta = {**self.provenance, "steps": self.steps, "dt": self.dt, "seed": self.seed}
         df = self.to_pandas()
         geometry = None
@@ -226,8 +232,6 @@ class SweepResult:
         """(R, P) float64 easting and northing [m] of each route's line: the start, every
         recorded point of :attr:`trajectory`, and the final position when the last step was
         not recorded (``steps`` not a multiple of ``record_every``)."""
-        from ..gis import crs_unit_of, easting_northing
-
         t = self.trajectory
         xs = [self.start_cx[:, None], t.cx]
         zs = [self.start_cz[:, None], t.cz]
@@ -301,8 +305,6 @@ def with_provenance(
     """``result`` with its :attr:`~SweepResult.provenance`: scene, options (a
     :class:`~warp_terrain.options.SweepOptions`, with the routes' shared settings, or
     ``"per route"``), device, versions, seed."""
-    from ..result import provenance
-
     shared = {
         k: float(getattr(routes, k)[0]) if len(getattr(routes, k)) == 1 else "per route"
         for k in ROUTE_FIELDS
