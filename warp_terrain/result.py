@@ -240,8 +240,6 @@ def provenance(scene, device, options: Mapping[str, Any], **more: Any) -> dict[s
     ``options``, ``device``, ``version`` (warp_terrain's), ``warp_version``, ``crs`` (the
     scene's, only for a georeferenced scene: the tables' easting/northing and GeoParquet read
     it) and ``more`` (e.g. ``seed``)."""
-    import warp as wp
-
     return {
         "scene": scene.name,
         "scene_sha256": scene_sha256(scene),
