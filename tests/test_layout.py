@@ -208,3 +208,52 @@ def test_no_import_cycles():
     if cycle:
         hops = [f"{a} (line {graph[a][b]})" for a, b in zip(cycle, cycle[1:], strict=False)]
         raise AssertionError("import cycle: " + " -> ".join([*hops, cycle[-1]]))
+
+
+def imported_by(graph: dict[str, dict[str, int]], module: str) -> set[str]:
+    """Every module ``module`` imports, directly or through others (any depth, any place)."""
+    seen: set[str] = set()
+    todo = [module]
+    while todo:
+        for n in graph.get(todo.pop(), {}):
+            if n not in seen:
+                seen.add(n)
+                todo.append(n)
+    return seen
+
+
+def test_arrows_run_one_way():
+    """The scene model imports neither its builders nor its files nor the face (issue #22:
+    kinds and the frame at the bottom, the model above them, builders and I/O above the
+    model); the outputs table and the GIS frames sit below the fleet; the Ray engine below
+    sweep()."""
+    graph = import_graph()
+    below_model = imported_by(graph, "warp_terrain.scene_model")
+    assert not below_model & {
+        "warp_terrain.scene",
+        "warp_terrain.scene_build",
+        "warp_terrain.scene_file",
+        "warp_terrain.heightfield",
+        "warp_terrain.device_scene",
+    }, below_model
+    assert "warp_terrain.scene_model" in imported_by(graph, "warp_terrain.scene_build")
+    assert "warp_terrain.scene_build" in imported_by(graph, "warp_terrain.scene_file")
+    assert "warp_terrain.scene_file" in imported_by(graph, "warp_terrain.scene")
+    assert "warp_terrain.fleet" not in imported_by(graph, "warp_terrain.outputs")
+    assert "warp_terrain.fleet" not in imported_by(graph, "warp_terrain.gis")
+    assert "warp_terrain.sweep.api" not in imported_by(graph, "warp_terrain.distributed")
+    assert not any("warp_terrain" in imported_by(graph, m) for m in graph if m != "warp_terrain")
+
+
+def test_scene_face_is_the_model_with_its_entry_points():
+    """wt.Scene is a SceneModel whose constructors build the face class itself (so a loaded
+    scene has save_toml/export), and the model's names are importable from scene.py."""
+    from warp_terrain import scene as scene_module
+    from warp_terrain.scene_model import CoordinatePrecisionWarning, SceneModel
+
+    s = wt.Scene.load("flat_ridge")
+    assert type(s) is wt.Scene and isinstance(s, SceneModel)
+    flat = wt.Scene.from_heightmap(np.zeros((3, 3)), 1.0)
+    assert type(flat) is wt.Scene and type(flat.with_ray_backend("mesh")) is wt.Scene
+    assert scene_module.CoordinatePrecisionWarning is CoordinatePrecisionWarning
+    assert "local_origin" in wt.Scene.__doc__
