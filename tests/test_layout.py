@@ -106,52 +106,154 @@ def test_schedule_is_a_constructor_argument():
     )
 
 
-def module_imports(path: Path) -> set[str]:
-    """The warp_terrain modules ``path`` imports at module level (not inside functions)."""
-    name = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+#: Where each part of the package lives: the kernels sit beside warp_terrain/ in a source
+#: checkout (warp_terrain/__init__.py adds them to its path) and inside it in a wheel.
+SOURCES = {"warp_terrain.kernels": Path(wt.kernels.__file__).parent, "warp_terrain": PACKAGE}
+
+
+def module_name(path: Path) -> str:
+    """The dotted module name of a file of the package (``__init__.py`` names its package)."""
+    for prefix, root in SOURCES.items():  # the kernels first: in a wheel they are under PACKAGE
+        if path.is_relative_to(root):
+            rel = path.relative_to(root).with_suffix("").parts
+            return ".".join((prefix, *(rel[:-1] if rel[-1] == "__init__" else rel)))
+    raise ValueError(f"{path} is not in the package")
+
+
+def is_module(name: str) -> bool:
+    """Whether the dotted ``name`` is a module or package of the source tree."""
+    for prefix, root in SOURCES.items():
+        if name == prefix or name.startswith(prefix + "."):
+            base = root.joinpath(*name[len(prefix) :].split(".")[1:])
+            return base.is_dir() or base.with_suffix(".py").is_file()
+    return False
+
+
+def module_imports(path: Path) -> set[tuple[str, int]]:
+    """The warp_terrain modules ``path`` imports, as (module, line), at any depth: module
+    level, inside functions and methods, relative and absolute, ``from . import x`` naming
+    the module ``x``, the package face ``warp_terrain`` included."""
+    name = module_name(path)
     package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
-    if path.name == "__init__.py":
-        name = package
     found = set()
-    for node in ast.parse(path.read_text(encoding="utf-8")).body:
-        if isinstance(node, ast.ImportFrom) and node.level:
-            base = package.split(".")
-            base = base[: len(base) - node.level + 1]
-            target = ".".join(base + ([node.module] if node.module else []))
-            for alias in node.names:  # `from . import x` may name a module
-                sub = f"{target}.{alias.name}"
-                found.add(sub if (PACKAGE.parent / sub.replace(".", "/")).exists()
-                          or (PACKAGE.parent / (sub.replace(".", "/") + ".py")).exists()
-                          else target)  # fmt: skip
-        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("warp_terrain"):
-            found.add(node.module)
-    return {m for m in found if not m.startswith("warp_terrain.kernels") and m != name}
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            # `from . import x` may name a module x rather than a name of the package
+            subs = [f"{target}.{a.name}" for a in node.names]
+            targets = [t for t in subs if is_module(t)] or [target]
+        else:
+            continue
+        for t in targets:
+            if (t == "warp_terrain" or t.startswith("warp_terrain.")) and t != name:
+                found.add((t, node.lineno))
+    return found
+
+
+def import_graph() -> dict[str, dict[str, int]]:
+    """Each module of the package, the kernels included, to the package's modules it imports
+    at any depth, with the line of one such import."""
+    paths = {p for root in SOURCES.values() for p in root.rglob("*.py")}
+    return {module_name(p): dict(sorted(module_imports(p))) for p in sorted(paths)}
+
+
+def find_cycle(graph: dict[str, dict[str, int]]) -> list[str] | None:
+    """One import cycle of ``graph`` as a list of modules (first == last), or None."""
+    state: dict[str, int] = {}
+
+    def visit(m: str, stack: list[str]) -> list[str] | None:
+        if state.get(m) == 1:
+            return [*stack[stack.index(m) :], m]
+        if state.get(m) == 2 or m not in graph:
+            return None
+        state[m] = 1
+        for n in sorted(graph[m]):
+            cycle = visit(n, [*stack, m])
+            if cycle:
+                return cycle
+        state[m] = 2
+        return None
+
+    for m in sorted(graph):
+        cycle = visit(m, [])
+        if cycle:
+            return cycle
+    return None
+
+
+def test_find_cycle_finds_one():
+    """The checker itself: it reports a cycle through a function-level import."""
+    assert find_cycle({"a": {"b": 1}, "b": {"c": 3}, "c": {"a": 9}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b": 1}, "b": {"c": 3}, "c": {}}) is None
 
 
 def test_no_import_cycles():
-    """Module-level imports among warp_terrain's modules form no cycle (the sweep package
-    and the Ray engine, the CLI modules and their app used to)."""
-    graph = {}
-    for path in PACKAGE.rglob("*.py"):
-        if "kernels" in path.parts or "scenes" in path.parts:
-            continue
-        rel = path.relative_to(PACKAGE.parent).with_suffix("").parts
-        name = ".".join(rel[:-1] if rel[-1] == "__init__" else rel)
-        graph[name] = module_imports(path)
+    """Imports among warp_terrain's modules form no cycle, counting imports inside functions
+    and methods and the package face itself (nothing below ``warp_terrain/__init__.py``
+    imports it). The sweep package and the Ray engine, the CLI modules and their app, the
+    scene and its files, the fleet and its results used to."""
+    graph = import_graph()
     assert "warp_terrain.sweep.local" in graph["warp_terrain.distributed"]
-    state: dict[str, int] = {}
+    assert "warp_terrain.scene" in graph["warp_terrain"]
+    assert "warp_terrain.enums" in graph["warp_terrain.kernels.tables"]
+    assert "warp_terrain.kernels.ground" in graph["warp_terrain.options"]  # inside a method
+    cycle = find_cycle(graph)
+    if cycle:
+        hops = [f"{a} (line {graph[a][b]})" for a, b in zip(cycle, cycle[1:], strict=False)]
+        raise AssertionError("import cycle: " + " -> ".join([*hops, cycle[-1]]))
 
-    def visit(m: str, stack: list[str]) -> None:
-        if state.get(m) == 1:
-            raise AssertionError("import cycle: " + " -> ".join([*stack, m]))
-        if state.get(m) == 2 or m not in graph:
-            return
-        state[m] = 1
-        for n in sorted(graph[m]):
-            # a package's own __init__ importing its submodules is not a cycle
-            if not m.startswith(n + ".") or n == "warp_terrain":
-                visit(n, [*stack, m])
-        state[m] = 2
 
-    for m in sorted(graph):
-        visit(m, [])
+def imported_by(graph: dict[str, dict[str, int]], module: str) -> set[str]:
+    """Every module ``module`` imports, directly or through others (any depth, any place)."""
+    seen: set[str] = set()
+    todo = [module]
+    while todo:
+        for n in graph.get(todo.pop(), {}):
+            if n not in seen:
+                seen.add(n)
+                todo.append(n)
+    return seen
+
+
+def test_arrows_run_one_way():
+    """The scene model imports neither its builders nor its files nor the face (issue #22:
+    kinds and the frame at the bottom, the model above them, builders and I/O above the
+    model); the outputs table and the GIS frames sit below the fleet; the Ray engine below
+    sweep()."""
+    graph = import_graph()
+    below_model = imported_by(graph, "warp_terrain.scene_model")
+    assert not below_model & {
+        "warp_terrain.scene",
+        "warp_terrain.scene_build",
+        "warp_terrain.scene_file",
+        "warp_terrain.heightfield",
+        "warp_terrain.device_scene",
+    }, below_model
+    assert "warp_terrain.scene_model" in imported_by(graph, "warp_terrain.scene_build")
+    assert "warp_terrain.scene_build" in imported_by(graph, "warp_terrain.scene_file")
+    assert "warp_terrain.scene_file" in imported_by(graph, "warp_terrain.scene")
+    assert "warp_terrain.fleet" not in imported_by(graph, "warp_terrain.outputs")
+    assert "warp_terrain.fleet" not in imported_by(graph, "warp_terrain.gis")
+    assert "warp_terrain.sweep.api" not in imported_by(graph, "warp_terrain.distributed")
+    assert not any("warp_terrain" in imported_by(graph, m) for m in graph if m != "warp_terrain")
+
+
+def test_scene_face_is_the_model_with_its_entry_points():
+    """wt.Scene is a SceneModel whose constructors build the face class itself (so a loaded
+    scene has save_toml/export), and the model's names are importable from scene.py."""
+    from warp_terrain import scene as scene_module
+    from warp_terrain.scene_model import CoordinatePrecisionWarning, SceneModel
+
+    s = wt.Scene.load("flat_ridge")
+    assert type(s) is wt.Scene and isinstance(s, SceneModel)
+    flat = wt.Scene.from_heightmap(np.zeros((3, 3)), 1.0)
+    assert type(flat) is wt.Scene and type(flat.with_ray_backend("mesh")) is wt.Scene
+    assert scene_module.CoordinatePrecisionWarning is CoordinatePrecisionWarning
+    assert "local_origin" in wt.Scene.__doc__

@@ -40,6 +40,8 @@ from typing import Any, TypeVar
 import numpy as np
 
 from .checks import shown
+from .device_scene import BVH_CONSTRUCTORS
+from .scene_model import SceneModel
 
 #: K, obstruction samples per corner pair (4 K rays a special vehicle).
 MAX_SAMPLES = 4096
@@ -145,9 +147,7 @@ def check_scene(scene: Any):
     """``scene`` if it is a :class:`~warp_terrain.Scene`; a TypeError that says how to load
     one otherwise (a name or path is not loaded here: that would rebuild the scene and its BVH
     every call)."""
-    from .scene import Scene
-
-    if isinstance(scene, Scene):
+    if isinstance(scene, SceneModel):
         return scene
     hint = ""
     if isinstance(scene, (str, os.PathLike)):
@@ -329,8 +329,6 @@ class EvaluateOptions(TableOptions):
         _set(self, "sort", bool_option("sort", self.sort, none_ok=True))
         _set(self, "multipass", bool_option("multipass", self.multipass, none_ok=True))
         if self.bvh is not None:
-            from .device_scene import BVH_CONSTRUCTORS
-
             if self.bvh not in BVH_CONSTRUCTORS:
                 raise ValueError(f"bvh must be one of {BVH_CONSTRUCTORS}, got {shown(self.bvh)}")
 
@@ -420,7 +418,7 @@ class SweepOptions(TableOptions):
     def check_record_memory(self, n: int) -> None:
         """ValueError when recording ``n`` routes' trajectories needs more than
         ``max_record_bytes`` (checked before anything runs)."""
-        from .sweep.result import RECORD_BYTES
+        from .kernels.sweep import RECORD_BYTES
 
         n_rec = self.n_records
         need = n * n_rec * RECORD_BYTES
@@ -466,6 +464,15 @@ def resolve_options(
             "also given (set them on the options object)"
         )
     return options
+
+
+def sweep_options(options: SweepOptions | None, **keywords: Any) -> SweepOptions:
+    """The one :class:`~warp_terrain.options.SweepOptions` of a call: ``options``, or the
+    keyword options (``steps`` and ``dt`` needed then)."""
+    if options is None and (keywords["steps"] is None or keywords["dt"] is None):
+        missing = [k for k in ("steps", "dt") if keywords[k] is None]
+        raise TypeError(f"sweep needs {' and '.join(missing)} (or options=SweepOptions(...))")
+    return resolve_options(SweepOptions, options, keywords)
 
 
 def _same(value: Any, default: Any) -> bool:
