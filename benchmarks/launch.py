@@ -28,8 +28,10 @@ def defaults(device, quick: bool) -> dict:
             "scene": "proving_ground",
             "vehicles": 100_000 if quick else 1_000_000,
             "repeats": 7,
+            "backend": "auto",
         }
-    return {"scene": "proving_ground", "vehicles": 50_000 if quick else 1_000_000, "repeats": 3}
+    return {"scene": "proving_ground", "vehicles": 50_000 if quick else 1_000_000, "repeats": 3,
+            "backend": "auto"}  # fmt: skip
 
 
 def run(ctx) -> None:
@@ -43,6 +45,8 @@ def run(ctx) -> None:
 
     dev, n, repeats = ctx.device, ctx.params["vehicles"], ctx.params["repeats"]
     scene = wt.Scene.load(ctx.params["scene"])
+    if ctx.params["backend"] != "auto":  # one ray backend a run: -p backend=mesh
+        scene = scene.with_ray_backend(ctx.params["backend"])
     fleet = bench.random_fleet(scene, n)
     arrays = bench.device_fleet(fleet, dev)
     out = DeviceResult.allocate(n, dev)

@@ -31,8 +31,8 @@ def scene_of(name: str, backend: str) -> wt.Scene:
 def assert_agree(cpu: wt.Result, cuda: wt.Result, scene=None, fleet=None, share=0.999) -> None:
     """Decisions equal on >= ``share`` of the vehicles (a float32 tie at a threshold may
     differ), heights of those within 2e-4 m, except (at most 1 in 10,000) a vehicle with a
-    corner on a step of the surface, where the two BVHs (cuBQL on CUDA, SAH on the CPU) may
-    return either side: the CPU's own rays within 2 mm of such a corner differ by > 5 cm."""
+    ray on a step of the surface, where the two BVHs (cuBQL on CUDA, SAH on the CPU) may
+    return either side: the CPU's own rays within 2 mm of such a point differ by > 5 cm."""
     same = np.ones(len(cpu.status), dtype=bool)
     for k in DECISIONS:
         same &= getattr(cpu, k) == getattr(cuda, k)
@@ -41,16 +41,27 @@ def assert_agree(cpu: wt.Result, cuda: wt.Result, scene=None, fleet=None, share=
     off |= same & ~np.isclose(cuda.y, cpu.y, atol=2e-4, equal_nan=True)
     if off.any():
         assert off.mean() <= 1e-4 and scene is not None, f"{off.sum()} vehicles' heights differ"
-        assert all(on_a_step(scene, fleet, i) for i in np.flatnonzero(off)), "heights differ"
+        steps = [int(i) for i in np.flatnonzero(off) if not on_a_step(scene, fleet, i)]
+        assert not steps, (
+            f"vehicles {steps}: heights differ off any step of the surface: "
+            + "; ".join(f"{cpu.heights[i]} (CPU) vs {cuda.heights[i]} (CUDA), branch "
+                        f"{cpu.branch[i]}, " + str({k: float(np.asarray(fleet[k])[i]) for k in fleet})
+                        for i in steps[:3])
+        )  # fmt: skip
 
 
 def on_a_step(scene, fleet, i: int) -> bool:
-    """Whether a corner of vehicle ``i`` lies within 2 mm of a step in the surface."""
+    """Whether a ray the tables cast for vehicle ``i`` (its corners, and the obstruction
+    samples along the lines between them: its four sides and two diagonals, here 201 points
+    each) lies within 2 mm of a step in the surface."""
     keys = ("cx", "cz", "heading_deg", "length", "width")
-    corners = corner_points(*(np.asarray(fleet[k], np.float64)[i : i + 1] for k in keys))[0]
+    c = corner_points(*(np.asarray(fleet[k], np.float64)[i : i + 1] for k in keys))[0]
+    t = np.linspace(0.0, 1.0, 201)[:, None]
+    lines = [c[a] + t * (c[b] - c[a]) for a, b in ((0, 1), (2, 3), (0, 2), (1, 3), (0, 3), (1, 2))]
+    points = np.concatenate(lines)
     d = np.array([[dx, dz] for dx in (-2e-3, 0, 2e-3) for dz in (-2e-3, 0, 2e-3)])
-    h = wt.ray_heights(scene, (corners[:, None, :] + d).reshape(-1, 2), device="cpu")
-    h = h.reshape(4, len(d))
+    h = wt.ray_heights(scene, (points[:, None, :] + d).reshape(-1, 2), device="cpu")
+    h = h.reshape(len(points), len(d))
     return bool(np.any(np.nanmax(h, axis=1) - np.nanmin(h, axis=1) > 0.05))
 
 
