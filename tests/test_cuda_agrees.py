@@ -32,7 +32,9 @@ def assert_agree(cpu: wt.Result, cuda: wt.Result, scene=None, fleet=None, share=
     """Decisions equal on >= ``share`` of the vehicles (a float32 tie at a threshold may
     differ), heights of those within 2e-4 m, except (at most 1 in 10,000) a vehicle with a
     ray on a step of the surface, where the two BVHs (cuBQL on CUDA, SAH on the CPU) may
-    return either side: the CPU's own rays within 2 mm of such a point differ by > 5 cm."""
+    return either side (the CPU's own rays within 2 mm of such a point differ by > 5 cm), or
+    whose corner rays tie one of the settle rule's comparisons (SPEC §4) within float32 noise:
+    the rectangle then tips either way, a jump by design."""
     same = np.ones(len(cpu.status), dtype=bool)
     for k in DECISIONS:
         same &= getattr(cpu, k) == getattr(cuda, k)
@@ -41,13 +43,24 @@ def assert_agree(cpu: wt.Result, cuda: wt.Result, scene=None, fleet=None, share=
     off |= same & ~np.isclose(cuda.y, cpu.y, atol=2e-4, equal_nan=True)
     if off.any():
         assert off.mean() <= 1e-4 and scene is not None, f"{off.sum()} vehicles' heights differ"
-        steps = [int(i) for i in np.flatnonzero(off) if not on_a_step(scene, fleet, i)]
+        steps = [int(i) for i in np.flatnonzero(off)
+                 if not (on_a_step(scene, fleet, i) or at_a_settle_tie(scene, fleet, i))]  # fmt: skip
         assert not steps, (
             f"vehicles {steps}: heights differ off any step of the surface: "
             + "; ".join(f"{cpu.heights[i]} (CPU) vs {cuda.heights[i]} (CUDA), branch "
                         f"{cpu.branch[i]}, " + str({k: float(np.asarray(fleet[k])[i]) for k in fleet})
                         for i in steps[:3])
         )  # fmt: skip
+
+
+def at_a_settle_tie(scene, fleet, i: int, noise: float = 1e-5) -> bool:
+    """Whether vehicle ``i``'s corner rays g tie a comparison of SPEC §4's settle rule
+    (g0 + g3 vs g1 + g2, g1 vs g2, g0 vs g3) within ``noise`` [m]."""
+    keys = ("cx", "cz", "heading_deg", "length", "width")
+    c = corner_points(*(np.asarray(fleet[k], np.float64)[i : i + 1] for k in keys))[0]
+    g = wt.ray_heights(scene, c, device="cpu").astype(np.float64)
+    gaps = np.abs([g[0] + g[3] - g[1] - g[2], g[1] - g[2], g[0] - g[3]])
+    return bool(np.any(gaps < noise))  # NaN (a corner off the terrain) is no tie
 
 
 def on_a_step(scene, fleet, i: int) -> bool:
