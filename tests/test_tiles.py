@@ -154,12 +154,15 @@ def test_sort_pays_where_the_sort_buys_coherence():
 
     from warp_terrain.ordering import SORT_MIN_COUNT, sort_pays
 
-    cpu, cuda = SimpleNamespace(is_cpu=True), SimpleNamespace(is_cpu=False)
+    cpu = SimpleNamespace(is_cpu=True, is_cuda=False)
+    cuda = SimpleNamespace(is_cpu=False, is_cuda=True)
     big, small = SORT_MIN_COUNT, SORT_MIN_COUNT - 1
     assert sort_pays(big, None, cpu, heightfield=False)  # a BVH walk gains coherence
     assert sort_pays(big, None, cuda, heightfield=False)
     assert not sort_pays(big, None, cpu, heightfield=True)  # an O(1) lookup gains nothing
     assert not sort_pays(big, None, cuda, heightfield=True)  # the sort costs more on a GPU
+    assert sort_pays(big, None, cuda, True, one_kernel=True)  # ... but groups table branches
+    assert not sort_pays(big, None, cpu, True, one_kernel=True)
     assert not sort_pays(small, None, cuda, heightfield=False)
     assert sort_pays(small, True, cpu, heightfield=True) and not sort_pays(1, True, cpu, False)
     assert not sort_pays(big, False, cuda, heightfield=False)

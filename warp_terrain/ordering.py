@@ -10,15 +10,22 @@ from .kernels.morton import morton_keys_kernel
 SORT_MIN_COUNT = 8192
 
 
-def sort_pays(n: int, sort: bool | None, device, heightfield: bool) -> bool:
+def sort_pays(
+    n: int, sort: bool | None, device, heightfield: bool, one_kernel: bool = False
+) -> bool:
     """Visit n queries in Morton order? ``sort`` if given; else (``None``) where the sort buys
-    more coherence than it costs: a BVH walk of n >= :data:`SORT_MIN_COUNT` queries, never a
-    heightfield's O(1) lookup (one CPU thread gained 8-12% unsorted; on CUDA the keys and the
-    radix sort, ~2 ms for 16 M points, cost more than the sorted grid reads save: docs/notes.md,
-    "GPU run (#21)"). ``device`` is kept for rules that differ by device."""
+    more coherence than it costs, for n >= :data:`SORT_MIN_COUNT`: a BVH walk always; a
+    heightfield's O(1) lookup only for the one-kernel table launch on CUDA (``one_kernel``:
+    neighbours in a warp then take the same table branches; 0.74 vs 0.43 G vehicles/s on an
+    H100). Otherwise a heightfield is not sorted: one CPU thread gained 8-12% unsorted, and on
+    CUDA the keys and radix sort (~2 ms for 16 M points) cost more than the sorted grid reads
+    save (rays 22.6 vs 5.9 G/s, the multi-pass launch 1.82 vs 1.55 G vehicles/s: docs/notes.md,
+    "GPU run (#21)")."""
     if sort is not None:
         return bool(sort) and n > 1
-    return n >= SORT_MIN_COUNT and not heightfield
+    if n < SORT_MIN_COUNT:
+        return False
+    return not heightfield or (one_kernel and device.is_cuda)
 
 
 def morton_scale(bounds: tuple[tuple[float, float], tuple[float, float]]) -> tuple[float, ...]:
