@@ -95,7 +95,9 @@ def tune_pipeline(ctx, scene, backend: str) -> None:
         ev._pipeline = None
 
 
-def tune_sort(ctx, scene, backend: str) -> None:
+def launch_inputs(ctx, scene, n: int = 1_000_000):
+    """``(arrays, out, scratch, xz)`` on the device: ``Evaluator.launch``'s fleet of n random
+    vehicles, its outputs and working arrays, and ``rays`` random query points (local)."""
     import numpy as np
     import warp as wp
 
@@ -103,13 +105,19 @@ def tune_sort(ctx, scene, backend: str) -> None:
     from warp_terrain import bench
     from warp_terrain.schedules import Scratch
 
-    p, dev = ctx.params, ctx.device.alias
-    n = 1_000_000
+    dev = ctx.device.alias
     arrays = bench.device_fleet(bench.random_fleet(scene, n), dev)
-    out = wt.DeviceResult.allocate(n, dev)
-    scratch = Scratch.allocate(n, dev)
     origin = np.asarray(scene.local_origin, dtype=np.float64)[[0, 2]]
-    xz = wp.array(bench.random_points(scene, p["rays"]) - origin, dtype=float, device=dev)
+    xz = wp.array(bench.random_points(scene, ctx.params["rays"]) - origin, dtype=float, device=dev)
+    return arrays, wt.DeviceResult.allocate(n, dev), Scratch.allocate(n, dev), xz
+
+
+def tune_sort(ctx, scene, backend: str) -> None:
+    import warp_terrain as wt
+    from warp_terrain import bench
+
+    p, dev, n = ctx.params, ctx.device.alias, 1_000_000
+    arrays, out, scratch, xz = launch_inputs(ctx, scene, n)
     for sort in (False, True):
         call = lambda s=sort: wt.ray_heights_device(scene, xz, sort=s)  # noqa: E731
         seconds = bench.timed(call, dev, p["repeats"])
@@ -124,22 +132,13 @@ def tune_sort(ctx, scene, backend: str) -> None:
 
 
 def tune_blocks(ctx, scene, backend: str) -> None:
-    import numpy as np
-    import warp as wp
-
     import warp_terrain as wt
     from warp_terrain import bench, blocks
-    from warp_terrain.schedules import Scratch
 
-    p, dev = ctx.params, ctx.device.alias
-    n = 1_000_000
-    arrays = bench.device_fleet(bench.random_fleet(scene, n), dev)
-    out = wt.DeviceResult.allocate(n, dev)
-    scratch = Scratch.allocate(n, dev)
+    p, dev, n = ctx.params, ctx.device.alias, 1_000_000
+    arrays, out, scratch, xz = launch_inputs(ctx, scene, n)
     one = wt.Evaluator(scene, device=dev, sort=True, multipass=False)
     multi = wt.Evaluator(scene, device=dev, sort=True, multipass=True)
-    origin = np.asarray(scene.local_origin, dtype=np.float64)[[0, 2]]
-    xz = wp.array(bench.random_points(scene, p["rays"]) - origin, dtype=float, device=dev)
     routes = wt.Routes.random(scene, p["routes"], seed=1)
     work = {  # role -> (call, items a call, unit)
         "evaluate": (lambda: one.launch(arrays, out, scratch=scratch), n, "vehicles/s"),
