@@ -257,3 +257,23 @@ def test_scene_face_is_the_model_with_its_entry_points():
     assert type(flat) is wt.Scene and type(flat.with_ray_backend("mesh")) is wt.Scene
     assert scene_module.CoordinatePrecisionWarning is CoordinatePrecisionWarning
     assert "local_origin" in wt.Scene.__doc__
+
+
+def test_one_default_tank():
+    """Routes, routes at random and the map command take their vehicle size from
+    ``fleet.DEFAULT_TANK`` (#22: the map's default was 6.9 x 3.4 m, the routes' 7.0 x 3.5 m)."""
+    import inspect
+
+    from typer.testing import CliRunner
+
+    from warp_terrain.cli import app
+    from warp_terrain.fleet import DEFAULT_TANK
+    from warp_terrain.sweep import Routes
+
+    for fn in (Routes, Routes.random):
+        params = inspect.signature(fn).parameters
+        assert {k: params[k].default for k in DEFAULT_TANK} == DEFAULT_TANK, fn
+    lines = CliRunner().invoke(app, ["map", "--help"], terminal_width=200).output.splitlines()
+    for k, v in DEFAULT_TANK.items():
+        (line,) = [t for t in lines if t.strip().startswith(f"--{k} ")]
+        assert line.rstrip().endswith(f"[default: {v}]"), line

@@ -23,6 +23,9 @@ from .shards import part_bounds, worker_pool
 FLEET_FIELDS = ("cx", "cz", "heading_deg", "length", "width", "clearance")
 #: The optional SPEC §9 limits [deg] (inf = off); the kernels take them in radians.
 LIMIT_FIELDS = ("max_pitch_deg", "max_roll_deg")
+#: The default tank wherever a vehicle's size is not given (routes, ``warp-terrain sweep`` and
+#: ``warp-terrain map``): hull length and width and belly clearance [m], the one definition.
+DEFAULT_TANK: dict[str, float] = {"length": 7.0, "width": 3.5, "clearance": 0.45}
 #: World positions stay float64 (UTM-size coordinates); scenes convert them to their local
 #: float32 frame (``Scene.to_local``, #15). Every other field is float32.
 POSITION_FIELDS = ("cx", "cz")

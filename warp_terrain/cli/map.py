@@ -18,6 +18,7 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
+from ..fleet import DEFAULT_TANK
 from ..options import TableOptions
 from .common import (
     EXIT_FAILURE,
@@ -35,11 +36,13 @@ def map_command(
     scene: Annotated[str, typer.Argument(help="bundled scene name or scene file")],
     length: Annotated[
         list[float], typer.Option(help="hull length [m]; repeat for several vehicle types")
-    ] = [6.9],  # noqa: B006 (typer's list default)
-    width: Annotated[list[float], typer.Option(help="hull width [m], one per --length")] = [3.4],  # noqa: B006
+    ] = [DEFAULT_TANK["length"]],  # noqa: B006 (typer's list default)
+    width: Annotated[list[float], typer.Option(help="hull width [m], one per --length")] = [
+        DEFAULT_TANK["width"]
+    ],  # noqa: B006
     clearance: Annotated[
         list[float], typer.Option(help="belly clearance [m], one per --length")
-    ] = [0.45],  # noqa: B006
+    ] = [DEFAULT_TANK["clearance"]],  # noqa: B006
     max_pitch: Annotated[
         Optional[list[float]],  # noqa: UP045 (typer needs Optional on 3.10)
         typer.Option(help="pitch limit [deg] (SPEC §9; default off): one, or one per vehicle"),

@@ -18,6 +18,7 @@ import typer
 from rich.table import Table
 
 from ..checks import shown
+from ..fleet import DEFAULT_TANK
 from ..options import SweepOptions
 from .common import (
     EXIT_FAILURE,
@@ -66,7 +67,9 @@ def sweep_command(
     block_turn: Annotated[
         float, typer.Option(help="after a blocked step turn by up to +-this [deg]")
     ] = 45.0,
-    clearance: Annotated[float, typer.Option(help="belly clearance [m]")] = 0.45,
+    clearance: Annotated[float, typer.Option(help="belly clearance [m]")] = DEFAULT_TANK[
+        "clearance"
+    ],
     max_pitch: Annotated[
         Optional[float],  # noqa: UP045
         typer.Option(help="pitch limit [deg] (SPEC §9; default off)"),

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..checks import BYTES_PER_ROUTE, check_memory, shown
-from ..fleet import check_field, numeric_field, resolve_azimuth
+from ..fleet import DEFAULT_TANK, check_field, numeric_field, resolve_azimuth
 from ..options import MAX_ROUTES, int_option, seed_value
 from ..scene import Scene
 
@@ -75,9 +75,9 @@ class Routes:
         cz: Any,
         heading_deg: Any = None,
         speed: Any = 5.0,
-        length: Any = 7.0,
-        width: Any = 3.5,
-        clearance: Any = 0.45,
+        length: Any = DEFAULT_TANK["length"],
+        width: Any = DEFAULT_TANK["width"],
+        clearance: Any = DEFAULT_TANK["clearance"],
         *,
         max_pitch_deg: Any = math.inf,
         max_roll_deg: Any = math.inf,
@@ -201,9 +201,9 @@ class Routes:
         *,
         margin: float = 20.0,
         speed: float = 5.0,
-        length: float = 7.0,
-        width: float = 3.5,
-        clearance: float = 0.45,
+        length: float = DEFAULT_TANK["length"],
+        width: float = DEFAULT_TANK["width"],
+        clearance: float = DEFAULT_TANK["clearance"],
         heading_noise_deg: float = 2.0,
         block_turn_deg: float = 45.0,
         max_pitch_deg: float = math.inf,
