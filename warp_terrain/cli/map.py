@@ -37,9 +37,9 @@ def map_command(
     length: Annotated[
         list[float], typer.Option(help="hull length [m]; repeat for several vehicle types")
     ] = [DEFAULT_TANK["length"]],  # noqa: B006 (typer's list default)
-    width: Annotated[list[float], typer.Option(help="hull width [m], one per --length")] = [
+    width: Annotated[list[float], typer.Option(help="hull width [m], one per --length")] = [  # noqa: B006
         DEFAULT_TANK["width"]
-    ],  # noqa: B006
+    ],
     clearance: Annotated[
         list[float], typer.Option(help="belly clearance [m], one per --length")
     ] = [DEFAULT_TANK["clearance"]],  # noqa: B006
