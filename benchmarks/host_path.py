@@ -11,23 +11,10 @@ bound is what the host adds.
 
 from __future__ import annotations
 
-import statistics
-import time
-
 
 def defaults(device, quick: bool) -> dict:
     return {"scene": "proving_ground", "vehicles": [1_000_000] if quick else [1_000_000, 16_000_000],
             "workers": ["all"], "repeats": 3 if quick else 5}  # fmt: skip
-
-
-def _median(fn, repeats: int) -> float:
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts)
 
 
 def run(ctx) -> None:
@@ -42,7 +29,6 @@ def run(ctx) -> None:
 
 def _one_size(ctx, scene, n: int, workers: int) -> None:
     import numpy as np
-    import warp as wp
 
     import warp_terrain as wt
     from warp_terrain import bench
@@ -72,6 +58,5 @@ def _one_size(ctx, scene, n: int, workers: int) -> None:
         "evaluate(), whole call": lambda: ev.evaluate(columns, workers=workers),
     }
     for name, fn in rows.items():
-        seconds = _median(fn, ctx.params["repeats"])
-        wp.synchronize_device(dev)
+        seconds = bench.timed(fn, dev, ctx.params["repeats"])  # warm-up, synchronised median
         ctx.record(name, 1e9 * seconds / n, "ns/vehicle", vehicles=n, workers=workers)

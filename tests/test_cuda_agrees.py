@@ -53,11 +53,16 @@ def assert_agree(cpu: wt.Result, cuda: wt.Result, scene=None, fleet=None, share=
         )  # fmt: skip
 
 
+def corners(fleet, i: int) -> np.ndarray:
+    """(4, 2) float64 corners of vehicle ``i`` of ``fleet`` (SPEC §1, the oracle's)."""
+    keys = ("cx", "cz", "heading_deg", "length", "width")
+    return corner_points(*(np.asarray(fleet[k], np.float64)[i : i + 1] for k in keys))[0]
+
+
 def at_a_settle_tie(scene, fleet, i: int, noise: float = 1e-5) -> bool:
     """Whether vehicle ``i``'s corner rays g tie a comparison of SPEC §4's settle rule
     (g0 + g3 vs g1 + g2, g1 vs g2, g0 vs g3) within ``noise`` [m]."""
-    keys = ("cx", "cz", "heading_deg", "length", "width")
-    c = corner_points(*(np.asarray(fleet[k], np.float64)[i : i + 1] for k in keys))[0]
+    c = corners(fleet, i)
     g = wt.ray_heights(scene, c, device="cpu").astype(np.float64)
     gaps = np.abs([g[0] + g[3] - g[1] - g[2], g[1] - g[2], g[0] - g[3]])
     return bool(np.any(gaps < noise))  # NaN (a corner off the terrain) is no tie
@@ -67,8 +72,7 @@ def on_a_step(scene, fleet, i: int) -> bool:
     """Whether a ray the tables cast for vehicle ``i`` (its corners, and the obstruction
     samples along the lines between them: its four sides and two diagonals, here 201 points
     each) lies within 2 mm of a step in the surface."""
-    keys = ("cx", "cz", "heading_deg", "length", "width")
-    c = corner_points(*(np.asarray(fleet[k], np.float64)[i : i + 1] for k in keys))[0]
+    c = corners(fleet, i)
     t = np.linspace(0.0, 1.0, 201)[:, None]
     lines = [c[a] + t * (c[b] - c[a]) for a, b in ((0, 1), (2, 3), (0, 2), (1, 3), (0, 3), (1, 2))]
     points = np.concatenate(lines)

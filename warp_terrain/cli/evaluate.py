@@ -127,8 +127,8 @@ def bench_command(
     from .. import bench
     from ..checks import BYTES_PER_VEHICLE, check_memory
     from ..device_scene import resolve_device
-    from ..heightfield import uses_heightfield
     from ..options import MAX_VEHICLES, check_workers, int_option
+    from ..scene_model import uses_heightfield
 
     try:
         for name, v in (("rays", rays), ("vehicles", vehicles), ("repeats", repeats)):

@@ -12,7 +12,6 @@ import numpy as np
 from ..enums import Status
 from ..gis import (
     GEOMETRY_COLUMN,
-    GIS_UNITS,
     Geometry,
     crs_unit_of,
     easting_northing,
@@ -75,11 +74,16 @@ RESULT_COLUMNS: dict[str, str | None] = {
     "reached_goal": None,
 }
 
-#: Columns that follow ``RESULT_COLUMNS`` on a georeferenced scene (:mod:`warp_terrain.gis`:
-#: easting = x, northing = -z, azimuth = heading + 90 mod 360), with their units.
-GIS_COLUMNS: dict[str, str] = {
-    f"{end}_{k}": unit for end in ("start", "final") for k, unit in GIS_UNITS.items()
-}
+
+def gis_result_columns(unit_m: float = 1.0) -> dict[str, str]:
+    """Columns that follow ``RESULT_COLUMNS`` on a georeferenced scene
+    (:mod:`warp_terrain.gis`: easting = x, northing = -z, azimuth = heading + 90 mod 360),
+    with their units in a CRS of ``unit_m`` metres a unit."""
+    return {**gis_units(unit_m, "start_"), **gis_units(unit_m, "final_")}
+
+
+#: :func:`gis_result_columns` of a metre CRS.
+GIS_COLUMNS: dict[str, str] = gis_result_columns()
 
 #: The GeoParquet column of each route's line (with a trajectory; :meth:`SweepResult.route_lines`).
 ROUTE_COLUMN = "route"
@@ -225,7 +229,7 @@ class SweepResult:
             if self.trajectory is not None:
                 geometry[ROUTE_COLUMN] = Geometry.lines(self.crs, *self.route_lines())
         unit = crs_unit_of(self)
-        units = {**RESULT_COLUMNS, **gis_units(unit, "start_"), **gis_units(unit, "final_")}
+        units = {**RESULT_COLUMNS, **gis_result_columns(unit)}
         write_parquet(df, path, units, meta, geometry)
 
     def route_lines(self) -> tuple[np.ndarray, np.ndarray]:
