@@ -16,7 +16,7 @@ import pytest
 from typer.testing import CliRunner
 
 import warp_terrain as wt
-from warp_terrain import checks, shards
+from warp_terrain import checks, executor
 from warp_terrain.bench import random_fleet
 from warp_terrain.cli import app
 from warp_terrain.evaluator import EVALUATOR_CACHE, MAX_CACHED_EVALUATORS
@@ -131,20 +131,20 @@ def test_multi_device_sweep_with_fewer_routes_than_devices(scene):
 def test_thread_pools_are_bounded():
     before = threading.active_count()
     for w in range(1, 40):
-        list(shards.worker_pool(w).map(lambda x: x, range(w)))
-    assert len(shards._pools) <= shards.MAX_POOLS
+        list(executor.worker_pool(w).map(lambda x: x, range(w)))
+    assert len(executor._pools) <= executor.MAX_POOLS
     gc.collect()
     deadline = time.time() + 10
-    while threading.active_count() > before + sum(shards._pools) and time.time() < deadline:
+    while threading.active_count() > before + sum(executor._pools) and time.time() < deadline:
         time.sleep(0.05)
     # the kept pools' threads, nothing from the dropped ones (before: 39 pools, 780 threads)
-    assert threading.active_count() <= before + sum(shards._pools)
+    assert threading.active_count() <= before + sum(executor._pools)
 
 
 def test_pool_in_use_survives_eviction():
-    pool = shards.worker_pool(3)
-    for w in range(50, 50 + 2 * shards.MAX_POOLS):
-        shards.worker_pool(w)
+    pool = executor.worker_pool(3)
+    for w in range(50, 50 + 2 * executor.MAX_POOLS):
+        executor.worker_pool(w)
     assert list(pool.map(lambda x: 2 * x, range(5))) == [0, 2, 4, 6, 8]
 
 

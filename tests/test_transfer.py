@@ -10,7 +10,7 @@ import pytest
 import warp as wp
 
 import warp_terrain as wt
-from warp_terrain import schedules, shards, transfer
+from warp_terrain import executor, schedules, transfer
 from warp_terrain.bench import device_fleet, random_fleet
 from warp_terrain.fleet import Fleet
 from warp_terrain.result import OUTPUT_FIELDS, Result
@@ -87,11 +87,11 @@ def test_piece_bounds_of_the_benchmark_sizes():
 @pytest.mark.parametrize("m", [1, 1000, 65536, 200_000, 1 << 22])
 @pytest.mark.parametrize("parts", [1, 3, 16])
 def test_part_bounds_cover_with_few_small_parts(m, parts):
-    ranges = shards.part_bounds(m, parts)
+    ranges = executor.part_bounds(m, parts)
     assert ranges[0][0] == 0 and ranges[-1][1] == m
     assert all(a[1] == b[0] for a, b in zip(ranges[:-1], ranges[1:], strict=True))
     assert len(ranges) <= parts
-    assert len(ranges) == 1 or min(b - a for a, b in ranges) >= shards.MIN_PART
+    assert len(ranges) == 1 or min(b - a for a, b in ranges) >= executor.MIN_PART
 
 
 def test_transfer_bytes_count_only_columns_that_cross():

@@ -14,9 +14,10 @@ import numpy as np
 import warp as wp
 
 from .checks import shown
-from .device_arrays import DEG_TO_RAD
+from .conversions import KERNEL_INPUTS, to_host, to_kernel
 from .device_scene import DeviceScene, device_scene, resolve_device
-from .fleet import FLEET_FIELDS, LIMIT_FIELDS, Fleet
+from .executor import Executor, shard_bounds
+from .fleet import Fleet
 from .kernels import morton
 from .options import EvaluateOptions, check_chunk_size, check_scene, check_workers, resolve_options
 from .ordering import SORT_MIN_COUNT, morton_order, sort_pays
@@ -32,7 +33,6 @@ from .schedules import (
     default_schedule,
     fleet_arrays,
 )
-from .shards import shard_bounds, worker_pool
 from .tiles import Tile, guided_weights, spatial_tiles
 from .transfer import HostPipeline, piece_bounds
 
@@ -282,9 +282,10 @@ class Evaluator:
         n_workers = check_workers(workers)
         fleet = Fleet.from_any(fleet, workers=n_workers)
         n = len(fleet)
-        prev = previous_heights(previous, n, self.scene.local_origin[1])
-        if prev is not None:  # world -> local heights (#15)
-            prev = self.scene.height_to_local(prev)
+        origin = self.scene.local_origin
+        prev = previous_heights(previous, n, origin[1])
+        if prev is not None:  # world -> local heights (#15), at the loop's edge
+            prev = to_kernel("heights", prev, origin)
         result = Result.empty(n)
         result.provenance = self.provenance()
         bar, report = progress_reporter(progress, n, unit="vehicle", desc="evaluate")
@@ -303,22 +304,20 @@ class Evaluator:
 
     def _heights_to_world(self, result: Result) -> Result:
         """The kernels' local heights of ``result`` -> world, in place (#15)."""
-        if self.scene.local_origin[1] != 0:
-            result.heights[:] = self.scene.height_to_world(result.heights)
-            result.y[:] = self.scene.height_to_world(result.y)
+        for k in ("heights", "y"):
+            to_host(k, getattr(result, k), self.scene.local_origin, out=getattr(result, k))
         return result
 
     # -- host <-> device -----------------------------------------------------------------------
 
     def _fleet_arrays(self, fleet: Fleet, start: int, stop: int, device) -> dict[str, wp.array]:
-        """Arrays of vehicles [start, stop) on ``device``: on the CPU views of the fleet's
-        float32 columns (no copies; cx, cz are the float64 world columns made local float32),
-        elsewhere uploads; the pitch/roll limits in radians."""
-        cols = {k: fleet.field(k, start, stop) for k in FLEET_FIELDS}
-        # world -> the scene's local float32 frame (#15), in float64
-        cols["cx"], cols["cz"] = self.scene.to_local(cols["cx"], cols["cz"])
-        for k in LIMIT_FIELDS:  # the float32 product evaluate_device's kernel makes
-            cols[k.removesuffix("_deg")] = fleet.field(k, start, stop) * DEG_TO_RAD
+        """Arrays of vehicles [start, stop) on ``device`` in the kernels' frame and units
+        (:func:`~warp_terrain.conversions.to_kernel`: cx, cz local float32, the limits in
+        radians): on the CPU views of the fleet's other float32 columns (no copies),
+        elsewhere uploads."""
+        origin = self.scene.local_origin
+        cols = {k: to_kernel(f, fleet.field(f, start, stop), origin)
+                for k, f in KERNEL_INPUTS.items()}  # fmt: skip
         return {k: wp.array(v, dtype=float, device=device, copy=False) for k, v in cols.items()}
 
     def _previous(self, prev: np.ndarray | None, start: int, stop: int, device):
@@ -340,8 +339,14 @@ class Evaluator:
             if pipe is None or pipe.capacity < size:
                 self._pipeline = None  # the old one's pinned memory goes first
                 pipe = self._pipeline = HostPipeline(size, self.device)
+
+        def enqueue(arrays, out, previous, scratch):  # the launch a piece's slot queues
+            return self.enqueue(arrays, out, previous, scratch, check=False)
+
+        executor = Executor(n_workers, what="piece of vehicles")
         with pipe.lock:
-            copied = pipe.run(self, fleet, prev, result, bounds, n_workers, report)
+            copied = pipe.run(enqueue, fleet, prev, result, self.scene.local_origin, bounds,
+                              executor, report)  # fmt: skip
         self.last_transfer = {"vehicles": len(fleet), "bytes_in": copied[0],
                               "bytes_out": copied[1], "pieces": len(bounds)}  # fmt: skip
 
@@ -361,14 +366,11 @@ class Evaluator:
             arrays = self._fleet_arrays(fleet, start, stop, dev)
             out = DeviceResult.wrap(result, start, stop, dev)
             self.launch(arrays, out, self._previous(prev, start, stop, dev), check=False)
-            report(stop - start)
 
-        if n_workers > 1 and len(bounds) > 1:
+        executor = Executor(n_workers, what="shard of vehicles")
+        if executor.threads(len(bounds)) > 1:
             self._warm_up()
-            list(worker_pool(n_workers).map(run, bounds))
-        else:
-            for b in bounds:
-                run(b)
+        executor.run(run, bounds, size=_span, report=report)
 
     def _tiles_pay(self, n: int, n_workers: int) -> bool:
         """Cut a CPU batch by space (:mod:`warp_terrain.tiles`) rather than by input range?
@@ -392,7 +394,7 @@ class Evaluator:
         dev = self.device
         n = len(fleet)
         self._warm_up()
-        pool = worker_pool(n_workers)
+        executor = Executor(n_workers, what="spatial tile")
         for start in range(0, n, chunk):
             stop = min(start + chunk, n)
             arrays = self._fleet_arrays(fleet, start, stop, dev)
@@ -401,7 +403,7 @@ class Evaluator:
             cut = spatial_tiles(
                 arrays["cx"], arrays["cz"], self.scene.local_bounds,
                 weights=guided_weights(n_workers, TILES_PER_WORKER), runs=n_workers,
-                parallel_map=pool.map,
+                parallel_map=Executor(n_workers, what="sorted run").map,
             )  # fmt: skip
             shared = self.schedule.shared_scratch(stop - start, dev)
 
@@ -410,14 +412,18 @@ class Evaluator:
                     scratch = None if shared is None else shared.for_tile()
                     self.schedule.launch(self.kernels, len(tile), batch, tile.order(dev), True,
                                          scratch)  # fmt: skip
-                    report(len(tile))
 
-            list(pool.map(run, cut))
+            executor.run(run, cut, size=len, report=report)
 
     def _warm_up(self) -> None:
         """Load the kernel modules once before threads launch them concurrently."""
         for module in (*self.schedule.modules(), morton):
             wp.load_module(module, device=self.device)
+
+
+def _span(bounds: tuple[int, int]) -> int:
+    """Items in ``[start, stop)``."""
+    return bounds[1] - bounds[0]
 
 
 def _describe(a: Any) -> str:

@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 
 from .checks import shown
+from .executor import part_bounds, worker_pool
 from .gis import AZIMUTH_FIELD, heading_from_azimuth
 from .outputs import RESULT_UNITS
-from .shards import part_bounds, worker_pool
 
 #: The vehicle fields every fleet has (the kernels' ``FleetArrays``, limits aside).
 FLEET_FIELDS = ("cx", "cz", "heading_deg", "length", "width", "clearance")

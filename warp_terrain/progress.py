@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 
 def on_terminal() -> bool:
@@ -40,3 +42,17 @@ def progress_reporter(progress, total: int, unit: str = "route-step", desc: str 
                 callback(done[0])
 
     return bar, report
+
+
+@contextmanager
+def reporting(
+    progress, total: int, unit: str = "route-step", desc: str = "sweep"
+) -> Iterator[Callable[[int], None]]:
+    """:func:`progress_reporter`'s ``report`` for a ``with`` block; the bar is closed at its
+    end, also after an error."""
+    bar, report = progress_reporter(progress, total, unit, desc)
+    try:
+        yield report
+    finally:
+        if bar is not None:
+            bar.close()

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from .executor import shard_bounds
 from .kernels.morton import morton_ranks_kernel
 from .ordering import morton_scale
-from .shards import shard_bounds
 
 #: Samples taken from each sorted run to choose the splitters (PSRS's regular sample).
 SAMPLES_PER_RUN = 1024

@@ -3,17 +3,19 @@ each a ``wp.Stream`` with its own pinned host staging buffers, device arrays and
 arrays, so one piece's host->device copies, another's kernels and a third's device->host
 copies run at once while host threads fill and empty the pinned buffers.
 
-Per piece, in slot ``s = i % SLOTS`` (:meth:`HostPipeline.run`):
+Per piece, in slot ``s = i % SLOTS``, the loop being the executor's
+(:meth:`warp_terrain.executor.Executor.stream`, driving :meth:`HostPipeline.run`'s steps):
 
 1. wait for the slot's previous piece (its event), finish its launch (the special count; a
    second round and a fresh download only when the count outgrew the rows allocated ahead)
-   and copy its outputs from pinned memory into the :class:`~warp_terrain.result.Result`;
+   and copy its outputs from pinned memory into the :class:`~warp_terrain.result.Result`
+   (heights made world: :func:`~warp_terrain.conversions.to_host`);
 2. fill the slot's pinned inputs from the fleet's columns (world -> local float32 and
-   degrees -> radians written straight into them, as ``Scene.to_local`` and the chunked path
-   compute them: the same bits);
-3. on the slot's stream: the host->device copies, the schedule's launch
-   (:meth:`~warp_terrain.evaluator.Evaluator.enqueue`), the device->host copies of every
-   output, an event.
+   degrees -> radians written straight into them by
+   :func:`~warp_terrain.conversions.to_kernel`, which the chunked CPU path calls too: the
+   same bits);
+3. on the slot's stream: the host->device copies, the schedule's launch (the ``enqueue``
+   function the evaluator hands in), the device->host copies of every output, an event.
 
 Steps 1-2 of a piece overlap the device's work on the other slots' pieces; the host waits
 only on a slot's own event or stream, never for the whole device.
@@ -22,18 +24,17 @@ only on a slot's own event or stream, never for the whole device.
 from __future__ import annotations
 
 import threading
-from collections import deque
 from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 import warp as wp
 
-from .device_arrays import DEG_TO_RAD
-from .fleet import FLEET_FIELDS, LIMIT_FIELDS, POSITION_FIELDS, Fleet
+from .conversions import KERNEL_INPUTS, to_host, to_kernel
+from .executor import Executor, part_bounds
+from .fleet import POSITION_FIELDS, Fleet
 from .result import OUTPUT_FIELDS, DeviceResult, Result
-from .scene import shift_into
 from .schedules import Scratch
-from .shards import part_bounds, worker_pool
 
 #: Slots (stream + buffers) the pieces cycle through: one copying in, one computing, one
 #: copying out.
@@ -45,12 +46,6 @@ MIN_PIECE = 1 << 16
 #: ... and at most this many (pinned and device memory: ~130 B a vehicle a slot), or the
 #: caller's chunk size when smaller.
 MAX_PIECE = 1 << 22
-
-#: The kernels' input columns (``FleetArrays``) and the fleet field each is made from.
-KERNEL_INPUTS = {
-    **{k: k for k in FLEET_FIELDS},
-    **{k.removesuffix("_deg"): k for k in LIMIT_FIELDS},
-}
 
 
 def piece_bounds(
@@ -149,56 +144,64 @@ class HostPipeline:
 
     def run(
         self,
-        evaluator,
+        enqueue: Enqueue,
         fleet: Fleet,
         prev: np.ndarray | None,
         result: Result,
+        origin: tuple[float, float, float],
         bounds: list[tuple[int, int]],
-        threads: int,
+        executor: Executor,
         report: Callable[[int], None],
     ) -> tuple[int, int]:
-        """Evaluate ``fleet``'s pieces ``bounds`` into ``result`` (world heights); ``prev``:
-        (n, 4) float32 local previous heights or None; ``threads``: host threads for the
-        fill and copy-out. Returns the bytes copied host->device and device->host."""
-        self.evaluator = evaluator
-        self.fleet, self.prev, self.result = fleet, prev, result
-        self.y0 = float(evaluator.scene.local_origin[1])
-        x0, _, z0 = evaluator.scene.local_origin
-        self.shift = {"cx": -float(x0), "cz": -float(z0)}
-        self.shared = frozenset(k for k, f in KERNEL_INPUTS.items() if len(getattr(fleet, f)) == 1)
-        self.pool = worker_pool(threads) if threads > 1 else None
-        self.threads = threads
-        self._report = report
-        self.bytes = [0, 0]
-        busy: deque[Slot] = deque()
+        """Evaluate ``fleet``'s pieces ``bounds`` into ``result`` (world heights) through the
+        slots, the loop being ``executor``'s (:meth:`~warp_terrain.executor.Executor.stream`;
+        its threads fill and empty the pinned buffers).
+
+        Args:
+            enqueue: queues the schedule's launch over a piece's device arrays on the current
+                stream (``Evaluator.enqueue``'s arguments ``fleet, out, previous, scratch``),
+                returning its ``Pending`` or None.
+            prev: (n, 4) float32 local previous heights, or None.
+            origin: the scene's ``local_origin`` (the conversions at the loop's edge).
+
+        Returns:
+            The bytes copied host->device and device->host.
+        """
+        job = _Job(enqueue, fleet, prev, result, origin, executor.workers)
         try:
-            for i, (start, stop) in enumerate(bounds):
-                slot = self.slots[i % len(self.slots)]
-                if slot.job is not None:
-                    assert busy[0] is slot
-                    busy.popleft()
-                    self._finish(slot, fill=(start, stop))
-                else:
-                    self._parallel(self._fill_tasks(slot, start, stop))
-                self._enqueue(slot, start, stop)
-                busy.append(slot)
-            while busy:
-                self._finish(busy.popleft())
+            executor.stream(bounds, self.slots, fill=job.fill, launch=job.launch,
+                            collect=job.collect, size=_span, report=report)  # fmt: skip
         finally:
             for slot in self.slots:  # after an error: nothing left in flight
                 if slot.job is not None:
                     if slot.stream is not None:
                         wp.synchronize_stream(slot.stream)
                     slot.job = None
-            self.evaluator = self.fleet = self.prev = self.result = self.pool = self._report = None
-        return self.bytes[0], self.bytes[1]
+        return job.bytes[0], job.bytes[1]
 
-    # -- the steps -------------------------------------------------------------------------
 
-    def _finish(self, slot: Slot, fill: tuple[int, int] | None = None) -> None:
-        """Wait for the slot's piece, finish its launch, copy it into the result (and fill
-        the slot's inputs with piece ``fill`` meanwhile, on the host threads)."""
+#: ``Evaluator.enqueue`` as the pipeline calls it: ``(fleet, out, previous, scratch)``.
+Enqueue = Callable[[dict, DeviceResult, "wp.array | None", Scratch], object]
+
+
+class _Job:
+    """One :meth:`HostPipeline.run` call: the steps of a piece in a slot, each a method the
+    executor's :meth:`~warp_terrain.executor.Executor.stream` calls."""
+
+    def __init__(self, enqueue: Enqueue, fleet: Fleet, prev, result: Result, origin,
+                 threads: int) -> None:  # fmt: skip
+        self.enqueue = enqueue
+        self.fleet, self.prev, self.result, self.origin = fleet, prev, result, origin
+        self.shared = frozenset(k for k, f in KERNEL_INPUTS.items() if len(getattr(fleet, f)) == 1)
+        self.threads = threads
+        self.bytes = [0, 0]
+
+    def collect(self, slot: Slot, piece: tuple[int, int]) -> list[Callable[[], None]]:
+        """Wait for the slot's piece, finish its launch (a second round and a fresh download
+        when the special count outgrew the rows allocated ahead); the host tasks copying it
+        into the result."""
         start, stop, pending = slot.job
+        assert (start, stop) == piece
         if slot.event is not None:
             wp.synchronize_event(slot.event)
         if pending is not None and pending.finish(waited=True):  # a second round ran
@@ -206,15 +209,12 @@ class HostPipeline:
                 self._download(slot, stop - start)
             if slot.stream is not None:
                 wp.synchronize_stream(slot.stream)
-        tasks = self._copy_out_tasks(slot, start, stop)
-        if fill is not None:
-            tasks += self._fill_tasks(slot, *fill)
-        self._parallel(tasks)
         slot.job = None
-        self._report(stop - start)
+        return self._copy_out_tasks(slot, start, stop)
 
-    def _enqueue(self, slot: Slot, start: int, stop: int) -> None:
+    def launch(self, slot: Slot, piece: tuple[int, int]) -> None:
         """The piece's copies in, launch and copies out on the slot's stream, then its event."""
+        start, stop = piece
         m = stop - start
         arrays, out = slot.views(m, self.shared)
         # sync_enter: after the work queued on the default stream (the scene's arrays)
@@ -227,7 +227,7 @@ class HostPipeline:
                 previous = slot.dev_prev[:m]
                 wp.copy(previous, slot.host_prev, count=m, stream=slot.stream)
                 self.bytes[0] += 16 * m
-            pending = self.evaluator.enqueue(arrays, out, previous, slot.scratch, check=False)
+            pending = self.enqueue(arrays, out, previous, slot.scratch)
             self._download(slot, m)
             if slot.stream is not None:
                 slot.stream.record_event(slot.event)
@@ -239,18 +239,19 @@ class HostPipeline:
             wp.copy(getattr(slot.host_out, k), src, count=m, stream=slot.stream)
             self.bytes[1] += m * wp.types.type_size_in_bytes(src.dtype)
 
-    def _fill_tasks(self, slot: Slot, start: int, stop: int) -> list[Callable[[], None]]:
+    def fill(self, slot: Slot, piece: tuple[int, int]) -> list[Callable[[], None]]:
         """Host tasks writing piece [start, stop)'s kernel inputs into the slot's pinned
-        buffers: world -> local float32 in float64 (``Scene.to_local``), degrees -> radians
-        (the float32 product), the rest copied; previous heights."""
-        fleet, tasks = self.fleet, []
+        buffers, converted at the loop's edge (:func:`~warp_terrain.conversions.to_kernel`:
+        world -> local float32, degrees -> radians; the rest copied); previous heights."""
+        start, stop = piece
+        fleet, origin, tasks = self.fleet, self.origin, []
         for k, f in KERNEL_INPUTS.items():
             column, dst = getattr(fleet, f), slot.np_in[k]
             shared = k in self.shared
             ranges = [(0, 1)] if shared else part_bounds(stop - start, self.threads)
             for a, b in ranges:
                 src = column[:1] if shared else column[start + a : start + b]
-                tasks.append(_fill_task(k, src, dst[a:b], self.shift.get(k)))
+                tasks.append(partial(to_kernel, f, src, origin, dst[a:b]))
         if self.prev is not None:
             slot.previous_buffers()
             for a, b in part_bounds(stop - start, self.threads):
@@ -259,30 +260,17 @@ class HostPipeline:
 
     def _copy_out_tasks(self, slot: Slot, start: int, stop: int) -> list[Callable[[], None]]:
         """Host tasks copying piece [start, stop)'s pinned outputs into the result; heights
-        local -> world (``Scene.height_to_world``: in float64) on the way when y0 != 0."""
+        local -> world (:func:`~warp_terrain.conversions.to_host`) on the way."""
         tasks = []
         for k in OUTPUT_FIELDS:
             dst, src = getattr(self.result, k), slot.np_out[k]
-            shift = self.y0 if k in ("heights", "y") and self.y0 != 0 else None
             for a, b in part_bounds(stop - start, self.threads):
-                tasks.append(_shift_task(dst[start + a : start + b], src[a:b], shift))
+                tasks.append(partial(to_host, k, src[a:b], self.origin, dst[start + a : start + b]))
         return tasks
 
-    def _parallel(self, tasks: list[Callable[[], None]]) -> None:
-        if self.pool is None or len(tasks) < 2:
-            for t in tasks:
-                t()
-        else:
-            for f in [self.pool.submit(t) for t in tasks]:
-                f.result()
 
-
-def _fill_task(name: str, src: np.ndarray, dst: np.ndarray, shift: float | None):
-    if shift is not None:  # Scene.to_local
-        return lambda: shift_into(src, shift, dst)
-    if name in ("max_pitch", "max_roll"):  # the float32 product the chunked path makes
-        return lambda: np.multiply(src, DEG_TO_RAD, out=dst)
-    return _copy_task(dst, src)
+def _span(bounds: tuple[int, int]) -> int:
+    return bounds[1] - bounds[0]
 
 
 def _copy_task(dst: np.ndarray, src: np.ndarray):
@@ -290,12 +278,6 @@ def _copy_task(dst: np.ndarray, src: np.ndarray):
         dst[...] = src
 
     return copy
-
-
-def _shift_task(dst: np.ndarray, src: np.ndarray, shift: float | None):
-    if shift is None:
-        return _copy_task(dst, src)
-    return lambda: shift_into(src, shift, dst)  # Scene.height_to_world
 
 
 assert set(POSITION_FIELDS) <= set(KERNEL_INPUTS)
