@@ -278,20 +278,22 @@ class _Job:
     count: int
 
     def work(self, queue: SimpleQueue) -> None:
-        """Take pieces from ``queue`` until it is empty or a piece (anywhere) failed."""
-        try:
-            state = None if self.state is None else self.state()
-        except BaseException as exc:  # noqa: BLE001 -- raised by raise_first
-            self.failed.append((-1, exc))
-            return
+        """Take pieces from ``queue`` until it is empty or a piece (anywhere) failed; the
+        thread's state is made when it takes its first piece."""
         fn, size, report = self.fn, self.size, self.report
+        state = None
         while not self.failed:
             try:
                 i, piece = queue.get_nowait()
             except Empty:
                 return
             try:
-                self.results[i] = fn(piece) if self.state is None else fn(state, piece)
+                if self.state is None:
+                    self.results[i] = fn(piece)
+                else:
+                    if state is None:
+                        state = self.state()
+                    self.results[i] = fn(state, piece)
             except BaseException as exc:  # noqa: BLE001 -- raised by raise_first
                 name_piece(exc, self.what, i, self.count, piece)
                 self.failed.append((i, exc))
@@ -302,6 +304,6 @@ class _Job:
                     report(k)
 
     def raise_first(self) -> None:
-        """Raise the error of the first failed piece in input order (a thread's setup first)."""
+        """Raise the error of the first failed piece in input order."""
         if self.failed:
             raise min(self.failed, key=lambda f: f[0])[1]

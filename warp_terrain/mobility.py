@@ -26,7 +26,6 @@ import math
 import os
 import time
 import warnings
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from enum import IntEnum
 from functools import cached_property
@@ -36,9 +35,11 @@ import numpy as np
 import warp as wp
 
 from .checks import atomic_path, shown
+from .conversions import to_kernel
 from .device_scene import resolve_device
 from .enums import Status
 from .evaluate import evaluate_device
+from .executor import Executor
 from .fleet import Fleet
 from .kernels import mobility as mobility_kernels
 from .options import (
@@ -50,7 +51,7 @@ from .options import (
     int_option,
     resolve_options,
 )
-from .progress import progress_reporter
+from .progress import reporting
 from .result import DeviceResult, _json_safe, provenance, write_parquet
 from .scene import Scene
 
@@ -567,10 +568,9 @@ def _map_one(
     H, n_cells = grid.headings, grid.cells
     cells_per_chunk = max(1, chunk // H)
     size = min(cells_per_chunk, n_cells) * H
-    lx, _ = scene.to_local(grid.xs, np.zeros(grid.nx))
-    _, lz = scene.to_local(np.zeros(grid.nz), grid.zs)
-    xs = wp.array(lx.astype(np.float32), dtype=float, device=dev)
-    zs = wp.array(lz.astype(np.float32), dtype=float, device=dev)
+    origin = scene.local_origin  # the lattice's axes world -> local at the loop's edge
+    xs = wp.array(to_kernel("cx", grid.xs, origin), dtype=float, device=dev)
+    zs = wp.array(to_kernel("cz", grid.zs, origin), dtype=float, device=dev)
     hdeg = wp.array(grid.headings_deg.astype(np.float32), dtype=float, device=dev)
     fleet_cols = {k_: wp.empty(size, dtype=float, device=dev) for k_ in ("cx", "cz", "heading_deg")}
     out = DeviceResult.allocate(size, dev)
@@ -606,29 +606,22 @@ def _map_one(
         )  # fmt: skip
         report((c1 - c0) * H)
 
-    bar, report = progress_reporter(progress, n_cells * H, unit="cell-heading", desc="map")
-    pool = ThreadPoolExecutor(n_workers) if n_workers > 1 else None
-    try:
+    executor = Executor(n_workers, what="piece of cells")
+    with reporting(progress, n_cells * H, unit="cell-heading", desc="map") as report:
         wp.synchronize_device(dev)
         t0 = time.perf_counter()
         for first in range(0, n_cells, cells_per_chunk):
             last = min(first + cells_per_chunk, n_cells)
-            if pool is None:
-                run((first, last, 0))
-                continue
-            if first == 0:  # load the kernel modules once before threads launch them
-                run((0, 1, 0))
-                first = 1
-            per = max(1, MIN_PIECE // H, -(-(last - first) // (4 * n_workers)))
-            pieces = [(c, min(c + per, last), c - first) for c in range(first, last, per)]
-            list(pool.map(run, pieces))
+            pieces = [(first, last, 0)]
+            if n_workers > 1:
+                if first == 0:  # load the kernel modules once before threads launch them
+                    run((0, 1, 0))
+                    first = 1
+                per = max(1, MIN_PIECE // H, -(-(last - first) // (4 * n_workers)))
+                pieces = [(c, min(c + per, last), c - first) for c in range(first, last, per)]
+            executor.run(run, pieces)
         wp.synchronize_device(dev)
         evaluate_s = time.perf_counter() - t0
-    finally:
-        if pool is not None:
-            pool.shutdown()
-        if bar is not None:
-            bar.close()
     shape = (grid.nz, grid.nx)
     host = {k_: v.numpy().reshape(shape) for k_, v in layers.items()}
     count = host["legal_count"].astype(np.int32)

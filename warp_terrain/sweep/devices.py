@@ -8,8 +8,9 @@ import numpy as np
 import warp as wp
 
 from ..device_scene import resolve_device
+from ..executor import Executor
 from ..options import SweepOptions, check_workers
-from ..progress import progress_reporter
+from ..progress import reporting
 from ..warp_init import init as init_warp
 from .local import run_local
 from .result import SweepResult, merge_results
@@ -40,15 +41,12 @@ def sweep_devices(
     merged result equals a one-device run on the same kind of device. CPU entries share the
     cores: each gets ``workers // (number of CPU entries)`` threads (at least 1).
     """
-    from concurrent.futures import ThreadPoolExecutor
-
     n = len(routes)
     if n < len(devices):  # fewer routes than devices: one route a device, the rest idle
         devices = devices[: max(n, 1)]
     edges = np.linspace(0, n, len(devices) + 1).round().astype(int)
     n_cpu = len({d.alias for d in devices if not d.is_cuda})
     cpu_workers = max(1, check_workers(options.workers) // max(n_cpu, 1))
-    bar, report = progress_reporter(progress, n * options.steps)
 
     def run_shard(k: int) -> SweepResult:
         done = [0]
@@ -61,23 +59,13 @@ def sweep_devices(
         shard = routes[int(edges[k]) : int(edges[k + 1])]
         return run_local(scene, shard, devices[k], shard_options, shard_progress)
 
-    # one thread per distinct device; a device named twice runs its shards one after the
-    # other (a CUDA stream captures one graph at a time)
-    by_device: dict[str, list[int]] = {}
-    for k, d in enumerate(devices):
-        by_device.setdefault(d.alias, []).append(k)
-
-    def run_device(shards: list[int]) -> list[tuple[int, SweepResult]]:
-        return [(k, run_shard(k)) for k in shards]
-
+    # one thread per distinct device (a lane); a device named twice runs its shards one
+    # after the other (a CUDA stream captures one graph at a time)
     start = time.perf_counter()
-    try:
-        with ThreadPoolExecutor(len(by_device)) as pool:
-            done_parts = dict(p for ps in pool.map(run_device, by_device.values()) for p in ps)
-        parts = [done_parts[k] for k in range(len(devices))]
-    finally:
-        if bar is not None:
-            bar.close()
+    with reporting(progress, n * options.steps) as report:
+        parts = Executor(what="device shard of routes").run_lanes(
+            run_shard, range(len(devices)), [d.alias for d in devices]
+        )
     result = merge_results(parts, time.perf_counter() - start)
     result.device = ",".join(d.alias for d in devices)
     return result

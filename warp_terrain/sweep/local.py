@@ -10,14 +10,15 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from queue import Empty, SimpleQueue
 from typing import Any
 
 import numpy as np
 import warp as wp
 
 from ..blocks import block_dim
+from ..conversions import to_host, to_kernel
 from ..device_scene import device_scene
+from ..executor import Executor, shard_bounds
 from ..kernels.sweep import (
     TRAJ_VALUES,
     RouteParams,
@@ -27,9 +28,8 @@ from ..kernels.sweep import (
     sweep_kernel,
 )
 from ..options import SweepOptions, check_workers
-from ..progress import progress_reporter
+from ..progress import reporting
 from ..scene import Scene
-from ..shards import shard_bounds, worker_pool
 from .result import SweepResult, Trajectory
 from .routes import Routes
 
@@ -75,25 +75,15 @@ def run_local(
         wp.load_module(kernel.module, device=dev)
 
     bounds = shard_bounds(n, chunk, n_workers * _shards_per_worker(n * steps, n_workers))
-    bar, report = progress_reporter(progress, n * steps)
     start_time = time.perf_counter()
-    try:
-        if n_workers > 1 and len(bounds) > 1:
-            # Threads take shards as they come free (a blocked route ends early, so shards
-            # differ in cost); each thread keeps one runner's buffers.
-            queue = SimpleQueue()
-            for b in bounds:
-                queue.put(b)
-            threads = min(n_workers, len(bounds))
-            list(worker_pool(n_workers).map(
-                lambda _: _Runner(plan, host, bounds).run_queue(queue, report), range(threads)
-            ))  # fmt: skip
-        elif bounds:
-            _Runner(plan, host, bounds).run(report)
+    with reporting(progress, n * steps) as report:
+        # Threads take shards as they come free (a blocked route ends early, so shards
+        # differ in cost); each thread keeps one runner's buffers.
+        Executor(n_workers, what="shard of routes").run(
+            lambda runner, b: runner.run_shard(*b, report), bounds,
+            state=lambda: _Runner(plan, host, bounds),
+        )  # fmt: skip
         wp.synchronize_device(dev)
-    finally:
-        if bar is not None:
-            bar.close()
     seconds = time.perf_counter() - start_time
     return host.result(routes, plan, options.seed, dev.alias, seconds)
 
@@ -124,7 +114,7 @@ class _HostRoutes:
 
     def __init__(self, routes: Routes, n_rec: int, scene: Scene) -> None:
         n = len(routes)
-        self.scene = scene
+        self.origin = origin = scene.local_origin
         params = np.zeros(n, dtype=RouteParams.numpy_dtype())
         params["route_id"] = routes.route_id.astype(np.int32)
         for k, name in (
@@ -137,43 +127,43 @@ class _HostRoutes:
             ("waypoint_radius", "waypoint_radius"),
         ):
             params[k] = routes.field(name)
-        params["max_pitch"] = np.radians(routes.field("max_pitch_deg"))
-        params["max_roll"] = np.radians(routes.field("max_roll_deg"))
+        # the loop's edge (conversions.to_kernel): limits in radians; starts and waypoints
+        # world -> the scene's local float32 frame (#15)
+        for k in ("max_pitch", "max_roll"):
+            params[k] = to_kernel(f"{k}_deg", routes.field(f"{k}_deg"), origin)
         params["waypoint_count"] = routes.field("waypoint_count")
         self.params = params
-        # world -> the scene's local float32 frame (#15): starts and waypoints
-        start_x, start_z = scene.to_local(routes.field("cx"), routes.field("cz"))
+        start_x, start_z = (to_kernel(k, routes.field(k), origin) for k in ("cx", "cz"))
         self.start = np.ascontiguousarray(
             np.stack([start_x, start_z, routes.field("heading_deg")], axis=1), np.float32
         )
         self.waypoints = np.zeros((1, 1, 2), np.float32)
         if routes.waypoints is not None:
+            wps = routes.waypoints
             self.waypoints = np.ascontiguousarray(
-                np.stack(scene.to_local(routes.waypoints[..., 0], routes.waypoints[..., 1]), -1)
-            )
+                np.stack([to_kernel("cx", wps[..., 0], origin),
+                          to_kernel("cz", wps[..., 1], origin)], -1)
+            )  # fmt: skip
         self.state = np.zeros(n, dtype=RouteState.numpy_dtype())
         self.traj = np.zeros((n, n_rec, TRAJ_VALUES), np.float32)
         self.traj_blocked = np.zeros((n, n_rec), np.uint8)
 
     def result(self, routes: Routes, plan: _Plan, seed: int, device: str, seconds: float):
-        s = self.state
-        to_world, height_to_world = self.scene.to_world, self.scene.height_to_world  # (#15)
+        s, origin = self.state, self.origin  # local -> world at the loop's edge (#15)
         traj = None
         if plan.record_every:
             t = self.traj
-            traj_x, traj_z = to_world(t[:, :, 0], t[:, :, 1])
             traj = Trajectory(
                 record_every=plan.record_every,
                 step=plan.record_every * np.arange(1, plan.n_rec + 1),
-                cx=traj_x,
-                cz=traj_z,
-                y=height_to_world(t[:, :, 2]),
+                cx=to_host("cx", t[:, :, 0], origin),
+                cz=to_host("cz", t[:, :, 1], origin),
+                y=to_host("y", t[:, :, 2], origin),
                 pitch=np.ascontiguousarray(t[:, :, 3]),
                 roll=np.ascontiguousarray(t[:, :, 4]),
                 blocked=self.traj_blocked.astype(bool),
             )
         f32 = np.float32
-        final_x, final_z = to_world(s["cx"], s["cz"])
         return SweepResult(
             route_id=routes.route_id.copy(),
             start_cx=routes.field("cx").copy(),
@@ -187,10 +177,10 @@ class _HostRoutes:
             steps_taken=s["steps_taken"].astype(np.int32),
             max_abs_pitch=s["max_pitch"].astype(f32),
             max_abs_roll=s["max_roll"].astype(f32),
-            final_cx=final_x,
-            final_cz=final_z,
+            final_cx=to_host("cx", s["cx"], origin),
+            final_cz=to_host("cz", s["cz"], origin),
             final_heading_deg=s["heading"].astype(f32),
-            final_y=height_to_world(s["y"]),
+            final_y=to_host("y", s["y"], origin),
             final_pitch=s["pitch"].astype(f32),
             final_roll=s["roll"].astype(f32),
             last_status=s["status"].astype(np.int32),
@@ -233,20 +223,7 @@ class _Runner:
         self.graphs: dict[tuple[int, int | None], Any] = {}
         self.ds = device_scene(plan.scene, dev)
 
-    def run(self, report: Callable[[int], None]) -> None:
-        for start, stop in self.bounds:
-            self._run_shard(start, stop, report)
-
-    def run_queue(self, queue: SimpleQueue, report: Callable[[int], None]) -> None:
-        """Run shards taken from ``queue`` until it is empty (one of several threads)."""
-        while True:
-            try:
-                start, stop = queue.get_nowait()
-            except Empty:
-                return
-            self._run_shard(start, stop, report)
-
-    def _run_shard(self, start: int, stop: int, report: Callable[[int], None]) -> None:
+    def run_shard(self, start: int, stop: int, report: Callable[[int], None]) -> None:
         plan, host, dev, m = self.plan, self.host, self.plan.device, stop - start
         wp.copy(self.params[:m], wp.array(host.params[start:stop], dtype=RouteParams, device="cpu"))
         wp.copy(self.start[:m], wp.array(host.start[start:stop], dtype=wp.vec3, device="cpu"))
