@@ -294,7 +294,7 @@ class _Job:
                     if state is None:
                         state = self.state()
                     self.results[i] = fn(state, piece)
-            except BaseException as exc:  # noqa: BLE001 -- raised by raise_first
+            except BaseException as exc:  # raised by raise_first, after the others stop
                 name_piece(exc, self.what, i, self.count, piece)
                 self.failed.append((i, exc))
                 return
