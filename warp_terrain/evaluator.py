@@ -1,5 +1,6 @@
 """The evaluator: one scene on one device, its buffers reused; host batches cut into chunks
-(bounded memory), host<->device transfers, and CPU threads over input ranges or spatial tiles.
+(bounded memory), host<->device transfers, and CPU threads over input ranges or spatial tiles
+(every loop over pieces run by :class:`~warp_terrain.executor.Executor`).
 The kernels it launches over each batch are a :class:`~warp_terrain.schedules.Schedule`'s.
 """
 
@@ -16,12 +17,12 @@ import warp as wp
 from .checks import shown
 from .conversions import KERNEL_INPUTS, to_host, to_kernel
 from .device_scene import DeviceScene, device_scene, resolve_device
-from .executor import Executor, shard_bounds
+from .executor import Executor, shard_bounds, span
 from .fleet import Fleet
 from .kernels import morton
 from .options import EvaluateOptions, check_chunk_size, check_scene, check_workers, resolve_options
 from .ordering import SORT_MIN_COUNT, morton_order, sort_pays
-from .progress import progress_reporter
+from .progress import reporting
 from .result import DeviceResult, Result, provenance
 from .scene import MAX_LOCAL_COORDINATE, Scene
 from .schedules import (
@@ -288,8 +289,7 @@ class Evaluator:
             prev = to_kernel("heights", prev, origin)
         result = Result.empty(n)
         result.provenance = self.provenance()
-        bar, report = progress_reporter(progress, n, unit="vehicle", desc="evaluate")
-        try:
+        with reporting(progress, n, unit="vehicle", desc="evaluate") as report:
             if dev.is_cuda:  # heights made world on the way out
                 self._run_pipelined(fleet, prev, result, chunk, n_workers, report)
                 return result
@@ -297,9 +297,6 @@ class Evaluator:
                 self._run_cpu_tiles(fleet, prev, result, chunk, n_workers, report)
             else:
                 self._run_cpu_shards(fleet, prev, result, chunk, n_workers, report)
-        finally:
-            if bar is not None:
-                bar.close()
         return self._heights_to_world(result)
 
     def _heights_to_world(self, result: Result) -> Result:
@@ -370,7 +367,7 @@ class Evaluator:
         executor = Executor(n_workers, what="shard of vehicles")
         if executor.threads(len(bounds)) > 1:
             self._warm_up()
-        executor.run(run, bounds, size=_span, report=report)
+        executor.run(run, bounds, size=span, report=report)
 
     def _tiles_pay(self, n: int, n_workers: int) -> bool:
         """Cut a CPU batch by space (:mod:`warp_terrain.tiles`) rather than by input range?
@@ -419,11 +416,6 @@ class Evaluator:
         """Load the kernel modules once before threads launch them concurrently."""
         for module in (*self.schedule.modules(), morton):
             wp.load_module(module, device=self.device)
-
-
-def _span(bounds: tuple[int, int]) -> int:
-    """Items in ``[start, stop)``."""
-    return bounds[1] - bounds[0]
 
 
 def _describe(a: Any) -> str:

@@ -92,6 +92,11 @@ def part_bounds(m: int, parts: int, min_part: int = MIN_PART) -> list[tuple[int,
     return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 
+def span(bounds: tuple[int, int]) -> int:
+    """Items in the range ``bounds = (start, stop)`` (a piece's ``size``)."""
+    return bounds[1] - bounds[0]
+
+
 def describe(piece: Any) -> str:
     """A piece as an error note names it: ``[start, stop)`` for a range, else its ``repr``
     (cut at 80 characters)."""

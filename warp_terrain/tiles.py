@@ -35,7 +35,7 @@ from .ordering import morton_scale
 SAMPLES_PER_RUN = 1024
 
 
-@dataclass
+@dataclass(repr=False)
 class Tile:
     """The vehicles of one tile as pieces of the sorted runs.
 
@@ -48,6 +48,9 @@ class Tile:
 
     def __len__(self) -> int:
         return sum(len(p) for p in self.pieces)
+
+    def __repr__(self) -> str:  # what an error note names (executor.describe)
+        return f"Tile of {len(self)} vehicles in {len(self.pieces)} sorted runs"
 
     def order(self, device) -> wp.array:
         """(m,) int32 Morton processing order of the tile's vehicles, made on this thread

@@ -31,7 +31,7 @@ import numpy as np
 import warp as wp
 
 from .conversions import KERNEL_INPUTS, to_host, to_kernel
-from .executor import Executor, part_bounds
+from .executor import Executor, part_bounds, span
 from .fleet import POSITION_FIELDS, Fleet
 from .result import OUTPUT_FIELDS, DeviceResult, Result
 from .schedules import Scratch
@@ -170,7 +170,7 @@ class HostPipeline:
         job = _Job(enqueue, fleet, prev, result, origin, executor.workers)
         try:
             executor.stream(bounds, self.slots, fill=job.fill, launch=job.launch,
-                            collect=job.collect, size=_span, report=report)  # fmt: skip
+                            collect=job.collect, size=span, report=report)  # fmt: skip
         finally:
             for slot in self.slots:  # after an error: nothing left in flight
                 if slot.job is not None:
@@ -267,10 +267,6 @@ class _Job:
             for a, b in part_bounds(stop - start, self.threads):
                 tasks.append(partial(to_host, k, src[a:b], self.origin, dst[start + a : start + b]))
         return tasks
-
-
-def _span(bounds: tuple[int, int]) -> int:
-    return bounds[1] - bounds[0]
 
 
 def _copy_task(dst: np.ndarray, src: np.ndarray):
