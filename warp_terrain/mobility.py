@@ -2,7 +2,7 @@
 
 :func:`mobility_map` evaluates every lattice point of a region (cell centres, ``cell`` metres
 apart) in each of ``headings`` evenly spaced headings ``h * 360 / H`` [deg] with the ordinary
-evaluator (:func:`warp_terrain.evaluate_device`: SPEC §1-§9, the user's options and limits),
+evaluator (:func:`warp_terrain.evaluate_device`'s: SPEC §1-§9, the user's options and limits),
 as one batched fleet built on the device (kernels/mobility.py) in chunks, and folds the
 results into per-cell layers (:class:`MobilityMap`). :meth:`MobilityMap.reach` flood-fills the
 cells a vehicle can reach from a start pose, on the device.
@@ -36,9 +36,10 @@ import warp as wp
 
 from .checks import atomic_path, shown
 from .conversions import to_kernel
+from .device_arrays import device_fleet
 from .device_scene import resolve_device
 from .enums import Status
-from .evaluate import evaluate_device
+from .evaluator import cached_evaluator
 from .executor import Executor
 from .fleet import Fleet
 from .kernels import mobility as mobility_kernels
@@ -394,10 +395,10 @@ def mobility_map(
     """The mobility map of ``vehicle`` (or one map per vehicle of a list) over ``region``.
 
     Every lattice point of the region, ``cell`` metres apart, in each of ``headings`` evenly
-    spaced headings, is one evaluation of the tables (SPEC §1-§9) through
-    :func:`warp_terrain.evaluate_device`, all batched on the device: the fleet is built there
-    by a kernel, ``chunk_size`` evaluations a launch, and reduced there to the layers of
-    :class:`MobilityMap`; only the layers come back to the host.
+    spaced headings, is one evaluation of the tables (SPEC §1-§9) by
+    :func:`warp_terrain.evaluate_device`'s evaluator, all batched on the device: the fleet is
+    built there by a kernel, ``chunk_size`` evaluations a launch, and reduced there to the
+    layers of :class:`MobilityMap`; only the layers come back to the host.
 
     Args:
         scene: the terrain (:class:`Scene`).
@@ -586,19 +587,24 @@ def _map_one(
     for lim in ("max_pitch_deg", "max_roll_deg"):
         if getattr(vehicle, lim) is not None:
             shared[lim] = getattr(vehicle, lim)
+    # the loop's edge: the vehicle's numbers as the kernels read them (limits in radians,
+    # checked), once; the lattice columns are the chunk buffers, viewed per piece
+    kernel_fleet = device_fleet({**fleet_cols, **shared})
+    evaluator = cached_evaluator(scene, dev, options)
 
     def run(piece: tuple[int, int, int]) -> None:
         """Cells [c0, c1) of the map into rows from ``offset`` of the chunk buffers."""
         c0, c1, offset = piece
         a, b = offset * H, (offset + c1 - c0) * H
         cols = {k_: v[a:b] for k_, v in fleet_cols.items()}
+        arrays = {k_: cols.get(k_, v) for k_, v in kernel_fleet.items()}  # shared: length 1
         wp.launch(
             mobility_kernels.lattice_fleet_kernel, dim=b - a,
             inputs=[c0, grid.nx, H, xs, zs, hdeg], outputs=[cols["cx"], cols["cz"],
                                                             cols["heading_deg"]],
             device=dev,
         )  # fmt: skip
-        res = evaluate_device(scene, {**cols, **shared}, out=out.view(a, b), options=options)
+        res = evaluator.launch(arrays, out.view(a, b))
         wp.launch(
             mobility_kernels.cell_layers_kernel, dim=c1 - c0,
             inputs=[c0, H, res.status, res.pitch, res.roll, res.feature],
