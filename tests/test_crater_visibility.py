@@ -13,7 +13,7 @@ from spec_oracle import corner_points, crater_fill
 from test_evaluate import compare_with_oracle, oracle_features, random_fleet
 
 import warp_terrain as wt
-from warp_terrain.terrain import FeatureOverlapWarning
+from warp_terrain.scene.kinds import FeatureOverlapWarning
 
 
 def crowded_scene(seed: int) -> wt.Scene:

@@ -13,7 +13,7 @@ import warp as wp
 from spec_oracle import RayOracle, corner_points, evaluate_oracle
 
 import warp_terrain as wt
-from warp_terrain.features import feature_from_dict
+from warp_terrain.scene.kinds import feature_from_dict
 
 EXAMPLES = Path(__file__).parent / "data" / "examples"
 EXAMPLE_SCENES = ["flat_ridge", "flat_crater", "rolling_crater_rim", "tilted_ridge_crater"]

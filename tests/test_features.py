@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from warp_terrain.features import Crater, Ridge, feature_from_dict
+from warp_terrain import Crater, Ridge
+from warp_terrain.scene.kinds import feature_from_dict
 
 
 def test_ridge_surface_top_edges_and_regions():

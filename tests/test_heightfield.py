@@ -155,16 +155,16 @@ def test_cli_says_and_forces_the_backend():
 
 
 def test_a_grid_too_large_for_a_mesh_is_a_scene(device, monkeypatch):
-    """#16: above terrain.MAX_VERTICES a height-grid scene builds no mesh and answers every ray
+    """#16: above limits.MAX_VERTICES a height-grid scene builds no mesh and answers every ray
     from its grid: the same bounds, top, heights, decisions and sweeps as with its mesh."""
-    from warp_terrain import terrain
+    from warp_terrain.scene import kinds, limits
 
     meshed = crowded_scene(6)
     h, cell, origin = meshed.heightfield
     # its mesh: 61,583 vertices, of which the crater patches (built either way) 46,942
-    monkeypatch.setattr(terrain, "MAX_VERTICES", 50_000)
+    monkeypatch.setattr(limits, "MAX_VERTICES", 50_000)
     with warnings.catch_warnings():  # crowded_scene lays a ridge over a crater on purpose
-        warnings.simplefilter("ignore", terrain.FeatureOverlapWarning)
+        warnings.simplefilter("ignore", kinds.FeatureOverlapWarning)
         grid = wt.Scene.from_heightmap(h, cell, origin=origin, features=meshed.features)
     assert not grid.has_mesh and "no mesh" in repr(grid) and "no mesh" in grid.size_text
     assert grid.bounds == meshed.bounds and grid.top == meshed.top

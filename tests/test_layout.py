@@ -222,34 +222,88 @@ def imported_by(graph: dict[str, dict[str, int]], module: str) -> set[str]:
     return seen
 
 
+#: The scene package's layers, bottom first (issue #22): a module imports only modules of its
+#: own layer or below (within a layer the no-cycle test orders them).
+SCENE_LAYERS = (
+    # the frame, the limits and grid geometry, the feature kinds and their one table, the
+    # surface kinds
+    {"frame", "limits", "fields", "grid", "feature_ridge", "feature_crater", "kinds",
+     "surface_mesh", "surface_grid"},
+    {"model"},
+    {"build", "bundled", "io"},  # builders and files, above the model
+)  # fmt: skip
+#: What the scene package may import from the rest of warp_terrain (beside the kernels).
+SCENE_OUTSIDE = {"warp_terrain.checks", "warp_terrain.enums", "warp_terrain.gis"}
+
+
+def scene_layer(module: str) -> int:
+    """The layer index of a module of ``warp_terrain.scene`` (the face: above them all)."""
+    if module == "warp_terrain.scene":
+        return len(SCENE_LAYERS)
+    short = module.removeprefix("warp_terrain.scene.")
+    return next(i for i, layer in enumerate(SCENE_LAYERS) if short in layer)
+
+
+def test_scene_layers_cover_the_package():
+    """Every module of warp_terrain/scene/ has its layer (a new kind module joins one)."""
+    on_disk = {p.stem for p in (PACKAGE / "scene").glob("*.py")} - {"__init__"}
+    assert on_disk == set().union(*SCENE_LAYERS)
+
+
 def test_arrows_run_one_way():
-    """The scene model imports neither its builders nor its files nor the face (issue #22:
-    kinds and the frame at the bottom, the model above them, builders and I/O above the
-    model); the outputs table and the GIS frames sit below the fleet; the Ray engine below
-    sweep()."""
+    """The scene package's arrows run one way (issue #22): the kinds and the frame at the
+    bottom import nothing above them, the model never reaches its builders or files (nor the
+    face, nor device code), the builders and I/O sit above the model and the face above all;
+    the scene package reaches nothing of the package but the checks, enums, GIS frames and
+    kernels. Beside it: the outputs table and the GIS frames sit below the fleet; the Ray
+    engine below sweep()."""
     graph = import_graph()
-    below_model = imported_by(graph, "warp_terrain.scene_model")
+    scene = {m for m in graph if m == "warp_terrain.scene" or m.startswith("warp_terrain.scene.")}
+    for m in sorted(scene):
+        for n in imported_by(graph, m) & scene:
+            assert scene_layer(n) <= scene_layer(m), f"{m} (layer {scene_layer(m)}) reaches {n}"
+        outside = imported_by(graph, m) - scene
+        assert all(n in SCENE_OUTSIDE or n.startswith("warp_terrain.kernels") for n in outside), (
+            m,
+            outside - SCENE_OUTSIDE,
+        )
+    below_model = imported_by(graph, "warp_terrain.scene.model")
     assert not below_model & {
         "warp_terrain.scene",
-        "warp_terrain.scene_build",
-        "warp_terrain.scene_file",
-        "warp_terrain.heightfield",
+        "warp_terrain.scene.build",
+        "warp_terrain.scene.io",
+        "warp_terrain.scene.bundled",
         "warp_terrain.device_scene",
     }, below_model
-    assert "warp_terrain.scene_model" in imported_by(graph, "warp_terrain.scene_build")
-    assert "warp_terrain.scene_build" in imported_by(graph, "warp_terrain.scene_file")
-    assert "warp_terrain.scene_file" in imported_by(graph, "warp_terrain.scene")
+    for bottom in ("frame", "limits", "fields"):  # the very bottom: nothing of the scene
+        assert not imported_by(graph, f"warp_terrain.scene.{bottom}") & scene
+    # each feature kind stands alone: no kind module reaches another, nor the table
+    kinds = {"warp_terrain.scene.feature_ridge", "warp_terrain.scene.feature_crater"}
+    for k in kinds:
+        assert not imported_by(graph, k) & (kinds | {"warp_terrain.scene.kinds"}) - {k}
+    assert kinds <= imported_by(graph, "warp_terrain.scene.kinds")
+    assert "warp_terrain.scene.model" in imported_by(graph, "warp_terrain.scene.build")
+    assert "warp_terrain.scene.build" in imported_by(graph, "warp_terrain.scene.io")
+    assert "warp_terrain.scene.io" in imported_by(graph, "warp_terrain.scene")
     assert "warp_terrain.fleet" not in imported_by(graph, "warp_terrain.outputs")
     assert "warp_terrain.fleet" not in imported_by(graph, "warp_terrain.gis")
     assert "warp_terrain.sweep.api" not in imported_by(graph, "warp_terrain.distributed")
     assert not any("warp_terrain" in imported_by(graph, m) for m in graph if m != "warp_terrain")
 
 
+def test_arrow_checker_finds_a_wrong_way_import():
+    """The layer rule itself: the model reaching the I/O module breaks it."""
+    graph = {"warp_terrain.scene.model": {"warp_terrain.scene.io": 1}, "warp_terrain.scene.io": {}}
+    m, n = "warp_terrain.scene.model", "warp_terrain.scene.io"
+    assert n in imported_by(graph, m) and scene_layer(n) > scene_layer(m)
+
+
 def test_scene_face_is_the_model_with_its_entry_points():
     """wt.Scene is a SceneModel whose constructors build the face class itself (so a loaded
-    scene has save_toml/export), and the model's names are importable from scene.py."""
+    scene has save_toml/export), and the frame's names are importable from the face."""
     from warp_terrain import scene as scene_module
-    from warp_terrain.scene_model import CoordinatePrecisionWarning, SceneModel
+    from warp_terrain.scene.frame import CoordinatePrecisionWarning
+    from warp_terrain.scene.model import SceneModel
 
     s = wt.Scene.load("flat_ridge")
     assert type(s) is wt.Scene and isinstance(s, SceneModel)

@@ -160,13 +160,14 @@ def test_warp_lines_and_progress_bars_only_when_asked(tmp_path):
 def test_pictures_are_true_top_views_from_the_projects_rays(tmp_path, monkeypatch):
     from matplotlib.figure import Figure
 
-    from warp_terrain import plot, terrain
+    from warp_terrain import plot
+    from warp_terrain.scene import surface_mesh
     from warp_terrain.sweep_plot import sweep_png
 
     def no_numpy_caster(*a, **k):
         raise AssertionError("pictures must use wt.ray_heights")
 
-    monkeypatch.setattr(terrain, "DownRays", no_numpy_caster)
+    monkeypatch.setattr(surface_mesh, "DownRays", no_numpy_caster)
     scene = wt.Scene.load("flat_crater")
     xs, zs, H = plot.sample_heights(scene, resolution=40)
     gx, gz = np.meshgrid(xs, zs)

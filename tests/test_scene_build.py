@@ -1,6 +1,6 @@
 """Scene.from_heightmap / from_mesh against SPEC §5 (ridge) and §6 (crater) by float64 numpy rays.
 
-The oracle is ``terrain.DownRays`` (bucketed numpy ray), itself checked against the tiny
+The oracle is ``scene.surface_mesh.DownRays`` (bucketed numpy ray), itself checked against the tiny
 brute-force ray below.
 
 Bowl error bound: the fine patch triangles are right isosceles with legs ``h`` (the fine cell),
@@ -16,7 +16,10 @@ import numpy as np
 import pytest
 
 from warp_terrain import Crater, Ridge, Scene
-from warp_terrain.terrain import DownRays, fine_cell, grid_height, noise_heights
+from warp_terrain.scene.bundled import noise_heights
+from warp_terrain.scene.feature_crater import fine_cell
+from warp_terrain.scene.grid import grid_height
+from warp_terrain.scene.surface_mesh import DownRays
 
 
 def brute_ray(v, f, x, z):
@@ -240,9 +243,9 @@ def test_degenerate_and_empty_meshes():
 
 
 def test_crater_reach_is_each_rim_box_in_order():
-    """``terrain.crater_reach``: the x/z extent of centre +- (radius + rim width) of every
+    """``feature_crater.crater_reach``: the x/z extent of centre +- (radius + rim width) of every
     crater, in input order (patches pick the craters whose box meets theirs from it)."""
-    from warp_terrain.terrain import crater_reach
+    from warp_terrain.scene.feature_crater import crater_reach
 
     rng = np.random.default_rng(3)
     craters = [

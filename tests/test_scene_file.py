@@ -8,8 +8,8 @@ import pytest
 import trimesh
 
 from warp_terrain import Crater, Ridge, Scene
-from warp_terrain.scene_file import bundled_scenes
-from warp_terrain.terrain import DownRays
+from warp_terrain.scene.io import bundled_scenes
+from warp_terrain.scene.surface_mesh import DownRays
 
 SMALL = ["flat_crater", "flat_ridge", "ridge_and_crater"]
 
@@ -269,11 +269,11 @@ def test_export_bad_extension(tmp_path):
 
 
 def test_a_scene_without_a_mesh_saves_and_loads(tmp_path, monkeypatch):
-    """A height grid above terrain.MAX_VERTICES (no mesh) writes a scene file like any other
+    """A height grid above limits.MAX_VERTICES (no mesh) writes a scene file like any other
     (its "auto" origin found from its extent, not from mesh vertices it does not have)."""
-    from warp_terrain import terrain
+    from warp_terrain.scene import limits
 
-    monkeypatch.setattr(terrain, "MAX_VERTICES", 100)
+    monkeypatch.setattr(limits, "MAX_VERTICES", 100)
     x = np.linspace(0.0, 3.0, 20)
     grid = Scene.from_heightmap(np.add.outer(x, x), 1.0, origin=(5e5, 4e6), name="g")
     assert not grid.has_mesh

@@ -106,7 +106,7 @@ def test_a_z_up_mesh_is_refused_unless_up_is_given(base, tmp_path):
     wall = Scene.load(p, up="y")  # asked for: taken as it is
     assert wall.y_range[1] - wall.y_range[0] == pytest.approx(60.0)
     # a Y-up terrain steeper than wide is not one: only more than Z_UP_RATIO x its width
-    from warp_terrain.scene_file import Z_UP_RATIO
+    from warp_terrain.scene.io import Z_UP_RATIO
 
     tall = v.copy()
     tall[:, 1] += np.where(tall[:, 0] > 0, 0.9 * Z_UP_RATIO * 60.0, 0.0)  # a cliff

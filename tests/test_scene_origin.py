@@ -9,7 +9,7 @@ import pytest
 import warp_terrain as wt
 from warp_terrain import Crater, Ridge, Scene
 from warp_terrain.scene import CoordinatePrecisionWarning
-from warp_terrain.terrain import noise_heights
+from warp_terrain.scene.bundled import noise_heights
 
 #: Where the shifted copy of the scene lies (world): x ~ 5e5 m, z ~ 4.1e6 m, as UTM.
 SHIFT = (512345.0, 100.0, 4100123.0)

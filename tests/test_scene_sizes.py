@@ -8,8 +8,9 @@ import zipfile
 import numpy as np
 import pytest
 
-from warp_terrain import Crater, Ridge, Scene, terrain
-from warp_terrain.terrain import _merge_overlapping
+from warp_terrain import Crater, Ridge, Scene
+from warp_terrain.scene import limits
+from warp_terrain.scene.feature_crater import _merge_overlapping
 
 FLAT = dict(heights=np.zeros((21, 21)), cell=1.0, origin=(-10.0, -10.0))
 
@@ -103,7 +104,7 @@ def test_large_heightmap_file_refused_before_reading(tmp_path, monkeypatch):
     """Before: a 7000 x 7000 heightmap was read whole (the cap held only for flat/noise).
     (Grids too large for a mesh make mesh-less scenes now, #16; the grid cap is lowered here
     so that a small file stands for one above it.)"""
-    monkeypatch.setattr(terrain, "MAX_GRID_VERTICES", 10_000_000)
+    monkeypatch.setattr(limits, "MAX_GRID_VERTICES", 10_000_000)
     big = tmp_path / "big.npy"
     np.lib.format.open_memmap(big, mode="w+", dtype=np.float32, shape=(7000, 7000)).flush()
     p = tmp_path / "s.toml"
@@ -121,7 +122,7 @@ def test_large_heightmap_file_refused_before_reading(tmp_path, monkeypatch):
 
 def test_one_cap_for_every_base(monkeypatch, tmp_path):
     Scene.load("flat_crater").export(tmp_path / "m.ply")
-    monkeypatch.setattr(terrain, "MAX_VERTICES", 1000)
+    monkeypatch.setattr(limits, "MAX_VERTICES", 1000)
     with pytest.raises(ValueError, match=r"17,450 vertices \(base mesh.*simplify"):
         Scene.load(tmp_path / "m.ply")
     # a height grid too large for a mesh is still a scene: the heightfield lookup alone (#16)
@@ -134,7 +135,7 @@ def test_one_cap_for_every_base(monkeypatch, tmp_path):
         grid.with_ray_backend("mesh")
     assert not Scene.from_heightmap(np.zeros((40, 40)), 1.0).has_mesh
     # the grid's own cap, before anything is allocated
-    monkeypatch.setattr(terrain, "MAX_GRID_VERTICES", 1000)
+    monkeypatch.setattr(limits, "MAX_GRID_VERTICES", 1000)
     with pytest.raises(ValueError, match="larger resample cell"):
         Scene.load(tmp_path / "m.ply", resample=0.5)
     with pytest.raises(ValueError, match="1,600 vertices.*MAX_GRID_VERTICES"):

@@ -15,7 +15,7 @@ from warp_terrain.bench import device_fleet, random_fleet
 from warp_terrain.fleet import Fleet
 from warp_terrain.result import OUTPUT_FIELDS, Result
 from warp_terrain.scene import Scene
-from warp_terrain.terrain import noise_heights
+from warp_terrain.scene.bundled import noise_heights
 
 N = 5000
 #: A local origin off zero on every axis: the pipeline's world -> local and back.

@@ -16,7 +16,8 @@ from ._version import __version__
 from .enums import Branch, Flags, Status
 from .evaluate import evaluate, evaluate_device
 from .evaluator import Evaluator
-from .features import Crater, Ridge
+from .scene.feature_crater import Crater
+from .scene.feature_ridge import Ridge
 from .fleet import Fleet
 from .mobility import MapClass, MobilityMap, Vehicle, mobility_map
 from .rays import ray_heights, ray_heights_device

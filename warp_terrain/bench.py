@@ -26,7 +26,7 @@ from .ordering import morton_order
 from .rays import ray_heights_device
 from .result import DeviceResult
 from .scene import Scene
-from .scene_model import uses_heightfield
+from .scene.model import uses_heightfield
 from .schedules import Scratch
 
 

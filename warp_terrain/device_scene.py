@@ -1,4 +1,6 @@
-"""Per-device copies of a scene: the terrain ``wp.Mesh`` (BVH) and the feature table + BVH.
+"""Per-device copies of a scene: its surface (the mesh's ``wp.Mesh`` or the grid's lookup
+tables, each made by its surface kind's ``to_device``) and the feature table + grid (packed by
+the feature kinds, ``scene.kinds.pack``).
 
 Built once per (scene, device, BVH constructor) and cached on the scene, so every later call
 reuses them ("allocate once, launch many").
@@ -6,7 +8,6 @@ reuses them ("allocate once, launch many").
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from dataclasses import dataclass
@@ -14,14 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .enums import FeatureKind
-from .features import Crater, Ridge
-from .heightfield import heightfield_struct
 from .kernels.features import FeatureGrid, FeatureParams
 from .kernels.ground import TERRAIN_HEIGHTFIELD, TERRAIN_MESH, Terrain
 from .kernels.heightfield import Heightfield
-from .scene import Scene
-from .scene_model import uses_heightfield
+from .scene import Scene, kinds, surface_grid, surface_mesh
+from .scene.model import uses_heightfield
 from .warp_init import init as init_warp
 
 #: BVH constructor used when none is given, per device type. Measured on the H100 with the
@@ -94,35 +92,13 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     start = time.perf_counter()
     mesh = None  # a heightfield terrain needs no BVH
     if not uses_heightfield(scene):
-        points = wp.array(scene.vertices, dtype=wp.vec3, device=dev)
-        indices = wp.array(scene.faces.ravel(), dtype=wp.int32, device=dev)
-        mesh = wp.Mesh(points=points, indices=indices, bvh_constructor=bvh)
+        mesh = surface_mesh.to_device(scene, dev, bvh)
     y_min = scene.y_range[0]
     top = scene.top
     depth = top - y_min + 1.0
 
     local_features = scene.local_features  # made anew on each access
-    params = []
-    for k, f in enumerate(local_features):
-        p = FeatureParams()
-        p.cx, p.cz = float(f.cx), float(f.cz)
-        if isinstance(f, Ridge):
-            if f.y_base is None:
-                raise ValueError(
-                    f"features[{k}]: Ridge.y_base is None; build the scene with "
-                    "Scene.from_heightmap/Scene.load (which resolve it) or give it explicitly"
-                )
-            p.kind = int(FeatureKind.RIDGE)
-            yaw = math.radians(f.yaw_deg)
-            p.cos_yaw, p.sin_yaw, p.yaw_deg = math.cos(yaw), math.sin(yaw), float(f.yaw_deg)
-            p.half_top_length, p.half_top_width = f.top_length / 2, f.top_width / 2
-            p.side_run, p.end_run = float(f.side_run), float(f.end_run)
-            p.top_height = float(f.y_base + f.height)
-        elif isinstance(f, Crater):
-            p.kind = int(FeatureKind.CRATER)
-            p.radius, p.depth = float(f.radius), float(f.depth)
-        params.append(p)
-    features = wp.array(params, dtype=FeatureParams, device=dev)
+    features = wp.array(kinds.pack(local_features), dtype=FeatureParams, device=dev)
     boxes = np.array([f.footprint_aabb() for f in local_features], np.float64).reshape(-1, 4)
     feature_grid = build_feature_grid(boxes, dev)
     terrain = Terrain()
@@ -130,7 +106,7 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     terrain.features, terrain.feature_grid = features, feature_grid
     if mesh is None:
         terrain.kind, terrain.mesh = TERRAIN_HEIGHTFIELD, 0
-        header, grid_arrays = heightfield_struct(scene, dev, build_feature_grid)
+        header, grid_arrays = surface_grid.to_device(scene, dev, build_feature_grid)
         grid_arrays["header"] = wp.array([header], dtype=Heightfield, device=dev)
         terrain.heightfield = grid_arrays["header"].ptr
     else:

@@ -41,7 +41,7 @@ import numpy as np
 
 from .checks import shown
 from .device_scene import BVH_CONSTRUCTORS
-from .scene_model import SceneModel
+from .scene.model import SceneModel
 
 #: K, obstruction samples per corner pair (4 K rays a special vehicle).
 MAX_SAMPLES = 4096

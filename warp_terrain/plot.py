@@ -21,16 +21,15 @@ drawn with the Agg canvas (no pyplot).
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Sequence
 
 import numpy as np
 
 from .checks import shown
-from .features import Crater, Ridge
 from .gis import crs_label, crs_unit_of, easting_northing, unit_label
 from .rays import ray_heights
+from .scene.kinds import Feature, kind_of
 
 
 def sample_heights(
@@ -132,33 +131,16 @@ def draw_terrain(
     return im
 
 
-def ridge_outlines(ridge: Ridge) -> tuple[np.ndarray, np.ndarray]:
-    """``(footprint (4, 2), top (4, 2))`` corners in (x, z) [m], counter-clockwise."""
-    yaw = math.radians(ridge.yaw_deg)
-    c, s = math.cos(yaw), math.sin(yaw)
-    signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], np.float64)
-
-    def corners(hx: float, hz: float) -> np.ndarray:
-        loc = signs * [hx, hz]
-        return np.stack(
-            [ridge.cx + loc[:, 0] * c - loc[:, 1] * s, ridge.cz + loc[:, 0] * s + loc[:, 1] * c],
-            axis=1,
-        )
-
-    hx, hz = ridge.half_extents()
-    return corners(hx, hz), corners(ridge.top_length / 2, ridge.top_width / 2)
-
-
 def draw_features(
     ax,
-    features: Sequence[Ridge | Crater],
+    features: Sequence[Feature],
     *,
     labels: bool = True,
     color: str = "k",
     north_up: bool = False,
 ) -> None:
-    """Outline ridges (footprint and top rectangles) and craters (Rc circle, rim dashed) on
-    ``ax``, labelled by their index in governing order; ``north_up``: in easting/northing
+    """Outline every feature by its kind's ``outlines`` (ridges: footprint and top rectangles;
+    craters: Rc circle, rim dashed) on ``ax``, labelled by their index in governing order; ``north_up``: in easting/northing
     page coordinates (a georeferenced scene's picture, :func:`page_xy`)."""
     import matplotlib.patheffects as pe
     from matplotlib.patches import Circle, Polygon
@@ -166,15 +148,14 @@ def draw_features(
     flip = np.array([1.0, -1.0 if north_up else 1.0])
     for i, f in enumerate(features):
         centre = (f.cx, f.cz * flip[1])
-        if isinstance(f, Ridge):
-            foot, top = ridge_outlines(f)
-            ax.add_patch(Polygon(foot * flip, closed=True, fill=False, ec=color, lw=0.8))
-            ax.add_patch(Polygon(top * flip, closed=True, fill=False, ec=color, lw=0.5, ls="--"))
-        else:
-            ax.add_patch(Circle(centre, f.radius, fill=False, ec=color, lw=0.8))
-            if f.rim_height > 0:
-                r = f.radius + f.rim_width
-                ax.add_patch(Circle(centre, r, fill=False, ec=color, lw=0.5, ls="--"))
+        for shape, dashed in kind_of(f).outlines(f):
+            style = {"fill": False, "ec": color, "lw": 0.5 if dashed else 0.8}
+            if dashed:
+                style["ls"] = "--"
+            if isinstance(shape, tuple):  # a circle (cx, cz, radius)
+                ax.add_patch(Circle((shape[0], shape[1] * flip[1]), shape[2], **style))
+            else:
+                ax.add_patch(Polygon(shape * flip, closed=True, **style))
         if labels:
             ax.annotate(
                 str(i),

@@ -220,15 +220,7 @@ def _scene_digest(scene) -> str:
     """SHA-256 of what a scene's rays read: its mesh (or, for a scene without one, its height
     grid), features, crater refinement and local origin."""
     h = hashlib.sha256()
-    if scene.has_mesh:
-        arrays = (scene.vertices, scene.faces)
-    else:
-        heights, cell, origin = scene.heightfield
-        arrays = (heights,)
-        h.update(repr((cell, origin)).encode())
-    for a in arrays:
-        h.update(str((a.dtype.str, a.shape)).encode())
-        h.update(np.ascontiguousarray(a).tobytes())
+    scene.update_digest(h)  # the surface kind's part
     h.update(repr(scene.features).encode())
     h.update(str(getattr(scene, "crater_cells", "")).encode())
     h.update(repr(tuple(scene.local_origin)).encode())

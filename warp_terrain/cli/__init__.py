@@ -18,7 +18,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from ..scene_model import RAY_BACKENDS
+from ..scene.model import RAY_BACKENDS
 from .common import MESH, RAYS, console, fail, load_or_exit, quiet_warp
 from .evaluate import bench_command, evaluate_command
 from .map import map_command
@@ -28,7 +28,7 @@ from .sweep import sweep_command
 __all__ = ["app", "console", "fail", "load_or_exit", "quiet_warp"]
 
 
-#: ``--rays``: the choices of warp_terrain.scene_model.RAY_BACKENDS.
+#: ``--rays``: the choices of warp_terrain.scene.model.RAY_BACKENDS.
 RayBackend = Enum("RayBackend", {b: b for b in RAY_BACKENDS}, type=str)
 
 

@@ -86,7 +86,7 @@ def load_options(name_or_path: str) -> dict:
     anything but a mesh file is bad input."""
     from pathlib import Path
 
-    from ..scene_file import mesh_suffixes
+    from ..scene.io import mesh_suffixes
 
     if MESH["up"] is None:
         return {}

@@ -128,7 +128,7 @@ def bench_command(
     from ..checks import BYTES_PER_VEHICLE, check_memory
     from ..device_scene import resolve_device
     from ..options import MAX_VEHICLES, check_workers, int_option
-    from ..scene_model import uses_heightfield
+    from ..scene.model import uses_heightfield
 
     try:
         for name, v in (("rays", rays), ("vehicles", vehicles), ("repeats", repeats)):

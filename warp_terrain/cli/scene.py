@@ -102,7 +102,7 @@ def summary_tables(
 @scene_app.command("list")
 def list_scenes() -> None:
     """List the bundled scenes."""
-    from ..scene_file import bundled_scenes, parse_toml, resolve
+    from ..scene.io import bundled_scenes, parse_toml, resolve
 
     t = Table(title="bundled scenes")
     t.add_column("name", style="bold")

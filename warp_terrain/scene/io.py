@@ -21,10 +21,15 @@ from typing import Any
 
 import numpy as np
 
-from . import scene_build, terrain
-from .checks import shown
-from .features import Crater, Feature, Ridge, feature_from_dict
-from .scene_model import OriginSpec, S, SceneModel, resolve_origin, validate_mesh
+from ..checks import shown
+from . import build, limits
+from .bundled import flat_heights, noise_heights
+from .feature_crater import DEFAULT_CRATER_CELLS
+from .frame import OriginSpec, resolve_origin
+from .grid import check_heights
+from .kinds import FEATURE_KINDS, RECORDS, Feature, feature_from_dict
+from .model import S, SceneModel
+from .surface_mesh import raycast_down, validate_mesh
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -143,12 +148,12 @@ def _grid_shape(where: str, size: tuple[float, float], cell: float) -> tuple[int
 def _check_grid(where: str, nz: int, nx: int, advice: str) -> None:
     """The cap on a base grid, from its shape alone (before it is allocated): a grid too
     large for a mesh still makes a scene (the heightfield lookup alone, #16), up to
-    :data:`terrain.MAX_GRID_VERTICES`."""
-    if nz * nx > terrain.MAX_GRID_VERTICES:
+    :data:`~warp_terrain.scene.limits.MAX_GRID_VERTICES`."""
+    if nz * nx > limits.MAX_GRID_VERTICES:
         gib = nz * nx * 12 / 2**30
         raise ValueError(
             f"{where}: scene too large: a {nx} x {nz} grid has {nz * nx:,} vertices, more than "
-            f"warp_terrain.terrain.MAX_GRID_VERTICES = {terrain.MAX_GRID_VERTICES:,} (about "
+            f"warp_terrain.scene.limits.MAX_GRID_VERTICES = {limits.MAX_GRID_VERTICES:,} (about "
             f"{gib:,.1f} GiB as float64 on the host and float32 on a device); {advice}"
         )
 
@@ -254,7 +259,7 @@ def file_document(path: Path, kind: str, options: dict[str, Any]) -> dict:
 
 
 def _feature_table(i: int, f: Any) -> dict:
-    if isinstance(f, (Ridge, Crater)):
+    if isinstance(f, RECORDS):
         return {k: v for k, v in f.to_dict().items() if v is not None}
     if isinstance(f, dict):
         return f
@@ -270,13 +275,14 @@ def parse_features(items: Any) -> list:
         where = f"feature[{i}]"
         if not isinstance(d, dict):
             raise TypeError(f"{where} must be a table, got {d!r}")
+        names = " or ".join(f'"{n}"' for n in FEATURE_KINDS)
         if "kind" not in d:
-            raise ValueError(f'{where}: missing key \'kind\' ("ridge" or "crater")')
+            raise ValueError(f"{where}: missing key 'kind' ({names})")
         kind = d["kind"]
-        cls = {"ridge": Ridge, "crater": Crater}.get(kind)
-        if cls is None:
-            raise ValueError(f'{where}.kind must be "ridge" or "crater", got {kind!r}')
-        fields = {f.name: f for f in dataclasses.fields(cls)}
+        entry = FEATURE_KINDS.get(kind) if isinstance(kind, str) else None
+        if entry is None:
+            raise ValueError(f"{where}.kind must be {names}, got {kind!r}")
+        fields = {f.name: f for f in dataclasses.fields(entry.record)}
         required = {n for n, f in fields.items() if f.default is dataclasses.MISSING}
         _keys(where, d, required | {"kind"}, set(fields) - required)
         for k, v in d.items():
@@ -409,7 +415,7 @@ def mesh_base_scene(
     up: str | None = None,
     resample: float | None = None,
     name: str = "mesh",
-    crater_cells: int = terrain.DEFAULT_CRATER_CELLS,
+    crater_cells: int = DEFAULT_CRATER_CELLS,
     local_origin: Any = "auto",
     where: str | None = None,
 ) -> S:
@@ -424,7 +430,7 @@ def mesh_base_scene(
     if resample is not None:
         cell = _positive("terrain.resample", resample)
         return _resampled(cls, v, faces, cell, features, name, crater_cells, local_origin)
-    return scene_build.from_mesh(cls, v, faces, features, name=name, local_origin=local_origin)
+    return build.from_mesh(cls, v, faces, features, name=name, local_origin=local_origin)
 
 
 def trimesh_scene(
@@ -435,13 +441,13 @@ def trimesh_scene(
     up: str | None = None,
     resample: float | None = None,
     name: str = "mesh",
-    crater_cells: int = terrain.DEFAULT_CRATER_CELLS,
+    crater_cells: int = DEFAULT_CRATER_CELLS,
     local_origin: OriginSpec = "auto",
 ) -> S:
     """A scene from a ``trimesh.Trimesh`` (or a ``trimesh.Scene``, its geometry joined), as
     a scene file's ``mesh`` base: ``up="z"`` maps a Z-up mesh ``(x, y, z)`` to
     ``(x, z, -y)``, ``up="y"`` takes it as it is, and ``up=None`` (default) does too but
-    refuses a mesh that looks Z-up (higher than ``scene_file.Z_UP_RATIO`` times its
+    refuses a mesh that looks Z-up (higher than ``warp_terrain.scene.io.Z_UP_RATIO`` times its
     narrower width); ``resample=CELL`` samples it on a heightfield grid (then craters may
     be carved); otherwise ridges only (:meth:`from_mesh`)."""
     v, f = trimesh_arrays("mesh", mesh)
@@ -465,7 +471,7 @@ def scene_from_dict(
     name = _str("name", doc.get("name", default_name))
     if "description" in doc:
         _str("description", doc["description"])
-    crater_cells = _int("crater_cells", doc.get("crater_cells", terrain.DEFAULT_CRATER_CELLS), 1)
+    crater_cells = _int("crater_cells", doc.get("crater_cells", DEFAULT_CRATER_CELLS), 1)
     local_origin = _origin("local_origin", doc.get("local_origin", "auto"))
     features = parse_features(doc.get("feature", []))
     common = dict(name=name, crater_cells=crater_cells, local_origin=local_origin)
@@ -489,11 +495,11 @@ def scene_from_dict(
         nz, nx = _grid_shape("terrain", size, cell)
         height = _num("terrain.height", t.get("height", 0.0))
         if kind == "flat":
-            heights = terrain.flat_heights(nz, nx, height)
+            heights = flat_heights(nz, nx, height)
         else:
             if _num("terrain.amplitude", t["amplitude"]) < 0:
                 raise ValueError(f"terrain.amplitude must be >= 0, got {shown(t['amplitude'])}")
-            heights = terrain.noise_heights(
+            heights = noise_heights(
                 nz,
                 nx,
                 cell,
@@ -503,7 +509,7 @@ def scene_from_dict(
                 seed=_int("terrain.seed", t["seed"]),
                 height=height,
             )
-        scene = scene_build.from_heightmap(cls, heights, cell, origin, features, **common)
+        scene = build.from_heightmap(cls, heights, cell, origin, features, **common)
     elif kind == "heightmap":
         cell = _positive("terrain.cell", t["cell"])
         path = (base_dir / _str("terrain.path", t["path"])).resolve()
@@ -513,13 +519,11 @@ def scene_from_dict(
             raise TypeError(f"terrain.holes must be true or false, got {holes!r}")
         arr = _load_array("terrain", path, key)
         try:
-            heights = terrain.check_heights(arr, f"terrain.path {path.name}", holes=holes)
+            heights = check_heights(arr, f"terrain.path {path.name}", holes=holes)
         except (TypeError, ValueError) as e:
             raise type(e)(str(e)) from None
         spec["path"] = str(path)
-        scene = scene_build.from_heightmap(
-            cls, heights, cell, origin, features, holes=holes, **common
-        )
+        scene = build.from_heightmap(cls, heights, cell, origin, features, holes=holes, **common)
     elif kind == "mesh":
         up = check_up(_str("terrain.up", t["up"])) if "up" in t else None
         path = (base_dir / _str("terrain.path", t["path"])).resolve()
@@ -535,7 +539,7 @@ def scene_from_dict(
         resampling = _str("terrain.resampling", t.get("resampling", "bilinear"))
         band = _int("terrain.band", t.get("band", 1), 1)
         dem = read_dem("terrain", path, cell, resampling, band)
-        scene = scene_build.from_heightmap(
+        scene = build.from_heightmap(
             cls, dem.heights, dem.cell, dem.origin, features, holes=True, **common
         )
         georef = dem
@@ -568,14 +572,14 @@ def _resampled(cls, v, f, cell, features, name, crater_cells, local_origin="auto
     _check_grid("terrain.resample", nz, nx, "use a larger resample cell")
     xs, zs = x0 + cell * np.arange(nx), z0 + cell * np.arange(nz)
     X, Z = np.meshgrid(xs, zs)
-    H = terrain.raycast_down(v, f, X, Z)
+    H = raycast_down(v, f, X, Z)
     miss = np.isnan(H)
     if miss.any():
         raise ValueError(
             f"terrain.resample: the mesh does not cover its bounding rectangle "
             f"({int(miss.sum())} of {miss.size} grid points miss); use it without resample"
         )
-    return scene_build.from_heightmap(
+    return build.from_heightmap(
         cls, H, cell, (float(x0), float(z0)), features, name=name, crater_cells=crater_cells,
         local_origin=local_origin,
     )  # fmt: skip
@@ -878,7 +882,7 @@ def scene_to_toml(scene: SceneModel, path: str | os.PathLike | None = None) -> s
         except ValueError:  # another drive
             pass
     head: dict[str, Any] = {"name": scene.name}
-    if scene.crater_cells != terrain.DEFAULT_CRATER_CELLS:
+    if scene.crater_cells != DEFAULT_CRATER_CELLS:
         head["crater_cells"] = scene.crater_cells
     if tuple(scene.local_origin) != _auto_origin(scene):
         head["local_origin"] = [float(c) for c in scene.local_origin]

@@ -2,9 +2,10 @@
 craters carved with local refinement) or from a base mesh (ridges only).
 
 Each takes the class to build as its first argument, ``cls`` (a
-:class:`~warp_terrain.scene_model.SceneModel` subclass: :class:`warp_terrain.Scene`, whose
+:class:`~warp_terrain.scene.model.SceneModel` subclass: :class:`warp_terrain.Scene`, whose
 ``from_arrays``, ``from_heightmap`` and ``from_mesh`` they are), so nothing here imports the
-public face. The meshes themselves are made by ``terrain.py``.
+public face. They sit above the model; the meshes are made by the surface and feature kinds
+(``surface_grid.py``, ``kinds.py``).
 """
 
 from __future__ import annotations
@@ -13,10 +14,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from . import terrain
-from .checks import shown
-from .features import Crater, Feature, Ridge
-from .scene_model import OriginSpec, S, as_features, validate_mesh
+from ..checks import shown
+from . import kinds, limits, surface_grid
+from .feature_crater import DEFAULT_CRATER_CELLS, Crater
+from .frame import OriginSpec
+from .grid import check_heights, check_pair, check_positive
+from .kinds import Feature, as_features
+from .model import S
+from .surface_mesh import raycast_down, validate_mesh
 
 
 def from_arrays(
@@ -41,7 +46,7 @@ def from_heightmap(
     features: Sequence[Feature] = (),
     *,
     name: str = "heightmap",
-    crater_cells: int = terrain.DEFAULT_CRATER_CELLS,
+    crater_cells: int = DEFAULT_CRATER_CELLS,
     holes: bool = False,
     local_origin: OriginSpec = "auto",
 ) -> S:
@@ -72,20 +77,22 @@ def from_heightmap(
         World origin of the local frame (see :class:`~warp_terrain.Scene`).
 
     The mesh size (grid, crater patches, ridges) is checked against
-    ``terrain.MAX_VERTICES`` and feature heights against the scene's extent before
+    ``warp_terrain.scene.limits.MAX_VERTICES`` and feature heights against the scene's extent before
     anything is built (``ValueError`` saying the numbers).
     """
-    h = terrain.check_heights(heights, holes=holes)
-    cell = terrain.check_positive("cell", cell)
-    origin = terrain.check_pair("origin", origin)
+    h = check_heights(heights, holes=holes)
+    cell = check_positive("cell", cell)
+    origin = check_pair("origin", origin)
     if isinstance(crater_cells, bool) or not isinstance(crater_cells, (int, np.integer)):
         raise TypeError(f"crater_cells must be an integer, got {shown(crater_cells)}")
     if crater_cells < 1:
         raise ValueError(f"crater_cells must be >= 1, got {shown(crater_cells)}")
     feats = as_features(features)
-    size, _ = terrain.heightfield_size(h.shape, cell, origin, feats, crater_cells, cap=False)
-    if size <= terrain.MAX_VERTICES:
-        v, f, feats = terrain.heightfield_arrays(h, cell, origin, feats, crater_cells=crater_cells)
+    size, _ = surface_grid.heightfield_size(h.shape, cell, origin, feats, crater_cells, cap=False)
+    if size <= limits.MAX_VERTICES:
+        v, f, feats = surface_grid.heightfield_arrays(
+            h, cell, origin, feats, crater_cells=crater_cells
+        )
         scene = cls(v, f, feats, name=name, local_origin=local_origin)
     else:  # too large for a mesh: the heightfield lookup alone (#16)
         scene = _grid_only(cls, h, cell, origin, feats, crater_cells, name, local_origin)
@@ -99,15 +106,15 @@ def _grid_only(cls: type[S], h, cell, origin, features, crater_cells, name, loca
     checks and extent as the mesh would have, nothing built but the crater patches'
     extent."""
     nz, nx = h.shape
-    if nz * nx > terrain.MAX_GRID_VERTICES:
+    if nz * nx > limits.MAX_GRID_VERTICES:
         raise ValueError(
-            f"{name}: a {nx} x {nz} grid is more than warp_terrain.terrain."
-            f"MAX_GRID_VERTICES = {terrain.MAX_GRID_VERTICES:,} vertices; use a coarser cell"
+            f"{name}: a {nx} x {nz} grid is more than warp_terrain.scene.limits."
+            f"MAX_GRID_VERTICES = {limits.MAX_GRID_VERTICES:,} vertices; use a coarser cell"
         )
-    feats, rects, valid = terrain.heightfield_prepare(
+    feats, rects, valid = surface_grid.heightfield_prepare(
         h, cell, origin, features, crater_cells=crater_cells, where=name, cap=False
     )
-    extent = terrain.heightfield_extent(h, cell, origin, feats, rects, valid, crater_cells)
+    extent = surface_grid.heightfield_extent(h, cell, origin, feats, rects, valid, crater_cells)
     scene = cls.__new__(cls)
     scene._setup(extent, feats, name, local_origin)
     scene._vertices = scene._faces = None
@@ -139,14 +146,14 @@ def from_mesh(
             )
     lo, hi = v[:, [0, 2]].min(axis=0), v[:, [0, 2]].max(axis=0)
     bounds = ((float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1])))
-    terrain.check_inside(feats, bounds)
-    terrain.check_feature_heights(feats, bounds, (float(v[:, 1].min()), float(v[:, 1].max())))
-    n_ridges = sum(isinstance(ft, Ridge) for ft in feats)
-    terrain.check_vertex_count(
-        name, len(v) + 8 * n_ridges,
-        f"base mesh {len(v):,}, {n_ridges} ridge(s) {8 * n_ridges:,}",
+    kinds.check_inside(feats, bounds)
+    kinds.check_feature_heights(feats, bounds, (float(v[:, 1].min()), float(v[:, 1].max())))
+    n_solid = kinds.solid_vertex_count(feats)
+    limits.check_vertex_count(
+        name, len(v) + n_solid,
+        f"base mesh {len(v):,}, feature solids (ridge frusta) {n_solid:,}",
         "simplify or crop the mesh",
     )  # fmt: skip
-    feats = terrain.resolve_ridges(feats, lambda x, z: terrain.raycast_down(v, f, x, z))
-    v, f = terrain.append_ridges(v, f.astype(np.int64), feats)
+    feats = kinds.resolve(feats, lambda x, z: raycast_down(v, f, x, z))
+    v, f = kinds.append_solids(v, f.astype(np.int64), feats)
     return cls(v, f, feats, name=name, local_origin=local_origin)
