@@ -11,14 +11,8 @@ splits the same functions into passes that keep a GPU busy (the CUDA default).
 
 import warp as wp
 
-from .features import (
-    KIND_RIDGE,
-    REGION_TOP,
-    FeatureParams,
-    crater_inside,
-    ridge_face_angle,
-    ridge_region,
-)
+from .crater import crater_table
+from .features import KIND_RIDGE
 from .ground import (
     Ground,
     TableOptions,
@@ -27,41 +21,16 @@ from .ground import (
     ground_height,
     vehicle_ground,
 )
+from .ridge import ridge_table
 from .tables import (
-    BRANCH_CRATER_ALL_IN,
-    BRANCH_CRATER_IN_0,
-    BRANCH_CRATER_IN_1,
-    BRANCH_CRATER_IN_2_OTHER,
-    BRANCH_CRATER_IN_2_SAME_TRACK,
-    BRANCH_CRATER_IN_3,
     BRANCH_NORMAL,
-    BRANCH_RIDGE_A,
-    BRANCH_RIDGE_B,
-    BRANCH_RIDGE_C,
-    BRANCH_RIDGE_TOP_ALONG,
-    BRANCH_RIDGE_TOP_FLAT,
-    FRONT_LEFT,
-    FRONT_RIGHT,
-    LEFT_TRACK,
-    REAR_LEFT,
-    REAR_RIGHT,
-    RIGHT_TRACK,
     STATUS_BELLY_STRIKE,
     STATUS_NO_GROUND,
     STATUS_OK,
     STATUS_TOO_STEEP,
     Footprint,
     TableState,
-    crater_all_inside,
-    crater_one_inside,
-    crater_three_inside,
-    crater_two_other,
-    crater_two_same_track,
-    ridge_case,
-    ridge_edge_case,
-    ridge_side_case,
     settle,
-    within_45,
 )
 
 wp.set_module_options({"enable_backward": False})
@@ -125,89 +94,6 @@ def vehicle_index(order: wp.array(dtype=int), t: int) -> int:
     if order.shape[0] > 0:
         return order[t]
     return t
-
-
-@wp.func
-def ridge_table(
-    ground: Ground, fp: Footprint, st: TableState, f: FeatureParams, heading_deg: float
-):
-    """SPEC §5: the ridge table for a vehicle whose centre is on ridge ``f``. Returns (state, branch)."""
-    region = wp.vec4i(
-        ridge_region(f, fp.px[0], fp.pz[0]),
-        ridge_region(f, fp.px[1], fp.pz[1]),
-        ridge_region(f, fp.px[2], fp.pz[2]),
-        ridge_region(f, fp.px[3], fp.pz[3]),
-    )
-    cx = 0.25 * (fp.px[0] + fp.px[1] + fp.px[2] + fp.px[3])
-    cz = 0.25 * (fp.pz[0] + fp.pz[1] + fp.pz[2] + fp.pz[3])
-    face = ridge_region(f, cx, cz)
-    out = st
-    if face == REGION_TOP:
-        # Top face: along the ridge (within 45° of face 3 or 4): rays + settle [gap];
-        # otherwise all four at the top height.
-        if within_45(ridge_face_angle(f, 3), heading_deg) or within_45(
-            ridge_face_angle(f, 4), heading_deg
-        ):
-            return settle(fp, out), BRANCH_RIDGE_TOP_ALONG
-        out.h = wp.vec4(f.top_height)
-        return out, BRANCH_RIDGE_TOP_FLAT
-    branch = ridge_case(ridge_face_angle(f, face), heading_deg)
-    # ridge_side_case(..., uphill track front, rear, downhill track front, rear)
-    if branch == BRANCH_RIDGE_A:  # right track {1, 3} uphill
-        return ridge_side_case(
-            ground, fp, out, region, face, FRONT_RIGHT, REAR_RIGHT, FRONT_LEFT, REAR_LEFT
-        ), branch
-    if branch == BRANCH_RIDGE_B:  # left track {0, 2} uphill
-        return ridge_side_case(
-            ground, fp, out, region, face, FRONT_LEFT, REAR_LEFT, FRONT_RIGHT, REAR_RIGHT
-        ), branch
-    # ridge_edge_case(..., uphill edge left, right, downhill corner by ray, downhill corner
-    # computed, track lifted first, track lifted second)
-    if branch == BRANCH_RIDGE_C:  # front edge {0, 1} uphill; ray 2, compute 3
-        return ridge_edge_case(
-            ground, fp, out, region, FRONT_LEFT, FRONT_RIGHT, REAR_LEFT, REAR_RIGHT,
-            LEFT_TRACK, RIGHT_TRACK,
-        ), branch  # fmt: skip
-    # case d: rear edge {2, 3} uphill; ray 0, compute 1
-    return ridge_edge_case(
-        ground, fp, out, region, REAR_LEFT, REAR_RIGHT, FRONT_LEFT, FRONT_RIGHT,
-        RIGHT_TRACK, LEFT_TRACK,
-    ), branch  # fmt: skip
-
-
-@wp.func
-def crater_table(ground: Ground, fp: Footprint, st: TableState, f: FeatureParams):
-    """SPEC §6: the crater table for a vehicle whose centre is inside crater ``f``. Returns (state, branch)."""
-    inside_count = int(0)
-    inside_mask = int(0)
-    for k in range(4):
-        if crater_inside(f, fp.px[k], fp.pz[k]):
-            inside_count += 1
-            inside_mask = inside_mask | (1 << k)
-    # lowest-id outside corners o < q (when there are any)
-    o = int(-1)
-    q = int(-1)
-    for k in range(4):
-        if (inside_mask & (1 << k)) == 0:
-            if o < 0:
-                o = k
-            elif q < 0:
-                q = k
-    if inside_count == 4:  # §6.2
-        return crater_all_inside(ground, fp, st), BRANCH_CRATER_ALL_IN
-    if inside_count == 0:  # §6.3 |I| = 0 [gap]: normal terrain
-        return settle(fp, st), BRANCH_CRATER_IN_0
-    if inside_count == 1:
-        v = int(0)
-        for k in range(4):
-            if (inside_mask & (1 << k)) != 0:
-                v = k
-        return crater_one_inside(ground, fp, st, v), BRANCH_CRATER_IN_1
-    if inside_count == 2:
-        if inside_mask == 5 or inside_mask == 10:  # {0, 2} or {1, 3}: one track
-            return crater_two_same_track(ground, fp, st, o), BRANCH_CRATER_IN_2_SAME_TRACK
-        return crater_two_other(ground, fp, st, o, q), BRANCH_CRATER_IN_2_OTHER
-    return crater_three_inside(ground, fp, st, o), BRANCH_CRATER_IN_3
 
 
 @wp.func
@@ -325,8 +211,9 @@ def normal_table(fp: Footprint) -> TableState:
 
 @wp.func
 def special_table(ground: Ground, fp: Footprint, heading: float):
-    """SPEC §5 or §6 for a vehicle governed by feature ``ground.governing`` (>= 0).
-    Returns (state, branch)."""
+    """SPEC §5 or §6 for a vehicle governed by feature ``ground.governing`` (>= 0): the one
+    dispatch of the tables on the feature's kind code, to its kind's kernel module
+    (kernels/ridge.py, kernels/crater.py). Returns (state, branch)."""
     f = ground.terrain.features[ground.governing]
     if f.kind == KIND_RIDGE:
         return ridge_table(ground, fp, start_state(), f, heading)

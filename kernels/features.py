@@ -1,4 +1,11 @@
-"""Feature footprints in kernels: ridge regions (SPEC §5), crater discs (SPEC §6), lookup (§7)."""
+"""Feature footprints in kernels: ridge regions (SPEC §5), crater discs (SPEC §6), lookup (§7).
+
+The feature record every kind fills (``FeatureParams``, host: ``scene.kinds.pack``), each
+kind's footprint geometry and the one dispatch of the footprint test on the kind code
+(:func:`feature_contains`). They sit below the ground (the heightfield's frusta and the craters'
+fill read them); each kind's table, above the ground, is its own module (kernels/ridge.py,
+kernels/crater.py), dispatched by ``evaluate.special_table``.
+"""
 
 import warp as wp
 
@@ -14,7 +21,7 @@ REGION_TOP = wp.constant(0)
 
 @wp.struct
 class FeatureParams:
-    """One ridge or crater, as the tables read it (host: ``device_scene.feature_table``).
+    """One ridge or crater, as the tables read it (host: ``scene.kinds.pack``).
 
     Attributes:
         kind: ``KIND_RIDGE`` or ``KIND_CRATER``.
@@ -86,7 +93,8 @@ def crater_inside(f: FeatureParams, x: float, z: float) -> bool:
 
 @wp.func
 def feature_contains(f: FeatureParams, x: float, z: float) -> bool:
-    """SPEC §7 footprint test: ridge regions 0-4, crater open disc."""
+    """SPEC §7 footprint test, the one dispatch on the kind code: ridge regions 0-4, crater
+    open disc."""
     if f.kind == KIND_RIDGE:
         return ridge_region(f, x, z) != REGION_OUTSIDE
     return crater_inside(f, x, z)
