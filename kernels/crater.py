@@ -2,7 +2,7 @@
 
 A crater's footprint test (``crater_inside``) sits with the feature records in
 kernels/features.py, below the ground (the other craters' fill and the footprint test read it);
-this module is the table above the ground, which ``evaluate.special_table`` dispatches to by
+this module is the table above the ground, which ``kinds.special_table`` dispatches to by
 the feature's kind code. Host side: warp_terrain/scene/feature_crater.py.
 """
 

@@ -11,17 +11,14 @@ splits the same functions into passes that keep a GPU busy (the CUDA default).
 
 import warp as wp
 
-from .crater import crater_table
-from .features import KIND_RIDGE
 from .ground import (
     Ground,
     TableOptions,
     Terrain,
-    governing_at,
     ground_height,
     vehicle_ground,
 )
-from .ridge import ridge_table
+from .kinds import governing_at, special_table
 from .tables import (
     BRANCH_NORMAL,
     STATUS_BELLY_STRIKE,
@@ -31,6 +28,7 @@ from .tables import (
     Footprint,
     TableState,
     settle,
+    start_state,
 )
 
 wp.set_module_options({"enable_backward": False})
@@ -180,16 +178,6 @@ def missed_ground(fp: Footprint) -> bool:
 
 
 @wp.func
-def start_state() -> TableState:
-    st = TableState()
-    st.h = wp.vec4(0.0)
-    st.status = STATUS_OK
-    st.flags = 0
-    st.rays = 4  # the corner rays
-    return st
-
-
-@wp.func
 def runs_special_table(feature: int, g: wp.vec4) -> bool:
     """Does a §5/§6 table run: a feature governs the vehicle (SPEC §7) and all four corner
     rays hit (a §2 NO_GROUND vehicle runs no table)?"""
@@ -207,17 +195,6 @@ def normal_table(fp: Footprint) -> TableState:
     else:  # §4 normal terrain
         st = settle(fp, st)
     return st
-
-
-@wp.func
-def special_table(ground: Ground, fp: Footprint, heading: float):
-    """SPEC §5 or §6 for a vehicle governed by feature ``ground.governing`` (>= 0): the one
-    dispatch of the tables on the feature's kind code, to its kind's kernel module
-    (kernels/ridge.py, kernels/crater.py). Returns (state, branch)."""
-    f = ground.terrain.features[ground.governing]
-    if f.kind == KIND_RIDGE:
-        return ridge_table(ground, fp, start_state(), f, heading)
-    return crater_table(ground, fp, start_state(), f)
 
 
 @wp.func

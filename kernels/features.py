@@ -1,10 +1,11 @@
-"""Feature footprints in kernels: ridge regions (SPEC §5), crater discs (SPEC §6), lookup (§7).
+"""Feature records and footprints in kernels: ridge regions (SPEC §5), crater discs (§6), the
+feature grid (§7).
 
-The feature record every kind fills (``FeatureParams``, host: ``scene.kinds.pack``), each
-kind's footprint geometry and the one dispatch of the footprint test on the kind code
-(:func:`feature_contains`). They sit below the ground (the heightfield's frusta and the craters'
-fill read them); each kind's table, above the ground, is its own module (kernels/ridge.py,
-kernels/crater.py), dispatched by ``evaluate.special_table``.
+The feature record every kind fills (``FeatureParams``, host: ``scene.kinds.pack``) and the
+footprint geometry the ground itself reads (a ridge's regions for the heightfield's frusta, a
+crater's disc for the other craters' fill), so it sits below the ground. The dispatch on the
+kind code (the footprint test, the tables) is kernels/kinds.py; each kind's table its own
+module (kernels/ridge.py, kernels/crater.py).
 """
 
 import warp as wp
@@ -91,15 +92,6 @@ def crater_inside(f: FeatureParams, x: float, z: float) -> bool:
     return dx * dx + dz * dz < f.radius * f.radius
 
 
-@wp.func
-def feature_contains(f: FeatureParams, x: float, z: float) -> bool:
-    """SPEC §7 footprint test, the one dispatch on the kind code: ridge regions 0-4, crater
-    open disc."""
-    if f.kind == KIND_RIDGE:
-        return ridge_region(f, x, z) != REGION_OUTSIDE
-    return crater_inside(f, x, z)
-
-
 @wp.struct
 class FeatureGrid:
     """Uniform grid over the feature footprints' bounding boxes (host: device_scene).
@@ -137,24 +129,3 @@ def grid_cell(x0: float, z0: float, inv_cell: float, nx: int, nz: int, x: float,
 def feature_cell(grid: FeatureGrid, x: float, z: float) -> int:
     """The grid cell of (x, z), or -1 outside every feature's footprint box (or NaN)."""
     return grid_cell(grid.x0, grid.z0, grid.inv_cell, grid.nx, grid.nz, x, z)
-
-
-@wp.func
-def governing_feature(
-    features: wp.array(dtype=FeatureParams), grid: FeatureGrid, x: float, z: float
-) -> int:
-    """SPEC §7: index of the first feature (scene order) whose footprint holds (x, z), or -1.
-
-    Only the features listed in (x, z)'s grid cell are tested, so the cost does not grow with
-    the number of features in the scene.
-    """
-    if features.shape[0] == 0:
-        return -1
-    cell = feature_cell(grid, x, z)
-    if cell < 0:
-        return -1
-    for j in range(grid.offsets[cell], grid.offsets[cell + 1]):
-        k = grid.items[j]
-        if feature_contains(features[k], x, z):
-            return k  # items are ascending: the first hit governs
-    return -1

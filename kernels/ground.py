@@ -9,7 +9,7 @@ obstruction sample and hull sample of the tables reads.
 
 import warp as wp
 
-from .features import KIND_CRATER, FeatureGrid, FeatureParams, feature_cell, governing_feature
+from .features import KIND_CRATER, FeatureGrid, FeatureParams, feature_cell
 from .heightfield import Heightfield, heightfield_height
 
 wp.set_module_options({"enable_backward": False})
@@ -103,12 +103,6 @@ def with_sample_heights(
     g.sample_heights = sample_heights
     g.sample_row = row
     return g
-
-
-@wp.func
-def governing_at(terrain: Terrain, c: wp.vec2) -> int:
-    """SPEC §7: the feature that governs a vehicle centred at ``c``, or -1."""
-    return governing_feature(terrain.features, terrain.feature_grid, c[0], c[1])
 
 
 @wp.func

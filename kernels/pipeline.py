@@ -37,7 +37,6 @@ from .evaluate import (
     legality_extensions,
     normal_table,
     runs_special_table,
-    special_table,
     store_result,
     vehicle_at,
     vehicle_corners,
@@ -47,11 +46,11 @@ from .ground import (
     Ground,
     TableOptions,
     Terrain,
-    governing_at,
     ground_height,
     vehicle_ground,
     with_sample_heights,
 )
+from .kinds import governing_at, special_table
 from .tables import BRANCH_NORMAL, Footprint, TableState, pair_sample_point
 
 wp.set_module_options({"enable_backward": False})

@@ -2,7 +2,7 @@
 
 A ridge's footprint geometry (``ridge_region``, ``ridge_face_angle``) sits with the feature
 records in kernels/features.py, below the ground (the heightfield's frusta and the footprint
-test read it); this module is the table above the ground, which ``evaluate.special_table``
+test read it); this module is the table above the ground, which ``kinds.special_table``
 dispatches to by the feature's kind code. Host side: warp_terrain/scene/feature_ridge.py.
 """
 

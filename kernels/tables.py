@@ -239,3 +239,13 @@ def angle_mod360(a: float) -> float:
     if r < 0.0:
         r = r + 360.0
     return r
+
+
+@wp.func
+def start_state() -> TableState:
+    st = TableState()
+    st.h = wp.vec4(0.0)
+    st.status = STATUS_OK
+    st.flags = 0
+    st.rays = 4  # the corner rays
+    return st

@@ -224,14 +224,14 @@ def imported_by(graph: dict[str, dict[str, int]], module: str) -> set[str]:
 
 #: The scene package's layers, bottom first (issue #22): a module imports only modules of its
 #: own layer or below (within a layer the no-cycle test orders them).
+#: A kind's module (``feature_*.py``, ``surface_*.py``) joins the bottom layer by its name.
 SCENE_LAYERS = (
-    # the frame, the limits and grid geometry, the feature kinds and their one table, the
-    # surface kinds
-    {"frame", "limits", "fields", "grid", "feature_ridge", "feature_crater", "kinds",
-     "surface_mesh", "surface_grid"},
+    # the frame, the limits and grid geometry, the kinds' one table (and the kinds)
+    {"frame", "limits", "fields", "grid", "kinds"},
     {"model"},
     {"build", "bundled", "io"},  # builders and files, above the model
 )  # fmt: skip
+KIND_PREFIXES = ("feature_", "surface_")
 #: What the scene package may import from the rest of warp_terrain (beside the kernels).
 SCENE_OUTSIDE = {"warp_terrain.checks", "warp_terrain.enums", "warp_terrain.gis"}
 
@@ -241,13 +241,17 @@ def scene_layer(module: str) -> int:
     if module == "warp_terrain.scene":
         return len(SCENE_LAYERS)
     short = module.removeprefix("warp_terrain.scene.")
+    if short.startswith(KIND_PREFIXES):
+        return 0
     return next(i for i, layer in enumerate(SCENE_LAYERS) if short in layer)
 
 
 def test_scene_layers_cover_the_package():
     """Every module of warp_terrain/scene/ has its layer (a new kind module joins one)."""
     on_disk = {p.stem for p in (PACKAGE / "scene").glob("*.py")} - {"__init__"}
-    assert on_disk == set().union(*SCENE_LAYERS)
+    kinds = {m for m in on_disk if m.startswith(KIND_PREFIXES)}
+    assert {"feature_ridge", "feature_crater", "surface_mesh", "surface_grid"} <= kinds
+    assert on_disk - kinds == set().union(*SCENE_LAYERS)
 
 
 def test_arrows_run_one_way():
@@ -277,11 +281,17 @@ def test_arrows_run_one_way():
     }, below_model
     for bottom in ("frame", "limits", "fields"):  # the very bottom: nothing of the scene
         assert not imported_by(graph, f"warp_terrain.scene.{bottom}") & scene
-    # each feature kind stands alone: no kind module reaches another, nor the table
-    kinds = {"warp_terrain.scene.feature_ridge", "warp_terrain.scene.feature_crater"}
+    # each feature kind stands alone: no feature module reaches another, nor the table
+    kinds = {m for m in scene if m.startswith("warp_terrain.scene.feature_")}
     for k in kinds:
         assert not imported_by(graph, k) & (kinds | {"warp_terrain.scene.kinds"}) - {k}
     assert kinds <= imported_by(graph, "warp_terrain.scene.kinds")
+    # the kernels' one dispatch reaches every kind's kernel module; nothing below it does
+    assert {"warp_terrain.kernels.ridge", "warp_terrain.kernels.crater"} <= imported_by(
+        graph, "warp_terrain.kernels.kinds"
+    )
+    for low in ("features", "ground", "tables", "heightfield"):
+        assert "warp_terrain.kernels.kinds" not in imported_by(graph, f"warp_terrain.kernels.{low}")
     assert "warp_terrain.scene.model" in imported_by(graph, "warp_terrain.scene.build")
     assert "warp_terrain.scene.build" in imported_by(graph, "warp_terrain.scene.io")
     assert "warp_terrain.scene.io" in imported_by(graph, "warp_terrain.scene")

@@ -1,0 +1,74 @@
+"""The feature kinds' one table in the kernels: the dispatch on a feature's kind code.
+
+:func:`feature_contains` (the SPEC §7 footprint test, hence :func:`governing_feature` and
+:func:`governing_at`) and :func:`special_table` (the SPEC §5/§6 tables) are the only places the
+kernels switch on ``FeatureParams.kind``; each case calls its kind's kernel module
+(kernels/ridge.py, kernels/crater.py). The host's table is ``warp_terrain.scene.kinds``.
+The geometry the ground itself reads (a ridge's regions for the heightfield's frusta, a
+crater's disc for the other craters' fill) sits below the ground, in kernels/features.py.
+"""
+
+import warp as wp
+
+from .crater import crater_table
+from .features import (
+    KIND_RIDGE,
+    REGION_OUTSIDE,
+    FeatureGrid,
+    FeatureParams,
+    crater_inside,
+    feature_cell,
+    ridge_region,
+)
+from .ground import Ground, Terrain
+from .ridge import ridge_table
+from .tables import Footprint, start_state
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def feature_contains(f: FeatureParams, x: float, z: float) -> bool:
+    """SPEC §7 footprint test, the one dispatch on the kind code: ridge regions 0-4, crater
+    open disc."""
+    if f.kind == KIND_RIDGE:
+        return ridge_region(f, x, z) != REGION_OUTSIDE
+    return crater_inside(f, x, z)
+
+
+@wp.func
+def governing_feature(
+    features: wp.array(dtype=FeatureParams), grid: FeatureGrid, x: float, z: float
+) -> int:
+    """SPEC §7: index of the first feature (scene order) whose footprint holds (x, z), or -1.
+
+    Only the features listed in (x, z)'s grid cell are tested, so the cost does not grow with
+    the number of features in the scene.
+    """
+    if features.shape[0] == 0:
+        return -1
+    cell = feature_cell(grid, x, z)
+    if cell < 0:
+        return -1
+    for j in range(grid.offsets[cell], grid.offsets[cell + 1]):
+        k = grid.items[j]
+        if feature_contains(features[k], x, z):
+            return k  # items are ascending: the first hit governs
+    return -1
+
+
+@wp.func
+def governing_at(terrain: Terrain, c: wp.vec2) -> int:
+    """SPEC §7: the feature that governs a vehicle centred at ``c``, or -1."""
+    return governing_feature(terrain.features, terrain.feature_grid, c[0], c[1])
+
+
+@wp.func
+def special_table(ground: Ground, fp: Footprint, heading: float):
+    """SPEC §5 or §6 for a vehicle governed by feature ``ground.governing`` (>= 0): the one
+    dispatch of the tables on the feature's kind code, to its kind's kernel module
+    (kernels/ridge.py, kernels/crater.py). Returns (state, branch)."""
+    f = ground.terrain.features[ground.governing]
+    if f.kind == KIND_RIDGE:
+        return ridge_table(ground, fp, start_state(), f, heading)
+    return crater_table(ground, fp, start_state(), f)
