@@ -16,10 +16,9 @@ import numpy as np
 import warp as wp
 
 from .kernels.features import FeatureGrid, FeatureParams
-from .kernels.ground import TERRAIN_HEIGHTFIELD, TERRAIN_MESH, Terrain
-from .kernels.heightfield import Heightfield
-from .scene import Scene, kinds, surface_grid, surface_mesh
-from .scene.model import uses_heightfield
+from .kernels.ground import Terrain
+from .scene import Scene, kinds
+from .scene.model import ray_surface
 from .warp_init import init as init_warp
 
 #: BVH constructor used when none is given, per device type. Measured on the H100 with the
@@ -38,11 +37,11 @@ class DeviceScene:
 
     Attributes:
         device: the Warp device.
-        mesh: the terrain ``wp.Mesh`` (``None`` for a heightfield terrain: no BVH).
+        mesh: the terrain ``wp.Mesh`` (``None`` for a surface answered without a BVH: a grid).
         terrain: the kernels' ``Terrain`` struct (what every kernel takes): ray origin height
             and length, the features and their grid, the mesh id or heightfield pointer.
-        heightfield_arrays: the device arrays of a heightfield terrain (its struct holds their
-            pointers, so they live as long as this object).
+        heightfield_arrays: the device arrays of a surface without a BVH (a grid's: its
+            struct holds their pointers, so they live as long as this object).
         build_seconds: wall time to build the mesh BVH and the feature tables [s].
     """
 
@@ -79,7 +78,7 @@ def device_scene(
         raise ValueError(f"bvh must be one of {BVH_CONSTRUCTORS}, got {bvh!r}")
     if not dev.is_cuda and bvh in ("lbvh", "cubql"):
         bvh = "sah"  # CUDA-only constructors; the CPU builds SAH
-    key = (dev.alias, "heightfield" if uses_heightfield(scene) else bvh)
+    key = (dev.alias, ray_surface(scene).device_key(bvh))
     with _lock:
         cached = scene._device_cache.get(key)
         if cached is None:
@@ -90,9 +89,8 @@ def device_scene(
 
 def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     start = time.perf_counter()
-    mesh = None  # a heightfield terrain needs no BVH
-    if not uses_heightfield(scene):
-        mesh = surface_mesh.to_device(scene, dev, bvh)
+    # the surface kind's one host -> device step (a mesh's BVH, a grid's lookup tables)
+    kind, mesh, pointer, arrays = ray_surface(scene).to_device(scene, dev, bvh, build_feature_grid)
     y_min = scene.y_range[0]
     top = scene.top
     depth = top - y_min + 1.0
@@ -104,20 +102,14 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     terrain = Terrain()
     terrain.top, terrain.depth = top, depth
     terrain.features, terrain.feature_grid = features, feature_grid
-    if mesh is None:
-        terrain.kind, terrain.mesh = TERRAIN_HEIGHTFIELD, 0
-        header, grid_arrays = surface_grid.to_device(scene, dev, build_feature_grid)
-        grid_arrays["header"] = wp.array([header], dtype=Heightfield, device=dev)
-        terrain.heightfield = grid_arrays["header"].ptr
-    else:
-        terrain.kind, terrain.mesh = TERRAIN_MESH, mesh.id
-        terrain.heightfield, grid_arrays = 0, {}
+    terrain.kind, terrain.mesh = kind, mesh.id if mesh is not None else 0
+    terrain.heightfield = pointer
     wp.synchronize_device(dev)
     return DeviceScene(
         device=dev,
         mesh=mesh,
         terrain=terrain,
-        heightfield_arrays=grid_arrays,
+        heightfield_arrays=arrays,
         build_seconds=time.perf_counter() - start,
     )
 

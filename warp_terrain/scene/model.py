@@ -165,10 +165,16 @@ class SceneModel:
         the device feature tables hold)."""
         return kinds.to_local(self.features, self.local_origin)
 
+    #: A surface kind's builder names its kind here (:data:`SURFACE_KINDS`); ``None``: the
+    #: mesh's or, for a height-grid scene, the grid's.
+    _surface: str | None = None
+
     @property
     def surface(self) -> str:
         """The surface kind (:data:`SURFACE_KINDS`): ``"grid"`` for a height-grid scene (its
-        mesh, if any, made from the grid), else ``"mesh"``."""
+        mesh, if any, made from the grid), ``"mesh"`` for a mesh, or a builder's own."""
+        if self._surface is not None:
+            return self._surface
         return "mesh" if self.heightfield is None else "grid"
 
     #: The scene's objects (issue #24 adds their kinds); none yet.
@@ -285,5 +291,10 @@ def describe(scene: SceneModel) -> str:
 
 def ray_surface(scene: SceneModel):
     """The :data:`SURFACE_KINDS` module that answers ``scene``'s rays (``scene.ray_backend``):
-    the grid's lookup tables or the mesh's BVH."""
-    return SURFACE_KINDS["grid" if uses_heightfield(scene) else "mesh"]
+    the grid's lookup tables, the mesh's BVH ("mesh", and "auto" on a mesh) or the scene's
+    own surface kind ("auto")."""
+    if uses_heightfield(scene):
+        return SURFACE_KINDS["grid"]
+    if scene.ray_backend == "mesh" or scene.surface == "grid":
+        return SURFACE_KINDS["mesh"]
+    return SURFACE_KINDS[scene.surface]

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from ..kernels.ground import TERRAIN_HEIGHTFIELD
 from ..kernels.heightfield import Heightfield, Patch
 from . import kinds, limits
 from .feature_crater import (
@@ -260,8 +261,23 @@ def heightfield_size(
     return total, rects
 
 
-def to_device(scene, device, feature_grid_builder):
-    """The host -> device step of a grid surface, ``(struct, arrays)``: the kernels' ``Heightfield`` of a heightfield scene on ``device``,
+def device_key(bvh: str) -> str:
+    """What tells this surface's device objects apart on one device: one set, no BVH."""
+    return "heightfield"
+
+
+def to_device(scene, device, bvh: str, feature_grid_builder) -> tuple:
+    """The host -> device step of a grid surface, ``(kind, mesh, pointer, arrays)`` as the
+    kernels' ``Terrain`` takes it: ``TERRAIN_HEIGHTFIELD``, no BVH (``None``), the device
+    pointer to its one ``Heightfield`` (:func:`heightfield_tables`) and the arrays to keep
+    alive (``bvh`` is unused)."""
+    hf, arrays = heightfield_tables(scene, device, feature_grid_builder)
+    arrays["header"] = wp.array([hf], dtype=Heightfield, device=device)
+    return TERRAIN_HEIGHTFIELD, None, arrays["header"].ptr, arrays
+
+
+def heightfield_tables(scene, device, feature_grid_builder):
+    """``(struct, arrays)``: the kernels' ``Heightfield`` of a heightfield scene on ``device``,
     in the scene's local float32 frame — coarse heights (nodata NaN), crater patches with the
     mesh's fine heights, every grid's vertex coordinates as the mesh has them, a grid over the
     patches (``feature_grid_builder(boxes, device)``) and the ridge frusta's vertices — and

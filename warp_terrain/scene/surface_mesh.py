@@ -13,6 +13,8 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from ..kernels.ground import TERRAIN_MESH
+
 
 def validate_mesh(vertices: Any, faces: Any) -> tuple[np.ndarray, np.ndarray]:
     """Checked ``(vertices (N, 3) float64, faces (M, 3) int32)`` of a world mesh (the checks
@@ -86,12 +88,20 @@ def describe(scene) -> str:
     return "BVH over the triangle mesh"
 
 
-def to_device(scene, device, bvh: str) -> wp.Mesh:
-    """The host -> device step of a mesh surface: a ``wp.Mesh`` (BVH by constructor ``bvh``)
-    over the scene's float32 local vertices and int32 faces on ``device``."""
+def device_key(bvh: str) -> str:
+    """What tells this surface's device objects apart on one device: the BVH constructor."""
+    return bvh
+
+
+def to_device(scene, device, bvh: str, feature_grid_builder=None) -> tuple:
+    """The host -> device step of a mesh surface, ``(kind, mesh, pointer, arrays)`` as the
+    kernels' ``Terrain`` takes it: ``TERRAIN_MESH``, a ``wp.Mesh`` (BVH by constructor
+    ``bvh``) over the scene's float32 local vertices and int32 faces on ``device``, no
+    pointer (0) and no other arrays."""
     points = wp.array(scene.vertices, dtype=wp.vec3, device=device)
     indices = wp.array(scene.faces.ravel(), dtype=wp.int32, device=device)
-    return wp.Mesh(points=points, indices=indices, bvh_constructor=bvh)
+    mesh = wp.Mesh(points=points, indices=indices, bvh_constructor=bvh)
+    return TERRAIN_MESH, mesh, 0, {}
 
 
 class DownRays:
