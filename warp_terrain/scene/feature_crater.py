@@ -220,6 +220,8 @@ class CraterKind:
     code = FeatureKind.CRATER
     #: The fields that are heights [m] (checked against the scene's extent).
     height_fields = ("depth", "rim_height")
+    #: Vertices of its closed solid: none (its share of the mesh is grid patches).
+    solid_vertices = 0
 
     @staticmethod
     def to_local(f: Crater, origin: tuple[float, float, float]) -> Crater:

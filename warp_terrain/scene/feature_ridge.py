@@ -164,6 +164,8 @@ class RidgeKind:
     code = FeatureKind.RIDGE
     #: The fields that are heights [m] (checked against the scene's extent).
     height_fields = ("height",)
+    #: Vertices of its closed solid (:meth:`solid`), for the size checks.
+    solid_vertices = 8
 
     @staticmethod
     def to_local(f: Ridge, origin: tuple[float, float, float]) -> Ridge:

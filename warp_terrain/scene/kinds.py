@@ -96,7 +96,7 @@ def append_solids(vertices: np.ndarray, faces: np.ndarray, features) -> tuple:
 
 def solid_vertex_count(features) -> int:
     """Vertices :func:`append_solids` adds (8 a ridge), from the records alone."""
-    return 8 * sum(isinstance(f, Ridge) for f in features)
+    return sum(kind_of(f).solid_vertices for f in features)
 
 
 def pack(features: Sequence[Feature]) -> list:
