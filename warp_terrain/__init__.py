@@ -18,11 +18,12 @@ from .evaluate import evaluate, evaluate_device
 from .evaluator import Evaluator
 from .features import Crater, Ridge
 from .fleet import Fleet
-from .mobility import MapClass, MobilityMap, Vehicle, mobility_map
+from .mobility import MapClass, MobilityMap, mobility_map
 from .rays import ray_heights, ray_heights_device
 from .result import DeviceResult, Result
 from .scene import Scene
 from .sweep import Routes, SweepResult, Trajectory, sweep
+from .vehicle import Vehicle
 
 __all__ = [
     "Branch",

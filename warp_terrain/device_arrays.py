@@ -11,7 +11,6 @@ handed to the host path: ``wp.array``, or anything with ``__dlpack__`` (torch, J
 
 from __future__ import annotations
 
-import math
 import numbers
 from collections.abc import Mapping
 from typing import Any
@@ -19,12 +18,10 @@ from typing import Any
 import numpy as np
 import warp as wp
 
-from .fleet import FLEET_FIELDS, LIMIT_FIELDS, check_rule, numeric_field, vehicle_field_like
+from .fleet import FLEET_FIELDS, check_rule, numeric_field, vehicle_field_like
 from .kernels.convert import scale_to_float32_kernel
+from .vehicle import FIELDS, POSE_FIELDS, VEHICLE_FIELDS
 from .warp_init import init as init_warp
-
-#: Degrees to radians as the float32 both paths multiply by (``np.radians`` rounds alike).
-DEG_TO_RAD = np.float32(math.pi / 180.0)
 
 
 def is_scalar(value: Any) -> bool:
@@ -89,12 +86,14 @@ def host_array(value: Any) -> Any:
 
 
 #: Fields of a device fleet (:func:`evaluate_device`): those of :func:`evaluate`.
-DEVICE_FLEET_FIELDS = (*FLEET_FIELDS, *LIMIT_FIELDS)
+DEVICE_FLEET_FIELDS = (*POSE_FIELDS, *FIELDS)
 
 
 def device_fleet(fleet: Mapping[str, Any]) -> dict[str, wp.array]:
-    """The kernels' fleet arrays (``fleet.FLEET_FIELDS`` + ``max_pitch``/``max_roll`` [rad], float32,
-    length V or 1, one device) of a :func:`~warp_terrain.evaluate_device` fleet."""
+    """The kernels' fleet arrays (``vehicle.KERNEL_FLEET_FIELDS``: the pose, then the vehicle's
+    fields in kernel units, ``max_pitch``/``max_roll`` [rad]; float32, length V or 1, one
+    device) of a :func:`~warp_terrain.evaluate_device` fleet; a missing optional field is its
+    default (a limit: off)."""
     if not isinstance(fleet, Mapping):
         raise TypeError(f"fleet must be a dict of device arrays, got {type(fleet).__name__}")
     unknown = [k for k in fleet if k not in DEVICE_FLEET_FIELDS]
@@ -120,14 +119,16 @@ def device_fleet(fleet: Mapping[str, Any]) -> dict[str, wp.array]:
                 f"fleet field {k!r} must be a 1-D array of length {n} or 1 on {dev}, "
                 f"got shape {a.shape} on {a.device}"
             )
-        scale = DEG_TO_RAD if k in LIMIT_FIELDS else 1.0
+        scale = FIELDS[k].scale if k in FIELDS else 1.0
         arrays[k] = as_float32(f"fleet field {k!r}", a, scale)
     for k, v in fleet.items():
         if k not in given:  # a number: checked, then one float32 on the device
             a = numeric_field(k, v)
             check_rule(k, a)
-            arrays[k] = wp.array(a * DEG_TO_RAD if k in LIMIT_FIELDS else a, device=dev)
-    for k in LIMIT_FIELDS:
-        arrays.setdefault(k, wp.array([np.inf], dtype=float, device=dev))
-        arrays[k.removesuffix("_deg")] = arrays.pop(k)
+            arrays[k] = wp.array(FIELDS[k].to_kernel(a) if k in FIELDS else a, device=dev)
+    for f in VEHICLE_FIELDS:  # by the kernels' names; an optional field missing: its default
+        if f.name not in arrays:
+            a = np.array([f.default], np.float32)
+            arrays[f.name] = wp.array(f.to_kernel(a), dtype=float, device=dev)
+        arrays[f.kernel] = arrays.pop(f.name)
     return arrays

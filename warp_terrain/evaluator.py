@@ -14,9 +14,8 @@ import numpy as np
 import warp as wp
 
 from .checks import shown
-from .device_arrays import DEG_TO_RAD
 from .device_scene import DeviceScene, device_scene, resolve_device
-from .fleet import FLEET_FIELDS, LIMIT_FIELDS, Fleet
+from .fleet import Fleet
 from .kernels import morton
 from .options import EvaluateOptions, check_chunk_size, check_scene, check_workers, resolve_options
 from .ordering import SORT_MIN_COUNT, morton_order, sort_pays
@@ -35,6 +34,7 @@ from .schedules import (
 from .shards import shard_bounds, worker_pool
 from .tiles import Tile, guided_weights, spatial_tiles
 from .transfer import HostPipeline, piece_bounds
+from .vehicle import POSE_FIELDS, kernel_columns
 
 #: :data:`KERNEL_FLEET_FIELDS` as a set (``check_launch``).
 KERNEL_FLEET_SET = frozenset(KERNEL_FLEET_FIELDS)
@@ -150,7 +150,8 @@ class Evaluator:
         waits once for the device's current stream.
 
         Args:
-            fleet: ``fleet.FLEET_FIELDS`` fields plus ``max_pitch``/``max_roll`` [rad] as float32
+            fleet: the kernels' fields (``vehicle.KERNEL_FLEET_FIELDS``: the pose, then the
+                vehicle's in kernel units, ``max_pitch``/``max_roll`` [rad]) as float32
                 arrays of length n or 1.
             out: output arrays of length n.
             previous: optional (n,) vec4 previous heights.
@@ -314,11 +315,11 @@ class Evaluator:
         """Arrays of vehicles [start, stop) on ``device``: on the CPU views of the fleet's
         float32 columns (no copies; cx, cz are the float64 world columns made local float32),
         elsewhere uploads; the pitch/roll limits in radians."""
-        cols = {k: fleet.field(k, start, stop) for k in FLEET_FIELDS}
+        cols = {k: fleet.field(k, start, stop) for k in POSE_FIELDS}
         # world -> the scene's local float32 frame (#15), in float64
         cols["cx"], cols["cz"] = self.scene.to_local(cols["cx"], cols["cz"])
-        for k in LIMIT_FIELDS:  # the float32 product evaluate_device's kernel makes
-            cols[k.removesuffix("_deg")] = fleet.field(k, start, stop) * DEG_TO_RAD
+        # the vehicle's, in the kernels' units (the float32 product evaluate_device makes)
+        cols.update(kernel_columns(lambda k: fleet.field(k, start, stop)))
         return {k: wp.array(v, dtype=float, device=device, copy=False) for k, v in cols.items()}
 
     def _previous(self, prev: np.ndarray | None, start: int, stop: int, device):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import difflib
-import math
 import os
 import warnings
 from collections.abc import Callable, Mapping
@@ -18,22 +17,26 @@ from .checks import shown
 from .gis import AZIMUTH_FIELD, heading_from_azimuth
 from .outputs import RESULT_UNITS
 from .shards import part_bounds, worker_pool
+from .vehicle import (
+    DEFAULT_TANK,  # noqa: F401 (the one default tank, imported from here too)
+    FIELDS,
+    OFF,
+    OFF_FIELDS,
+    OPTIONAL_FIELDS,
+    POSE_FIELDS,
+    REQUIRED_FIELDS,
+    UNITS,
+    VEHICLE_FIELDS,
+    with_defaults,
+)
 
-#: The vehicle fields every fleet has (the kernels' ``FleetArrays``, limits aside).
-FLEET_FIELDS = ("cx", "cz", "heading_deg", "length", "width", "clearance")
-#: The optional SPEC §9 limits [deg] (inf = off); the kernels take them in radians.
-LIMIT_FIELDS = ("max_pitch_deg", "max_roll_deg")
-#: The default tank wherever a vehicle's size is not given (routes, ``warp-terrain sweep`` and
-#: ``warp-terrain map``): hull length and width and belly clearance [m], the one definition.
-DEFAULT_TANK: dict[str, float] = {"length": 7.0, "width": 3.5, "clearance": 0.45}
+#: The fields every fleet has: the pose, then the vehicle's required fields (``vehicle.py``).
+FLEET_FIELDS = (*POSE_FIELDS, *REQUIRED_FIELDS)
+#: The SPEC §9 limits [deg] (inf = off, ``vehicle.OFF``); the kernels take them in radians.
+LIMIT_FIELDS = tuple(f.name for f in VEHICLE_FIELDS if f.off == OFF)
 #: World positions stay float64 (UTM-size coordinates); scenes convert them to their local
 #: float32 frame (``Scene.to_local``, #15). Every other field is float32.
 POSITION_FIELDS = ("cx", "cz")
-#: Unit of each vehicle field, in tables and files.
-UNITS = {
-    **dict.fromkeys(("cx", "cz", "length", "width", "clearance"), "m"),
-    **dict.fromkeys(("heading_deg", "max_pitch_deg", "max_roll_deg"), "deg"),
-}
 #: Fields this long or longer are checked on worker threads (NumPy releases the GIL).
 PARALLEL_CHECK_MIN = 1 << 17
 
@@ -48,7 +51,8 @@ class Fleet:
         length: hull length along the heading [m], > 0.
         width: hull width [m], > 0.
         clearance: belly height above the track contact plane [m], >= 0.
-        max_pitch_deg, max_roll_deg: trafficability limits [deg] (SPEC §9); inf = off.
+        max_pitch_deg, max_roll_deg: trafficability limits [deg] (SPEC §9); inf = off (``None``
+            is read as off).
         extra: other columns (ids, labels: any dtype, shape (V,) or (1,)), carried through
             to result tables and files unchanged.
 
@@ -75,23 +79,15 @@ class Fleet:
         length: Any,
         width: Any,
         clearance: Any,
-        max_pitch_deg: Any = math.inf,
-        max_roll_deg: Any = math.inf,
+        max_pitch_deg: Any = OFF,
+        max_roll_deg: Any = OFF,
         *,
         extra: Mapping[str, Any] | None = None,
         azimuth_deg: Any = None,
     ) -> None:
-        values = dict(
-            cx=cx,
-            cz=cz,
-            heading_deg=heading_deg,
-            length=length,
-            width=width,
-            clearance=clearance,
-            max_pitch_deg=max_pitch_deg,
-            max_roll_deg=max_roll_deg,
-            azimuth_deg=azimuth_deg,
-        )
+        given = locals()  # the fields by the table's names (vehicle.py)
+        values = {k: given[k] for k in (*POSE_FIELDS, *FIELDS)}
+        values["azimuth_deg"] = azimuth_deg
         self._set_fields(resolve_azimuth(values), 1)
         self._set_extra(extra or {})
 
@@ -99,8 +95,7 @@ class Fleet:
         """Convert and check every field, then set them. Long fields are checked in ranges on
         up to ``workers`` threads (the exact error, should a range fail, comes from the
         whole-field check)."""
-        for name in LIMIT_FIELDS:
-            values[name] = math.inf if values.get(name) is None else values[name]
+        values = with_defaults(values)  # a missing or None optional field: its default (off)
         arrays = {name: numeric_column(name, v, workers=workers) for name, v in values.items()}
         sizes = {name: len(a) for name, a in arrays.items() if len(a) != 1}
         if len(set(sizes.values())) > 1:
@@ -156,8 +151,8 @@ class Fleet:
         if hasattr(fleet, "columns") and hasattr(fleet, "to_numpy"):  # DataFrame
             # an empty (null) limit is off, as result files write it (``Result.to_pandas``)
             fleet = {
-                c: fleet[c].to_numpy(np.float64, na_value=math.inf)
-                if c in LIMIT_FIELDS
+                c: fleet[c].to_numpy(np.float64, na_value=FIELDS[c].off)
+                if c in OFF_FIELDS
                 else fleet[c].to_numpy()
                 for c in fleet.columns
             }
@@ -182,7 +177,7 @@ class Fleet:
                 f"fleet is missing column(s) {missing}; required: {list(FLEET_FIELDS)} "
                 f"({AZIMUTH_FIELD!r} may stand for 'heading_deg')"
             )
-        values = {k: fleet[k] for k in FLEET_FIELDS + LIMIT_FIELDS if k in fleet}
+        values = {k: fleet[k] for k in FLEET_FIELDS + OPTIONAL_FIELDS if k in fleet}
         built = cls.__new__(cls)
         built._set_fields(values, workers)
         built._set_extra(extra)
@@ -288,15 +283,16 @@ def corner_points(cx, cz, heading_deg, length, width) -> np.ndarray:
 
 
 def numeric_field(
-    name: str, value: Any, owner: str = "fleet", inf_ok: tuple[str, ...] = LIMIT_FIELDS
+    name: str, value: Any, owner: str = "fleet", off_ok: tuple[str, ...] = OFF_FIELDS
 ) -> np.ndarray:
     """A scalar or 1-D numeric column as contiguous float32 (float64 for ``POSITION_FIELDS``),
     length >= 1, all finite.
 
-    ``owner`` ("fleet", "route") names the container in errors; fields in ``inf_ok`` may be +inf.
+    ``owner`` ("fleet", "route") names the container in errors; fields in ``off_ok`` may be
+    their "off" value (+inf for a limit).
     """
     a = numeric_column(name, value, owner)
-    check_finite(name, a, owner, inf_ok)
+    check_finite(name, a, owner, off_ok)
     return a
 
 
@@ -326,27 +322,23 @@ def numeric_column(name: str, value: Any, owner: str = "fleet", workers: int = 1
     return out
 
 
-def finite_ok(name: str, a: np.ndarray, inf_ok: tuple[str, ...] = LIMIT_FIELDS) -> np.ndarray:
-    """Where ``a`` is finite (or +inf, for the fields of ``inf_ok``)."""
-    ok = np.isfinite(a)
-    if name in inf_ok:
-        ok |= np.isposinf(a)
-    return ok
+def finite_ok(name: str, a: np.ndarray, off_ok: tuple[str, ...] = OFF_FIELDS) -> np.ndarray:
+    """Where ``a`` is finite (or off, for the fields of ``off_ok``)."""
+    if name in off_ok:
+        return FIELDS[name].finite(a)
+    return np.isfinite(a)
 
 
 def check_finite(
-    name: str, a: np.ndarray, owner: str = "fleet", inf_ok: tuple[str, ...] = LIMIT_FIELDS
+    name: str, a: np.ndarray, owner: str = "fleet", off_ok: tuple[str, ...] = OFF_FIELDS
 ) -> None:
-    check_field(name, a, finite_ok(name, a, inf_ok), "must be finite (no NaN or inf)", owner)
+    check_field(name, a, finite_ok(name, a, off_ok), "must be finite (no NaN or inf)", owner)
 
 
-#: The range rule of each fleet field that has one (SPEC §1, §9): where it holds, and what it
-#: says; other fields have none beyond being finite.
+#: The range rule of each vehicle field (the table's, SPEC §1, §9): where it holds, and what
+#: it says; the pose fields have none beyond being finite.
 FIELD_RULES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str]] = {
-    "length": (lambda a: a > 0, "must be > 0 m"),
-    "width": (lambda a: a > 0, "must be > 0 m"),
-    "clearance": (lambda a: a >= 0, "must be >= 0 m"),
-    **{k: (lambda a: a > 0, "must be > 0 deg (inf = off)") for k in LIMIT_FIELDS},
+    f.name: (f.holds, f.rule) for f in VEHICLE_FIELDS
 }
 
 

@@ -27,7 +27,7 @@ import os
 import time
 import warnings
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from enum import IntEnum
 from functools import cached_property
 from typing import Any
@@ -39,7 +39,6 @@ from .checks import atomic_path, shown
 from .device_scene import resolve_device
 from .enums import Status
 from .evaluate import evaluate_device
-from .fleet import Fleet
 from .kernels import mobility as mobility_kernels
 from .options import (
     EvaluateOptions,
@@ -53,6 +52,7 @@ from .options import (
 from .progress import progress_reporter
 from .result import DeviceResult, _json_safe, provenance, write_parquet
 from .scene import Scene
+from .vehicle import VEHICLE_FIELDS, Vehicle
 
 #: Most headings a map takes: the heading mask is one uint64 a cell (bit h = heading h).
 MAX_HEADINGS = 64
@@ -94,69 +94,6 @@ class MapClass(IntEnum):
 
 #: Causes of illegal headings, in the order that breaks ties (the ``cause`` layer).
 CAUSES = (Status.BELLY_STRIKE, Status.TOO_STEEP, Status.NO_GROUND)
-
-
-@dataclass(frozen=True)
-class Vehicle:
-    """One vehicle type of a map (SPEC §1, §9).
-
-    Attributes:
-        length, width: hull footprint [m], > 0. clearance: belly clearance [m], >= 0.
-        max_pitch_deg, max_roll_deg: trafficability limits [deg], > 0; ``None`` = off.
-        name: a label for pictures and files (default: from the sizes).
-    """
-
-    length: float
-    width: float
-    clearance: float
-    max_pitch_deg: float | None = None
-    max_roll_deg: float | None = None
-    name: str | None = None
-
-    def __post_init__(self) -> None:
-        limits = {k: getattr(self, k) for k in ("max_pitch_deg", "max_roll_deg")}
-        try:  # the fleet's own checks: numbers, finite, > 0, ...
-            Fleet(
-                cx=0.0, cz=0.0, heading_deg=0.0, length=self.length, width=self.width,
-                clearance=self.clearance,
-                **{k: math.inf if v is None else v for k, v in limits.items()},
-            )  # fmt: skip
-        except (TypeError, ValueError) as e:
-            raise type(e)(f"vehicle {self.label}: {e}".replace("fleet field", "field")) from None
-        for k, v in limits.items():
-            if v is not None and not math.isfinite(float(v)):
-                raise ValueError(f"vehicle {self.label}: {k} must be finite or None (off)")
-        if self.name is not None and not isinstance(self.name, str):
-            raise TypeError(f"vehicle name must be a string, got {shown(self.name)}")
-
-    @property
-    def label(self) -> str:
-        if self.name:
-            return self.name
-        return f"{self.length:g} x {self.width:g} m, clearance {self.clearance:g} m"
-
-    def as_dict(self) -> dict[str, Any]:
-        """The fields, numbers as Python floats (``None`` for a limit that is off)."""
-        return {k: (float(v) if isinstance(v, (int, float, np.number)) else v)
-                for k, v in asdict(self).items()}  # fmt: skip
-
-    @classmethod
-    def from_any(cls, v: Any) -> Vehicle:
-        """A :class:`Vehicle`, or a dict of its fields."""
-        if isinstance(v, Vehicle):
-            return v
-        if isinstance(v, dict):
-            unknown = sorted(set(v) - set(cls.__dataclass_fields__))
-            if unknown:
-                raise ValueError(
-                    f"vehicle has unknown field(s) {unknown}; allowed: "
-                    f"{list(cls.__dataclass_fields__)}"
-                )
-            return cls(**v)
-        raise TypeError(
-            f"vehicle must be a warp_terrain.mobility.Vehicle or a dict of its fields "
-            f"(length, width, clearance, ...), got {type(v).__name__}"
-        )
 
 
 @dataclass(frozen=True)
@@ -582,10 +519,7 @@ def _map_one(
         "cause": wp.empty(n_cells, dtype=int, device=dev),
         "feature": wp.empty(n_cells, dtype=int, device=dev),
     }
-    shared = dict(length=vehicle.length, width=vehicle.width, clearance=vehicle.clearance)
-    for lim in ("max_pitch_deg", "max_roll_deg"):
-        if getattr(vehicle, lim) is not None:
-            shared[lim] = getattr(vehicle, lim)
+    shared = {f.name: getattr(vehicle, f.name) for f in VEHICLE_FIELDS}  # the record's fields
 
     def run(piece: tuple[int, int, int]) -> None:
         """Cells [c0, c1) of the map into rows from ``offset`` of the chunk buffers."""

@@ -29,9 +29,7 @@ from .gis import (
 )
 from .kernels.evaluate import Outputs
 from .outputs import OUTPUT_FIELDS, OUTPUTS, RESULT_UNITS, Output  # noqa: F401 (re-exported)
-
-#: Columns whose +inf means "off" (SPEC §9 limits): written as null.
-OFF_WHEN_INF = ("max_pitch_deg", "max_roll_deg")
+from .vehicle import FIELDS, OFF_FIELDS
 
 
 def _output_fields(array_type: str, describe: bool):
@@ -101,8 +99,9 @@ class Result:
                     "fleet the result was evaluated for"
                 )
             cols.update(fleet.to_dict())
-            for k in OFF_WHEN_INF:
-                cols[k] = pd.array(np.where(np.isinf(cols[k]), np.nan, cols[k]), dtype="Float32")
+            for k in OFF_FIELDS:  # a field that is off (a limit: inf) as null (vehicle.py)
+                off = FIELDS[k].is_off(cols[k])
+                cols[k] = pd.array(np.where(off, np.nan, cols[k]), dtype="Float32")
         for o in OUTPUTS:
             a = getattr(self, o.name)
             if o.codes is not None:

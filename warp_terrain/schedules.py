@@ -25,9 +25,9 @@ from typing import Any
 import warp as wp
 
 from .blocks import block_dim
-from .fleet import FLEET_FIELDS
 from .kernels import pipeline
 from .kernels.evaluate import FleetArrays, evaluate_kernel
+from .vehicle import KERNEL_FLEET_FIELDS
 
 #: Most threads in one launch (Warp thread ids are int32); larger sample passes are split.
 MAX_LAUNCH_THREADS = 2**31 - 1
@@ -39,11 +39,6 @@ SAMPLE_ROWS_PER = 16
 
 #: Threads of a CUDA pass 3 or 4 launch whose size the host does not know (they stride).
 STRIDING_THREADS = 1 << 19
-
-
-#: The fields of the kernels' :class:`FleetArrays` (``Evaluator.launch``'s fleet): limits in
-#: radians.
-KERNEL_FLEET_FIELDS = (*FLEET_FIELDS, "max_pitch", "max_roll")
 
 
 def fleet_arrays(fleet: dict[str, wp.array]) -> FleetArrays:

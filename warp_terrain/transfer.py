@@ -28,12 +28,12 @@ from collections.abc import Callable
 import numpy as np
 import warp as wp
 
-from .device_arrays import DEG_TO_RAD
-from .fleet import FLEET_FIELDS, LIMIT_FIELDS, POSITION_FIELDS, Fleet
+from .fleet import POSITION_FIELDS, Fleet
 from .result import OUTPUT_FIELDS, DeviceResult, Result
 from .scene import shift_into
 from .schedules import Scratch
 from .shards import part_bounds, worker_pool
+from .vehicle import KERNEL_SCALES, KERNEL_SOURCES
 
 #: Slots (stream + buffers) the pieces cycle through: one copying in, one computing, one
 #: copying out.
@@ -47,10 +47,7 @@ MIN_PIECE = 1 << 16
 MAX_PIECE = 1 << 22
 
 #: The kernels' input columns (``FleetArrays``) and the fleet field each is made from.
-KERNEL_INPUTS = {
-    **{k: k for k in FLEET_FIELDS},
-    **{k.removesuffix("_deg"): k for k in LIMIT_FIELDS},
-}
+KERNEL_INPUTS = KERNEL_SOURCES
 
 
 def piece_bounds(
@@ -280,8 +277,8 @@ class HostPipeline:
 def _fill_task(name: str, src: np.ndarray, dst: np.ndarray, shift: float | None):
     if shift is not None:  # Scene.to_local
         return lambda: shift_into(src, shift, dst)
-    if name in ("max_pitch", "max_roll"):  # the float32 product the chunked path makes
-        return lambda: np.multiply(src, DEG_TO_RAD, out=dst)
+    if name in KERNEL_SCALES:  # the float32 product the chunked path makes (vehicle.py)
+        return lambda: np.multiply(src, np.float32(KERNEL_SCALES[name]), out=dst)
     return _copy_task(dst, src)
 
 

@@ -18,8 +18,8 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
-from ..fleet import DEFAULT_TANK
 from ..options import TableOptions
+from ..vehicle import DEFAULT_TANK
 from .common import (
     EXIT_FAILURE,
     DemCell,

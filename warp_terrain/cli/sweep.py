@@ -18,8 +18,8 @@ import typer
 from rich.table import Table
 
 from ..checks import shown
-from ..fleet import DEFAULT_TANK
 from ..options import SweepOptions
+from ..vehicle import DEFAULT_TANK
 from .common import (
     EXIT_FAILURE,
     LoadCell,

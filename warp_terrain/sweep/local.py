@@ -30,6 +30,7 @@ from ..options import SweepOptions, check_workers
 from ..progress import progress_reporter
 from ..scene import Scene
 from ..shards import shard_bounds, worker_pool
+from ..vehicle import kernel_columns
 from .result import SweepResult, Trajectory
 from .routes import Routes
 
@@ -129,16 +130,13 @@ class _HostRoutes:
         params["route_id"] = routes.route_id.astype(np.int32)
         for k, name in (
             ("speed", "speed"),
-            ("length", "length"),
-            ("width", "width"),
-            ("clearance", "clearance"),
             ("heading_noise", "heading_noise_deg"),
             ("block_turn", "block_turn_deg"),
             ("waypoint_radius", "waypoint_radius"),
         ):
             params[k] = routes.field(name)
-        params["max_pitch"] = np.radians(routes.field("max_pitch_deg"))
-        params["max_roll"] = np.radians(routes.field("max_roll_deg"))
+        for k, a in kernel_columns(routes.field).items():  # the vehicle's (vehicle.py)
+            params[k] = a
         params["waypoint_count"] = routes.field("waypoint_count")
         self.params = params
         # world -> the scene's local float32 frame (#15): starts and waypoints

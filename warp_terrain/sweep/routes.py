@@ -9,25 +9,16 @@ from typing import Any
 import numpy as np
 
 from ..checks import BYTES_PER_ROUTE, check_memory, shown
-from ..fleet import DEFAULT_TANK, check_field, numeric_field, resolve_azimuth
+from ..fleet import FIELD_RULES, check_field, numeric_field, resolve_azimuth
 from ..options import MAX_ROUTES, int_option, seed_value
 from ..scene import Scene
+from ..vehicle import DEFAULT_TANK, FIELDS, OFF, POSE_FIELDS, with_defaults
 
-#: Float fields of :class:`Routes`, each (R,) or (1,) float32.
-ROUTE_FIELDS = (
-    "cx",
-    "cz",
-    "heading_deg",
-    "speed",
-    "length",
-    "width",
-    "clearance",
-    "max_pitch_deg",
-    "max_roll_deg",
-    "heading_noise_deg",
-    "block_turn_deg",
-    "waypoint_radius",
-)
+#: Steering fields of :class:`Routes` (the route's, not the vehicle's).
+STEERING_FIELDS = ("heading_noise_deg", "block_turn_deg", "waypoint_radius")
+#: Float fields of :class:`Routes`, each (R,) or (1,) float32: the start pose, the speed, the
+#: vehicle's fields (the table, ``vehicle.py``), the steering.
+ROUTE_FIELDS = (*POSE_FIELDS, "speed", *FIELDS, *STEERING_FIELDS)
 
 MAX_ROUTE_ID = 2**31 - 1
 
@@ -43,7 +34,7 @@ class Routes:
             azimuth_deg - 90`` (:mod:`warp_terrain.gis`); both given is an error.
         speed: v [m/s], >= 0; each step moves v·dt.
         length, width: hull sizes [m], > 0. clearance: belly height [m], >= 0.
-        max_pitch_deg, max_roll_deg: SPEC §9 limits [deg]; inf = off.
+        max_pitch_deg, max_roll_deg: SPEC §9 limits [deg]; inf = off (``None`` is read as off).
         heading_noise_deg: std of the seeded heading change of every step [deg], >= 0.
         block_turn_deg: after a blocked step turn by U(-b, b) [deg], 0 <= b <= 180; 0 = no turn.
         waypoint_radius: a waypoint counts as passed within this distance [m], > 0.
@@ -79,8 +70,8 @@ class Routes:
         width: Any = DEFAULT_TANK["width"],
         clearance: Any = DEFAULT_TANK["clearance"],
         *,
-        max_pitch_deg: Any = math.inf,
-        max_roll_deg: Any = math.inf,
+        max_pitch_deg: Any = OFF,
+        max_roll_deg: Any = OFF,
         heading_noise_deg: Any = 0.0,
         block_turn_deg: Any = 0.0,
         waypoints: Any = None,
@@ -89,23 +80,11 @@ class Routes:
         route_id: Any = None,
         azimuth_deg: Any = None,
     ) -> None:
+        given = locals()  # the float fields by name (the vehicle's: the table's, vehicle.py)
+        values = with_defaults({k: given[k] for k in ROUTE_FIELDS})
         if heading_deg is None and azimuth_deg is None:
-            heading_deg = 0.0
-        values = dict(
-            cx=cx,
-            cz=cz,
-            heading_deg=heading_deg,
-            azimuth_deg=azimuth_deg,
-            speed=speed,
-            length=length,
-            width=width,
-            clearance=clearance,
-            max_pitch_deg=math.inf if max_pitch_deg is None else max_pitch_deg,
-            max_roll_deg=math.inf if max_roll_deg is None else max_roll_deg,
-            heading_noise_deg=heading_noise_deg,
-            block_turn_deg=block_turn_deg,
-            waypoint_radius=waypoint_radius,
-        )
+            values["heading_deg"] = 0.0
+        values["azimuth_deg"] = azimuth_deg
         arrays = {k: _float_field(k, v) for k, v in resolve_azimuth(values, "routes").items()}
         sizes = {k: len(a) for k, a in arrays.items() if len(a) != 1}
         wps = None
@@ -157,12 +136,12 @@ class Routes:
             if n > MAX_ROUTE_ID + 1:
                 raise ValueError(f"at most {MAX_ROUTE_ID + 1} routes, got {n}")
             rid = np.arange(n, dtype=np.int64)
-        for name in ("speed", "clearance", "heading_noise_deg"):
+        for name, (holds, what) in FIELD_RULES.items():  # the vehicle's (the table)
+            _check(name, arrays[name], holds(arrays[name]), what)
+        for name in ("speed", "heading_noise_deg"):
             _check(name, arrays[name], arrays[name] >= 0, "must be >= 0")
-        for name in ("length", "width", "waypoint_radius"):
-            _check(name, arrays[name], arrays[name] > 0, "must be > 0 m")
-        for name in ("max_pitch_deg", "max_roll_deg"):
-            _check(name, arrays[name], arrays[name] > 0, "must be > 0 deg (inf = off)")
+        _check("waypoint_radius", arrays["waypoint_radius"], arrays["waypoint_radius"] > 0,
+               "must be > 0 m")  # fmt: skip
         b = arrays["block_turn_deg"]
         _check("block_turn_deg", b, (b >= 0) & (b <= 180), "must be in [0, 180] deg")
         for k, a in arrays.items():
@@ -206,8 +185,8 @@ class Routes:
         clearance: float = DEFAULT_TANK["clearance"],
         heading_noise_deg: float = 2.0,
         block_turn_deg: float = 45.0,
-        max_pitch_deg: float = math.inf,
-        max_roll_deg: float = math.inf,
+        max_pitch_deg: float = OFF,
+        max_roll_deg: float = OFF,
     ) -> Routes:
         """``n`` routes with starts uniform in the scene bounds shrunk by ``margin`` [m] and
         headings uniform in [0, 360), drawn with ``numpy.random.default_rng(seed)``."""
@@ -221,19 +200,16 @@ class Routes:
                 f"margin={margin} m leaves no room in the scene bounds "
                 f"x [{x0:g}, {x1:g}] z [{z0:g}, {z1:g}] m"
             )
+        given = locals()  # the vehicle's fields by the table's names (vehicle.py)
         rng = np.random.default_rng(seed_value(seed))
         return cls(
             cx=rng.uniform(x0 + margin, x1 - margin, n),
             cz=rng.uniform(z0 + margin, z1 - margin, n),
             heading_deg=rng.uniform(0.0, 360.0, n),
             speed=speed,
-            length=length,
-            width=width,
-            clearance=clearance,
-            max_pitch_deg=max_pitch_deg,
-            max_roll_deg=max_roll_deg,
             heading_noise_deg=heading_noise_deg,
             block_turn_deg=block_turn_deg,
+            **{k: given[k] for k in FIELDS},
         )
 
     def field(self, name: str) -> np.ndarray:
@@ -242,7 +218,7 @@ class Routes:
 
 
 def _float_field(name: str, value: Any) -> np.ndarray:
-    return numeric_field(name, value, owner="route", inf_ok=("max_pitch_deg", "max_roll_deg"))
+    return numeric_field(name, value, owner="route")
 
 
 def _int_field(name: str, value: Any) -> np.ndarray:
