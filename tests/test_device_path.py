@@ -100,6 +100,16 @@ def test_scalars_broadcast_and_float64_is_cast(scene):
         wt.evaluate_device(scene, {k: 1.0 for k in FLEET_FIELDS})
 
 
+def test_a_position_given_as_a_number(scene):
+    """A shared cx or cz as a number is put on the device as float32 (#22: it went as
+    float64, the launch's check refused it)."""
+    fleet = random_fleet(scene, 300, seed=8)
+    want = wt.evaluate(scene, dict(fleet, cz=1.5), device="cpu")
+    out = wt.evaluate_device(scene, dict(_arrays(fleet), cz=1.5))
+    np.testing.assert_array_equal(out.heights.numpy(), want.heights)
+    np.testing.assert_array_equal(out.status.numpy(), want.status)
+
+
 def test_previous_of_float64_rows(scene):
     fleet = random_fleet(scene, 500, seed=7)
     prev = np.random.default_rng(0).uniform(0, 1, (500, 4))

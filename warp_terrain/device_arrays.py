@@ -125,7 +125,8 @@ def device_fleet(fleet: Mapping[str, Any]) -> dict[str, wp.array]:
         if k not in given:  # a number: checked, then one float32 on the device
             a = numeric_field(k, v)
             check_rule(k, a)
-            arrays[k] = wp.array(FIELDS[k].to_kernel(a) if k in FIELDS else a, device=dev)
+            a = FIELDS[k].to_kernel(a) if k in FIELDS else a  # cx, cz come float64: cast
+            arrays[k] = wp.array(a, dtype=float, device=dev)
     for f in VEHICLE_FIELDS:  # by the kernels' names; an optional field missing: its default
         if f.name not in arrays:
             a = np.array([f.default], np.float32)
