@@ -51,8 +51,9 @@ class RouteParams:
 
     Attributes:
         route_id: the route's id; seeds its random stream.
-        speed: v [m/s]. length, width, clearance: hull sizes [m].
-        max_pitch, max_roll: SPEC §9 limits [rad]; inf = off.
+        speed: v [m/s].
+        vehicle: the route's vehicle record, every field of ``warp_terrain.vehicle``'s table
+            (its ``c`` and ``heading`` unused: :func:`route_vehicle` sets them each step).
         heading_noise: std of the per-step heading change [deg].
         block_turn: half range of the turn after a blocked step [deg]; 0 = no turn.
         waypoint_radius: a waypoint is passed within this distance [m].
@@ -61,11 +62,7 @@ class RouteParams:
 
     route_id: int
     speed: float
-    length: float
-    width: float
-    clearance: float
-    max_pitch: float
-    max_roll: float
+    vehicle: Vehicle
     heading_noise: float
     block_turn: float
     waypoint_radius: float
@@ -125,15 +122,11 @@ def pass_waypoints(
 
 @wp.func
 def route_vehicle(p: RouteParams, c: wp.vec2, heading: float) -> Vehicle:
-    """The vehicle of route ``p`` centred at ``c`` [m] with ``heading`` [deg]."""
-    v = Vehicle()
+    """The vehicle of route ``p`` (its record, every field) centred at ``c`` [m] with
+    ``heading`` [deg]."""
+    v = p.vehicle
     v.c = c
     v.heading = heading
-    v.length = p.length
-    v.width = p.width
-    v.clearance = p.clearance
-    v.max_pitch = p.max_pitch
-    v.max_roll = p.max_roll
     return v
 
 

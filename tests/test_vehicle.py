@@ -49,9 +49,7 @@ def test_kernel_structs_hold_the_table_in_order():
     assert list(FleetArrays.vars) == list(KERNEL_FLEET_FIELDS)
     assert list(KERNEL_FLEET_FIELDS) == [*POSE_FIELDS, *KERNEL_NAMES]
     assert list(KernelVehicle.vars) == ["c", "heading", *KERNEL_NAMES]
-    params = list(RouteParams.vars)
-    first = params.index(KERNEL_NAMES[0])
-    assert params[first : first + len(KERNEL_NAMES)] == KERNEL_NAMES
+    assert RouteParams.vars["vehicle"].type is KernelVehicle  # a route holds the record
 
 
 @wp.kernel
@@ -91,7 +89,7 @@ def test_every_field_reaches_the_kernels_vehicle_through_routes():
     got = out.numpy()
     for k, want in expected_kernel_values(values).items():
         assert (got[k] == want).all(), k
-    assert (got["heading"] == 33.0).all()
+    assert (got["heading"] == 33.0).all() and (got["c"] == [1.5, -2.5]).all()
 
 
 def test_the_map_passes_every_field_of_its_vehicle(monkeypatch):

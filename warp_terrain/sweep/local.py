@@ -135,8 +135,8 @@ class _HostRoutes:
             ("waypoint_radius", "waypoint_radius"),
         ):
             params[k] = routes.field(name)
-        for k, a in kernel_columns(routes.field).items():  # the vehicle's (vehicle.py)
-            params[k] = a
+        for k, a in kernel_columns(routes.field).items():  # the vehicle record (vehicle.py)
+            params["vehicle"][k] = a
         params["waypoint_count"] = routes.field("waypoint_count")
         self.params = params
         # world -> the scene's local float32 frame (#15): starts and waypoints
