@@ -381,6 +381,6 @@ def resolve_azimuth(values: dict[str, Any], owner: str = "fleet") -> dict[str, A
             "heading_deg + 90, clockwise from north; heading_deg from +X toward +Z, SPEC §1)"
         )
     a = numeric_column(AZIMUTH_FIELD, az, owner)
-    check_finite(AZIMUTH_FIELD, a, owner, inf_ok=())
+    check_finite(AZIMUTH_FIELD, a, owner, off_ok=())
     values["heading_deg"] = heading_from_azimuth(a)
     return values
