@@ -13,6 +13,7 @@ import warp as wp
 from spec_oracle import RayOracle, corner_points, evaluate_oracle
 
 import warp_terrain as wt
+from warp_terrain.bench import device_fleet
 from warp_terrain.features import feature_from_dict
 
 EXAMPLES = Path(__file__).parent / "data" / "examples"
@@ -252,15 +253,13 @@ def assert_same_results(b: wt.Result, a: wt.Result, exact: bool) -> None:
 
 def test_multipass_splits_large_sample_launches(device, monkeypatch):
     """A sample pass over the thread limit is launched in row slices; results do not change."""
-    from warp_terrain.fleet import FLEET_FIELDS
     from warp_terrain.schedules import Scratch, SpecialList
 
     schedules = importlib.import_module("warp_terrain.schedules")
     scene = wt.Scene.load("ridge_and_crater")
     n = 3000
     fleet = random_fleet(scene, n, seed=13)
-    arrays = {k: wp.array(fleet[k], dtype=float, device=device) for k in FLEET_FIELDS}
-    arrays["max_pitch"] = arrays["max_roll"] = wp.array([np.inf], dtype=float, device=device)
+    arrays = device_fleet(fleet, device)  # no limits: inf
     ev = wt.Evaluator(scene, device=device, multipass=True)
     whole = ev.launch(arrays, wt.DeviceResult.allocate(n, device))
     monkeypatch.setattr(schedules, "MAX_LAUNCH_THREADS", 3 * 4 * 16 + 5)  # 3 rows a launch
@@ -320,9 +319,7 @@ def test_device_array_path_matches_host(device):
     fleet = random_fleet(scene, 3000, seed=8)
     host = wt.evaluate(scene, fleet, device=device)
     ev = wt.Evaluator(scene, device=device)
-    arrays = {k: wp.array(np.asarray(fleet[k], np.float32), device=device) for k in FLEET_KEYS}
-    arrays["max_pitch"] = wp.array([np.inf], dtype=float, device=device)
-    arrays["max_roll"] = wp.array([np.inf], dtype=float, device=device)
+    arrays = device_fleet(fleet, device)  # float32, no limits: inf
     out = ev.launch(arrays, wt.DeviceResult.allocate(3000, device))
     np.testing.assert_array_equal(out.heights.numpy(), host.heights)
     np.testing.assert_array_equal(out.status.numpy(), host.status)

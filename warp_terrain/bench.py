@@ -16,7 +16,7 @@ import warp as wp
 
 from .device_scene import DEFAULT_BVH, device_scene, resolve_device
 from .evaluator import Evaluator
-from .fleet import FLEET_FIELDS, corner_points
+from .fleet import corner_points
 from .kernels import evaluate as k_eval
 from .kernels import morton as k_morton
 from .kernels import rays as k_rays
@@ -28,6 +28,7 @@ from .result import DeviceResult
 from .scene import Scene
 from .scene_model import uses_heightfield
 from .schedules import Scratch
+from .vehicle import FIELDS, POSE_FIELDS, kernel_columns
 
 
 @dataclass
@@ -91,10 +92,11 @@ def random_fleet(scene: Scene, n: int, seed: int = 0) -> dict[str, np.ndarray]:
 
 
 def device_fleet(fleet: dict[str, np.ndarray], device) -> dict[str, wp.array]:
-    """``Evaluator.launch``'s fleet dict on ``device``: the fleet's columns, no pitch/roll limit."""
-    arrays = {k: wp.array(fleet[k], dtype=float, device=device) for k in FLEET_FIELDS}
-    arrays["max_pitch"] = arrays["max_roll"] = wp.array([np.inf], dtype=float, device=device)
-    return arrays
+    """``Evaluator.launch``'s fleet dict on ``device`` (``vehicle.KERNEL_FLEET_FIELDS``, kernel
+    units): the fleet's columns, a vehicle field it lacks its default (a limit: off)."""
+    cols = {k: fleet[k] for k in POSE_FIELDS}
+    cols.update(kernel_columns(lambda k: np.asarray(fleet.get(k, [FIELDS[k].default]), np.float32)))
+    return {k: wp.array(v, dtype=float, device=device) for k, v in cols.items()}
 
 
 def setup_times(scene: Scene, device, bvh: str | None = None) -> dict[str, float]:
