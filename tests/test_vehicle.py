@@ -182,6 +182,18 @@ def test_off_is_inf_and_none_is_read_as_off(tmp_path):
     np.testing.assert_array_equal(back.max_pitch_deg, [np.inf, np.inf])
 
 
+def test_a_map_title_names_only_the_limits_that_are_on():
+    """The picture's title reads the record's off spelling (inf, not None)."""
+    from warp_terrain.mobility_plot import limits_label
+
+    tank = dict(length=6.9, width=3.4, clearance=0.45)
+    assert limits_label(wt.Vehicle(**tank)) == ""
+    assert limits_label(wt.Vehicle(**tank, max_roll_deg=None)) == ""
+    assert limits_label(wt.Vehicle(**tank, max_pitch_deg=8.0)) == "pitch <= 8 deg"
+    both = wt.Vehicle(**tank, max_pitch_deg=8, max_roll_deg=12.5)
+    assert limits_label(both) == "pitch <= 8 deg, roll <= 12.5 deg"
+
+
 def test_off_spellings_give_the_same_map():
     """A map with its limits None, inf or omitted is one map (bit for bit)."""
     scene = wt.Scene.load("flat_ridge")

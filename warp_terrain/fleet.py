@@ -20,6 +20,7 @@ from .shards import part_bounds, worker_pool
 from .vehicle import (
     DEFAULT_TANK,  # noqa: F401 (the one default tank, imported from here too)
     FIELDS,
+    LIMIT_FIELDS,  # noqa: F401 (the SPEC §9 limits, imported from here too)
     OFF,
     OFF_FIELDS,
     OPTIONAL_FIELDS,
@@ -32,8 +33,6 @@ from .vehicle import (
 
 #: The fields every fleet has: the pose, then the vehicle's required fields (``vehicle.py``).
 FLEET_FIELDS = (*POSE_FIELDS, *REQUIRED_FIELDS)
-#: The SPEC §9 limits [deg] (inf = off, ``vehicle.OFF``); the kernels take them in radians.
-LIMIT_FIELDS = tuple(f.name for f in VEHICLE_FIELDS if f.off == OFF)
 #: World positions stay float64 (UTM-size coordinates); scenes convert them to their local
 #: float32 frame (``Scene.to_local``, #15). Every other field is float32.
 POSITION_FIELDS = ("cx", "cz")

@@ -18,6 +18,7 @@ import numpy as np
 
 from .mobility import MapClass
 from .plot import draw_features, draw_terrain, page_xy, top_view
+from .vehicle import FIELDS, LIMIT_FIELDS
 
 #: Colour of each class (RGB) and its legend label.
 CLASS_STYLE = {
@@ -106,8 +107,7 @@ def map_png(
                               label=f"reachable from the start: {share:.1%}"))  # fmt: skip
     ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.85)
     v = m.vehicle
-    limits = ", ".join(f"{k[4:-4]} <= {getattr(v, k):g} deg" for k in ("max_pitch_deg",
-                       "max_roll_deg") if getattr(v, k) is not None)  # fmt: skip
+    limits = limits_label(v)
     ax.set_title(
         title
         if title is not None
@@ -118,6 +118,16 @@ def map_png(
     axp.set_title("max |pitch| over the legal headings (blank: none legal)", fontsize=10)
     fig.tight_layout()
     fig.savefig(os.fspath(path))
+
+
+def limits_label(v) -> str:
+    """The limits of vehicle ``v`` that are on, for a title: ``pitch <= 8 deg, roll <= 12 deg``
+    ("" when all are off)."""
+    on = [k for k in LIMIT_FIELDS if not FIELDS[k].is_off(np.float64(getattr(v, k)))]
+    return ", ".join(
+        f"{k.removeprefix('max_').removesuffix('_deg')} <= {getattr(v, k):g} {FIELDS[k].unit}"
+        for k in on
+    )
 
 
 def _near(f, bounds) -> bool:

@@ -223,6 +223,8 @@ REQUIRED_FIELDS = tuple(f.name for f in VEHICLE_FIELDS if f.required)
 OPTIONAL_FIELDS = tuple(f.name for f in VEHICLE_FIELDS if not f.required)
 #: Fields that can be off (today the SPEC §9 limits: off = inf, written as null in files).
 OFF_FIELDS = tuple(f.name for f in VEHICLE_FIELDS if f.off is not None)
+#: The limits (off = inf): ``max_pitch_deg``, ``max_roll_deg`` [deg], SPEC §9.
+LIMIT_FIELDS = tuple(f.name for f in VEHICLE_FIELDS if f.off == OFF)
 #: The default tank wherever a vehicle's size is not given (routes, ``warp-terrain sweep`` and
 #: ``warp-terrain map``): hull length and width and belly clearance [m].
 DEFAULT_TANK: dict[str, float] = {f.name: f.default for f in VEHICLE_FIELDS if f.required}
