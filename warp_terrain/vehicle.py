@@ -20,8 +20,9 @@ fields to the table, in its order.
 
 **Off.** A limit that is off is ``inf`` (:data:`OFF`) on the public API: in a ``Vehicle``, a
 ``Fleet`` or ``Routes`` column and the kernels (a comparison with ``inf`` never trips).
-``None`` is taken for it wherever a field is given (converted at the edge); files write an off
-limit as null (Parquet, JSON), and a null read back is off.
+``None`` given for a limit of a ``Vehicle``, ``Fleet`` or ``Routes`` is read as off (converted
+at the edge; ``evaluate``'s fleet-wide ``max_pitch_deg=None`` keeps its meaning "the fleet's
+own"); files write an off limit as null (Parquet, JSON), and a null read back is off.
 """
 
 from __future__ import annotations
