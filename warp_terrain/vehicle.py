@@ -93,8 +93,12 @@ class VehicleField:
         return np.isfinite(a) | self.is_off(a)
 
     def holds(self, a: np.ndarray) -> np.ndarray:
-        """Where ``a`` keeps the range rule (off counts as kept)."""
-        return ((a > self.low) if self.strict else (a >= self.low)) | self.is_off(a)
+        """Where ``a`` keeps the range rule (off counts as kept; one pass over ``a`` unless the
+        off value breaks the bound, as NaN does)."""
+        ok = (a > self.low) if self.strict else (a >= self.low)
+        off = self.off
+        off_kept = off is None or off > self.low or (off == self.low and not self.strict)
+        return ok if off_kept else ok | self.is_off(a)
 
     def given(self, value: Any) -> Any:
         """``value`` with ``None`` read as an optional field's default (for a limit: off)."""
