@@ -19,6 +19,7 @@ from .evaluator import Evaluator
 from .features import Crater, Ridge
 from .fleet import Fleet
 from .mobility import MapClass, MobilityMap, Vehicle, mobility_map
+from .objects import Obstacle, Tree, read_objects
 from .rays import ray_heights, ray_heights_device
 from .result import DeviceResult, Result
 from .scene import Scene
@@ -33,6 +34,7 @@ __all__ = [
     "Fleet",
     "MapClass",
     "MobilityMap",
+    "Obstacle",
     "Result",
     "Ridge",
     "Routes",
@@ -40,6 +42,7 @@ __all__ = [
     "Status",
     "SweepResult",
     "Trajectory",
+    "Tree",
     "Vehicle",
     "__version__",
     "evaluate",
@@ -47,5 +50,6 @@ __all__ = [
     "mobility_map",
     "ray_heights",
     "ray_heights_device",
+    "read_objects",
     "sweep",
 ]

@@ -1,0 +1,179 @@
+"""Objects in kernels (SPEC §12): the collision test of a vehicle's footprint rectangle.
+
+Host: ``warp_terrain/objects/pack.py`` builds :class:`Objects` once per scene and device.
+Every obstacle is cut at build time into convex pieces (counter-clockwise, <= 8 vertices);
+every tree is a disc. One uniform grid lists, per cell, the shapes whose box overlaps it,
+in ascending object (scene) order, so :func:`first_collision` reads a few cells and stops at
+the first hit of each. The rule (SPEC §12, gap filled in docs/spec.md): a vehicle collides
+with an object when the *interior* of the object's footprint meets the vehicle's rectangle
+shrunk by ``tol`` on every side, i.e. some point of the object lies inside the rectangle by
+more than ``tol``. That is exact for any simple polygon through its convex pieces (the union
+of the pieces' interiors meets a rectangle of positive area iff one of them does).
+"""
+
+import warp as wp
+
+from .features import FeatureGrid
+from .tables import FRONT_LEFT, FRONT_RIGHT, REAR_LEFT, REAR_RIGHT, Footprint, corner
+
+wp.set_module_options({"enable_backward": False})
+
+NO_OBJECT = wp.constant(-1)
+
+
+@wp.struct
+class Objects:
+    """A scene's objects as the kernels read them (host: ``objects.pack.pack``).
+
+    Shapes are the obstacles' convex pieces ``0 .. P-1`` and the trees' discs ``P .. P+D-1``.
+
+    Attributes:
+        piece_start: int32 (P + 1,) starts of each piece's vertices in ``piece_xz``.
+        piece_xz: vec2 (sum of piece sizes,) counter-clockwise vertices (x, z) [m], local.
+        discs: vec3 (D,) tree discs (cx, cz, stem radius) [m], local.
+        shape_object: int32 (P + D,) the object (scene index) each shape belongs to.
+        object_kind: int32 (N,) ``ObjectKind`` of each object (0 obstacle, 1 tree).
+        piece_count: P.
+        grid: uniform grid whose ``items`` are shape indices, ascending object order per cell.
+    """
+
+    piece_start: wp.array(dtype=int)
+    piece_xz: wp.array(dtype=wp.vec2)
+    discs: wp.array(dtype=wp.vec3)
+    shape_object: wp.array(dtype=int)
+    object_kind: wp.array(dtype=int)
+    piece_count: int
+    grid: FeatureGrid
+
+
+@wp.struct
+class Box:
+    """A vehicle's footprint rectangle shrunk by ``tol``: centre ``c`` [m], unit axes ``u``
+    (forward) and ``v`` (right), half-extents ``hl`` along u and ``hw`` along v [m], >= 0."""
+
+    c: wp.vec2
+    u: wp.vec2
+    v: wp.vec2
+    hl: float
+    hw: float
+
+
+@wp.func
+def shrunk_box(fp: Footprint, tol: float) -> Box:
+    """The footprint's corners (SPEC §1 ids: 0 front-left, 1 front-right, 2 rear-left, 3
+    rear-right) as a :class:`Box` shrunk by ``tol`` [m] on every side (not below a segment)."""
+    p0 = corner(fp, FRONT_LEFT)
+    p1 = corner(fp, FRONT_RIGHT)
+    p2 = corner(fp, REAR_LEFT)
+    p3 = corner(fp, REAR_RIGHT)
+    along = p0 - p2  # rear-left -> front-left: forward, one length
+    across = p1 - p0  # front-left -> front-right: right, one width
+    length = wp.length(along)
+    width = wp.length(across)
+    b = Box()
+    b.c = 0.25 * (p0 + p1 + p2 + p3)
+    b.u = wp.vec2(1.0, 0.0)
+    b.v = wp.vec2(0.0, 1.0)
+    if length > 0.0:
+        b.u = along / length
+    if width > 0.0:
+        b.v = across / width
+    b.hl = wp.max(0.5 * length - tol, 0.0)
+    b.hw = wp.max(0.5 * width - tol, 0.0)
+    return b
+
+
+@wp.func
+def piece_meets(objects: Objects, k: int, b: Box) -> bool:
+    """Does the interior of convex piece ``k`` meet the closed box ``b``? Separating axes:
+    the box's two axes, then each piece edge's outward normal (the piece is counter-clockwise,
+    so its own extent along that normal ends at the edge)."""
+    start = objects.piece_start[k]
+    end = objects.piece_start[k + 1]
+    umin = float(1.0e30)
+    umax = float(-1.0e30)
+    vmin = float(1.0e30)
+    vmax = float(-1.0e30)
+    for i in range(start, end):
+        p = objects.piece_xz[i] - b.c
+        du = wp.dot(p, b.u)
+        dv = wp.dot(p, b.v)
+        umin = wp.min(umin, du)
+        umax = wp.max(umax, du)
+        vmin = wp.min(vmin, dv)
+        vmax = wp.max(vmax, dv)
+    if umin >= b.hl or umax <= -b.hl or vmin >= b.hw or vmax <= -b.hw:
+        return False
+    for i in range(start, end):
+        j = i + 1
+        if j == end:
+            j = start
+        a = objects.piece_xz[i]
+        e = objects.piece_xz[j] - a
+        n = wp.vec2(e[1], -e[0])  # outward for a counter-clockwise piece
+        reach = b.hl * wp.abs(wp.dot(n, b.u)) + b.hw * wp.abs(wp.dot(n, b.v))
+        if wp.dot(n, b.c - a) - reach >= 0.0 and wp.dot(n, n) > 0.0:
+            return False
+    return True
+
+
+@wp.func
+def disc_meets(disc: wp.vec3, b: Box) -> bool:
+    """Does the open disc (cx, cz, r) meet the closed box ``b``? (centre-to-box distance < r)"""
+    p = wp.vec2(disc[0], disc[1]) - b.c
+    qu = wp.max(wp.abs(wp.dot(p, b.u)) - b.hl, 0.0)
+    qv = wp.max(wp.abs(wp.dot(p, b.v)) - b.hw, 0.0)
+    return qu * qu + qv * qv < disc[2] * disc[2]
+
+
+@wp.func
+def shape_meets(objects: Objects, s: int, b: Box, override_diameter: float) -> bool:
+    """SPEC §12 for shape ``s``: a piece always counts; a disc unless its tree's stem
+    diameter (2 r) is <= ``override_diameter`` (pushed over)."""
+    if s < objects.piece_count:
+        return piece_meets(objects, s, b)
+    disc = objects.discs[s - objects.piece_count]
+    if 2.0 * disc[2] <= override_diameter:
+        return False
+    return disc_meets(disc, b)
+
+
+@wp.func
+def first_collision(objects: Objects, fp: Footprint, override_diameter: float, tol: float) -> int:
+    """SPEC §12: the first object (scene order) the footprint ``fp`` collides with, or -1.
+
+    Collides: the object's footprint interior meets the rectangle shrunk by ``tol`` [m]; trees
+    of stem diameter <= ``override_diameter`` [m] never collide. The cells that the shrunk
+    rectangle's bounding box covers are visited; each lists its shapes in ascending object
+    order, so a cell's scan stops at its first hit or at an object past the best so far.
+    """
+    g = objects.grid
+    if objects.shape_object.shape[0] == 0:
+        return NO_OBJECT
+    b = shrunk_box(fp, tol)
+    ex = b.hl * wp.abs(b.u[0]) + b.hw * wp.abs(b.v[0])
+    ez = b.hl * wp.abs(b.u[1]) + b.hw * wp.abs(b.v[1])
+    fx0 = (b.c[0] - ex - g.x0) * g.inv_cell
+    fx1 = (b.c[0] + ex - g.x0) * g.inv_cell
+    fz0 = (b.c[1] - ez - g.z0) * g.inv_cell
+    fz1 = (b.c[1] + ez - g.z0) * g.inv_cell
+    # off the grid, or NaN (no comparison holds): nothing to meet
+    if not (fx1 >= 0.0 and fz1 >= 0.0 and fx0 < float(g.nx) and fz0 < float(g.nz)):
+        return NO_OBJECT
+    ix0 = int(wp.floor(wp.max(fx0, 0.0)))
+    iz0 = int(wp.floor(wp.max(fz0, 0.0)))
+    ix1 = wp.min(int(wp.floor(fx1)), g.nx - 1)
+    iz1 = wp.min(int(wp.floor(fz1)), g.nz - 1)
+    best = int(NO_OBJECT)
+    for iz in range(iz0, iz1 + 1):
+        for ix in range(ix0, ix1 + 1):
+            cell = iz * g.nx + ix
+            for j in range(g.offsets[cell], g.offsets[cell + 1]):
+                s = g.items[j]
+                obj = objects.shape_object[s]
+                if best >= 0 and obj >= best:
+                    break
+                if shape_meets(objects, s, b, override_diameter):
+                    best = obj
+                    break
+    return best
