@@ -74,6 +74,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "host_path",
         "evaluate() from host arrays: each host step in ns a vehicle (checks, result, pipeline)",
     ),
+    Benchmark(
+        "objects",
+        "objects",
+        "1 M objects (#24): checks, pack (pieces + grid) [s], first_collision [vehicles/s]",
+    ),
     Benchmark("batch", "batch", "one evaluate() larger than a launch (100 M vehicles on CUDA)"),
     Benchmark(
         "scale",

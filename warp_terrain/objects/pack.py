@@ -69,42 +69,51 @@ def _fan_chunks(ring: np.ndarray) -> list[np.ndarray]:
     ]
 
 
-def _triangles(ring: np.ndarray) -> np.ndarray:
-    """A simple ring (n, 2) as (t, 3, 2) counter-clockwise triangles of positive area."""
+def _ear_clip(xz: np.ndarray, start: np.ndarray, rings: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``rings`` (simple, concave) ear-clipped: ``(triangles (t, 3, 2), obstacle (t,))``."""
     import mapbox_earcut
 
-    tri = mapbox_earcut.triangulate_float64(ring, np.array([len(ring)], np.uint32))
-    t = ring[tri.astype(np.int64)].reshape(-1, 3, 2)
-    a, b, c = t[:, 0], t[:, 1], t[:, 2]
-    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-    t = t[cross != 0]
-    cw = cross[cross != 0] < 0
+    index, owner = [], []
+    for k in rings:
+        a, b = int(start[k]), int(start[k + 1])
+        tri = mapbox_earcut.triangulate_float64(xz[a:b], np.array([b - a], np.uint32))
+        index.append(tri.astype(np.int64) + a)
+        owner.append(len(tri) // 3)
+    if not index:
+        return np.zeros((0, 3, 2)), np.zeros(0, np.int64)
+    owner = np.repeat(rings, owner)
+    index = np.concatenate(index)
+    t = xz[index].reshape(-1, 3, 2)
+    cross = (t[:, 1, 0] - t[:, 0, 0]) * (t[:, 2, 1] - t[:, 0, 1]) - (t[:, 1, 1] - t[:, 0, 1]) * (
+        t[:, 2, 0] - t[:, 0, 0]
+    )
+    keep = cross != 0  # zero-area ears have no interior
+    t, owner, cw = t[keep], owner[keep], cross[keep] < 0
     t[cw] = t[cw][:, ::-1]
-    return t
+    return t, owner
 
 
 def decompose(host: ObjectsHost) -> Pieces:
-    """Every obstacle of ``host`` as counter-clockwise convex pieces (vectorised for the
-    convex rings of <= MAX_PIECE_VERTICES vertices, one call a ring for the others)."""
+    """Every obstacle of ``host`` as counter-clockwise convex pieces (vectorised but for one
+    ``mapbox_earcut`` call a concave ring and the fan of a convex ring of more than
+    MAX_PIECE_VERTICES vertices)."""
     start = host.ring_start
     xz = _counter_clockwise(start, host.ring_xz)
     counts = np.diff(start)
     convex = _convex(start, xz)
     whole = convex & (counts <= MAX_PIECE_VERTICES)
-    # the whole rings keep their vertices; the others are cut, in order of obstacle
+    # the whole rings keep their vertices; the others are cut
     keep = whole[np.repeat(np.arange(len(counts)), counts)]
     parts_xz, parts_n, parts_of = [xz[keep]], [counts[whole]], [np.flatnonzero(whole)]
-    for k in np.flatnonzero(~whole):
-        ring = xz[start[k] : start[k + 1]]
-        if convex[k]:
-            chunks = _fan_chunks(ring)
-            parts_xz += chunks
-            parts_n.append(np.array([len(c) for c in chunks]))
-        else:
-            tri = _triangles(ring)
-            parts_xz.append(tri.reshape(-1, 2))
-            parts_n.append(np.full(len(tri), 3))
-        parts_of.append(np.full(len(parts_n[-1]), k))
+    for k in np.flatnonzero(convex & ~whole):
+        chunks = _fan_chunks(xz[start[k] : start[k + 1]])
+        parts_xz += chunks
+        parts_n.append(np.array([len(c) for c in chunks]))
+        parts_of.append(np.full(len(chunks), k))
+    tri, tri_of = _ear_clip(xz, start, np.flatnonzero(~convex))
+    parts_xz.append(tri.reshape(-1, 2))
+    parts_n.append(np.full(len(tri), 3))
+    parts_of.append(tri_of)
     n = np.concatenate(parts_n).astype(np.int64)
     obstacle = np.concatenate(parts_of).astype(np.int64)
     piece_xz = np.concatenate(parts_xz).reshape(-1, 2)
@@ -133,11 +142,12 @@ def shape_boxes(pieces: Pieces, discs: np.ndarray) -> np.ndarray:
 
 
 def grid_cell_size(boxes: np.ndarray, extent: np.ndarray) -> float:
-    """The grid's cell [m]: the larger of the median box side and the side that gives one shape
-    a cell on average over ``extent``, and no finer than MAX_GRID_CELLS cells in all."""
+    """The grid's cell [m]: the larger of the root-mean-square box side (large shapes then
+    cover a few cells, not hundreds) and the side that gives one shape a cell on average over
+    ``extent``; no finer than MAX_GRID_CELLS cells in all."""
     sides = np.maximum(boxes[:, 2:] - boxes[:, :2], 0.0).max(axis=1)
     area = float(extent[0] * extent[1])
-    cell = max(float(np.median(sides)), (area / len(boxes)) ** 0.5, 1e-3)
+    cell = max(float(np.sqrt(np.mean(sides**2))), (area / len(boxes)) ** 0.5, 1e-3)
     return max(cell, (area / MAX_GRID_CELLS) ** 0.5, float(extent.max()) / (1 << 15))
 
 
