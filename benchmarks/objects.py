@@ -6,7 +6,9 @@ of 4-8 vertices, 4-12 m across (about half of them concave: some vertices pulled
 (``ObjectsHost.from_arrays``), the pack (convex pieces, discs, the grid; ``pack_host``) and the
 copy to the device (``to_device``), each timed once (the issue's target: a million objects in
 < 10 s on the CPU); then ``first_collision`` over ``vehicles`` random tanks (7 x 3.5 m, any
-heading) through ``collisions_kernel`` [vehicles/s], median of ``repeats`` after a warm-up.
+heading) through ``collisions_kernel`` [vehicles/s, one kernel launch], median of ``repeats``
+after a warm-up, on that city and on one of the issue's proving-ground density
+(``query_buildings`` and ``query_trees`` over the same square), with the fraction colliding.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 def defaults(device, quick: bool) -> dict:
     size = (90_000, 10_000) if quick else (900_000, 100_000)
     return {"trees": size[0], "buildings": size[1], "side": 1600.0, "vehicles": 1_000_000,
-            "repeats": 3}  # fmt: skip
+            "query_trees": 100_000, "query_buildings": 10_000, "repeats": 3}  # fmt: skip
 
 
 def city(buildings: int, trees: int, side: float, seed: int = 0) -> tuple:
@@ -39,9 +41,7 @@ def city(buildings: int, trees: int, side: float, seed: int = 0) -> tuple:
 
 def run(ctx) -> None:
     import warp as wp
-    from warp_terrain.kernels.collisions import collisions_kernel
 
-    from warp_terrain import bench
     from warp_terrain.objects.pack import pack_host
     from warp_terrain.objects.records import ObjectsHost
 
@@ -63,6 +63,21 @@ def run(ctx) -> None:
     ctx.record("to_device", t3 - t2, "s", **sizes)
     ctx.record("check + pack + to_device", t3 - t0, "s", **sizes)
 
+    rate(ctx, objects, **sizes)
+    small = city(p["query_buildings"], p["query_trees"], p["side"])
+    objects = pack_host(ObjectsHost.from_arrays(*small)).to_device(ctx.device)
+    rate(ctx, objects, trees=p["query_trees"],
+         buildings=p["query_buildings"], side=p["side"])  # fmt: skip
+
+
+def rate(ctx, objects, **sizes) -> None:
+    """Record ``first_collision``'s rate over ``vehicles`` random tanks among ``objects``."""
+    import warp as wp
+    from warp_terrain.kernels.collisions import collisions_kernel
+
+    from warp_terrain import bench
+
+    p = ctx.params
     v = p["vehicles"]
     rng = np.random.default_rng(1)
 
@@ -80,5 +95,6 @@ def run(ctx) -> None:
         p["repeats"],
     )
     hit = float(np.mean(out.numpy() >= 0))
-    ctx.record("first_collision", v / seconds, "vehicles/s", **sizes, vehicles=v,
-               colliding=round(hit, 3))  # fmt: skip
+    ctx.record(
+        "first_collision", v / seconds, "vehicles/s", **sizes, vehicles=v, colliding=round(hit, 3)
+    )

@@ -320,7 +320,8 @@ def test_the_benchmark_runs(tmp_path):
     from benchmarks.__main__ import main
 
     out = tmp_path / "b.jsonl"
-    argv = ["objects", "--device", "cpu", "-p", "trees=2000", "-p", "buildings=300"]
+    argv = ["objects", "--device", "cpu", "-p", "trees=2000", "-p", "buildings=300", "-p"]
+    argv += ["query_trees=500", "-p", "query_buildings=50"]
     assert main([*argv, "-p", "vehicles=1000", "--out", str(out), "--quiet"]) == 0
     rows = [json.loads(line) for line in out.read_text().splitlines()]
     units = {r["metric"]: r["unit"] for r in rows}

@@ -2,22 +2,24 @@
 
 Needs the ``[geo]`` extra (pyogrio, shapely, rasterio for the CRS and reprojection). The
 frame is the one of ``warp_terrain/gis.py``: world ``x`` = easting, ``z`` = -northing, in
-metres (CRS units times the CRS's metres a unit).
+metres (CRS units times the CRS's metres a unit). The file is read into columns with
+vectorised shapely calls (no Python loop over features but for repaired ones) and checked
+by :meth:`ObjectsHost.from_arrays`, so a file of a million objects reads in seconds.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..checks import shown
-from .records import Object, Obstacle, Tree
+from .records import ObjectKind, ObjectsHost
 
 GEO_EXTRA = "pip install 'warp-terrain[geo]'"
+#: shapely geometry type ids
+_POINT, _POLYGON, _MULTIPOINT, _MULTIPOLYGON = 0, 3, 4, 6
 
 
 def _geo_modules():
@@ -33,25 +35,6 @@ def _geo_modules():
     return pyogrio, shapely, CRS, transform
 
 
-def _value(fields: dict[str, np.ndarray], name: str | None, i: int, where: str) -> float | None:
-    """Attribute ``name`` of feature ``i`` as a float [m or count], None when absent or null."""
-    if not name or name not in fields:
-        return None
-    v = fields[name][i]
-    if v is None or (isinstance(v, float) and math.isnan(v)) or v is np.ma.masked:
-        return None
-    try:
-        return float(str(v).strip().removesuffix("m").strip()) if isinstance(v, str) else float(v)
-    except ValueError:
-        raise ValueError(f"{where}: {name} = {shown(v)} is not a number") from None
-
-
-def _world(shapely, coords_geom, unit_m: float):
-    """Geometries in (easting, northing) CRS units -> (x, z) = (E, -N) * unit_m [m]."""
-    xy = shapely.get_coordinates(coords_geom)
-    return shapely.set_coordinates(coords_geom, np.column_stack([xy[:, 0], -xy[:, 1]]) * unit_m)
-
-
 def read_objects(
     path: str | Path,
     crs: str | None = None,
@@ -65,12 +48,12 @@ def read_objects(
     target_crs: str | None = None,
     layer: str | int | None = None,
     repair: bool = True,
-) -> list[Object]:
+) -> ObjectsHost:
     """Obstacles and trees from a GeoJSON, GeoPackage or Shapefile (anything GDAL reads).
 
-    Polygons become :class:`Obstacle` s (a multipolygon one per part, in order; holes are
-    dropped: a courtyard is not drivable ground), points :class:`Tree` s (a multipoint one per
-    point); objects keep the file's order.
+    Polygons become obstacles (a multipolygon one per part, in order; holes are dropped: a
+    courtyard is not drivable ground), points trees (a multipoint one per point); objects
+    keep the file's order.
 
     Args:
         path: the file.
@@ -85,7 +68,9 @@ def read_objects(
         repair: repair invalid polygons with ``shapely.make_valid``; False refuses them.
 
     Returns:
-        The objects in world (x, z) = (easting, -northing) metres of ``target_crs``.
+        The objects as :class:`ObjectsHost` columns (iterate it, or ``.objects()``, for the
+        :class:`Obstacle` / :class:`Tree` records) in world (x, z) = (easting, -northing)
+        metres of ``target_crs``.
 
     Raises:
         ValueError: naming the file and the feature index: no CRS, an invalid or empty
@@ -101,25 +86,82 @@ def read_objects(
             f"{path}: CRS {target.to_string()} is geographic (degrees); pass "
             f"target_crs= a projected CRS in metres (e.g. the UTM zone of the area)"
         )
-    unit_m = float(target.linear_units_factor[1])
     geoms = shapely.from_wkb(wkb)
-    if source != target:
-        xy = shapely.get_coordinates(geoms)
-        xs, ys = transform(source, target, xy[:, 0], xy[:, 1])
-        geoms = shapely.set_coordinates(geoms, np.column_stack([xs, ys]))
-    geoms = _world(shapely, geoms, unit_m)
-    attrs = _Attributes(
-        height_attribute, levels_attribute, level_height, default_height,
-        stem_attribute, default_stem_diameter,
+    n = len(geoms)
+
+    def refuse(bad: np.ndarray, text: str) -> None:
+        if np.any(bad):
+            raise ValueError(f"{path}: feature {int(np.argmax(bad))}: {text}")
+
+    kind = shapely.get_type_id(geoms)
+    refuse(shapely.is_missing(geoms) | shapely.is_empty(geoms), "has no geometry; drop it or "
+           "give it a polygon or a point")  # fmt: skip
+    polygonal, points = (
+        np.isin(kind, (_POLYGON, _MULTIPOLYGON)),
+        np.isin(kind, (_POINT, _MULTIPOINT)),
+    )
+    if not np.all(polygonal | points):
+        i = int(np.argmax(~(polygonal | points)))
+        raise ValueError(f"{path}: feature {i}: is a {geoms[i].geom_type}; obstacles are "
+                         f"polygons and trees points")  # fmt: skip
+    geoms = _repaired(shapely, geoms, polygonal, repair, path)
+    height = _column(fields, height_attribute, n, path)
+    levels = _column(fields, levels_attribute, n, path) * level_height
+    height = np.where(np.isnan(height) & polygonal, levels, height)
+    if default_height is not None:
+        height = np.where(np.isnan(height) & polygonal, float(default_height), height)
+    refuse(polygonal & np.isnan(height), f"a building without {height_attribute!r} or "
+           f"{levels_attribute!r}; pass default_height= [m]")  # fmt: skip
+    stem = _column(fields, stem_attribute, n, path)
+    if default_stem_diameter is not None:
+        stem = np.where(np.isnan(stem), float(default_stem_diameter), stem)
+    refuse(points & np.isnan(stem), f"a tree without {stem_attribute!r}; pass "
+           "default_stem_diameter= [m]")  # fmt: skip
+
+    # one object a polygon part or a point, in file order
+    parts, feature = shapely.get_parts(geoms, return_index=True)
+    unit_m = float(target.linear_units_factor[1])
+    xy, vertex_part = shapely.get_coordinates(
+        shapely.get_exterior_ring(np.where(polygonal[feature], parts, None)), return_index=True
+    )
+    obstacle_parts = np.flatnonzero(polygonal[feature])
+    counts = np.bincount(vertex_part, minlength=len(parts))[obstacle_parts]
+    tree_parts = np.flatnonzero(points[feature])
+    tree_xy = shapely.get_coordinates(parts[tree_parts])
+    xy, tree_xy = (_world(transform, source, target, a, unit_m) for a in (xy, tree_xy))
+    host_kind = np.where(points[feature], ObjectKind.TREE, ObjectKind.OBSTACLE)
+    return ObjectsHost.from_arrays(
+        np.concatenate([[0], np.cumsum(counts)]), xy, height[feature[obstacle_parts]],
+        tree_xy, stem[feature[tree_parts]], tree_height=height[feature[tree_parts]],
+        kind=host_kind, name=lambda i: f"{path}: feature {int(feature[i])}",
     )  # fmt: skip
-    out: list[Object] = []
-    for i, g in enumerate(geoms):
-        where = f"{path}: feature {i}"
+
+
+def _world(transform, source, target, xy: np.ndarray, unit_m: float) -> np.ndarray:
+    """(n, 2) (easting, northing) in ``source`` -> world (x, z) [m] in ``target``."""
+    if len(xy) and source != target:
+        xs, ys = transform(source, target, xy[:, 0], xy[:, 1])
+        xy = np.column_stack([xs, ys])
+    return np.asarray(xy, np.float64).reshape(-1, 2) * [unit_m, -unit_m]
+
+
+def _column(fields: dict[str, np.ndarray], name: str | None, n: int, path) -> np.ndarray:
+    """Attribute ``name`` as (n,) float64, NaN where absent or null; strings such as "12" or
+    "12 m" are read as numbers, anything else refused naming the feature."""
+    if not name or name not in fields:
+        return np.full(n, np.nan)
+    col = fields[name]
+    if col.dtype.kind in "fiu":
+        return col.astype(np.float64)
+    out = np.full(n, np.nan)
+    for i, v in enumerate(col):
+        if v is None or (isinstance(v, float) and np.isnan(v)):
+            continue
         try:
-            out += _objects_of(shapely, g, fields, i, where, repair, attrs)
-        except (TypeError, ValueError) as e:
-            msg = str(e)
-            raise ValueError(msg if msg.startswith(where) else f"{where}: {msg}") from None
+            text = str(v).strip()
+            out[i] = float(text[:-1] if text.endswith("m") else text)
+        except ValueError:
+            raise ValueError(f"{path}: feature {i}: {name} = {shown(v)} is not a number") from None
     return out
 
 
@@ -141,57 +183,23 @@ def _source_crs(CRS, file_crs: str | None, crs: str | None, path) -> Any:
     return found
 
 
-@dataclass(frozen=True)
-class _Attributes:
-    """:func:`read_objects`' attribute options, in its order."""
-
-    height: str
-    levels: str
-    level_height: float
-    default_height: float | None
-    stem: str
-    default_stem: float | None
-
-
-def _objects_of(
-    shapely, g, fields, i: int, where: str, repair: bool, a: _Attributes
-) -> list[Object]:
-    """The objects of feature ``i``'s geometry ``g`` (already in world metres)."""
-    if g is None or shapely.is_empty(g):
-        raise ValueError(f"{where}: has no geometry; drop it or give it a polygon or a point")
-    kind = shapely.get_type_id(g)
-    if kind in (0, 4):  # Point, MultiPoint
-        stem = _value(fields, a.stem, i, where)
-        stem = a.default_stem if stem is None else stem
-        if stem is None:
-            raise ValueError(f"{where}: a tree without {a.stem!r}; pass default_stem_diameter= [m]")
-        height = _value(fields, a.height, i, where)
-        return [Tree(float(x), float(z), stem, height) for x, z in shapely.get_coordinates(g)]
-    if kind not in (3, 6):  # Polygon, MultiPolygon
-        raise ValueError(f"{where}: is a {g.geom_type}; obstacles are polygons and trees points")
-    if not shapely.is_valid(g):
-        if not repair:
-            raise ValueError(
-                f"{where}: invalid polygon ({shapely.is_valid_reason(g)}); repair it "
-                f"(repair=True uses shapely.make_valid)"
-            )
-        g = _polygonal(shapely, shapely.make_valid(g))
-        if g is None:
-            raise ValueError(f"{where}: invalid polygon that make_valid leaves without area")
-    height = _value(fields, a.height, i, where)
-    if height is None:
-        levels = _value(fields, a.levels, i, where)
-        height = a.default_height if levels is None else levels * a.level_height
-    if height is None:
+def _repaired(shapely, geoms: np.ndarray, polygonal: np.ndarray, repair: bool, path) -> np.ndarray:
+    """``geoms`` with every invalid polygon repaired by ``shapely.make_valid`` (its polygonal
+    parts as one multipolygon), or refused naming the feature when ``repair`` is False."""
+    invalid = np.flatnonzero(polygonal & ~shapely.is_valid(geoms))
+    if len(invalid) and not repair:
+        i = int(invalid[0])
         raise ValueError(
-            f"{where}: a building without {a.height!r} or {a.levels!r}; pass default_height= [m]"
+            f"{path}: feature {i}: invalid polygon ({shapely.is_valid_reason(geoms[i])}); "
+            f"repair it (repair=True uses shapely.make_valid)"
         )
-    parts = shapely.get_parts(g)
-    return [Obstacle(np.asarray(p.exterior.coords)[:-1], height) for p in parts]
-
-
-def _polygonal(shapely, g):
-    """The polygons of a repaired geometry (a collection may add lines and points), or None."""
-    polys = [p for p in shapely.get_parts(g) if shapely.get_type_id(p) in (3, 6)]
-    polys = [q for p in polys for q in shapely.get_parts(p) if q.area > 0]
-    return shapely.multipolygons(polys) if polys else None
+    geoms = geoms.copy()
+    for i in invalid:
+        fixed = shapely.make_valid(geoms[i])
+        polys = [p for p in shapely.get_parts(fixed) if shapely.get_type_id(p) in (3, 6)]
+        polys = [q for p in polys for q in shapely.get_parts(p) if q.area > 0]
+        if not polys:
+            raise ValueError(f"{path}: feature {i}: invalid polygon that make_valid leaves "
+                             f"without area")  # fmt: skip
+        geoms[i] = shapely.multipolygons(polys)
+    return geoms

@@ -11,7 +11,7 @@ which both forms call.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, fields
 from enum import IntEnum
 from typing import Any, ClassVar
@@ -455,10 +455,12 @@ class ObjectsHost:
         y_base: Any = None,
         tree_height: Any = None,
         kind: Any = None,
+        name: Callable[[int], str] | None = None,
     ) -> ObjectsHost:
         """Columns from arrays, checked in vectorised passes; an error names the first bad
-        object as ``objects[i]`` (its scene index). ``kind`` defaults to the obstacles first,
-        then the trees; ``y_base`` / ``tree_height`` to none (NaN)."""
+        object (lowest scene index ``i``) as ``name(i)``, default ``objects[i]``, and its kind.
+        ``kind`` defaults to the obstacles first, then the trees; ``y_base`` / ``tree_height``
+        to none (NaN)."""
         start = np.asarray(ring_start, np.int64)
         xz = np.asarray(ring_xz, np.float64).reshape(-1, 2)
         h = np.asarray(height, np.float64).reshape(-1)
@@ -483,16 +485,18 @@ class ObjectsHost:
         if np.count_nonzero(kind == ObjectKind.OBSTACLE) != p or len(kind) != p + len(txz):
             raise ValueError(f"kind must hold {p} obstacles (0) and {len(txz)} trees (1)")
         obstacle_ids, tree_ids = np.flatnonzero(kind == 0), np.flatnonzero(kind == 1)
-        _raise_first(
-            obstacle_problems(start, xz, h, yb),
-            lambda i: f"objects[{obstacle_ids[i]}] (obstacle)",
-        )
-        _raise_first(tree_problems(txz, stem, th), lambda i: f"objects[{tree_ids[i]}] (tree)")
+        name = name or (lambda i: f"objects[{i}]")
+        problems = [(int(obstacle_ids[i]), t) for i, t in obstacle_problems(start, xz, h, yb)]
+        problems += [(int(tree_ids[i]), t) for i, t in tree_problems(txz, stem, th)]
+        _raise_first(problems, lambda i: f"{name(i)} ({ObjectKind(kind[i]).name.lower()})")
         start, xz = normalised_rings(start, xz)
         return cls(kind, start, xz, h, yb, txz, stem, th)
 
     def __len__(self) -> int:
         return len(self.kind)
+
+    def __iter__(self) -> Iterator[Object]:
+        return iter(self.objects())
 
     def shifted(self, offset: tuple[float, float]) -> ObjectsHost:
         """These objects moved by ``-offset`` = ``(-dx, -dz)`` [m]: world -> local."""
