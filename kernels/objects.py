@@ -162,8 +162,8 @@ def first_collision(objects: Objects, fp: Footprint, override_diameter: float, t
         return NO_OBJECT
     ix0 = int(wp.floor(wp.max(fx0, 0.0)))
     iz0 = int(wp.floor(wp.max(fz0, 0.0)))
-    ix1 = wp.min(int(wp.floor(fx1)), g.nx - 1)
-    iz1 = wp.min(int(wp.floor(fz1)), g.nz - 1)
+    ix1 = int(wp.floor(wp.min(fx1, float(g.nx - 1))))  # clamped before int(): no overflow
+    iz1 = int(wp.floor(wp.min(fz1, float(g.nz - 1))))
     best = int(NO_OBJECT)
     for iz in range(iz0, iz1 + 1):
         for ix in range(ix0, ix1 + 1):

@@ -309,9 +309,11 @@ def test_first_in_scene_order_across_cells():
     assert collide(far, -d, -d, 45.0, 2 * 6.2 - 2.0, 1.0, cell=1.0)[0] == -1
 
 
-def test_empty_object_set_and_nan():
+def test_empty_object_set_nan_and_far_away():
     assert list(collide([], [0.0, 10.0], 0.0)) == [-1, -1]
-    assert collide([box(-1, -1, 1, 1)], math.nan, 0.0)[0] == -1
+    objs = [box(-1, -1, 1, 1)]
+    assert collide(objs, math.nan, 0.0)[0] == -1
+    assert list(collide(objs, [-1e9, 0.0], [0.0, 0.0], 0.0, [4.0, 1e9])) == [-1, 0]
 
 
 def test_the_benchmark_runs(tmp_path):
