@@ -64,8 +64,10 @@ Problem = tuple[int, str]  # (index among the objects checked, what is wrong and
 
 def _first(bad: np.ndarray, text) -> list[Problem]:
     """The first True of ``bad`` as a problem ``(index, text(index))``, or none."""
-    hits = np.flatnonzero(bad)
-    return [(int(hits[0]), text(int(hits[0])))] if len(hits) else []
+    if not bad.any():
+        return []
+    first = int(np.argmax(bad))
+    return [(first, text(first))]
 
 
 def normalised_rings(start: np.ndarray, xz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
