@@ -329,3 +329,17 @@ def test_the_benchmark_runs(tmp_path):
     units = {r["metric"]: r["unit"] for r in rows}
     assert units["pack (pieces + grid)"] == "s" and units["first_collision"] == "vehicles/s"
     assert all(r["value"] > 0 for r in rows)
+
+
+def test_pack_moves_world_objects_into_the_local_frame():
+    """pack(offset=) subtracts the local origin in float64 before float32: a 1 m tree 1e6 m
+    out is found by a vehicle at its local position, and not at its world one."""
+    world = ObjectsHost.from_objects([wt.Tree(1_000_004.0, -2_000_000.0, 1.0)])
+    objects = pack(world, "cpu", offset=(1_000_000.0, -2_000_000.0))
+    assert objects.discs.numpy().tolist() == [[4.0, 0.0, 0.5]]
+    n = 2
+    args = [wp.array(np.asarray(v, np.float32), device="cpu") for v in
+            ([4.0 + 2.4, 1_000_004.0], [0.0, -2_000_000.0], [0.0] * n, [4.0] * n, [2.0] * n, [0.0] * n)]  # fmt: skip
+    out = wp.zeros(n, dtype=int, device="cpu")
+    wp.launch(collisions_kernel, n, inputs=[objects, *args, TOL, out], device="cpu")
+    assert out.numpy().tolist() == [0, -1]

@@ -229,7 +229,7 @@ def pack_host(
     host: ObjectsHost, offset: tuple[float, float] = (0.0, 0.0), cell: float | None = None
 ) -> PackedObjects:
     """Decompose and grid ``host``'s objects, moved by ``-offset`` (world -> local) [m]."""
-    if offset != (0.0, 0.0):
+    if np.any(np.asarray(offset, np.float64) != 0.0):
         host = host.shifted(offset)
     obstacle_ids = np.flatnonzero(host.kind == ObjectKind.OBSTACLE)
     tree_ids = np.flatnonzero(host.kind == ObjectKind.TREE)
