@@ -117,7 +117,7 @@ def join(*parts):
 OFFSETS = [(0.0, 0.0, 0.0), (9000.0, 9500.0, -9000.0)]  # world magnitudes up to ~1e4 m
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def culvert_scene(offset: tuple, tunnel_height: float):
     """A culvert (road along x' at yaw 30 deg) on a flat 4 m grid; (culvert, y_base, v, f)."""
     ox, oy, oz = offset
@@ -255,7 +255,7 @@ def test_headroom_ignores_the_ground_face(device):
 # ----------------------------------------------------------------------------- the bridge
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def bridge_scene():
     """A deck box (40 x 1 x 10 m, yaw 20 deg, bottom at y = 2) over a river bed grid whose
     channel runs along z (3 m deep at x = 50); built with trimesh."""
