@@ -11,11 +11,20 @@ import pytest
 import shapely
 import trimesh
 import warp as wp
+from warp_terrain.kernels.features import FeatureParams
+from warp_terrain.kernels.ground import TERRAIN_HEIGHTFIELD, TERRAIN_MESH, Terrain, terrain_height
+from warp_terrain.kernels.levels import (
+    headroom_hit,
+    level_height,
+    level_nudge,
+    terrain_headroom_hit,
+    terrain_level_height,
+)
 
-from kernels.levels import headroom_hit, level_height, level_nudge
 from tests import oracle_levels as oracle
 from warp_terrain import terrain
 from warp_terrain.culvert import Culvert, culvert_mesh
+from warp_terrain.device_scene import build_feature_grid
 from warp_terrain.features import Ridge
 
 L = 7.0  # the tank's length: reach = L/2 (SPEC §13 default)
@@ -53,6 +62,24 @@ def _headroom_kernel(
 def _nudge_kernel(ys: wp.array(dtype=float), out: wp.array(dtype=float)):
     i = wp.tid()
     out[i] = level_nudge(ys[i])
+
+
+@wp.kernel
+def _terrain_kernel(
+    terrain: Terrain,
+    xs: wp.array(dtype=float),
+    zs: wp.array(dtype=float),
+    y_from: wp.array(dtype=float),
+    hull_height: float,
+    levels: wp.array(dtype=float),
+    tops: wp.array(dtype=float),
+    roofs: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    y = terrain_level_height(terrain, xs[i], zs[i], y_from[i])
+    levels[i] = y
+    tops[i] = terrain_height(terrain, xs[i], zs[i])
+    roofs[i] = wp.where(terrain_headroom_hit(terrain, xs[i], zs[i], y, hull_height, TOL), 1, 0)
 
 
 def _mesh(vertices, faces, device) -> wp.Mesh:
@@ -371,3 +398,85 @@ def test_level_nudge_exceeds_float32_noise(device):
     assert np.all(nudge >= 4 * np.spacing(np.abs(ys)))
     assert np.all(nudge >= 1e-3) and np.all(nudge < 0.011)
     np.testing.assert_allclose(nudge, [nudge_at(y) for y in ys], rtol=1e-5)
+
+
+def terrain_run(t, x, z, y_from, hull, device):
+    """(level, top ray, headroom) per point on Terrain ``t`` through the test kernel."""
+    outs = [wp.empty(len(x), dtype=d, device=device) for d in (float, float, wp.int32)]
+    y_from = _f32(np.broadcast_to(y_from, np.shape(x)), device)
+    inputs = [t, _f32(x, device), _f32(z, device), y_from, hull]
+    wp.launch(_terrain_kernel, dim=len(x), inputs=inputs, outputs=outs, device=device)
+    level, ray, roof = (o.numpy() for o in outs)
+    return level.astype(np.float64), ray.astype(np.float64), roof.astype(bool)
+
+
+def test_terrain_wrappers(device):
+    """On a scene's Terrain (top/depth as device_scene sets them): y_from NaN is SPEC §2's ray
+    from the top (the deck), else the level (the bed under the deck); headroom off with a NaN
+    hull, on with a hull; on a heightfield terrain, one surface: no roof, NaN above y_from."""
+    v, f, _ = bridge_scene()
+    m = _mesh(v, f, device)
+    t = Terrain()
+    t.kind, t.mesh, t.heightfield = TERRAIN_MESH, m.id, 0
+    t.top = float(v[:, 1].max() + 1.0)
+    t.depth = t.top - float(v[:, 1].min()) + 1.0
+    t.features = wp.empty(0, dtype=FeatureParams, device=device)
+    t.feature_grid = build_feature_grid(np.zeros((0, 4)), device)
+    rng = np.random.default_rng(11)
+    x, z = rng.uniform(20, 80, 500), rng.uniform(20, 80, 500)
+    keep = ~oracle.near_edges(v, f, x, z, 1e-3)
+    top = oracle.highest(v, f, x, z)
+    bed = oracle.level_height(v, f, x, z, 0.5)
+
+    def run(y_from, hull):
+        return terrain_run(t, x, z, y_from, hull, device)
+
+    level, ray, roof = run(np.nan, np.nan)
+    np.testing.assert_allclose(level[keep], top[keep], atol=1e-4)
+    np.testing.assert_allclose(ray[keep], top[keep], atol=1e-4)
+    assert not roof.any()
+    level, _, roof = run(1.0, 4.0)
+    np.testing.assert_allclose(level[keep], bed[keep], atol=1e-4)
+    want = oracle.headroom_hit(v, f, x, z, bed, 4.0, max(TOL, nudge_at(0.0)))
+    ok = keep & ~set_aside(v, f, x, z, [bed + 4.0], 100.0)
+    np.testing.assert_array_equal(roof[ok], want[ok])
+    assert roof[ok].sum() > 10
+    level, _, _ = run(100.0, 4.0)  # y_from above the top: the top's answer
+    np.testing.assert_allclose(level[keep], top[keep], atol=1e-4)
+
+
+def test_terrain_wrappers_heightfield(device):
+    """A height-grid scene answered from its heightfield and from its mesh: one level, so the
+    same heights; NaN where the ground is above y_from; no headroom (on the heightfield, and
+    on the mesh away from the ridge's closed frustum)."""
+    from warp_terrain import Scene
+    from warp_terrain.device_scene import device_scene
+
+    heights = terrain.noise_heights(41, 41, 1.0, (0.0, 0.0), amplitude=1.0, wavelength=15.0, seed=3)
+    scene = Scene.from_heightmap(heights, 1.0, features=[Ridge(20, 20, 10, 4, 3, 2, 3, 3)])
+    by_mesh = scene.with_ray_backend("mesh")  # held: its device scene owns the wp.Mesh
+    grid, mesh = device_scene(scene, device).terrain, device_scene(by_mesh, device).terrain
+    assert grid.kind == TERRAIN_HEIGHTFIELD and mesh.kind == TERRAIN_MESH
+    rng = np.random.default_rng(12)
+    x, z = rng.uniform(0.5, 39.5, 800), rng.uniform(0.5, 39.5, 800)
+    x, z = x - scene.local_origin[0], z - scene.local_origin[1]  # kernels take local (x, z)
+    g_level, g_top, g_roof = terrain_run(grid, x, z, 10.0, 3.0, device)
+    m_level, m_top, m_roof = terrain_run(mesh, x, z, 10.0, 3.0, device)
+    np.testing.assert_allclose(g_level, g_top, atol=1e-4)
+    np.testing.assert_allclose(m_level, g_top, atol=1e-4)
+    assert not g_roof.any()
+    off_ridge = (
+        Ridge(20, 20, 10, 4, 3, 2, 3, 3).region(
+            x + scene.local_origin[0], z + scene.local_origin[1]
+        )
+        < 0
+    )
+    assert off_ridge.sum() > 500 and not m_roof[off_ridge].any()
+    y_from = g_top - 0.3 + 0.6 * rng.uniform(size=len(x))  # just under or over the ground
+    g_level, _, _ = terrain_run(grid, x, z, y_from, np.nan, device)
+    m_level, _, _ = terrain_run(mesh, x, z, y_from, np.nan, device)
+    clear = np.abs(y_from - g_top) > 1e-3
+    below = clear & (y_from < g_top)
+    assert below.sum() > 100 and np.all(np.isnan(g_level[below]))
+    np.testing.assert_allclose(g_level[clear & ~below], g_top[clear & ~below], atol=1e-4)
+    np.testing.assert_array_equal(np.isnan(m_level[clear & off_ridge]), below[clear & off_ridge])
