@@ -198,7 +198,7 @@ def culvert_walls(c: Culvert, thickness: float = WALL_THICKNESS) -> list[np.ndar
     Returns two ``(4, 2)`` float64 arrays of world ``(x, z)`` vertices, counter-clockwise in
     (x', z'): strips ``thickness`` [m] wide just outside the tunnel (``a <= |x'| <= a +
     thickness``, ``a = tunnel_width/2``) and as long as the tunnel's floor (``|z'| <=
-    top_width/2 + side_run``). ``thickness`` must be > 0 and fit in the embankment's material
+    top_width/2 + side_run``), each standing :func:`roof_height` high. ``thickness`` must be > 0 and fit in the embankment's material
     beside the tunnel (< ``(top_length - tunnel_width)/2 + end_run``).
     """
     a = c.tunnel_width / 2
