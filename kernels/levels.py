@@ -137,7 +137,8 @@ def headroom_hit(
     The upward cast starts ``skip`` above the ground: the ground's own face (hit at t = 0 give
     or take float32 noise) and a face coincident with it are the ground, not a roof. Heights
     within float32 noise of the band's ends may go either way (SPEC §11). A ``hull_height``
-    of at most ``skip`` (or NaN) finds nothing.
+    of at most ``skip`` (or NaN) finds nothing. SPEC §13's band at a point whose contact plane
+    is at ``h`` for a hull ``H`` high: ``hull_height = max(y_ground, h) - y_ground + H``.
     """
     skip = wp.max(tol, level_nudge(y_ground))
     if not (hull_height > skip):
