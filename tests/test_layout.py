@@ -341,3 +341,20 @@ def test_one_default_tank():
     for k, v in DEFAULT_TANK.items():
         (line,) = [t for t in lines if t.strip().startswith(f"--{k} ")]
         assert line.rstrip().endswith(f"[default: {v}]"), line
+
+
+def test_every_package_is_in_the_wheel():
+    """pyproject.toml lists every package of the source tree (a missing one, such as the
+    scene package once, would leave the wheel without its modules)."""
+    pyproject = PACKAGE.parent / "pyproject.toml"
+    if not pyproject.is_file():
+        pytest.skip("not a source checkout")
+    tomllib = pytest.importorskip("tomllib")
+    listed = set(tomllib.loads(pyproject.read_text())["tool"]["setuptools"]["packages"])
+    found = {
+        "warp_terrain." + ".".join(p.parent.relative_to(PACKAGE).parts)
+        if p.parent != PACKAGE
+        else "warp_terrain"
+        for p in PACKAGE.rglob("__init__.py")
+    }
+    assert found <= listed, found - listed

@@ -19,11 +19,13 @@ from .evaluator import Evaluator
 from .scene.feature_crater import Crater
 from .scene.feature_ridge import Ridge
 from .fleet import Fleet
-from .mobility import MapClass, MobilityMap, Vehicle, mobility_map
+from .mobility import MapClass, MobilityMap, mobility_map
+from .objects import Obstacle, Tree, read_objects
 from .rays import ray_heights, ray_heights_device
 from .result import DeviceResult, Result
 from .scene import Scene
 from .sweep import Routes, SweepResult, Trajectory, sweep
+from .vehicle import Vehicle
 
 __all__ = [
     "Branch",
@@ -34,6 +36,7 @@ __all__ = [
     "Fleet",
     "MapClass",
     "MobilityMap",
+    "Obstacle",
     "Result",
     "Ridge",
     "Routes",
@@ -41,6 +44,7 @@ __all__ = [
     "Status",
     "SweepResult",
     "Trajectory",
+    "Tree",
     "Vehicle",
     "__version__",
     "evaluate",
@@ -48,5 +52,6 @@ __all__ = [
     "mobility_map",
     "ray_heights",
     "ray_heights_device",
+    "read_objects",
     "sweep",
 ]
