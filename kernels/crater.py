@@ -166,7 +166,8 @@ def crater_three_inside(ground: Ground, fp: Footprint, st: TableState, p: int) -
 
 @wp.func
 def crater_table(ground: Ground, fp: Footprint, st: TableState, f: FeatureParams):
-    """SPEC §6: the crater table for a vehicle whose centre is inside crater ``f``. Returns (state, branch)."""
+    """SPEC §6: the crater table for a vehicle whose centre is inside crater ``f``.
+    Returns (state, branch)."""
     inside_count = int(0)
     inside_mask = int(0)
     for k in range(4):

@@ -148,7 +148,8 @@ def ridge_edge_case(
 def ridge_table(
     ground: Ground, fp: Footprint, st: TableState, f: FeatureParams, heading_deg: float
 ):
-    """SPEC §5: the ridge table for a vehicle whose centre is on ridge ``f``. Returns (state, branch)."""
+    """SPEC §5: the ridge table for a vehicle whose centre is on ridge ``f``.
+    Returns (state, branch)."""
     region = wp.vec4i(
         ridge_region(f, fp.px[0], fp.pz[0]),
         ridge_region(f, fp.px[1], fp.pz[1]),

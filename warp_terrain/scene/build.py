@@ -77,8 +77,8 @@ def from_heightmap(
         World origin of the local frame (see :class:`~warp_terrain.Scene`).
 
     The mesh size (grid, crater patches, ridges) is checked against
-    ``warp_terrain.scene.limits.MAX_VERTICES`` and feature heights against the scene's extent before
-    anything is built (``ValueError`` saying the numbers).
+    ``warp_terrain.scene.limits.MAX_VERTICES`` and feature heights against the scene's extent
+    before anything is built (``ValueError`` saying the numbers).
     """
     h = check_heights(heights, holes=holes)
     cell = check_positive("cell", cell)

@@ -197,7 +197,8 @@ class RidgeKind:
             raise ValueError(
                 f"{where}: y_base {f.y_base:g} m puts the ridge at [{f.y_base:g}, "
                 f"{f.y_base + f.height:g}] m, outside [{lo:g}, {hi:g}] m (the ground's "
-                f"heights [{ground[0]:g}, {ground[1]:g}] m widened by the scene's extent {extent:g} m)"
+                f"heights [{ground[0]:g}, {ground[1]:g}] m widened by the scene's extent "
+                f"{extent:g} m)"
             )
 
     @staticmethod

@@ -10,7 +10,8 @@ from ..checks import shown
 
 
 def check_finite(obj: object, name: str, value: float | None) -> None:
-    """TypeError/ValueError unless ``value`` (field ``name`` of ``obj``) is a finite number or None."""
+    """TypeError/ValueError unless ``value`` (field ``name`` of ``obj``) is a finite number or
+    None."""
     if value is None:
         return
     if not isinstance(value, (int, float, np.floating, np.integer)) or isinstance(value, bool):

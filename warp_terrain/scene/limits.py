@@ -31,7 +31,8 @@ def check_vertex_count(where: str, count: int, detail: str, advice: str) -> None
     if count > MAX_VERTICES:
         gib = count * BUILD_BYTES_PER_VERTEX / 2**30
         raise ValueError(
-            f"{where}: scene too large: the mesh would have {count:,} vertices ({detail}), more than "
-            f"warp_terrain.scene.limits.MAX_VERTICES = {MAX_VERTICES:,} (building it would take about "
-            f"{gib:,.1f} GiB); {advice}, or raise that limit if the memory is there"
+            f"{where}: scene too large: the mesh would have {count:,} vertices ({detail}), "
+            f"more than warp_terrain.scene.limits.MAX_VERTICES = {MAX_VERTICES:,} (building it "
+            f"would take about {gib:,.1f} GiB); {advice}, or raise that limit if the memory is "
+            "there"
         )

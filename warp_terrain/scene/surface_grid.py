@@ -143,8 +143,9 @@ def heightfield_prepare(
 ) -> tuple[list, list, np.ndarray]:
     """The checks of a heightfield scene and what its mesh (or its heightfield lookup) is made
     of, nothing built: ``(features with ridge y_base resolved, crater patches, valid cells)``.
-    ``cap``: the mesh's vertex cap (:data:`~warp_terrain.scene.limits.MAX_VERTICES`); without it only the patches are
-    capped (a scene that never builds its mesh, :meth:`Scene.from_heightmap`)."""
+    ``cap``: the mesh's vertex cap (:data:`~warp_terrain.scene.limits.MAX_VERTICES`); without
+    it only the patches are capped (a scene that never builds its mesh,
+    :meth:`Scene.from_heightmap`)."""
     nz, nx = heights.shape
     bounds = (
         (origin[0], origin[1]),

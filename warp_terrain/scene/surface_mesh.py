@@ -1,8 +1,9 @@
 """The mesh surface kind: a scene's ground as a triangle mesh (Y up), answered by a BVH.
 
-Owns the mesh's checks (:func:`validate_mesh`), its digest and description, its one host -> device step (:func:`to_device`: a
-``wp.Mesh`` of the scene's float32 local vertices) and the float64 numpy ray over a mesh
-(:class:`DownRays`: a mesh base's ridge ``y_base`` and resampling, and the tests' oracle).
+Owns the mesh's checks (:func:`validate_mesh`), its digest and description, its one host ->
+device step (:func:`to_device`: a ``wp.Mesh`` of the scene's float32 local vertices) and the
+float64 numpy ray over a mesh (:class:`DownRays`: a mesh base's ridge ``y_base`` and
+resampling, and the tests' oracle).
 """
 
 from __future__ import annotations
@@ -111,7 +112,8 @@ class DownRays:
     bucketed on its own sparse xz grid (bucket = the group's size), so fine crater patches
     and large ridge faces both cost a few tests per point. Tests are closed barycentric tests
     (edge-inclusive, 1e-9 slack) so shared edges never leak; triangles of zero xz area
-    (vertical walls) are ignored. Independent of Warp: a mesh base's heights, and the oracle for the scene builder's tests.
+    (vertical walls) are ignored. Independent of Warp: a mesh base's heights, and the oracle
+    for the scene builder's tests.
 
     Parameters
     ----------
