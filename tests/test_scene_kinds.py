@@ -100,3 +100,21 @@ def test_the_grid_surface_is_the_one_source_of_its_mesh_and_its_tables(monkeypat
     np.testing.assert_allclose(by_grid, by_mesh, atol=1e-6)
     np.testing.assert_allclose(by_grid[:3] - before[:3], 0.25, atol=1e-6)
     assert by_grid[3] == before[3] == 0.0  # outside the patch
+
+
+def test_a_scene_is_frozen_once_made(tmp_path):
+    """A made scene's attributes are read-only (issue #22: the frozen model); copies made by
+    with_ray_backend, pickling and saving keep working."""
+    import pickle
+
+    scene = wt.Scene.from_heightmap(np.zeros((5, 5)), 1.0, features=[wt.Crater(2, 2, 1.0, 0.2)])
+    for name, value in (("heightfield", None), ("name", "x"), ("ray_backend", "mesh")):
+        with pytest.raises(AttributeError, match=f"frozen: '{name}' cannot be set"):
+            setattr(scene, name, value)
+    assert scene.with_ray_backend("mesh").ray_backend == "mesh" and scene.ray_backend == "auto"
+    again = pickle.loads(pickle.dumps(scene))
+    assert again.heightfield[1] == 1.0
+    with pytest.raises(AttributeError, match="frozen"):
+        again.crater_cells = 4
+    scene.save_toml(tmp_path / "s.toml")
+    assert wt.Scene.load(tmp_path / "s.toml").features == scene.features

@@ -20,7 +20,7 @@ from .feature_crater import DEFAULT_CRATER_CELLS, Crater
 from .frame import OriginSpec
 from .grid import check_heights, check_pair, check_positive
 from .kinds import Feature, as_features
-from .model import S
+from .model import S, building
 from .surface_mesh import raycast_down, validate_mesh
 
 
@@ -96,8 +96,9 @@ def from_heightmap(
         scene = cls(v, f, feats, name=name, local_origin=local_origin)
     else:  # too large for a mesh: the heightfield lookup alone (#16)
         scene = _grid_only(cls, h, cell, origin, feats, crater_cells, name, local_origin)
-    scene.heightfield = (h, cell, origin)
-    scene.crater_cells = int(crater_cells)
+    with building(scene):
+        scene.heightfield = (h, cell, origin)
+        scene.crater_cells = int(crater_cells)
     return scene
 
 
@@ -116,8 +117,9 @@ def _grid_only(cls: type[S], h, cell, origin, features, crater_cells, name, loca
     )
     extent = surface_grid.heightfield_extent(h, cell, origin, feats, rects, valid, crater_cells)
     scene = cls.__new__(cls)
-    scene._setup(extent, feats, name, local_origin)
-    scene._vertices = scene._faces = None
+    with building(scene):
+        scene._setup(extent, feats, name, local_origin)
+        scene._vertices = scene._faces = None
     return scene
 
 

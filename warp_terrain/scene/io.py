@@ -28,7 +28,7 @@ from .feature_crater import DEFAULT_CRATER_CELLS
 from .frame import OriginSpec, resolve_origin
 from .grid import check_heights
 from .kinds import FEATURE_KINDS, RECORDS, Feature, feature_from_dict
-from .model import S, SceneModel
+from .model import S, SceneModel, building
 from .surface_mesh import raycast_down, validate_mesh
 
 if sys.version_info >= (3, 11):
@@ -543,10 +543,12 @@ def scene_from_dict(
             cls, dem.heights, dem.cell, dem.origin, features, holes=True, **common
         )
         georef = dem
-    scene.terrain = spec
-    scene.crater_cells = crater_cells
-    if georef is not None:
-        scene.crs, scene.transform, scene.crs_unit_m = georef.crs, georef.transform, georef.unit_m
+    with building(scene):
+        scene.terrain = spec
+        scene.crater_cells = crater_cells
+        if georef is not None:
+            scene.crs, scene.transform = georef.crs, georef.transform
+            scene.crs_unit_m = georef.unit_m
     return scene
 
 
@@ -914,14 +916,16 @@ def save_scene(scene: SceneModel, path: str | os.PathLike) -> None:
         heights, cell, origin = scene.heightfield
         npz = path.with_suffix(".npz")
         np.savez(npz, heights=heights)
-        scene.terrain = {
+        table = {
             "kind": "heightmap",
             "path": str(npz.resolve()),
             "cell": float(cell),
             "origin": [float(origin[0]), float(origin[1])],
         }
         if np.isnan(heights).any():
-            scene.terrain["holes"] = True
+            table["holes"] = True
+        with building(scene):  # the scene now has its file's base (a second save re-uses it)
+            scene.terrain = table
     path.write_text(scene_to_toml(scene, path), encoding="utf-8")
 
 

@@ -18,8 +18,9 @@ DEM in UTM coordinates (x ~ 5e5 m, z ~ -4e6 m) keeps millimetres.
 
 from __future__ import annotations
 
+import contextlib
 import copy
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any, TypeVar
 
 import numpy as np
@@ -37,7 +38,8 @@ SURFACE_KINDS = {"mesh": surface_mesh, "grid": surface_grid}
 
 
 class SceneModel:
-    """A terrain mesh and its special-terrain features.
+    """A terrain mesh and its special-terrain features; frozen once made (its attributes are
+    read-only; :meth:`with_ray_backend` makes a copy answering rays another way).
 
     World attributes (what users read and pass; float64 where it matters):
         local_origin: ``(x0, y0, z0)`` world position [m] of the local frame's origin.
@@ -89,6 +91,18 @@ class SceneModel:
         check_not_degenerate(world, faces)
         self._faces = faces
         self._vertices = self._setup(world, features, name, local_origin)
+        object.__setattr__(self, "_frozen", True)
+
+    #: Set once a scene is made: its attributes are read-only after (:func:`building`).
+    _frozen = False
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if self._frozen:
+            raise AttributeError(
+                f"scene {self.name!r} is frozen: {name!r} cannot be set; make a new scene "
+                "(Scene.from_* / Scene.load, or scene.with_ray_backend(...))"
+            )
+        object.__setattr__(self, name, value)
 
     def _setup(self, world: np.ndarray, features, name: str, local_origin: OriginSpec):
         """Everything but the mesh arrays, from the world points whose min and max are those
@@ -124,8 +138,9 @@ class SceneModel:
         """This scene answering rays by ``backend`` ("auto", "heightfield" or "mesh"): a
         copy sharing the arrays, with device objects of its own."""
         other = copy.copy(self)
-        other._device_cache = {}
-        other.ray_backend = backend
+        with building(other):
+            other._device_cache = {}
+            other.ray_backend = backend
         uses_heightfield(other)  # the one check of the backend: say now what is wrong
         return other
 
@@ -256,6 +271,18 @@ class SceneModel:
             f"Scene({self.name!r}, {mesh}, {len(self.features)} features, x [{x0:.10g}, "
             f"{x1:.10g}] z [{z0:.10g}, {z1:.10g}] m{extra}, rays: {self.rays})"
         )
+
+
+@contextlib.contextmanager
+def building(scene: SceneModel) -> Iterator[SceneModel]:
+    """The builders' and readers' window to finish a scene they made (its grid, crater
+    refinement, georeference, ``[terrain]`` table, a surface kind's name): ``scene``'s
+    attributes can be set inside, and it is frozen again after."""
+    object.__setattr__(scene, "_frozen", False)
+    try:
+        yield scene
+    finally:
+        object.__setattr__(scene, "_frozen", True)
 
 
 #: A scene class (``SceneModel`` or a subclass: :class:`warp_terrain.Scene`), what the builders
