@@ -22,10 +22,11 @@ from warp_terrain.kernels.levels import (
 )
 
 from tests import oracle_levels as oracle
-from warp_terrain import terrain
 from warp_terrain.culvert import Culvert, culvert_mesh
 from warp_terrain.device_scene import build_feature_grid
-from warp_terrain.features import Ridge
+from warp_terrain.scene.bundled import flat_heights, noise_heights
+from warp_terrain.scene.feature_ridge import Ridge, frustum_mesh
+from warp_terrain.scene.grid import grid_faces, grid_vertices
 
 L = 7.0  # the tank's length: reach = L/2 (SPEC §13 default)
 TOL = 1e-4
@@ -125,8 +126,8 @@ def nudge_at(y: float) -> float:
 def flat_grid(x0, z0, size, cell, y):
     """A flat ground grid ``size`` x ``size`` m from (x0, z0) at height ``y`` (float64)."""
     n = int(round(size / cell)) + 1
-    v = terrain.grid_vertices(terrain.flat_heights(n, n, y), cell, (x0, z0))
-    return v, terrain.grid_faces(n, n)
+    v = grid_vertices(flat_heights(n, n, y), cell, (x0, z0))
+    return v, grid_faces(n, n)
 
 
 def join(*parts):
@@ -269,7 +270,7 @@ def test_headroom_ignores_the_ground_face(device):
     face of a closed solid's bottom lying on it (both within the skip)."""
     ridge = Ridge(0.0, 0.0, 0.0, 4.0, 4.0, 2.0, 3.0, 3.0, 0.0)
     ground = flat_grid(-20.0, -20.0, 40.0, 2.0, 0.0)
-    v, f = join(ground, terrain.frustum_mesh(ridge, 0.0))
+    v, f = join(ground, frustum_mesh(ridge, 0.0))
     rng = np.random.default_rng(5)
     x, z = rng.uniform(-19, 19, 400), rng.uniform(-19, 19, 400)
     inside = ridge.region(x, z) >= 0
@@ -291,7 +292,7 @@ def bridge_scene():
     bed = -3.0 * np.exp(-(((xs - 50.0) / 10.0) ** 2))
     heights = np.tile(bed, (n, 1))
     ground = trimesh.Trimesh(
-        terrain.grid_vertices(heights, cell, (0.0, 0.0)), terrain.grid_faces(n, n), process=False
+        grid_vertices(heights, cell, (0.0, 0.0)), grid_faces(n, n), process=False
     )
     deck = trimesh.creation.box(extents=[40.0, 1.0, 10.0])
     deck.apply_transform(trimesh.transformations.rotation_matrix(math.radians(20), [0, 1, 0]))
@@ -376,7 +377,7 @@ def test_coincident_upward_face_under_a_roof(device, y_ground):
     the ridge, the cast meets the bottom and the ground at the same height; the ground is
     read (a nudge below both would find nothing, NaN)."""
     ridge = Ridge(0.3, -0.2, 17.0, 6.0, 3.0, 4.0, 4.0, 5.0, y_ground)
-    v, f = join(flat_grid(-20.0, -20.0, 40.0, 2.0, y_ground), terrain.frustum_mesh(ridge, y_ground))
+    v, f = join(flat_grid(-20.0, -20.0, 40.0, 2.0, y_ground), frustum_mesh(ridge, y_ground))
     rng = np.random.default_rng(10)
     x, z = rng.uniform(-10, 10, 2000), rng.uniform(-10, 10, 2000)
     y_from = y_ground + 1.0
@@ -452,7 +453,7 @@ def test_terrain_wrappers_heightfield(device):
     from warp_terrain import Scene
     from warp_terrain.device_scene import device_scene
 
-    heights = terrain.noise_heights(41, 41, 1.0, (0.0, 0.0), amplitude=1.0, wavelength=15.0, seed=3)
+    heights = noise_heights(41, 41, 1.0, (0.0, 0.0), amplitude=1.0, wavelength=15.0, seed=3)
     scene = Scene.from_heightmap(heights, 1.0, features=[Ridge(20, 20, 10, 4, 3, 2, 3, 3)])
     by_mesh = scene.with_ray_backend("mesh")  # held: its device scene owns the wp.Mesh
     grid, mesh = device_scene(scene, device).terrain, device_scene(by_mesh, device).terrain

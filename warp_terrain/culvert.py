@@ -1,6 +1,6 @@
 """Culverts (涵洞, SPEC §13): a road embankment with a rectangular tunnel through it.
 
-The embankment is a ridge (SPEC §5, :class:`~warp_terrain.features.Ridge`): centre, yaw of
+The embankment is a ridge (SPEC §5, :class:`~warp_terrain.Ridge`): centre, yaw of
 its long axis x' (the road), flat top ``top_length`` x ``top_width``, ``height``, side and end
 runs. The tunnel runs along the cross axis z', ``tunnel_width`` wide (along x') and
 ``tunnel_height`` high, through the whole embankment; its floor is the base ground, which the
@@ -20,7 +20,8 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from .checks import shown
-from .features import Ridge, _check_finite, _check_positive
+from .scene.feature_ridge import Ridge
+from .scene.fields import check_finite, check_positive
 
 #: Plan thickness [m] of each tunnel-wall footprint of :func:`culvert_walls`: a thin strip on
 #: the embankment's side of the wall plane (a vehicle crossing the plane overlaps it).
@@ -91,9 +92,9 @@ class Culvert:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            _check_finite(self, f.name, getattr(self, f.name))
+            check_finite(self, f.name, getattr(self, f.name))
         for name in SIZE_FIELDS:
-            _check_positive(self, name, getattr(self, name))
+            check_positive(self, name, getattr(self, name))
         if self.tunnel_width >= self.top_length:
             raise ValueError(
                 f"Culvert.tunnel_width must be < top_length ({shown(self.top_length)} m), "

@@ -1,4 +1,6 @@
-"""Per-device copies of a scene: the terrain ``wp.Mesh`` (BVH) and the feature table + BVH.
+"""Per-device copies of a scene: its surface (the mesh's ``wp.Mesh`` or the grid's lookup
+tables, each made by its surface kind's ``to_device``) and the feature table + grid (packed by
+the feature kinds, ``scene.kinds.pack``).
 
 Built once per (scene, device, BVH constructor) and cached on the scene, so every later call
 reuses them ("allocate once, launch many").
@@ -6,7 +8,6 @@ reuses them ("allocate once, launch many").
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from dataclasses import dataclass
@@ -14,14 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .enums import FeatureKind
-from .features import Crater, Ridge
-from .heightfield import heightfield_struct
 from .kernels.features import FeatureGrid, FeatureParams
-from .kernels.ground import TERRAIN_HEIGHTFIELD, TERRAIN_MESH, Terrain
-from .kernels.heightfield import Heightfield
-from .scene import Scene
-from .scene_model import uses_heightfield
+from .kernels.ground import Terrain
+from .scene import Scene, kinds
+from .scene.model import ray_surface
 from .warp_init import init as init_warp
 
 #: BVH constructor used when none is given, per device type. Measured on the H100 with the
@@ -40,11 +37,11 @@ class DeviceScene:
 
     Attributes:
         device: the Warp device.
-        mesh: the terrain ``wp.Mesh`` (``None`` for a heightfield terrain: no BVH).
+        mesh: the terrain ``wp.Mesh`` (``None`` for a surface answered without a BVH: a grid).
         terrain: the kernels' ``Terrain`` struct (what every kernel takes): ray origin height
             and length, the features and their grid, the mesh id or heightfield pointer.
-        heightfield_arrays: the device arrays of a heightfield terrain (its struct holds their
-            pointers, so they live as long as this object).
+        heightfield_arrays: the device arrays of a surface without a BVH (a grid's: its
+            struct holds their pointers, so they live as long as this object).
         build_seconds: wall time to build the mesh BVH and the feature tables [s].
     """
 
@@ -81,7 +78,7 @@ def device_scene(
         raise ValueError(f"bvh must be one of {BVH_CONSTRUCTORS}, got {bvh!r}")
     if not dev.is_cuda and bvh in ("lbvh", "cubql"):
         bvh = "sah"  # CUDA-only constructors; the CPU builds SAH
-    key = (dev.alias, "heightfield" if uses_heightfield(scene) else bvh)
+    key = (dev.alias, ray_surface(scene).device_key(bvh))
     with _lock:
         cached = scene._device_cache.get(key)
         if cached is None:
@@ -92,56 +89,27 @@ def device_scene(
 
 def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     start = time.perf_counter()
-    mesh = None  # a heightfield terrain needs no BVH
-    if not uses_heightfield(scene):
-        points = wp.array(scene.vertices, dtype=wp.vec3, device=dev)
-        indices = wp.array(scene.faces.ravel(), dtype=wp.int32, device=dev)
-        mesh = wp.Mesh(points=points, indices=indices, bvh_constructor=bvh)
+    # the surface kind's one host -> device step (a mesh's BVH, a grid's lookup tables)
+    kind, mesh, pointer, arrays = ray_surface(scene).to_device(scene, dev, bvh, build_feature_grid)
     y_min = scene.y_range[0]
     top = scene.top
     depth = top - y_min + 1.0
 
     local_features = scene.local_features  # made anew on each access
-    params = []
-    for k, f in enumerate(local_features):
-        p = FeatureParams()
-        p.cx, p.cz = float(f.cx), float(f.cz)
-        if isinstance(f, Ridge):
-            if f.y_base is None:
-                raise ValueError(
-                    f"features[{k}]: Ridge.y_base is None; build the scene with "
-                    "Scene.from_heightmap/Scene.load (which resolve it) or give it explicitly"
-                )
-            p.kind = int(FeatureKind.RIDGE)
-            yaw = math.radians(f.yaw_deg)
-            p.cos_yaw, p.sin_yaw, p.yaw_deg = math.cos(yaw), math.sin(yaw), float(f.yaw_deg)
-            p.half_top_length, p.half_top_width = f.top_length / 2, f.top_width / 2
-            p.side_run, p.end_run = float(f.side_run), float(f.end_run)
-            p.top_height = float(f.y_base + f.height)
-        elif isinstance(f, Crater):
-            p.kind = int(FeatureKind.CRATER)
-            p.radius, p.depth = float(f.radius), float(f.depth)
-        params.append(p)
-    features = wp.array(params, dtype=FeatureParams, device=dev)
+    features = wp.array(kinds.pack(local_features), dtype=FeatureParams, device=dev)
     boxes = np.array([f.footprint_aabb() for f in local_features], np.float64).reshape(-1, 4)
     feature_grid = build_feature_grid(boxes, dev)
     terrain = Terrain()
     terrain.top, terrain.depth = top, depth
     terrain.features, terrain.feature_grid = features, feature_grid
-    if mesh is None:
-        terrain.kind, terrain.mesh = TERRAIN_HEIGHTFIELD, 0
-        header, grid_arrays = heightfield_struct(scene, dev, build_feature_grid)
-        grid_arrays["header"] = wp.array([header], dtype=Heightfield, device=dev)
-        terrain.heightfield = grid_arrays["header"].ptr
-    else:
-        terrain.kind, terrain.mesh = TERRAIN_MESH, mesh.id
-        terrain.heightfield, grid_arrays = 0, {}
+    terrain.kind, terrain.mesh = kind, mesh.id if mesh is not None else 0
+    terrain.heightfield = pointer
     wp.synchronize_device(dev)
     return DeviceScene(
         device=dev,
         mesh=mesh,
         terrain=terrain,
-        heightfield_arrays=grid_arrays,
+        heightfield_arrays=arrays,
         build_seconds=time.perf_counter() - start,
     )
 
