@@ -6,7 +6,7 @@ frusta laid on top. A vertical ray returns the highest surface, so its height is
 exactly as the mesh gives it, without casting:
 
 * the cell (or the patch's fine cell) under the point, split along its (ix, iz)-(ix+1, iz+1)
-  diagonal as ``terrain.grid_faces`` splits it: triangle (a, c, d) where ``fz >= fx``, else
+  diagonal as ``scene.grid.grid_faces`` splits it: triangle (a, c, d) where ``fz >= fx``, else
   (a, d, b); a cell with a nodata corner has no triangles (a miss);
 * the max with the ridge frusta (SPEC §5) over the point: the face of the point's region,
   from the mesh's own triangles of that face (the same float32 vertices, so the same heights
@@ -82,7 +82,7 @@ class Heightfield:
             ``grid_offsets_ptr`` (grid_nx grid_nz + 1) / ``grid_items_ptr`` (grid_item_count)
             of patch indices; origin, 1 / cell, cells along x and z).
         ridge_vertices_ptr: (8 F,) vec3, the frustum vertices of feature k at ``8 k ..`` (as
-            ``terrain.frustum_mesh`` orders them: top 0-3, bottom 4-7; unused for craters).
+            ``scene.feature_ridge.frustum_mesh`` orders them: top 0-3, bottom 4-7; unused for craters).
     """
 
     heights_ptr: wp.uint64
@@ -166,7 +166,7 @@ def axis_fraction(coords: wp.array(dtype=float), first: int, i: int, x: float) -
 @wp.func
 def cell_height(h00: float, h10: float, h01: float, h11: float, fx: float, fz: float) -> float:
     """Height in a grid cell at fractions (fx, fz) of its corners h(ix+i, iz+j) = hij,
-    triangulated along the a-d diagonal like the mesh (``terrain.grid_faces``)."""
+    triangulated along the a-d diagonal like the mesh (``scene.grid.grid_faces``)."""
     if fz >= fx:  # triangle (a, c, d)
         return h00 + fz * (h01 - h00) + fx * (h11 - h01)
     return h00 + fx * (h10 - h00) + fz * (h11 - h10)  # triangle (a, d, b)
@@ -206,7 +206,7 @@ def plane_height(a: wp.vec3, b: wp.vec3, c: wp.vec3, x: float, z: float) -> floa
 def frustum_height(hf: Heightfield, f: FeatureParams, k: int, x: float, z: float) -> float:
     """Height of ridge k's frustum over (x, z) [m], -inf off its footprint: the face of the
     point's SPEC §5 region read from the mesh's own vertices: the top's height on the top,
-    else the face's triangle (``terrain.frustum_mesh``: quad a, b, c, d -> triangles a-b-c
+    else the face's triangle (``scene.feature_ridge.frustum_mesh``: quad a, b, c, d -> triangles a-b-c
     and a-c-d) on the point's side of the a-c diagonal."""
     region = ridge_region(f, x, z)
     if region == REGION_OUTSIDE:

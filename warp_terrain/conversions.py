@@ -2,7 +2,8 @@
 
 Every host loop (:mod:`warp_terrain.executor`) converts its inputs here, once, on the way
 in, and its outputs on the way out: world positions and heights [m] (float64) to the
-scene's local float32 frame and back, the pitch/roll limits from degrees to radians. The
+scene's local float32 frame and back (the scene frame's float64 rule), the vehicle's fields
+in the kernels' units (the vehicle table's scale: the pitch/roll limits in radians). The
 CPU chunks, the CUDA host pipeline's pinned buffers, the sweep's routes and the mobility
 map's lattice all call :func:`to_kernel` / :func:`to_host`, so they make the same bits.
 """
@@ -13,16 +14,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .device_arrays import DEG_TO_RAD
-from .fleet import FLEET_FIELDS, LIMIT_FIELDS
 from .scene import shift_into
+from .vehicle import FIELDS, KERNEL_SOURCES
 
-#: The kernels' fleet input columns (``FleetArrays``) and the fleet field each is made from
-#: (the limits lose their ``_deg``: the kernels read radians).
-KERNEL_INPUTS = {
-    **{k: k for k in FLEET_FIELDS},
-    **{k.removesuffix("_deg"): k for k in LIMIT_FIELDS},
-}
+#: The kernels' fleet input columns (``FleetArrays``) and the host field each is made from
+#: (the vehicle table's, :mod:`warp_terrain.vehicle`).
+KERNEL_INPUTS = KERNEL_SOURCES
 
 #: Fields in world coordinates [m] and the axis of ``local_origin`` each is shifted by.
 WORLD_AXIS = {"cx": 0, "y": 1, "heights": 1, "cz": 2}
@@ -36,8 +33,9 @@ def to_kernel(
     * ``cx``, ``cz`` [m] (world, any float dtype) and heights ``y`` / ``heights`` [m]:
       local float32 ``value - origin[axis]``, subtracted in float64 and rounded once
       (``Scene.to_local`` / ``Scene.height_to_local``'s bits);
-    * ``max_pitch_deg``, ``max_roll_deg`` [deg]: radians, the float32 product
-      ``value * DEG_TO_RAD`` (``np.radians``'s bits, and ``evaluate_device``'s);
+    * a vehicle field the kernels read scaled (``max_pitch_deg``, ``max_roll_deg`` [deg]):
+      the vehicle table's float32 product (``VehicleField.to_kernel``: ``value *
+      DEG_TO_RAD``, ``np.radians``'s bits, and ``evaluate_device``'s);
     * any other field as it is.
 
     Args:
@@ -47,8 +45,11 @@ def to_kernel(
     """
     if name in WORLD_AXIS:
         return _shifted(values, -float(origin[WORLD_AXIS[name]]), np.float32, out)
-    if name in LIMIT_FIELDS:
-        return np.multiply(values, DEG_TO_RAD, out=out)
+    field = FIELDS.get(name)
+    if field is not None and field.scale != 1:
+        if out is None:
+            return field.to_kernel(values)
+        return np.multiply(values, np.float32(field.scale), out=out)  # the same product
     if out is None:
         return values
     out[...] = values

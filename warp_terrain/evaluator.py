@@ -151,7 +151,8 @@ class Evaluator:
         waits once for the device's current stream.
 
         Args:
-            fleet: ``fleet.FLEET_FIELDS`` fields plus ``max_pitch``/``max_roll`` [rad] as float32
+            fleet: the kernels' fields (``vehicle.KERNEL_FLEET_FIELDS``: the pose, then the
+                vehicle's in kernel units, ``max_pitch``/``max_roll`` [rad]) as float32
                 arrays of length n or 1.
             out: output arrays of length n.
             previous: optional (n,) vec4 previous heights.

@@ -30,6 +30,7 @@ from ..kernels.sweep import (
 from ..options import SweepOptions, check_workers
 from ..progress import reporting
 from ..scene import Scene
+from ..vehicle import kernel_columns
 from .result import SweepResult, Trajectory
 from .routes import Routes
 
@@ -119,18 +120,16 @@ class _HostRoutes:
         params["route_id"] = routes.route_id.astype(np.int32)
         for k, name in (
             ("speed", "speed"),
-            ("length", "length"),
-            ("width", "width"),
-            ("clearance", "clearance"),
             ("heading_noise", "heading_noise_deg"),
             ("block_turn", "block_turn_deg"),
             ("waypoint_radius", "waypoint_radius"),
         ):
             params[k] = routes.field(name)
-        # the loop's edge (conversions.to_kernel): limits in radians; starts and waypoints
-        # world -> the scene's local float32 frame (#15)
-        for k in ("max_pitch", "max_roll"):
-            params[k] = to_kernel(f"{k}_deg", routes.field(f"{k}_deg"), origin)
+        # the loop's edge: the vehicle record in the kernels' units (the vehicle table's
+        # VehicleField.to_kernel, which conversions.to_kernel calls too); starts and waypoints
+        # world -> the scene's local float32 frame (#15, conversions.to_kernel)
+        for k, a in kernel_columns(routes.field).items():
+            params["vehicle"][k] = a
         params["waypoint_count"] = routes.field("waypoint_count")
         self.params = params
         start_x, start_z = (to_kernel(k, routes.field(k), origin) for k in ("cx", "cz"))
