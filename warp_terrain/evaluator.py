@@ -1,5 +1,6 @@
 """The evaluator: one scene on one device, its buffers reused; host batches cut into chunks
-(bounded memory), host<->device transfers, and CPU threads over input ranges or spatial tiles.
+(bounded memory), host<->device transfers, and CPU threads over input ranges or spatial tiles
+(every loop over pieces run by :class:`~warp_terrain.executor.Executor`).
 The kernels it launches over each batch are a :class:`~warp_terrain.schedules.Schedule`'s.
 """
 
@@ -14,12 +15,14 @@ import numpy as np
 import warp as wp
 
 from .checks import shown
+from .conversions import KERNEL_INPUTS, to_host, to_kernel
 from .device_scene import DeviceScene, device_scene, resolve_device
+from .executor import Executor, shard_bounds, span
 from .fleet import Fleet
 from .kernels import morton
 from .options import EvaluateOptions, check_chunk_size, check_scene, check_workers, resolve_options
 from .ordering import SORT_MIN_COUNT, morton_order, sort_pays
-from .progress import progress_reporter
+from .progress import reporting
 from .result import DeviceResult, Result, provenance
 from .scene import MAX_LOCAL_COORDINATE, Scene
 from .schedules import (
@@ -31,10 +34,8 @@ from .schedules import (
     default_schedule,
     fleet_arrays,
 )
-from .shards import shard_bounds, worker_pool
 from .tiles import Tile, guided_weights, spatial_tiles
 from .transfer import HostPipeline, piece_bounds
-from .vehicle import POSE_FIELDS, kernel_columns
 
 #: :data:`KERNEL_FLEET_FIELDS` as a set (``check_launch``).
 KERNEL_FLEET_SET = frozenset(KERNEL_FLEET_FIELDS)
@@ -283,13 +284,13 @@ class Evaluator:
         n_workers = check_workers(workers)
         fleet = Fleet.from_any(fleet, workers=n_workers)
         n = len(fleet)
-        prev = previous_heights(previous, n, self.scene.local_origin[1])
-        if prev is not None:  # world -> local heights (#15)
-            prev = self.scene.height_to_local(prev)
+        origin = self.scene.local_origin
+        prev = previous_heights(previous, n, origin[1])
+        if prev is not None:  # world -> local heights (#15), at the loop's edge
+            prev = to_kernel("heights", prev, origin)
         result = Result.empty(n)
         result.provenance = self.provenance()
-        bar, report = progress_reporter(progress, n, unit="vehicle", desc="evaluate")
-        try:
+        with reporting(progress, n, unit="vehicle", desc="evaluate") as report:
             if dev.is_cuda:  # heights made world on the way out
                 self._run_pipelined(fleet, prev, result, chunk, n_workers, report)
                 return result
@@ -297,29 +298,24 @@ class Evaluator:
                 self._run_cpu_tiles(fleet, prev, result, chunk, n_workers, report)
             else:
                 self._run_cpu_shards(fleet, prev, result, chunk, n_workers, report)
-        finally:
-            if bar is not None:
-                bar.close()
         return self._heights_to_world(result)
 
     def _heights_to_world(self, result: Result) -> Result:
         """The kernels' local heights of ``result`` -> world, in place (#15)."""
-        if self.scene.local_origin[1] != 0:
-            result.heights[:] = self.scene.height_to_world(result.heights)
-            result.y[:] = self.scene.height_to_world(result.y)
+        for k in ("heights", "y"):
+            to_host(k, getattr(result, k), self.scene.local_origin, out=getattr(result, k))
         return result
 
     # -- host <-> device -----------------------------------------------------------------------
 
     def _fleet_arrays(self, fleet: Fleet, start: int, stop: int, device) -> dict[str, wp.array]:
-        """Arrays of vehicles [start, stop) on ``device``: on the CPU views of the fleet's
-        float32 columns (no copies; cx, cz are the float64 world columns made local float32),
-        elsewhere uploads; the pitch/roll limits in radians."""
-        cols = {k: fleet.field(k, start, stop) for k in POSE_FIELDS}
-        # world -> the scene's local float32 frame (#15), in float64
-        cols["cx"], cols["cz"] = self.scene.to_local(cols["cx"], cols["cz"])
-        # the vehicle's, in the kernels' units (the float32 product evaluate_device makes)
-        cols.update(kernel_columns(lambda k: fleet.field(k, start, stop)))
+        """Arrays of vehicles [start, stop) on ``device`` in the kernels' frame and units
+        (:func:`~warp_terrain.conversions.to_kernel`: cx, cz local float32, the limits in
+        radians): on the CPU views of the fleet's other float32 columns (no copies),
+        elsewhere uploads."""
+        origin = self.scene.local_origin
+        cols = {k: to_kernel(f, fleet.field(f, start, stop), origin)
+                for k, f in KERNEL_INPUTS.items()}  # fmt: skip
         return {k: wp.array(v, dtype=float, device=device, copy=False) for k, v in cols.items()}
 
     def _previous(self, prev: np.ndarray | None, start: int, stop: int, device):
@@ -341,8 +337,14 @@ class Evaluator:
             if pipe is None or pipe.capacity < size:
                 self._pipeline = None  # the old one's pinned memory goes first
                 pipe = self._pipeline = HostPipeline(size, self.device)
+
+        def enqueue(arrays, out, previous, scratch):  # the launch a piece's slot queues
+            return self.enqueue(arrays, out, previous, scratch, check=False)
+
+        executor = Executor(n_workers, what="piece of vehicles")
         with pipe.lock:
-            copied = pipe.run(self, fleet, prev, result, bounds, n_workers, report)
+            copied = pipe.run(enqueue, fleet, prev, result, self.scene.local_origin, bounds,
+                              executor, report)  # fmt: skip
         self.last_transfer = {"vehicles": len(fleet), "bytes_in": copied[0],
                               "bytes_out": copied[1], "pieces": len(bounds)}  # fmt: skip
 
@@ -362,14 +364,11 @@ class Evaluator:
             arrays = self._fleet_arrays(fleet, start, stop, dev)
             out = DeviceResult.wrap(result, start, stop, dev)
             self.launch(arrays, out, self._previous(prev, start, stop, dev), check=False)
-            report(stop - start)
 
-        if n_workers > 1 and len(bounds) > 1:
+        executor = Executor(n_workers, what="shard of vehicles")
+        if executor.threads(len(bounds)) > 1:
             self._warm_up()
-            list(worker_pool(n_workers).map(run, bounds))
-        else:
-            for b in bounds:
-                run(b)
+        executor.run(run, bounds, size=span, report=report)
 
     def _tiles_pay(self, n: int, n_workers: int) -> bool:
         """Cut a CPU batch by space (:mod:`warp_terrain.tiles`) rather than by input range?
@@ -393,7 +392,7 @@ class Evaluator:
         dev = self.device
         n = len(fleet)
         self._warm_up()
-        pool = worker_pool(n_workers)
+        executor = Executor(n_workers, what="spatial tile")
         for start in range(0, n, chunk):
             stop = min(start + chunk, n)
             arrays = self._fleet_arrays(fleet, start, stop, dev)
@@ -402,7 +401,7 @@ class Evaluator:
             cut = spatial_tiles(
                 arrays["cx"], arrays["cz"], self.scene.local_bounds,
                 weights=guided_weights(n_workers, TILES_PER_WORKER), runs=n_workers,
-                parallel_map=pool.map,
+                parallel_map=Executor(n_workers, what="sorted run").map,
             )  # fmt: skip
             shared = self.schedule.shared_scratch(stop - start, dev)
 
@@ -411,9 +410,8 @@ class Evaluator:
                     scratch = None if shared is None else shared.for_tile()
                     self.schedule.launch(self.kernels, len(tile), batch, tile.order(dev), True,
                                          scratch)  # fmt: skip
-                    report(len(tile))
 
-            list(pool.map(run, cut))
+            executor.run(run, cut, size=len, report=report)
 
     def _warm_up(self) -> None:
         """Load the kernel modules once before threads launch them concurrently."""
