@@ -1,4 +1,5 @@
-"""The terrain-matching kernel: one thread per vehicle runs SPEC §1-§9 (see kernels/tables.py).
+"""The terrain-matching kernel: one thread per vehicle runs SPEC §1-§9 and §12 (see
+kernels/tables.py; the collision test: kernels/objects.py).
 
 Vehicle fields are struct-of-arrays; a field of length 1 is shared by the whole fleet and read
 as ``field[i % field.shape[0]]``. Thread ``t`` handles vehicle ``order[t]`` (a Morton order of
@@ -19,9 +20,11 @@ from .ground import (
     vehicle_ground,
 )
 from .kinds import governing_at, special_table
+from .objects import NO_OBJECT, Objects, first_collision
 from .tables import (
     BRANCH_NORMAL,
     STATUS_BELLY_STRIKE,
+    STATUS_COLLISION,
     STATUS_NO_GROUND,
     STATUS_OK,
     STATUS_TOO_STEEP,
@@ -47,6 +50,7 @@ class FleetArrays:
     Attributes:
         cx, cz: centre [m]; heading_deg [deg]; length, width, clearance [m];
         max_pitch, max_roll: SPEC §9 limits [rad] (inf: off).
+        override_diameter: SPEC §12 trees of stem diameter <= this are pushed over [m].
     """
 
     cx: wp.array(dtype=float)
@@ -57,6 +61,7 @@ class FleetArrays:
     clearance: wp.array(dtype=float)
     max_pitch: wp.array(dtype=float)
     max_roll: wp.array(dtype=float)
+    override_diameter: wp.array(dtype=float)
 
 
 @wp.struct
@@ -70,6 +75,7 @@ class Vehicle:
     clearance: float
     max_pitch: float
     max_roll: float
+    override_diameter: float
 
 
 @wp.func
@@ -83,6 +89,7 @@ def vehicle_at(fleet: FleetArrays, i: int) -> Vehicle:
     v.clearance = broadcast(fleet.clearance, i)
     v.max_pitch = broadcast(fleet.max_pitch, i)
     v.max_roll = broadcast(fleet.max_roll, i)
+    v.override_diameter = broadcast(fleet.override_diameter, i)
     return v
 
 
@@ -198,12 +205,28 @@ def normal_table(fp: Footprint) -> TableState:
 
 
 @wp.func
-def legality_extensions(ground: Ground, fp: Footprint, st: TableState, v: Vehicle):
-    """SPEC §9 on a position the table found legal: hull check, then the pitch/roll limits.
+def colliding_object(terrain: Terrain, fp: Footprint, override_diameter: float, tol: float) -> int:
+    """SPEC §12: the first object (scene order) the footprint ``fp`` collides with, or -1
+    (also for a scene without objects: one comparison)."""
+    if terrain.objects == wp.uint64(0):
+        return NO_OBJECT
+    objects = wp.array(ptr=terrain.objects, shape=(1,), dtype=Objects)[0]
+    return first_collision(objects, fp, override_diameter, tol)
 
-    Returns (state, angles) with ``angles = (pitch, roll)`` [rad] of the state's heights.
+
+@wp.func
+def legality_extensions(ground: Ground, fp: Footprint, st: TableState, v: Vehicle):
+    """What follows the table, in SPEC §12's precedence (NO_GROUND, COLLISION, the table's
+    BELLY_STRIKE, TOO_STEEP): the collision test (§12), then on a position still legal the
+    §9 hull check and the pitch/roll limits.
+
+    Returns ``(state, angles, object)``: ``angles = (pitch, roll)`` [rad] of the state's
+    heights, ``object`` the first colliding object (-1: none), whatever the status.
     """
     out = st
+    obj = colliding_object(ground.terrain, fp, v.override_diameter, ground.options.tol)
+    if obj >= 0 and out.status != STATUS_NO_GROUND:
+        out.status = STATUS_COLLISION
     hull_grid = ground.options.hull_grid
     if out.status == STATUS_OK and hull_grid > 0:
         out.rays = out.rays + hull_grid * hull_grid
@@ -213,16 +236,17 @@ def legality_extensions(ground: Ground, fp: Footprint, st: TableState, v: Vehicl
     if out.status == STATUS_OK:
         if wp.abs(angles[0]) > v.max_pitch or wp.abs(angles[1]) > v.max_roll:
             out.status = STATUS_TOO_STEEP
-    return out, angles
+    return out, angles, obj
 
 
 @wp.func
 def match_vehicle(terrain: Terrain, options: TableOptions, v: Vehicle):
     """SPEC §1-§9 for one vehicle.
 
-    Returns ``(state, branch, feature, angles)``: the table's state, its ``BRANCH_*`` code,
-    the governing feature (-1: none) and ``angles = (pitch, roll)`` [rad] of the table's
-    heights; the caller applies SPEC §8's previous-pose rule.
+    Returns ``(state, branch, feature, angles, object)``: the final state, the table's
+    ``BRANCH_*`` code, the governing feature (-1: none), ``angles = (pitch, roll)`` [rad] of
+    the state's heights and the first colliding object (SPEC §12, -1: none); the caller
+    applies SPEC §8's previous-pose rule.
     """
     feature = governing_at(terrain, v.c)  # §7
     ground = vehicle_ground(terrain, options, feature)  # §6: other craters filled back
@@ -232,8 +256,8 @@ def match_vehicle(terrain: Terrain, options: TableOptions, v: Vehicle):
         st, branch = special_table(ground, fp, v.heading)
     else:  # §2 NO_GROUND or §4 normal terrain
         st = normal_table(fp)
-    st, angles = legality_extensions(ground, fp, st, v)  # §9
-    return st, branch, feature, angles
+    st, angles, obj = legality_extensions(ground, fp, st, v)  # §12, §9
+    return st, branch, feature, angles, obj
 
 
 @wp.struct
@@ -242,7 +266,7 @@ class Outputs:
 
     Attributes (host: ``warp_terrain.evaluate.DeviceResult``; meaning: ``Result``):
         heights: vec4 corner heights [m]; y, pitch, roll: float32 [m, rad, rad];
-        status, branch, flags, feature, rays: int32.
+        status, branch, flags, feature, rays, object: int32.
     """
 
     heights: wp.array(dtype=wp.vec4)
@@ -254,6 +278,7 @@ class Outputs:
     flags: wp.array(dtype=int)
     feature: wp.array(dtype=int)
     rays: wp.array(dtype=int)
+    object: wp.array(dtype=int)
 
 
 @wp.func
@@ -262,6 +287,7 @@ def store_result(
     st: TableState,
     branch: int,
     feature: int,
+    obj: int,
     angles: wp.vec2,
     length: float,
     width: float,
@@ -285,6 +311,7 @@ def store_result(
     out.flags[i] = st.flags
     out.feature[i] = feature
     out.rays[i] = st.rays
+    out.object[i] = obj
 
 
 @wp.kernel
@@ -301,5 +328,5 @@ def evaluate_kernel(
     """SPEC §1-§9 for every vehicle, one thread each (thread t handles vehicle ``order[t]``)."""
     i = vehicle_index(order, wp.tid())
     v = vehicle_at(fleet, i)
-    st, branch, feature, angles = match_vehicle(terrain, options, v)
-    store_result(i, st, branch, feature, angles, v.length, v.width, previous, out)
+    st, branch, feature, angles, obj = match_vehicle(terrain, options, v)
+    store_result(i, st, branch, feature, obj, angles, v.length, v.width, previous, out)

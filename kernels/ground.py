@@ -35,6 +35,10 @@ class Terrain:
             every table function copies, stays a few words.
         features: (F,) the ridges and craters in governing order (SPEC §7).
         feature_grid: the grid over their footprints (SPEC §7 lookup).
+        objects: device pointer to the scene's one ``kernels.objects.Objects`` (SPEC §12;
+            host: ``device_scene``), 0 for a scene without objects: a pointer, as
+            ``heightfield`` is, so this struct stays a few words and a scene without objects
+            pays one comparison per vehicle.
     """
 
     kind: int
@@ -44,6 +48,7 @@ class Terrain:
     heightfield: wp.uint64
     features: wp.array(dtype=FeatureParams)
     feature_grid: FeatureGrid
+    objects: wp.uint64
 
 
 @wp.struct

@@ -73,10 +73,10 @@ def finish_vehicle(
     previous: wp.array(dtype=wp.vec4),
     out: Outputs,
 ):
-    """SPEC §9 on the table's state ``st``, then §8: vehicle i's outputs."""
-    final, angles = legality_extensions(ground, fp, st, v)  # §9
+    """SPEC §12 and §9 on the table's state ``st``, then §8: vehicle i's outputs."""
+    final, angles, obj = legality_extensions(ground, fp, st, v)  # §12, §9
     # §8
-    store_result(i, final, branch, ground.governing, angles, v.length, v.width, previous, out)
+    store_result(i, final, branch, ground.governing, obj, angles, v.length, v.width, previous, out)
 
 
 @wp.kernel

@@ -29,7 +29,13 @@ import warp as wp
 
 from .evaluate import Vehicle, match_vehicle
 from .ground import TableOptions, Terrain
-from .tables import STATUS_BELLY_STRIKE, STATUS_OK, STATUS_TOO_STEEP, angle_mod360
+from .tables import (
+    STATUS_BELLY_STRIKE,
+    STATUS_COLLISION,
+    STATUS_OK,
+    STATUS_TOO_STEEP,
+    angle_mod360,
+)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -82,9 +88,10 @@ class RouteState:
         distance: path length of accepted steps [m]. blocked: blocked steps.
         steps_taken: steps tried (fewer than ``steps`` once done).
         max_pitch, max_roll: max |pitch|, |roll| over accepted poses (and a legal start) [rad].
-        blocked_belly, blocked_steep, blocked_no_ground: blocked steps by cause (their
-            ``Status``: BELLY_STRIKE, TOO_STEEP, NO_GROUND — a corner off the map or over a
-            hole); they sum to ``blocked``. Zero from ``RouteState()``.
+        blocked_belly, blocked_steep, blocked_no_ground, blocked_collision: blocked steps by
+            cause (their ``Status``: BELLY_STRIKE, TOO_STEEP, NO_GROUND — a corner off the
+            map or over a hole —, COLLISION — an obstacle or a tree, SPEC §12); they sum to
+            ``blocked``. Zero from ``RouteState()``.
     """
 
     cx: float
@@ -105,6 +112,7 @@ class RouteState:
     blocked_belly: int
     blocked_steep: int
     blocked_no_ground: int
+    blocked_collision: int
 
 
 @wp.func
@@ -147,7 +155,7 @@ def init_kernel(
     s0 = start[i]
     c = wp.vec2(s0[0], s0[1])
     heading = angle_mod360(s0[2])
-    st, branch, feature, angles = match_vehicle(terrain, options, route_vehicle(p, c, heading))
+    st, branch, feature, angles, obj = match_vehicle(terrain, options, route_vehicle(p, c, heading))
     s = RouteState()
     s.cx = c[0]
     s.cz = c[1]
@@ -241,7 +249,7 @@ def sweep_kernel(
             # 3. propose and evaluate
             rad = wp.radians(psi)
             c_new = wp.vec2(cx + step_len * wp.cos(rad), cz + step_len * wp.sin(rad))
-            st, branch, feature, angles = match_vehicle(
+            st, branch, feature, angles, obj = match_vehicle(
                 terrain, options, route_vehicle(p, c_new, psi)
             )
             steps_taken = steps_taken + 1
@@ -272,6 +280,8 @@ def sweep_kernel(
                     s.blocked_belly = s.blocked_belly + 1
                 elif st.status == STATUS_TOO_STEEP:
                     s.blocked_steep = s.blocked_steep + 1
+                elif st.status == STATUS_COLLISION:
+                    s.blocked_collision = s.blocked_collision + 1
                 else:
                     s.blocked_no_ground = s.blocked_no_ground + 1
                 if p.block_turn > 0.0:

@@ -227,13 +227,17 @@ def imported_by(graph: dict[str, dict[str, int]], module: str) -> set[str]:
 #: A kind's module (``feature_*.py``, ``surface_*.py``) joins the bottom layer by its name.
 SCENE_LAYERS = (
     # the frame, the limits and grid geometry, the kinds' one table (and the kinds)
-    {"frame", "limits", "fields", "grid", "kinds"},
+    {"frame", "limits", "fields", "grid", "kinds", "objects"},
     {"model"},
     {"build", "bundled", "io"},  # builders and files, above the model
 )  # fmt: skip
 KIND_PREFIXES = ("feature_", "surface_")
-#: What the scene package may import from the rest of warp_terrain (beside the kernels).
-SCENE_OUTSIDE = {"warp_terrain.checks", "warp_terrain.enums", "warp_terrain.gis"}
+#: What the scene package may import from the rest of warp_terrain (beside the kernels): the
+#: objects package is the scene's objects' records, files and packing (``scene/objects.py``).
+SCENE_OUTSIDE = {
+    "warp_terrain.checks", "warp_terrain.enums", "warp_terrain.gis", "warp_terrain.objects",
+    "warp_terrain.objects.records", "warp_terrain.objects.pack", "warp_terrain.objects.io",
+}  # fmt: skip
 
 
 def scene_layer(module: str) -> int:

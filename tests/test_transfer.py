@@ -99,7 +99,7 @@ def test_transfer_bytes_count_only_columns_that_cross():
     inputs, outputs = transfer.transfer_bytes(fleet, previous=False)
     assert inputs == 4 * 5  # cx, cz, heading, length, max_pitch; width, clearance, roll shared
     assert transfer.transfer_bytes(fleet, previous=True)[0] == inputs + 16
-    assert outputs == 16 + 3 * 4 + 5 * 4  # heights vec4, y/pitch/roll, five int32
+    assert outputs == 16 + 3 * 4 + 6 * 4  # heights vec4, y/pitch/roll, six int32 (+ object)
 
 
 # -- the pipeline on the CPU: the chunked CPU path's results, bit for bit --------------------
@@ -124,7 +124,8 @@ def test_pipeline_on_the_cpu_equals_the_chunked_path(chunk, with_previous, threa
     per_in, per_out = transfer.transfer_bytes(fleet, with_previous)
     pieces = len(transfer.piece_bounds(N, chunk))
     assert moved["bytes_out"] == N * per_out
-    assert moved["bytes_in"] == N * per_in + 4 * 3 * pieces  # three shared columns a piece
+    # four shared columns a piece (width, clearance, max_roll, override_diameter)
+    assert moved["bytes_in"] == N * per_in + 4 * 4 * pieces
 
 
 def one_sample_row_ahead(monkeypatch) -> list[bool]:

@@ -1,6 +1,7 @@
 """Per-device copies of a scene: its surface (the mesh's ``wp.Mesh`` or the grid's lookup
-tables, each made by its surface kind's ``to_device``) and the feature table + grid (packed by
-the feature kinds, ``scene.kinds.pack``).
+tables, each made by its surface kind's ``to_device``), the feature table + grid (packed by
+the feature kinds, ``scene.kinds.pack``) and its objects (convex pieces, discs and their grid,
+``scene.objects.to_device``).
 
 Built once per (scene, device, BVH constructor) and cached on the scene, so every later call
 reuses them ("allocate once, launch many").
@@ -18,6 +19,7 @@ import warp as wp
 from .kernels.features import FeatureGrid, FeatureParams
 from .kernels.ground import Terrain
 from .scene import Scene, kinds
+from .scene import objects as scene_objects
 from .scene.model import ray_surface
 from .warp_init import init as init_warp
 
@@ -42,7 +44,9 @@ class DeviceScene:
             and length, the features and their grid, the mesh id or heightfield pointer.
         heightfield_arrays: the device arrays of a surface without a BVH (a grid's: its
             struct holds their pointers, so they live as long as this object).
-        build_seconds: wall time to build the mesh BVH and the feature tables [s].
+        objects: the device arrays of the scene's objects (``terrain.objects`` points at
+            them; kept alive here), or ``None`` for a scene without objects.
+        build_seconds: wall time to build the mesh BVH, the feature and object tables [s].
     """
 
     device: wp.context.Device
@@ -50,6 +54,7 @@ class DeviceScene:
     terrain: object  # kernels.ground.Terrain
     heightfield_arrays: dict  # the device arrays terrain.heightfield points at (kept alive)
     build_seconds: float
+    objects: object = None  # the device arrays terrain.objects points at (kept alive)
 
     @property
     def features(self) -> wp.array:
@@ -104,6 +109,8 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     terrain.features, terrain.feature_grid = features, feature_grid
     terrain.kind, terrain.mesh = kind, mesh.id if mesh is not None else 0
     terrain.heightfield = pointer
+    # the objects' one host -> device step, moved into the local frame
+    terrain.objects, objects = scene_objects.to_device(scene.objects, scene.frame.plan_origin, dev)
     wp.synchronize_device(dev)
     return DeviceScene(
         device=dev,
@@ -111,6 +118,7 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
         terrain=terrain,
         heightfield_arrays=arrays,
         build_seconds=time.perf_counter() - start,
+        objects=objects,
     )
 
 

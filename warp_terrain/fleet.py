@@ -52,6 +52,8 @@ class Fleet:
         clearance: belly height above the track contact plane [m], >= 0.
         max_pitch_deg, max_roll_deg: trafficability limits [deg] (SPEC §9); inf = off (``None``
             is read as off).
+        override_diameter: trees of stem diameter <= this are pushed over [m], >= 0
+            (SPEC §12; default 0: every tree collides).
         extra: other columns (ids, labels: any dtype, shape (V,) or (1,)), carried through
             to result tables and files unchanged.
 
@@ -68,6 +70,7 @@ class Fleet:
     clearance: np.ndarray
     max_pitch_deg: np.ndarray
     max_roll_deg: np.ndarray
+    override_diameter: np.ndarray
     extra: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     def __init__(
@@ -80,6 +83,7 @@ class Fleet:
         clearance: Any,
         max_pitch_deg: Any = OFF,
         max_roll_deg: Any = OFF,
+        override_diameter: Any = 0.0,
         *,
         extra: Mapping[str, Any] | None = None,
         azimuth_deg: Any = None,

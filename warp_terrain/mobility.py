@@ -93,7 +93,7 @@ class MapClass(IntEnum):
 
 
 #: Causes of illegal headings, in the order that breaks ties (the ``cause`` layer).
-CAUSES = (Status.BELLY_STRIKE, Status.TOO_STEEP, Status.NO_GROUND)
+CAUSES = (Status.COLLISION, Status.BELLY_STRIKE, Status.TOO_STEEP, Status.NO_GROUND)
 
 
 @dataclass(frozen=True)
@@ -176,7 +176,7 @@ class MobilityMap:
     * ``max_abs_pitch_deg``, ``max_abs_roll_deg`` float32: the largest |pitch| and |roll|
       over the legal headings [deg]; NaN where none is legal.
     * ``cause`` int8: the most frequent :class:`Status` of the illegal headings
-      (BELLY_STRIKE, TOO_STEEP or NO_GROUND; ties in that order); OK where every heading is
+      (COLLISION, BELLY_STRIKE, TOO_STEEP or NO_GROUND; ties in that order); OK where every heading is
       legal.
     * ``feature`` int32: the feature governing the cell centre (SPEC §7), -1 for none.
     * :attr:`map_class`: :class:`MapClass` (GO: all headings legal, PARTIAL: some, NO_GO:

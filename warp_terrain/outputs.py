@@ -70,6 +70,9 @@ OUTPUTS: tuple[Output, ...] = (
     Output("feature", np.int32, (), None,
            "index of the governing feature in ``scene.features``, -1 for none."),
     Output("rays", np.int32, (), None, "vertical rays cast for the vehicle."),
+    Output("object", np.int32, (), None,
+           "index of the first object (``scene.objects``) the footprint collides with "
+           "(SPEC §12), -1 for none; reported whatever the status."),
 )  # fmt: skip
 #: Names of :data:`OUTPUTS`, in order.
 OUTPUT_FIELDS = tuple(o.name for o in OUTPUTS)

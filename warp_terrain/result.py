@@ -29,6 +29,7 @@ from .gis import (
 )
 from .kernels.evaluate import Outputs
 from .outputs import OUTPUT_FIELDS, OUTPUTS, RESULT_UNITS, Output  # noqa: F401 (re-exported)
+from .scene import objects as scene_objects
 from .vehicle import FIELDS, OFF_FIELDS
 
 
@@ -216,13 +217,15 @@ def scene_sha256(scene) -> str:
 
 
 def _scene_digest(scene) -> str:
-    """SHA-256 of what a scene's rays read: its mesh (or, for a scene without one, its height
-    grid), features, crater refinement and local origin."""
+    """SHA-256 of what a scene's tables read: its mesh (or, for a scene without one, its
+    height grid), features, crater refinement, local origin and objects."""
     h = hashlib.sha256()
     scene.update_digest(h)  # the surface kind's part
     h.update(repr(scene.features).encode())
     h.update(str(getattr(scene, "crater_cells", "")).encode())
     h.update(repr(tuple(scene.local_origin)).encode())
+    if len(scene.objects):  # a scene without objects keeps the digest it had before #24
+        scene_objects.update_digest(h, scene.objects)
     return h.hexdigest()
 
 
@@ -240,6 +243,7 @@ def provenance(scene, device, options: Mapping[str, Any], **more: Any) -> dict[s
         "warp_version": wp.__version__,
         **({"crs": scene.crs} if getattr(scene, "crs", None) is not None else {}),
         **({"crs_unit_m": scene.crs_unit_m} if getattr(scene, "crs_unit_m", 1.0) != 1.0 else {}),
+        **({"objects": scene_objects.counts(scene.objects)} if len(scene.objects) else {}),
         **more,
     }
 

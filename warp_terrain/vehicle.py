@@ -149,6 +149,9 @@ class Vehicle:
                                          strict=True, kernel="max_pitch", scale=DEG_TO_RAD)  # fmt: skip
     max_roll_deg: float = vehicle_field("deg", "roll limit (SPEC §9, TOO_STEEP)", OFF, off=OFF,
                                         strict=True, kernel="max_roll", scale=DEG_TO_RAD)  # fmt: skip
+    override_diameter: float = vehicle_field(
+        "m", "pushes over every tree of stem diameter <= this (SPEC §12, COLLISION)", 0.0
+    )
     name: str | None = field(default=None, kw_only=True)
 
     def __post_init__(self) -> None:

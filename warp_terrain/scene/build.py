@@ -11,6 +11,7 @@ public face. They sit above the model; the meshes are made by the surface and fe
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -20,7 +21,7 @@ from .feature_crater import DEFAULT_CRATER_CELLS, Crater
 from .frame import OriginSpec
 from .grid import check_heights, check_pair, check_positive
 from .kinds import Feature, as_features
-from .model import S, building
+from .model import S, building, set_objects
 from .surface_mesh import raycast_down, validate_mesh
 
 
@@ -32,10 +33,22 @@ def from_arrays(
     name: str = "scene",
     *,
     local_origin: OriginSpec = "auto",
+    objects: Any = None,
 ) -> S:
     """A scene from a mesh used as given (world coordinates); ``features`` are metadata for
-    the tables. ``local_origin``: see :class:`~warp_terrain.Scene`."""
-    return cls(vertices, faces, features, name=name, local_origin=local_origin)
+    the tables. ``local_origin``: see :class:`~warp_terrain.Scene`; ``objects``: see
+    :func:`with_objects`."""
+    return with_objects(cls(vertices, faces, features, name=name, local_origin=local_origin),
+                        objects)  # fmt: skip
+
+
+def with_objects(scene: S, objects: Any) -> S:
+    """``scene`` given its ``objects`` (SPEC §12): a sequence of ``Obstacle`` / ``Tree``
+    records or an ``ObjectsHost`` (world coordinates, scene order; ``None``: none), every
+    footprint inside the scene's bounds (ValueError naming the first that is not)."""
+    with building(scene):
+        set_objects(scene, objects)
+    return scene
 
 
 def from_heightmap(
@@ -49,6 +62,7 @@ def from_heightmap(
     crater_cells: int = DEFAULT_CRATER_CELLS,
     holes: bool = False,
     local_origin: OriginSpec = "auto",
+    objects: Any = None,
 ) -> S:
     """A scene from a base heightfield with ridges laid on and craters carved in.
 
@@ -75,6 +89,9 @@ def from_heightmap(
         miss: ``NO_GROUND``); features may not touch them. Default: NaN is an error.
     local_origin : "auto" or (3,) float
         World origin of the local frame (see :class:`~warp_terrain.Scene`).
+    objects : sequence of Obstacle / Tree, or ObjectsHost
+        The scene's objects (SPEC §12), world coordinates, inside the grid (see
+        :func:`with_objects`).
 
     The mesh size (grid, crater patches, ridges) is checked against
     ``warp_terrain.scene.limits.MAX_VERTICES`` and feature heights against the scene's extent
@@ -99,7 +116,7 @@ def from_heightmap(
     with building(scene):
         scene.heightfield = (h, cell, origin)
         scene.crater_cells = int(crater_cells)
-    return scene
+    return with_objects(scene, objects)
 
 
 def _grid_only(cls: type[S], h, cell, origin, features, crater_cells, name, local_origin) -> S:
@@ -131,8 +148,10 @@ def from_mesh(
     *,
     name: str = "mesh",
     local_origin: OriginSpec = "auto",
+    objects: Any = None,
 ) -> S:
-    """A scene from a base terrain mesh (Y up, world) with ridges appended as frusta (SPEC §5).
+    """A scene from a base terrain mesh (Y up, world) with ridges appended as frusta (SPEC §5)
+    and ``objects`` (SPEC §12, see :func:`with_objects`).
 
     Craters cannot be carved into an arbitrary mesh: pass a heightfield
     (:meth:`from_heightmap`), or resample the mesh first (``resample`` in a scene file).
@@ -158,4 +177,4 @@ def from_mesh(
     )  # fmt: skip
     feats = kinds.resolve(feats, lambda x, z: raycast_down(v, f, x, z))
     v, f = kinds.append_solids(v, f.astype(np.int64), feats)
-    return cls(v, f, feats, name=name, local_origin=local_origin)
+    return with_objects(cls(v, f, feats, name=name, local_origin=local_origin), objects)

@@ -88,6 +88,12 @@ class Frame:
         return (a - x0, b - z0), (c - x0, d - z0)
 
     @property
+    def plan_origin(self) -> tuple[float, float]:
+        """``(x0, z0)`` [m]: what world plan coordinates lose to become local ones (the
+        offset objects are packed with, ``objects.pack(offset=)``)."""
+        return self.origin[0], self.origin[2]
+
+    @property
     def is_identity(self) -> bool:
         """Is the local frame the world frame (origin ``(0, 0, 0)``)?"""
         return not any(self.origin)

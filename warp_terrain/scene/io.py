@@ -23,6 +23,7 @@ import numpy as np
 
 from ..checks import shown
 from . import build, limits
+from . import objects as scene_objects
 from .bundled import flat_heights, noise_heights
 from .feature_crater import DEFAULT_CRATER_CELLS
 from .frame import OriginSpec, resolve_origin
@@ -36,7 +37,10 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-TOP_KEYS = {"name", "description", "crater_cells", "local_origin", "terrain", "feature"}
+TOP_KEYS = {
+    "name", "description", "crater_cells", "local_origin", "terrain", "feature", "object",
+    "objects",
+}  # fmt: skip
 TERRAIN_KEYS = {
     "flat": ({"kind", "size", "cell"}, {"origin", "height"}),
     "noise": ({"kind", "size", "cell", "amplitude", "wavelength", "seed"}, {"origin", "height"}),
@@ -187,13 +191,25 @@ def load_scene(cls: type[S], path_or_name: str | os.PathLike, **options: Any) ->
     ``options`` (not for ``.toml``) are that base's scene-file keys (``up="z"``,
     ``resample=2.0``, ``cell=2.0``, ``resampling="cubic"``, ``band=1``, ``origin=[x, z]``,
     ``key=``) and the top-level ones: ``name``, ``crater_cells``, ``local_origin`` and
-    ``features`` (a sequence of ``Ridge``/``Crater``, world coordinates).
+    ``features`` (a sequence of ``Ridge``/``Crater``, world coordinates). ``objects=`` (any
+    file, ``.toml`` too: records or an ``ObjectsHost``, world coordinates) are added after
+    the file's own objects (SPEC §12).
 
     Unknown names raise ``FileNotFoundError`` listing the bundled scenes; an unknown suffix
     or unreadable file ``ValueError``; bad content ``ValueError``/``TypeError`` naming the
     field.
     """
-    path = resolve(path_or_name)
+    extra = options.pop("objects", None)
+    scene = _load_file(cls, resolve(path_or_name), options)
+    if extra is None:
+        return scene
+    return build.with_objects(
+        scene, scene_objects.concat(scene.objects, scene_objects.as_objects(extra))
+    )
+
+
+def _load_file(cls: type[S], path: Path, options: dict[str, Any]) -> S:
+    """:func:`load_scene` of a resolved ``path`` (its objects from the file alone)."""
     suffix = path.suffix.lower()
     if suffix == ".toml":
         if options:
@@ -474,6 +490,8 @@ def scene_from_dict(
     crater_cells = _int("crater_cells", doc.get("crater_cells", DEFAULT_CRATER_CELLS), 1)
     local_origin = _origin("local_origin", doc.get("local_origin", "auto"))
     features = parse_features(doc.get("feature", []))
+    object_file = scene_objects.file_spec(doc["objects"], base_dir) if "objects" in doc else None
+    object_tables = scene_objects.from_tables(doc.get("object", []))
     common = dict(name=name, crater_cells=crater_cells, local_origin=local_origin)
 
     t = doc["terrain"]
@@ -549,7 +567,12 @@ def scene_from_dict(
         if georef is not None:
             scene.crs, scene.transform = georef.crs, georef.transform
             scene.crs_unit_m = georef.unit_m
-    return scene
+        objects = object_tables
+        if object_file is not None:  # the file's objects first, then the [[object]] tables
+            objects = scene_objects.concat(scene_objects.read_file(object_file, scene.crs),
+                                           object_tables)  # fmt: skip
+            scene.object_file = object_file
+    return build.with_objects(scene, objects)
 
 
 def _origin(where: str, v: Any) -> Any:
@@ -869,7 +892,8 @@ def _table(d: dict) -> str:
 
 
 def scene_to_toml(scene: SceneModel, path: str | os.PathLike | None = None) -> str:
-    """The scene as TOML text (terrain table + features in order), see ``save_toml``;
+    """The scene as TOML text (terrain table + features in order + every object as an
+    ``[[object]]`` table, in scene order), see ``save_toml``;
     relative paths are written relative to ``path``'s folder."""
     if scene.terrain is None:
         raise ValueError(
@@ -892,6 +916,8 @@ def scene_to_toml(scene: SceneModel, path: str | os.PathLike | None = None) -> s
     for f in scene.features:
         d = f.to_dict()
         parts += ["\n[[feature]]\n", _table(d)]
+    for d in scene_objects.to_tables(scene.objects):  # every object, in scene order
+        parts += ["\n[[object]]\n", _table(d)]
     return "".join(parts)
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import hashlib
 from collections.abc import Iterator, Sequence
 from typing import Any, TypeVar
 
@@ -27,6 +28,7 @@ import numpy as np
 
 from ..gis import crs_label
 from . import kinds, limits, surface_grid, surface_mesh
+from . import objects as scene_objects
 from .feature_crater import DEFAULT_CRATER_CELLS
 from .frame import Frame, OriginSpec, check_precision, local32
 from .kinds import Feature
@@ -45,6 +47,12 @@ class SceneModel:
         local_origin: ``(x0, y0, z0)`` world position [m] of the local frame's origin.
         bounds: ``((xmin, zmin), (xmax, zmax))`` of the mesh's ground footprint [m], world.
         features: list of ``Ridge`` / ``Crater`` in governing order (SPEC §7), world.
+        objects: the obstacles and trees (SPEC §12) as one
+            :class:`~warp_terrain.objects.ObjectsHost`, world, scene order (what ``object``
+            indices count; iterating it gives the records); empty for none. Set by the
+            builders' ``objects=`` and :meth:`with_objects`.
+        object_file: the scene file's ``objects`` table its first objects were read from
+            (path absolute), or ``None``.
         heightfield: ``(heights (nz, nx) float64, cell [m], (origin_x, origin_z) [m])`` of the
             base ground before any feature, for heightfield scenes (NaN = nodata); else ``None``.
         crs: a DEM scene's coordinate reference system (``"EPSG:32633"``, or WKT when it has
@@ -129,6 +137,8 @@ class SceneModel:
         self.crs: str | None = None
         self.transform: tuple[float, float, float, float, float, float] | None = None
         self.crs_unit_m: float = 1.0
+        self.objects = scene_objects.NO_OBJECTS
+        self.object_file: dict | None = None
         #: How rays are answered (:data:`RAY_BACKENDS`): "auto" = the
         #: heightfield lookup where the scene has a height grid, else the mesh's BVH.
         self.ray_backend: str = "auto"
@@ -142,6 +152,17 @@ class SceneModel:
             other._device_cache = {}
             other.ray_backend = backend
         uses_heightfield(other)  # the one check of the backend: say now what is wrong
+        return other
+
+    def with_objects(self, objects: Any) -> SceneModel:
+        """This scene with ``objects`` (records or an ``ObjectsHost``, world coordinates; they
+        replace the scene's own): a copy sharing the surface, with device objects of its own.
+        ValueError naming the first object outside the scene's bounds."""
+        other = copy.copy(self)
+        with building(other):
+            other._device_cache = {}
+            other.object_file = None
+            set_objects(other, objects)
         return other
 
     @property
@@ -192,14 +213,19 @@ class SceneModel:
             return self._surface
         return "mesh" if self.heightfield is None else "grid"
 
-    #: The scene's objects (issue #24 adds their kinds); none yet.
-    objects: tuple = ()
-
     @property
     def provenance(self) -> dict | None:
         """Where the scene came from: the ``[terrain]`` table it was loaded from (paths
-        absolute), or ``None`` for a scene built in code."""
-        return self.terrain
+        absolute), or ``None`` for a scene built in code; with objects, also ``"objects"``:
+        their counts by kind, the file they were read from (if any) and their sha256."""
+        if len(self.objects) == 0:
+            return self.terrain
+        h = hashlib.sha256()
+        scene_objects.update_digest(h, self.objects)
+        objects = {**scene_objects.counts(self.objects), "sha256": h.hexdigest()}
+        if self.object_file is not None:
+            objects["file"] = self.object_file["path"]
+        return {**(self.terrain or {}), "objects": objects}
 
     def update_digest(self, h: Any) -> None:
         """Feed what the scene's rays read of its surface to the hashlib object ``h``: its mesh
@@ -267,6 +293,8 @@ class SceneModel:
             f"{len(self.vertices)} vertices, {len(self.faces)} triangles" if self.has_mesh
             else "no mesh"
         )  # fmt: skip
+        if len(self.objects):
+            extra += f", {scene_objects.describe(self.objects)}"
         return (
             f"Scene({self.name!r}, {mesh}, {len(self.features)} features, x [{x0:.10g}, "
             f"{x1:.10g}] z [{z0:.10g}, {z1:.10g}] m{extra}, rays: {self.rays})"
@@ -283,6 +311,14 @@ def building(scene: SceneModel) -> Iterator[SceneModel]:
         yield scene
     finally:
         object.__setattr__(scene, "_frozen", True)
+
+
+def set_objects(scene: SceneModel, objects: Any, where: str = "objects") -> None:
+    """Give ``scene`` (inside :func:`building`) its ``objects`` (what
+    :func:`~warp_terrain.scene.objects.as_objects` takes), refusing one outside its bounds."""
+    host = scene_objects.as_objects(objects)
+    scene_objects.check_inside(host, scene.bounds, where)
+    scene.objects = host
 
 
 #: A scene class (``SceneModel`` or a subclass: :class:`warp_terrain.Scene`), what the builders

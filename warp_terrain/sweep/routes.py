@@ -35,6 +35,7 @@ class Routes:
         speed: v [m/s], >= 0; each step moves v·dt.
         length, width: hull sizes [m], > 0. clearance: belly height [m], >= 0.
         max_pitch_deg, max_roll_deg: SPEC §9 limits [deg]; inf = off (``None`` is read as off).
+        override_diameter: trees of stem diameter <= this are pushed over [m], >= 0 (SPEC §12).
         heading_noise_deg: std of the seeded heading change of every step [deg], >= 0.
         block_turn_deg: after a blocked step turn by U(-b, b) [deg], 0 <= b <= 180; 0 = no turn.
         waypoint_radius: a waypoint counts as passed within this distance [m], > 0.
@@ -53,6 +54,7 @@ class Routes:
     clearance: np.ndarray
     max_pitch_deg: np.ndarray
     max_roll_deg: np.ndarray
+    override_diameter: np.ndarray
     heading_noise_deg: np.ndarray
     block_turn_deg: np.ndarray
     waypoint_radius: np.ndarray
@@ -72,6 +74,7 @@ class Routes:
         *,
         max_pitch_deg: Any = OFF,
         max_roll_deg: Any = OFF,
+        override_diameter: Any = 0.0,
         heading_noise_deg: Any = 0.0,
         block_turn_deg: Any = 0.0,
         waypoints: Any = None,
@@ -187,6 +190,7 @@ class Routes:
         block_turn_deg: float = 45.0,
         max_pitch_deg: float = OFF,
         max_roll_deg: float = OFF,
+        override_diameter: float = 0.0,
     ) -> Routes:
         """``n`` routes with starts uniform in the scene bounds shrunk by ``margin`` [m] and
         headings uniform in [0, 360), drawn with ``numpy.random.default_rng(seed)``."""
