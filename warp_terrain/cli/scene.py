@@ -68,6 +68,7 @@ def summary_tables(
     t.add_row(
         "features", f"{len(scene.features)} ({n_r} ridges, {len(scene.features) - n_r} craters)"
     )
+    t.add_row("objects", scene.objects_text)
     if build_s is not None:
         t.add_row("build [s]", f"{build_s:.2f}")
     ft = Table(title="features (governing order)")

@@ -264,6 +264,11 @@ class SceneModel:
         h, _, _ = self.heightfield
         return f"a {h.shape[1]:,} x {h.shape[0]:,} grid (no mesh)"
 
+    @property
+    def objects_text(self) -> str:
+        """``"12 obstacles, 300 trees"`` or ``"no objects"`` (``scene show``, ``print``)."""
+        return scene_objects.describe(self.objects)
+
     def _no_mesh(self) -> str:
         h, _, _ = self.heightfield
         return (
@@ -294,7 +299,7 @@ class SceneModel:
             else "no mesh"
         )  # fmt: skip
         if len(self.objects):
-            extra += f", {scene_objects.describe(self.objects)}"
+            extra += f", {self.objects_text}"
         return (
             f"Scene({self.name!r}, {mesh}, {len(self.features)} features, x [{x0:.10g}, "
             f"{x1:.10g}] z [{z0:.10g}, {z1:.10g}] m{extra}, rays: {self.rays})"
