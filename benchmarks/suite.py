@@ -79,6 +79,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "objects",
         "1 M objects (#24): checks, pack (pieces + grid) [s], first_collision [vehicles/s]",
     ),
+    Benchmark(
+        "objects-rates",
+        "objects_rates",
+        "evaluate and sweep on proving_ground with 10 k buildings + 100 k trees vs none (#24)",
+    ),
     Benchmark("batch", "batch", "one evaluate() larger than a launch (100 M vehicles on CUDA)"),
     Benchmark(
         "scale",

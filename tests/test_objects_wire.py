@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
+import trimesh
 from shapely.affinity import rotate, translate
 
 import warp_terrain as wt
@@ -279,11 +280,12 @@ def test_every_builder_takes_objects_and_with_objects_copies():
         wt.Scene.from_arrays(v, f, objects=objects),
         wt.Scene.from_mesh(v, f, objects=objects),
         wt.Scene.load("flat_ridge", objects=objects[1:]),
+        wt.Scene.from_trimesh(trimesh.creation.box((100.0, 1.0, 100.0)), objects=objects[1:]),
     ]
     for s in scenes[:3]:
         assert len(s.objects) == 2 and list(s.objects) == objects
         assert "1 obstacle, 1 tree" in repr(s) and s.objects_text == "1 obstacle, 1 tree"
-    assert list(scenes[3].objects) == objects[1:]
+    assert list(scenes[3].objects) == list(scenes[4].objects) == objects[1:]
     bare = flat()
     with_wall = bare.with_objects(ObjectsHost.from_objects([WALL]))
     assert len(bare.objects) == 0 and len(with_wall.objects) == 1

@@ -459,18 +459,21 @@ def trimesh_scene(
     name: str = "mesh",
     crater_cells: int = DEFAULT_CRATER_CELLS,
     local_origin: OriginSpec = "auto",
+    objects: Any = None,
 ) -> S:
     """A scene from a ``trimesh.Trimesh`` (or a ``trimesh.Scene``, its geometry joined), as
     a scene file's ``mesh`` base: ``up="z"`` maps a Z-up mesh ``(x, y, z)`` to
     ``(x, z, -y)``, ``up="y"`` takes it as it is, and ``up=None`` (default) does too but
     refuses a mesh that looks Z-up (higher than ``warp_terrain.scene.io.Z_UP_RATIO`` times its
     narrower width); ``resample=CELL`` samples it on a heightfield grid (then craters may
-    be carved); otherwise ridges only (:meth:`from_mesh`)."""
+    be carved); otherwise ridges only (:meth:`from_mesh`). ``objects``: SPEC §12 obstacles and
+    trees (see ``build.with_objects``)."""
     v, f = trimesh_arrays("mesh", mesh)
-    return mesh_base_scene(
+    scene = mesh_base_scene(
         cls, v, f, features, up=up, resample=resample, name=name, crater_cells=crater_cells,
         local_origin=local_origin,
     )  # fmt: skip
+    return build.with_objects(scene, objects)
 
 
 def scene_from_dict(
