@@ -88,7 +88,7 @@ def run(ctx) -> None:
             rates = {"no objects": [], "objects": []}
             for _ in range(p["rounds"]):
                 for name, sc in (("no objects", bare), ("objects", city)):
-                    rates[name].append(n / bench.timed(lambda sc=sc: fn(sc), ctx.device,
+                    rates[name].append(n / bench.timed(lambda sc=sc, fn=fn: fn(sc), ctx.device,
                                                        p["repeats"]))  # fmt: skip
             for name, r in rates.items():
                 ctx.record(f"{what}, {name}", statistics.median(r), unit, workers=w, **sizes)

@@ -416,3 +416,51 @@ def test_each_object_error_reaches_the_user_through_scene_load(tmp_path, table, 
     path.write_text(TOML_HEAD + good + "\n[[object]]\n" + table + "\n")
     with pytest.raises((ValueError, TypeError), match=match):
         wt.Scene.load(path)
+
+
+# -- pictures ------------------------------------------------------------------------------
+
+
+def test_pictures_draw_obstacles_as_polygons_and_trees_as_sized_dots(tmp_path):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import PathCollection, PolyCollection
+    from matplotlib.figure import Figure
+
+    from warp_terrain import plot
+    from warp_terrain.mobility_plot import map_png
+    from warp_terrain.sweep_plot import sweep_png
+
+    objects = ObjectsHost.from_objects([WALL, wt.Tree(10.0, 10.0, 0.5), wt.Tree(90.0, 90.0, 1.0),
+                                        wt.Obstacle([(5, 80), (9, 80), (9, 84)], 2.0)])  # fmt: skip
+
+    def drawn(bounds, figsize):
+        fig = Figure(figsize=figsize)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        plot.draw_objects(ax, objects, bounds)
+        polys = [c for c in ax.collections if isinstance(c, PolyCollection)]
+        dots = [c for c in ax.collections if isinstance(c, PathCollection)]
+        box = ax.get_position()  # the axes' smaller side [pt] holds the 20 or 100 m
+        return (
+            polys,
+            dots,
+            72 * min(fig.get_figwidth() * box.width, fig.get_figheight() * box.height),
+        )
+
+    polys, dots, width_pt = drawn(((0.0, 0.0), (100.0, 100.0)), (2.0, 2.0))  # zoomed out
+    assert len(polys) == 1 and len(polys[0].get_paths()) == 2
+    assert len(dots) == 1 and len(dots[0].get_offsets()) == 2
+    np.testing.assert_allclose(dots[0].get_sizes(), plot.MIN_TREE_POINTS**2)  # small dots
+    polys, dots, width_pt = drawn(((0.0, 0.0), (20.0, 20.0)), (8.0, 8.0))  # zoomed in
+    assert polys == []  # no obstacle meets the view
+    assert len(dots[0].get_offsets()) == 1  # the tree at (10, 10) only
+    np.testing.assert_allclose(np.sqrt(dots[0].get_sizes()), 0.5 * width_pt / 20.0, rtol=1e-6)
+
+    scene = flat(objects)
+    plot.scene_png(scene, tmp_path / "scene.png", resolution=50)
+    m = wt.mobility_map(scene, wt.Vehicle(7.0, 3.5, 0.4), 2.0, 4, device="cpu")
+    map_png(m, scene, tmp_path / "map.png", resolution=50)
+    res = wt.sweep(scene, wt.Routes.random(scene, 20, seed=1), steps=5, dt=0.5, device="cpu")
+    sweep_png(scene, res, tmp_path / "sweep.png", resolution=50)
+    for name in ("scene", "map", "sweep"):
+        assert (tmp_path / f"{name}.png").stat().st_size > 1000

@@ -17,7 +17,7 @@ import os
 import numpy as np
 
 from .mobility import MapClass
-from .plot import draw_features, draw_terrain, page_xy, top_view
+from .plot import draw_features, draw_objects, draw_terrain, page_xy, top_view
 from .vehicle import FIELDS, LIMIT_FIELDS
 
 #: Colour of each class (RGB) and its legend label.
@@ -82,6 +82,7 @@ def map_png(
             draw_features(a, scene.features, labels=labels, north_up=north_up)
         else:  # a region: its features, labelled by their numbers in the scene
             _draw_some(a, scene.features, inside, labels, north_up)
+        draw_objects(a, scene.objects, bounds, north_up=north_up)
         top_view(a, bounds, scene.crs, scene.crs_unit_m)
 
     handles = [Patch(fc=(*rgb, CLASS_ALPHA), ec="none", label=f"{label}: {share:.1%}")

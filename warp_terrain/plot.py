@@ -1,4 +1,5 @@
-"""Pictures of scenes: a shaded top view of the terrain with the features outlined.
+"""Pictures of scenes: a shaded top view of the terrain with the features outlined and the
+objects drawn (obstacles filled, trees as dots).
 
 Every picture is a true top view of the right-handed Y-up frame: x to the right, **z down the
 page** (+Y toward the viewer), so headings (from +X toward +Z) turn clockwise on the page.
@@ -30,6 +31,11 @@ from .checks import shown
 from .gis import crs_label, crs_unit_of, easting_northing, unit_label
 from .rays import ray_heights
 from .scene.kinds import Feature, kind_of
+from .scene.objects import object_boxes
+
+#: A tree is drawn as a disc of its stem diameter at the picture's scale where that is at least
+#: this many points across; smaller (a large area, a thin stem) it is a dot this size.
+MIN_TREE_POINTS = 1.5
 
 
 def sample_heights(
@@ -168,6 +174,39 @@ def draw_features(
             )
 
 
+def draw_objects(ax, objects, bounds, *, north_up: bool = False, color: str = "0.25") -> None:
+    """Draw the SPEC §12 objects (an ``ObjectsHost``, world) whose box meets ``bounds``
+    ``((x0, z0), (x1, z1))`` [m] on ``ax``: obstacles as filled polygons (one
+    ``PolyCollection``), trees as dots (one ``scatter``) of their stem diameter at the scale
+    the axes give ``bounds`` (at least :data:`MIN_TREE_POINTS` across). ``north_up``: in
+    easting/northing page coordinates (:func:`page_xy`)."""
+    from matplotlib.collections import PolyCollection
+
+    if len(objects) == 0:
+        return
+    (x0, z0), (x1, z1) = bounds
+    b = object_boxes(objects)
+    near = (b[:, 0] <= x1) & (b[:, 2] >= x0) & (b[:, 1] <= z1) & (b[:, 3] >= z0)
+    flip = np.array([1.0, -1.0 if north_up else 1.0])
+    kind = objects.kind
+    obstacle = near[kind == 0]
+    if obstacle.any():
+        rings = np.split(objects.ring_xz * flip, objects.ring_start[1:-1])
+        shown_rings = [r for r, keep in zip(rings, obstacle, strict=True) if keep]
+        ax.add_collection(PolyCollection(shown_rings, facecolors=color, edgecolors="k",
+                                         linewidths=0.3, alpha=0.8, zorder=2))  # fmt: skip
+    tree = near[kind == 1]
+    if tree.any():
+        box = ax.get_position()
+        points_per_m = 72.0 * min(
+            ax.figure.get_figwidth() * box.width / max(x1 - x0, 1e-9),
+            ax.figure.get_figheight() * box.height / max(z1 - z0, 1e-9),
+        )
+        size = np.maximum(objects.stem_diameter[tree] * points_per_m, MIN_TREE_POINTS)
+        xz = objects.tree_xz[tree] * flip
+        ax.scatter(xz[:, 0], xz[:, 1], s=size**2, c="darkgreen", lw=0, zorder=2)
+
+
 def scene_png(
     scene,
     path: str | os.PathLike,
@@ -188,11 +227,14 @@ def scene_png(
     ax = fig.add_subplot()
     draw_terrain(ax, scene, resolution=resolution, bounds=bounds)
     draw_features(ax, scene.features, labels=labels, north_up=scene.crs is not None)
-    top_view(ax, bounds if bounds is not None else scene.bounds, scene.crs, scene.crs_unit_m)
+    shown_bounds = bounds if bounds is not None else scene.bounds
+    draw_objects(ax, scene.objects, shown_bounds, north_up=scene.crs is not None)
+    top_view(ax, shown_bounds, scene.crs, scene.crs_unit_m)
+    objects = f", {scene.objects_text}" if len(scene.objects) else ""
     ax.set_title(
         title
         if title is not None
-        else f"{scene.name}: {scene.size_text}, {len(scene.features)} features"
+        else f"{scene.name}: {scene.size_text}, {len(scene.features)} features{objects}"
     )
     fig.tight_layout()
     fig.savefig(os.fspath(path))
