@@ -92,7 +92,7 @@ def run(ctx) -> None:
                                                        p["repeats"]))  # fmt: skip
             for name, r in rates.items():
                 ctx.record(f"{what}, {name}", statistics.median(r), unit, workers=w, **sizes)
-            ratio = statistics.median(a / b for a, b in zip(rates["objects"], rates["no objects"],
-                                                             strict=True))  # fmt: skip
-            ctx.record(f"{what} rate among objects / without", ratio, "ratio", workers=w,
-                       **sizes, target=0.75)  # fmt: skip
+            ratios = [a / b for a, b in zip(rates["objects"], rates["no objects"], strict=True)]
+            ctx.record(f"{what} rate among objects / without", statistics.median(ratios), "ratio",
+                       workers=w, **sizes, target=0.75,
+                       rounds_ratios=[round(r, 3) for r in ratios])  # fmt: skip
