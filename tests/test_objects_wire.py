@@ -464,3 +464,32 @@ def test_pictures_draw_obstacles_as_polygons_and_trees_as_sized_dots(tmp_path):
     sweep_png(scene, res, tmp_path / "sweep.png", resolution=50)
     for name in ("scene", "map", "sweep"):
         assert (tmp_path / f"{name}.png").stat().st_size > 1000
+
+
+def test_cli_scene_show_and_sweep_among_trees(tmp_path):
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from warp_terrain.cli import app
+
+    rng = np.random.default_rng(2)
+    trees = "".join(
+        f'\n[[object]]\nkind = "tree"\ncx = {x!r}\ncz = {z!r}\nstem_diameter = 0.3\n'
+        for x, z in rng.uniform(5.0, 95.0, (300, 2)).tolist()
+    )
+    path = tmp_path / "wood.toml"
+    path.write_text(TOML_HEAD + trees)
+    shown = CliRunner().invoke(app, ["scene", "show", str(path)])
+    assert shown.exit_code == 0, shown.output
+    assert "300 trees" in shown.output
+    blocked = {}
+    for override in ("0", "0.5"):
+        out = tmp_path / f"res{override}"
+        args = ["sweep", "--scene", str(path), "--routes", "30", "--steps", "20",
+                "--override-diameter", override, "--out", str(out), "--no-progress",
+                "--device", "cpu", "--no-png"]  # fmt: skip
+        res = CliRunner().invoke(app, args)
+        assert res.exit_code == 0, res.output
+        assert "collision (objects)" in res.output
+        blocked[override] = int(pd.read_parquet(out / "sweep.parquet")["blocked_collision"].sum())
+    assert blocked["0"] > 0 and blocked["0.5"] == 0  # 0.3 m stems pushed over

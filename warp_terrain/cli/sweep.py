@@ -79,6 +79,10 @@ def sweep_command(
         Optional[float],  # noqa: UP045
         typer.Option(help="roll limit [deg] (SPEC §9; default off)"),
     ] = None,
+    override_diameter: Annotated[
+        float,
+        typer.Option(help="push over trees of stem diameter <= this [m] (SPEC §12; default 0)"),
+    ] = 0.0,
     engine: Annotated[
         str,
         typer.Option(help="local (this process) or ray (chunks as Ray tasks on a cluster)"),
@@ -141,6 +145,7 @@ def sweep_command(
             block_turn_deg=block_turn,
             max_pitch_deg=max_pitch,
             max_roll_deg=max_roll,
+            override_diameter=override_diameter,
         )
         t1 = time.perf_counter()
         with (
