@@ -166,3 +166,8 @@ def test_sort_pays_where_the_sort_buys_coherence():
     assert not sort_pays(small, None, cuda, heightfield=False)
     assert sort_pays(small, True, cpu, heightfield=True) and not sort_pays(1, True, cpu, False)
     assert not sort_pays(big, False, cuda, heightfield=False)
+    # objects (#24): the collision test's grid reads gain coherence on the CPU
+    assert sort_pays(big, None, cpu, heightfield=True, objects=True)
+    assert not sort_pays(big, None, cuda, heightfield=True, objects=True)  # not measured there
+    assert not sort_pays(small, None, cpu, heightfield=True, objects=True)
+    assert not sort_pays(big, False, cpu, heightfield=True, objects=True)

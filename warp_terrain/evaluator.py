@@ -195,8 +195,9 @@ class Evaluator:
         if n == 0:
             return None
         use_sort = sort_pays(
-            n, self.sort, self.device, self.ds.mesh is None, not self.schedule.multipass
-        )
+            n, self.sort, self.device, self.ds.mesh is None, not self.schedule.multipass,
+            self.ds.objects is not None,
+        )  # fmt: skip
         sort_here = not subset and use_sort
         sort_here = sort_here and fleet["cx"].shape[0] == n and fleet["cz"].shape[0] == n
         if (scratch is None or scratch.capacity < n) and (sort_here or self.schedule.needs_scratch):
@@ -376,8 +377,9 @@ class Evaluator:
         Only when vehicles are Morton-sorted at all and each worker gets a sizeable tile."""
         enough = n >= max(SORT_MIN_COUNT, 2 * MIN_SHARD * n_workers)
         sorted_ = sort_pays(
-            n, self.sort, self.device, self.ds.mesh is None, not self.schedule.multipass
-        )
+            n, self.sort, self.device, self.ds.mesh is None, not self.schedule.multipass,
+            self.ds.objects is not None,
+        )  # fmt: skip
         return TILES_PER_WORKER > 0 and sorted_ and enough
 
     def _run_cpu_tiles(

@@ -11,7 +11,12 @@ SORT_MIN_COUNT = 8192
 
 
 def sort_pays(
-    n: int, sort: bool | None, device, heightfield: bool, one_kernel: bool = False
+    n: int,
+    sort: bool | None,
+    device,
+    heightfield: bool,
+    one_kernel: bool = False,
+    objects: bool = False,
 ) -> bool:
     """Visit n queries in Morton order? ``sort`` if given; else (``None``) where the sort buys
     more coherence than it costs, for n >= :data:`SORT_MIN_COUNT`: a BVH walk always; a
@@ -20,12 +25,15 @@ def sort_pays(
     H100). Otherwise a heightfield is not sorted: one CPU thread gained 8-12% unsorted, and on
     CUDA the keys and radix sort (~2 ms for 16 M points) cost more than the sorted grid reads
     save (rays 22.6 vs 5.9 G/s, the multi-pass launch 1.82 vs 1.55 G vehicles/s: docs/notes.md,
-    "GPU run (#21)")."""
+    "GPU run (#21)"). A scene with ``objects`` (SPEC §12) is sorted on the CPU: the collision
+    test's grid reads are then coherent too (one thread, proving_ground + 10 k buildings +
+    100 k trees: 2.2-2.9 -> 1.7-2.2 µs a vehicle with the sort's cost; docs/notes.md
+    "Objects (#24): wired"); on CUDA that is not measured yet."""
     if sort is not None:
         return bool(sort) and n > 1
     if n < SORT_MIN_COUNT:
         return False
-    return not heightfield or (one_kernel and device.is_cuda)
+    return not heightfield or (one_kernel and device.is_cuda) or (objects and not device.is_cuda)
 
 
 def morton_scale(bounds: tuple[tuple[float, float], tuple[float, float]]) -> tuple[float, ...]:
