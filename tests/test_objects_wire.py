@@ -493,3 +493,24 @@ def test_cli_scene_show_and_sweep_among_trees(tmp_path):
         assert "collision (objects)" in res.output
         blocked[override] = int(pd.read_parquet(out / "sweep.parquet")["blocked_collision"].sum())
     assert blocked["0"] > 0 and blocked["0.5"] == 0  # 0.3 m stems pushed over
+
+
+def test_sorted_and_tiled_cpu_paths_agree_among_objects():
+    """A scene with objects is Morton-sorted on the CPU (``ordering.sort_pays``): the same
+    outputs as input order, one thread or tiles on two."""
+    from warp_terrain.ordering import SORT_MIN_COUNT
+
+    bare = wt.Scene.load("ridge_and_crater")
+    scene = bare.with_objects(scattered(bare, 15, 80, seed=5))
+    rng = np.random.default_rng(9)
+    n = max(SORT_MIN_COUNT, 40_000)
+    fleet = {"cx": rng.uniform(-38, 38, n), "cz": rng.uniform(-38, 38, n),
+             "heading_deg": rng.uniform(0, 360, n), "length": 7.0, "width": 3.5,
+             "clearance": 0.45}  # fmt: skip
+    plain = wt.evaluate(scene, fleet, device="cpu", workers=1, sort=False)
+    assert (plain.status == STATUS.COLLISION).any()
+    for workers in (1, 2):
+        got = wt.evaluate(scene, fleet, device="cpu", workers=workers)
+        for k in ("status", "object", "branch", "feature", "flags"):
+            np.testing.assert_array_equal(getattr(got, k), getattr(plain, k), err_msg=k)
+        np.testing.assert_array_equal(got.heights, plain.heights)
