@@ -36,6 +36,7 @@ CAUSE_LABELS = {
     "belly strike": "blocked_belly_strike_pct",
     "too steep": "blocked_too_steep_pct",
     "no ground (off the map)": "blocked_no_ground_pct",
+    "collision (objects)": "blocked_collision_pct",
 }
 
 
@@ -78,6 +79,10 @@ def sweep_command(
         Optional[float],  # noqa: UP045
         typer.Option(help="roll limit [deg] (SPEC §9; default off)"),
     ] = None,
+    override_diameter: Annotated[
+        float,
+        typer.Option(help="push over trees of stem diameter <= this [m] (SPEC §12; default 0)"),
+    ] = 0.0,
     engine: Annotated[
         str,
         typer.Option(help="local (this process) or ray (chunks as Ray tasks on a cluster)"),
@@ -140,6 +145,7 @@ def sweep_command(
             block_turn_deg=block_turn,
             max_pitch_deg=max_pitch,
             max_roll_deg=max_roll,
+            override_diameter=override_diameter,
         )
         t1 = time.perf_counter()
         with (
