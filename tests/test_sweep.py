@@ -59,6 +59,30 @@ def test_shard_queue_never_changes_results(scene, routes, monkeypatch):
     assert_same(base, run(scene, routes, "cpu", workers=3, chunk_steps=7))
 
 
+def test_each_shard_moves_its_own_rows(scene, device):
+    """Shards of 1 and 4 routes (per-route waypoints, trajectories recorded) read their own
+    routes' parameters, starts and waypoints and write their own results and trajectory rows
+    (the runner's row copies at offsets): every route's bits are those of it swept alone."""
+    base = mixed_routes(scene)
+    n = len(base)
+    r = wt.Routes(
+        cx=base.field("cx"),
+        cz=base.field("cz"),
+        heading_deg=base.field("heading_deg"),
+        speed=np.linspace(2.0, 6.0, n),
+        clearance=0.3,
+        heading_noise_deg=4.0,
+        waypoints=np.random.default_rng(2).uniform(-25.0, 25.0, (n, 3, 2)),
+        waypoint_count=np.arange(n) % 4,
+        waypoint_radius=1.5,
+    )
+    alone = {i: run(scene, r[i : i + 1], device) for i in (0, 1, 6, n - 1)}
+    for chunk in (1, 4):
+        res = run(scene, r, device, chunk_routes=chunk, workers=2)
+        for i, one in alone.items():
+            assert_same(res, one, rows=slice(i, i + 1))
+
+
 def test_shards_per_worker_keeps_shards_large():
     from warp_terrain.sweep.local import (
         MIN_SHARD_ROUTE_STEPS,

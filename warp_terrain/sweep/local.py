@@ -146,6 +146,7 @@ class _HostRoutes:
         self.state = np.zeros(n, dtype=RouteState.numpy_dtype())
         self.traj = np.zeros((n, n_rec, TRAJ_VALUES), np.float32)
         self.traj_blocked = np.zeros((n, n_rec), np.uint8)
+        self.views = _HostViews(self)
 
     def result(self, routes: Routes, plan: _Plan, seed: int, device: str, seconds: float):
         s, origin = self.state, self.origin  # local -> world at the loop's edge (#15)
@@ -193,6 +194,41 @@ class _HostRoutes:
         )
 
 
+class _HostViews:
+    """CPU Warp arrays over the memory of a :class:`_HostRoutes`' numpy arrays (no copy), so a
+    shard's inputs and results move with one ``wp.copy`` at an offset each. A numpy -> Warp
+    conversion a shard (mostly the structs' dtype check, longer since RouteParams holds the
+    Vehicle struct) cost more host time than the shard's launches, and a many-thread sweep's
+    shards wait for each other's host time (the GIL): docs/notes.md, #22."""
+
+    def __init__(self, host: _HostRoutes) -> None:
+        self.params = _alias(host.params, RouteParams, host.params.shape)  # (n,)
+        self.start = _alias(host.start, wp.vec3, host.start.shape[:1])  # (n,)
+        self.waypoints = _alias(host.waypoints, wp.vec2, host.waypoints.shape[:2])  # (n or 1, W)
+        self.state = _alias(host.state, RouteState, host.state.shape)  # (n,)
+        self.traj = _alias(host.traj, float, host.traj.shape)  # (n, n_rec, TRAJ_VALUES)
+        self.traj_blocked = _alias(host.traj_blocked, wp.uint8, host.traj_blocked.shape)
+
+
+def _alias(a: np.ndarray, dtype, shape: tuple[int, ...]) -> wp.array:
+    """The memory of C-contiguous ``a`` as a CPU Warp array of ``dtype`` and ``shape`` (no copy;
+    no dtype check: ``a`` was made with that dtype's layout, here checked by its size). The
+    caller keeps ``a`` alive."""
+    nbytes = int(np.prod(shape)) * wp.types.type_size_in_bytes(dtype)
+    if not a.flags.c_contiguous or a.nbytes != nbytes:
+        raise RuntimeError(f"cannot view a {a.dtype} array of shape {a.shape} as {shape} {dtype}")
+    return wp.array(ptr=a.ctypes.data, dtype=dtype, shape=shape, device="cpu")
+
+
+def _copy_rows(dest: wp.array, src: wp.array, dest_row: int, src_row: int, rows: int) -> None:
+    """Copy ``rows`` rows (first-axis entries) of contiguous ``src`` from ``src_row`` into
+    contiguous ``dest`` at ``dest_row`` (Warp's offsets count elements of the flat array)."""
+    per_row = src.size // src.shape[0] if src.shape[0] else 0
+    if rows and per_row:
+        wp.copy(dest, src, dest_offset=dest_row * per_row, src_offset=src_row * per_row,
+                count=rows * per_row)  # fmt: skip
+
+
 class _Runner:
     """Device buffers for one worker; runs its route shards one after another.
 
@@ -224,18 +260,20 @@ class _Runner:
 
     def run_shard(self, start: int, stop: int, report: Callable[[int], None]) -> None:
         plan, host, dev, m = self.plan, self.host, self.plan.device, stop - start
-        wp.copy(self.params[:m], wp.array(host.params[start:stop], dtype=RouteParams, device="cpu"))
-        wp.copy(self.start[:m], wp.array(host.start[start:stop], dtype=wp.vec3, device="cpu"))
+        # this shard's views, made once: a fresh view costs every launch that takes it
+        params, start_pose, state = self.params[:m], self.start[:m], self.state[:m]
+        _copy_rows(params, host.views.params, 0, start, m)
+        _copy_rows(start_pose, host.views.start, 0, start, m)
         wps = self.waypoints
         if self.per_route_waypoints:
             wps = self.waypoints[:m]
-            wp.copy(wps, wp.array(host.waypoints[start:stop], dtype=wp.vec2, device="cpu"))
+            _copy_rows(wps, host.views.waypoints, 0, start, m)
         terrain = [self.ds.terrain, plan.table]
         wp.launch(
             init_kernel,
             dim=m,
-            inputs=[*terrain, self.params[:m], self.start[:m], wps],
-            outputs=[self.state[:m]],
+            inputs=[*terrain, params, start_pose, wps],
+            outputs=[state],
             device=dev,
         )
         self.step_begin.zero_()
@@ -243,32 +281,24 @@ class _Runner:
         traj, traj_blocked = self.traj, self.traj_blocked  # empty without recording
         if plan.n_rec:
             traj, traj_blocked = self.traj[:m], self.traj_blocked[:m]
+        sweep_inputs = [*terrain, plan.seed, plan.steps, plan.chunk_steps, plan.dt,
+                        self.step_begin, plan.record_every, params, wps, state]  # fmt: skip
+        sweep_block = block_dim("sweep", dev)
 
         def launch_chunk() -> None:
             wp.launch(
                 sweep_kernel,
                 dim=m,
-                inputs=[
-                    *terrain,
-                    plan.seed,
-                    plan.steps,
-                    plan.chunk_steps,
-                    plan.dt,
-                    self.step_begin,
-                    plan.record_every,
-                    self.params[:m],
-                    wps,
-                    self.state[:m],
-                ],
+                inputs=sweep_inputs,
                 outputs=[traj, traj_blocked],
                 device=dev,
-                block_dim=block_dim("sweep", dev),
+                block_dim=sweep_block,
             )
             wp.launch(advance_kernel, dim=1, inputs=[self.step_begin, plan.chunk_steps], device=dev)
 
         graph = None
         if dev.is_cuda:
-            key = (m, block_dim("sweep", dev))  # a graph holds its launches' block size
+            key = (m, sweep_block)  # a graph holds its launches' block size
             graph = self.graphs.get(key)
             if graph is None:  # the module at that block size is loaded before the capture
                 wp.load_module(sweep_kernel.module, device=dev, block_dim=key[1])
@@ -283,7 +313,9 @@ class _Runner:
             if dev.is_cuda:
                 wp.synchronize_device(dev)
             report(m * (min(k0 + plan.chunk_steps, plan.steps) - k0))
-        host.state[start:stop] = self.state[:m].numpy()
+        _copy_rows(host.views.state, state, start, 0, m)
         if plan.n_rec:
-            host.traj[start:stop] = self.traj[:m].numpy()
-            host.traj_blocked[start:stop] = self.traj_blocked[:m].numpy()
+            _copy_rows(host.views.traj, traj, start, 0, m)
+            _copy_rows(host.views.traj_blocked, traj_blocked, start, 0, m)
+        if dev.is_cuda:
+            wp.synchronize_device(dev)  # the copies into host memory have landed
