@@ -7,6 +7,7 @@ on GPUs) and updates a progress bar between them.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -214,7 +215,7 @@ def _alias(a: np.ndarray, dtype, shape: tuple[int, ...]) -> wp.array:
     """The memory of C-contiguous ``a`` as a CPU Warp array of ``dtype`` and ``shape`` (no copy;
     no dtype check: ``a`` was made with that dtype's layout, here checked by its size). The
     caller keeps ``a`` alive."""
-    nbytes = int(np.prod(shape)) * wp.types.type_size_in_bytes(dtype)
+    nbytes = math.prod(shape) * wp.types.type_size_in_bytes(dtype)
     if not a.flags.c_contiguous or a.nbytes != nbytes:
         raise RuntimeError(f"cannot view a {a.dtype} array of shape {a.shape} as {shape} {dtype}")
     return wp.array(ptr=a.ctypes.data, dtype=dtype, shape=shape, device="cpu")
@@ -285,7 +286,7 @@ class _Runner:
                         self.step_begin, plan.record_every, params, wps, state]  # fmt: skip
         sweep_block = block_dim("sweep", dev)
 
-        def launch_chunk() -> None:
+        def launch_sweep() -> None:
             wp.launch(
                 sweep_kernel,
                 dim=m,
@@ -294,24 +295,27 @@ class _Runner:
                 device=dev,
                 block_dim=sweep_block,
             )
-            wp.launch(advance_kernel, dim=1, inputs=[self.step_begin, plan.chunk_steps], device=dev)
 
-        graph = None
+        graph = step_begin = None
         if dev.is_cuda:
             key = (m, sweep_block)  # a graph holds its launches' block size
             graph = self.graphs.get(key)
             if graph is None:  # the module at that block size is loaded before the capture
                 wp.load_module(sweep_kernel.module, device=dev, block_dim=key[1])
                 with wp.ScopedCapture(device=dev) as capture:
-                    launch_chunk()
+                    launch_sweep()
+                    wp.launch(advance_kernel, dim=1, inputs=[self.step_begin, plan.chunk_steps],
+                              device=dev)  # fmt: skip
                 graph = self.graphs[key] = capture.graph
+        else:  # on the CPU the first step lives in host memory: set there, no advance launch
+            step_begin = self.step_begin.numpy()
         for k0 in range(0, plan.steps, plan.chunk_steps):
             if graph is not None:
                 wp.capture_launch(graph)
-            else:
-                launch_chunk()
-            if dev.is_cuda:
                 wp.synchronize_device(dev)
+            else:
+                step_begin[0] = k0
+                launch_sweep()
             report(m * (min(k0 + plan.chunk_steps, plan.steps) - k0))
         _copy_rows(host.views.state, state, start, 0, m)
         if plan.n_rec:
