@@ -29,7 +29,13 @@ import warp as wp
 
 from .evaluate import Vehicle, match_vehicle
 from .ground import TableOptions, Terrain
-from .tables import STATUS_BELLY_STRIKE, STATUS_OK, STATUS_TOO_STEEP, angle_mod360
+from .tables import (
+    STATUS_BELLY_STRIKE,
+    STATUS_COLLISION,
+    STATUS_OK,
+    STATUS_TOO_STEEP,
+    angle_mod360,
+)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -82,9 +88,10 @@ class RouteState:
         distance: path length of accepted steps [m]. blocked: blocked steps.
         steps_taken: steps tried (fewer than ``steps`` once done).
         max_pitch, max_roll: max |pitch|, |roll| over accepted poses (and a legal start) [rad].
-        blocked_belly, blocked_steep, blocked_no_ground: blocked steps by cause (their
-            ``Status``: BELLY_STRIKE, TOO_STEEP, NO_GROUND — a corner off the map or over a
-            hole); they sum to ``blocked``. Zero from ``RouteState()``.
+        blocked_belly, blocked_steep, blocked_no_ground, blocked_collision: blocked steps by
+            cause (their ``Status``: BELLY_STRIKE, TOO_STEEP, NO_GROUND — a corner off the
+            map or over a hole —, COLLISION — an obstacle or a tree, SPEC §12); they sum to
+            ``blocked``. Zero from ``RouteState()``.
     """
 
     cx: float
@@ -105,6 +112,7 @@ class RouteState:
     blocked_belly: int
     blocked_steep: int
     blocked_no_ground: int
+    blocked_collision: int
 
 
 @wp.func
@@ -179,6 +187,143 @@ def init_kernel(
     state_out[i] = s
 
 
+@wp.struct
+class Proposal:
+    """One step's proposal of a route (steps 1-3 of the rule), before it is accepted or not.
+
+    Attributes:
+        cx, cz: proposed centre c' [m]. heading: ψ_try [deg] in [0, 360).
+        status: ``Status`` of the proposal on the terrain, or ``NO_PROPOSAL`` (-1) for a route
+            that is done (then cx, cz, heading are its state's).
+        y, pitch, roll: the proposed pose [m, rad, rad] (meaningful when status is OK).
+        turn: the step's seeded U(-1, 1) draw (the turn after a blocked step).
+    """
+
+    cx: float
+    cz: float
+    heading: float
+    status: int
+    y: float
+    pitch: float
+    roll: float
+    turn: float
+
+
+#: ``Proposal.status`` of a route that proposes nothing (done).
+NO_PROPOSAL = wp.constant(-1)
+
+
+@wp.func
+def propose_step(
+    terrain: Terrain,
+    options: TableOptions,
+    p: RouteParams,
+    s: RouteState,
+    waypoints: wp.array2d(dtype=wp.vec2),
+    wp_row: int,
+    route_key: int,
+    k: int,
+    step_len: float,
+) -> Proposal:
+    """Steps 1-3 of step ``k`` of a route in state ``s`` (not done): aim, noise, propose
+    c' = c + ``step_len``·(cos ψ_try, sin ψ_try) [m] and evaluate it on the terrain."""
+    rng = wp.rand_init(route_key, k)  # fresh per (seed, route, step)
+    noise = wp.randn(rng)
+    q = Proposal()
+    q.turn = wp.randf(rng, -1.0, 1.0)
+    # 1. aim
+    psi = float(s.heading)
+    if s.turned == 0 and s.waypoint < p.waypoint_count:
+        d = waypoints[wp_row, s.waypoint] - wp.vec2(s.cx, s.cz)
+        psi = wp.degrees(wp.atan2(d[1], d[0]))
+    # 2. noise
+    psi = angle_mod360(psi + p.heading_noise * noise)
+    # 3. propose and evaluate
+    rad = wp.radians(psi)
+    c_new = wp.vec2(s.cx + step_len * wp.cos(rad), s.cz + step_len * wp.sin(rad))
+    st, branch, feature, angles = match_vehicle(terrain, options, route_vehicle(p, c_new, psi))
+    q.cx = c_new[0]
+    q.cz = c_new[1]
+    q.heading = psi
+    q.status = st.status
+    q.y = 0.25 * (st.h[0] + st.h[1] + st.h[2] + st.h[3])
+    q.pitch = angles[0]
+    q.roll = angles[1]
+    return q
+
+
+@wp.func
+def settle_step(
+    p: RouteParams,
+    s: RouteState,
+    q: Proposal,
+    status: int,
+    waypoints: wp.array2d(dtype=wp.vec2),
+    wp_row: int,
+    step_len: float,
+) -> RouteState:
+    """Steps 4-5: the route's state after proposal ``q`` was judged ``status`` (the terrain's,
+    or ``COLLISION`` from another route, SPEC §12): accepted when OK, else blocked by cause."""
+    s.steps_taken = s.steps_taken + 1
+    s.status = status
+    if status == STATUS_OK:
+        # 4. accept
+        s.cx = q.cx
+        s.cz = q.cz
+        s.heading = q.heading
+        s.y = q.y
+        s.pitch = q.pitch
+        s.roll = q.roll
+        s.max_pitch = wp.max(s.max_pitch, wp.abs(q.pitch))
+        s.max_roll = wp.max(s.max_roll, wp.abs(q.roll))
+        s.distance = s.distance + step_len
+        s.turned = 0
+        if p.waypoint_count > 0:
+            s.waypoint = pass_waypoints(
+                waypoints, wp_row, p.waypoint_count, p.waypoint_radius, wp.vec2(q.cx, q.cz),
+                s.waypoint,
+            )  # fmt: skip
+            if s.waypoint >= p.waypoint_count:
+                s.done = 1
+    else:
+        # 5. blocked: keep the previous state, optionally turn before the next try
+        s.blocked = s.blocked + 1
+        if status == STATUS_BELLY_STRIKE:
+            s.blocked_belly = s.blocked_belly + 1
+        elif status == STATUS_TOO_STEEP:
+            s.blocked_steep = s.blocked_steep + 1
+        elif status == STATUS_COLLISION:
+            s.blocked_collision = s.blocked_collision + 1
+        else:
+            s.blocked_no_ground = s.blocked_no_ground + 1
+        if p.block_turn > 0.0:
+            s.heading = angle_mod360(s.heading + p.block_turn * q.turn)
+            s.turned = 1
+    return s
+
+
+@wp.func
+def record_step(
+    traj_out: wp.array3d(dtype=float),
+    traj_blocked_out: wp.array2d(dtype=wp.uint8),
+    i: int,
+    k: int,
+    record_every: int,
+    s: RouteState,
+    was_blocked: int,
+):
+    """Record route ``i``'s pose after step ``k`` every ``record_every`` steps (0: never)."""
+    if record_every > 0:
+        if (k + 1) % record_every == 0:
+            r = (k + 1) / record_every - 1
+            traj_out[i, r, TRAJ_CX] = s.cx
+            traj_out[i, r, TRAJ_CZ] = s.cz
+            traj_out[i, r, TRAJ_Y] = s.y
+            traj_out[i, r, TRAJ_PITCH] = s.pitch
+            traj_out[i, r, TRAJ_ROLL] = s.roll
+            traj_blocked_out[i, r] = wp.uint8(was_blocked)
+
+
 @wp.kernel
 def sweep_kernel(
     terrain: Terrain,
@@ -199,109 +344,23 @@ def sweep_kernel(
     traj_out: wp.array3d(dtype=float),  # (n, steps // record_every, TRAJ_VALUES), or empty
     traj_blocked_out: wp.array2d(dtype=wp.uint8),  # (n, steps // record_every), or empty
 ):
+    """Routes that never see each other: each thread runs a chunk of steps of its route."""
     i = wp.tid()
     p = params[i]
     s = state[i]
     wp_row = i % waypoints.shape[0]
     route_key = int(wp.rand_init(seed, p.route_id))
     step_len = p.speed * dt
-
-    # Loop-carried state, declared as dynamic variables.
-    cx = float(s.cx)
-    cz = float(s.cz)
-    heading = float(s.heading)
-    y = float(s.y)
-    pitch = float(s.pitch)
-    roll = float(s.roll)
-    status = int(s.status)
-    waypoint = int(s.waypoint)
-    done = int(s.done)
-    turned = int(s.turned)
-    distance = float(s.distance)
-    blocked = int(s.blocked)
-    steps_taken = int(s.steps_taken)
-    max_pitch = float(s.max_pitch)
-    max_roll = float(s.max_roll)
-
     k0 = step_begin[0]
     k1 = wp.min(k0 + chunk, steps)
     for k in range(k0, k1):
         was_blocked = int(0)
-        if done == 0:
-            rng = wp.rand_init(route_key, k)  # fresh per (seed, route, step)
-            noise = wp.randn(rng)
-            turn = wp.randf(rng, -1.0, 1.0)
-            # 1. aim
-            psi = float(heading)
-            if turned == 0 and waypoint < p.waypoint_count:
-                d = waypoints[wp_row, waypoint] - wp.vec2(cx, cz)
-                psi = wp.degrees(wp.atan2(d[1], d[0]))
-            # 2. noise
-            psi = angle_mod360(psi + p.heading_noise * noise)
-            # 3. propose and evaluate
-            rad = wp.radians(psi)
-            c_new = wp.vec2(cx + step_len * wp.cos(rad), cz + step_len * wp.sin(rad))
-            st, branch, feature, angles = match_vehicle(
-                terrain, options, route_vehicle(p, c_new, psi)
-            )
-            steps_taken = steps_taken + 1
-            status = st.status
-            if st.status == STATUS_OK:
-                # 4. accept
-                cx = c_new[0]
-                cz = c_new[1]
-                heading = psi
-                y = 0.25 * (st.h[0] + st.h[1] + st.h[2] + st.h[3])
-                pitch = angles[0]
-                roll = angles[1]
-                max_pitch = wp.max(max_pitch, wp.abs(pitch))
-                max_roll = wp.max(max_roll, wp.abs(roll))
-                distance = distance + step_len
-                turned = 0
-                if p.waypoint_count > 0:
-                    waypoint = pass_waypoints(
-                        waypoints, wp_row, p.waypoint_count, p.waypoint_radius, c_new, waypoint
-                    )
-                    if waypoint >= p.waypoint_count:
-                        done = 1
-            else:
-                # 5. blocked: keep the previous state, optionally turn before the next try
-                blocked = blocked + 1
+        if s.done == 0:
+            q = propose_step(terrain, options, p, s, waypoints, wp_row, route_key, k, step_len)
+            s = settle_step(p, s, q, q.status, waypoints, wp_row, step_len)
+            if q.status != STATUS_OK:
                 was_blocked = 1
-                if st.status == STATUS_BELLY_STRIKE:
-                    s.blocked_belly = s.blocked_belly + 1
-                elif st.status == STATUS_TOO_STEEP:
-                    s.blocked_steep = s.blocked_steep + 1
-                else:
-                    s.blocked_no_ground = s.blocked_no_ground + 1
-                if p.block_turn > 0.0:
-                    heading = angle_mod360(heading + p.block_turn * turn)
-                    turned = 1
-        if record_every > 0:
-            if (k + 1) % record_every == 0:
-                r = (k + 1) / record_every - 1
-                traj_out[i, r, TRAJ_CX] = cx
-                traj_out[i, r, TRAJ_CZ] = cz
-                traj_out[i, r, TRAJ_Y] = y
-                traj_out[i, r, TRAJ_PITCH] = pitch
-                traj_out[i, r, TRAJ_ROLL] = roll
-                traj_blocked_out[i, r] = wp.uint8(was_blocked)
-
-    s.cx = cx
-    s.cz = cz
-    s.heading = heading
-    s.y = y
-    s.pitch = pitch
-    s.roll = roll
-    s.status = status
-    s.waypoint = waypoint
-    s.done = done
-    s.turned = turned
-    s.distance = distance
-    s.blocked = blocked
-    s.steps_taken = steps_taken
-    s.max_pitch = max_pitch
-    s.max_roll = max_roll
+        record_step(traj_out, traj_blocked_out, i, k, record_every, s, was_blocked)
     state[i] = s
 
 

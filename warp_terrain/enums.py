@@ -16,6 +16,7 @@ class Status(IntEnum):
     BELLY_STRIKE = 1  # a strike test (SPEC §3) or the hull check (§9) failed
     NO_GROUND = 2  # a corner ray missed the terrain (SPEC §2)
     TOO_STEEP = 3  # |pitch| > max_pitch or |roll| > max_roll (SPEC §9)
+    COLLISION = 4  # the footprint enters an obstacle or a tree by more than tol (SPEC §12)
 
 
 class Branch(IntEnum):

@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from .plot import draw_features, draw_terrain, page_xy, top_view
+from .plot import draw_features, draw_objects, draw_terrain, page_xy, top_view
 from .scene import Scene
 from .sweep import BLOCKED_BY_CAUSE, SweepResult
 
@@ -28,6 +28,7 @@ CAUSE_STYLE = {
     "blocked_belly_strike": ("belly strike", "tab:red"),
     "blocked_too_steep": ("too steep", "tab:orange"),
     "blocked_no_ground": ("no ground\n(off the map)", "tab:gray"),
+    "blocked_collision": ("collision\n(objects, routes)", "tab:brown"),
 }
 
 
@@ -66,6 +67,7 @@ def sweep_png(
     draw_terrain(ax, scene, resolution=resolution)
     north_up = scene.crs is not None  # easting/northing axes (plot.page_xy)
     draw_features(ax, scene.features, labels=False, color="0.15", north_up=north_up)
+    draw_objects(ax, scene.objects, scene.bounds, north_up=north_up)
 
     drawn = np.arange(n)
     if n > MAX_DRAWN_ROUTES:

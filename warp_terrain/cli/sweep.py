@@ -36,6 +36,7 @@ CAUSE_LABELS = {
     "belly strike": "blocked_belly_strike_pct",
     "too steep": "blocked_too_steep_pct",
     "no ground (off the map)": "blocked_no_ground_pct",
+    "collision (objects, routes)": "blocked_collision_pct",
 }
 
 

@@ -173,6 +173,7 @@ class _HostRoutes:
             blocked_belly_strike=s["blocked_belly"].astype(np.int32),
             blocked_too_steep=s["blocked_steep"].astype(np.int32),
             blocked_no_ground=s["blocked_no_ground"].astype(np.int32),
+            blocked_collision=s["blocked_collision"].astype(np.int32),
             steps_taken=s["steps_taken"].astype(np.int32),
             max_abs_pitch=s["max_pitch"].astype(f32),
             max_abs_roll=s["max_roll"].astype(f32),

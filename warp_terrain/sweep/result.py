@@ -61,6 +61,7 @@ RESULT_COLUMNS: dict[str, str | None] = {
     "blocked_belly_strike": None,
     "blocked_too_steep": None,
     "blocked_no_ground": None,
+    "blocked_collision": None,
     "steps_taken": None,
     "max_abs_pitch": "rad",
     "max_abs_roll": "rad",
@@ -93,6 +94,7 @@ BLOCKED_BY_CAUSE = {
     "blocked_belly_strike": Status.BELLY_STRIKE,
     "blocked_too_steep": Status.TOO_STEEP,
     "blocked_no_ground": Status.NO_GROUND,
+    "blocked_collision": Status.COLLISION,
 }
 
 
@@ -106,7 +108,8 @@ class SweepResult:
         distance: (R,) float32 path length of accepted steps [m].
         blocked_steps: (R,) int32 illegal proposals; by cause (``BLOCKED_BY_CAUSE``):
             blocked_belly_strike, blocked_too_steep, blocked_no_ground (a corner off the map
-            or over a hole), (R,) int32 each. steps_taken: (R,) int32 steps tried (< steps for
+            or over a hole), blocked_collision (an obstacle or a tree, SPEC §12), (R,) int32
+            each. steps_taken: (R,) int32 steps tried (< steps for
             routes that reached their goal).
         max_abs_pitch, max_abs_roll: (R,) float32 over accepted poses and a legal start [rad].
         final_cx, final_cz: (R,) float64 final centre [m], world; final_heading_deg: (R,)
@@ -130,6 +133,7 @@ class SweepResult:
     blocked_belly_strike: np.ndarray
     blocked_too_steep: np.ndarray
     blocked_no_ground: np.ndarray
+    blocked_collision: np.ndarray
     steps_taken: np.ndarray
     max_abs_pitch: np.ndarray
     max_abs_roll: np.ndarray
