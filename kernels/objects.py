@@ -127,6 +127,38 @@ def disc_meets(disc: wp.vec3, b: Box) -> bool:
 
 
 @wp.func
+def box_reach(b: Box, n: wp.vec2) -> float:
+    """Half-extent of box ``b`` along the direction ``n`` (not normalised: scaled by |n|)."""
+    return b.hl * wp.abs(wp.dot(n, b.u)) + b.hw * wp.abs(wp.dot(n, b.v))
+
+
+@wp.func
+def box_meets_box(a: Box, b: Box) -> bool:
+    """Does the closed box ``a`` meet the interior of box ``b``? Separating axes: the four
+    box axes; touching along one (distance = sum of the reaches) separates."""
+    d = b.c - a.c
+    if wp.abs(wp.dot(d, a.u)) >= a.hl + box_reach(b, a.u):
+        return False
+    if wp.abs(wp.dot(d, a.v)) >= a.hw + box_reach(b, a.v):
+        return False
+    if wp.abs(wp.dot(d, b.u)) >= b.hl + box_reach(a, b.u):
+        return False
+    if wp.abs(wp.dot(d, b.v)) >= b.hw + box_reach(a, b.v):
+        return False
+    return True
+
+
+@wp.func
+def footprints_overlap(fa: Footprint, fb: Footprint, tol: float) -> bool:
+    """SPEC §12 between two vehicles (each an object to the other): some point of either
+    rectangle lies inside the other by more than ``tol`` [m], i.e. either one shrunk by
+    ``tol`` meets the other's interior (the objects' rule, made symmetric)."""
+    a = shrunk_box(fa, 0.0)
+    b = shrunk_box(fb, 0.0)
+    return box_meets_box(shrunk_box(fa, tol), b) or box_meets_box(shrunk_box(fb, tol), a)
+
+
+@wp.func
 def shape_meets(objects: Objects, s: int, b: Box, override_diameter: float) -> bool:
     """SPEC §12 for shape ``s``: a piece always counts; a disc unless its tree's stem
     diameter (2 r) is <= ``override_diameter`` (pushed over)."""

@@ -114,6 +114,7 @@ def sweep_ray(
     hull_check: bool = False,
     hull_grid: int = 4,
     max_record_bytes: int = DEFAULT_MAX_RECORD_BYTES,
+    interact: bool = False,
     progress: bool | Callable[[int], Any] = False,
     address: str | None = None,
     checkpoint_dir: str | Path | None = None,
@@ -144,6 +145,8 @@ def sweep_ray(
         resume: load the chunks finished in ``checkpoint_dir`` and run only the others. A
             checkpoint from a sweep with other parameters is refused (ValueError).
         max_retries: times a task is run again after its worker process died.
+        interact: refused (ValueError, before Ray starts): interacting routes cannot be
+            sharded into tasks.
         on_chunk: called on the driver as ``on_chunk(index, chunk_result)`` after each chunk
             that ran here was checkpointed (not for loaded ones).
         options: the sweep's options as one :class:`~warp_terrain.options.SweepOptions`
@@ -154,7 +157,6 @@ def sweep_ray(
         ``extra`` holds ``engine``, ``chunks``, ``chunk_routes``, ``chunks_loaded`` and
         ``chunks_run``.
     """
-    ray = import_ray()
     # every input checked before Ray starts or anything is written (the local engine's checks)
     check_scene(scene)
     if not isinstance(routes, Routes):
@@ -162,7 +164,9 @@ def sweep_ray(
     opts = sweep_options(options, steps=steps, dt=dt, seed=seed, record_every=record_every,
                          workers=workers, chunk_steps=chunk_steps, chunk_routes=chunk_routes,
                          samples=samples, tol=tol, hull_check=hull_check, hull_grid=hull_grid,
-                         max_record_bytes=max_record_bytes)  # fmt: skip
+                         max_record_bytes=max_record_bytes, interact=interact)  # fmt: skip
+    opts.check_unsharded("on the Ray engine")
+    ray = import_ray()
     opts.check_record_memory(len(routes))
     max_retries = int_option("max_retries", max_retries, 0, MAX_RETRIES)
     cpus = opts.workers or 1

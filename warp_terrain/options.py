@@ -351,6 +351,8 @@ class SweepOptions(TableOptions):
         chunk_steps: steps per launch, in [1, 2**30] (the progress bar moves between them).
         chunk_routes: routes per launch or Ray task, in [1, 2**31 - 1] (``None``: by device).
         max_record_bytes: trajectory memory limit [bytes], >= 0 (:meth:`check_record_memory`).
+        interact: routes among routes (SPEC §12): every route's vehicle is an object to every
+            other; one device and the local engine only (:meth:`check_unsharded`).
     """
 
     steps: int = option(help="steps per route", minimum=0, maximum=MAX_STEPS)
@@ -384,6 +386,11 @@ class SweepOptions(TableOptions):
     max_record_bytes: int = option(
         DEFAULT_MAX_RECORD_BYTES, help="trajectory memory limit", unit="bytes", minimum=0
     )
+    interact: bool = option(
+        False,
+        help="routes see each other: every route's vehicle is an object to every other "
+        "(SPEC §12; one device, never sharded)",
+    )
 
     def __post_init__(self) -> None:
         steps = int_field(self, "steps")
@@ -404,6 +411,7 @@ class SweepOptions(TableOptions):
         super().__post_init__()
         int_field(self, "chunk_steps")
         int_field(self, "max_record_bytes")
+        _set(self, "interact", bool_option("interact", self.interact))
 
     @property
     def n_records(self) -> int:
@@ -428,6 +436,15 @@ class SweepOptions(TableOptions):
                 f"routes: {need:,} bytes ({need / 2**30:.2f} GiB) needed, more than "
                 f"max_record_bytes={self.max_record_bytes:,}; record less often (larger "
                 "record_every), sweep fewer routes, or raise max_record_bytes"
+            )
+
+    def check_unsharded(self, where: str) -> None:
+        """ValueError when ``interact`` is on for an engine that shards routes (``where``:
+        "on the Ray engine", "on 2 devices"): interacting routes depend on each other."""
+        if self.interact:
+            raise ValueError(
+                f"interact=True cannot run {where}: interacting routes depend on each other "
+                "and cannot be sharded; sweep them on one device with engine='local'"
             )
 
     def as_dict(self) -> dict[str, Any]:

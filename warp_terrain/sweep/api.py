@@ -17,6 +17,7 @@ from ..options import (
 )
 from ..scene import Scene
 from .devices import device_list, sweep_devices
+from .interact import run_interacting
 from .local import run_local
 from .result import SweepResult, with_provenance
 from .routes import Routes
@@ -39,6 +40,7 @@ def sweep(
     hull_check: bool = False,
     hull_grid: int = 4,
     max_record_bytes: int = DEFAULT_MAX_RECORD_BYTES,
+    interact: bool = False,
     progress: bool | Callable[[int], Any] = False,
     engine: str = "local",
     address: str | None = None,
@@ -71,6 +73,12 @@ def sweep(
         chunk_routes: routes per launch (bounds device memory).
         samples, tol, hull_check, hull_grid: as for :func:`warp_terrain.evaluate`.
         max_record_bytes: trajectory memory limit, checked before anything runs.
+        interact: routes among routes (SPEC §12): each step, a terrain-legal proposal that
+            overlaps another route's footprint at the start of the step, or the proposal of
+            a route of lower id, is blocked with cause ``blocked_collision``
+            (``kernels/interact.py``). All routes then run on one device (not on several,
+            nor on the Ray engine: ValueError) and must start apart (ValueError naming two
+            that overlap). Off: routes never see each other.
         progress: ``True`` for a tqdm bar, or a callable given the route-steps done so far
             after every launch.
         engine: ``"local"`` (this process) or ``"ray"``: chunks of ``chunk_routes`` routes run
@@ -81,7 +89,7 @@ def sweep(
             to, the folder finished chunks are saved to, load those and run only the missing
             ones, task retries after a worker died.
         options: ``steps, dt, seed, record_every, workers, chunk_steps, chunk_routes,
-            samples, tol, hull_check, hull_grid, max_record_bytes`` as one
+            samples, tol, hull_check, hull_grid, max_record_bytes, interact`` as one
             :class:`~warp_terrain.options.SweepOptions` (then leave those keywords unset).
 
     Returns:
@@ -96,7 +104,7 @@ def sweep(
     options = sweep_options(options, steps=steps, dt=dt, seed=seed, record_every=record_every,
                             workers=workers, chunk_steps=chunk_steps, chunk_routes=chunk_routes,
                             samples=samples, tol=tol, hull_check=hull_check, hull_grid=hull_grid,
-                            max_record_bytes=max_record_bytes)  # fmt: skip
+                            max_record_bytes=max_record_bytes, interact=interact)  # fmt: skip
     options.check_record_memory(len(routes))
     if engine == "ray":
         result = sweep_ray(
@@ -116,6 +124,8 @@ def sweep(
     devices = device_list(device)
     if len(devices) > 1:
         result = sweep_devices(scene, routes, devices, progress, options)
+    elif options.interact:
+        result = run_interacting(scene, routes, devices[0], options, progress)
     else:
         result = run_local(scene, routes, devices[0], options, progress)
     return with_provenance(result, scene, routes, options)

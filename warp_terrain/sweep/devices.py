@@ -41,6 +41,7 @@ def sweep_devices(
     merged result equals a one-device run on the same kind of device. CPU entries share the
     cores: each gets ``workers // (number of CPU entries)`` threads (at least 1).
     """
+    options.check_unsharded(f"on {len(devices)} devices")
     n = len(routes)
     if n < len(devices):  # fewer routes than devices: one route a device, the rest idle
         devices = devices[: max(n, 1)]

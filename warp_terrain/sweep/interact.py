@@ -1,0 +1,160 @@
+"""The interacting sweep engine (SPEC §12 "vehicles among vehicles", ``interact=True``).
+
+Every route lives in one set of buffers on one device (interacting routes cannot be sharded)
+and the host runs one round of launches a step (``kernels/interact.py``): propose, a
+``wp.HashGrid`` over the starts and proposals, resolve. On the CPU each launch is split into
+``workers`` contiguous route ranges run on threads; every thread writes only its own routes,
+so the result is bit for bit the same for any ``workers``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import warp as wp
+
+from ..device_scene import device_scene
+from ..executor import Executor, shard_bounds
+from ..kernels.interact import propose_kernel, resolve_kernel, start_overlap_kernel
+from ..kernels.sweep import TRAJ_VALUES, Proposal, RouteParams, RouteState, init_kernel
+from ..options import SweepOptions, check_workers
+from ..progress import reporting
+from ..scene import Scene
+from .local import _HostRoutes, _Plan
+from .result import SweepResult
+from .routes import Routes
+
+#: Cells of the hash grid along x and z (points hash into it modulo its size).
+HASH_GRID_DIM = 256
+#: Fewest routes worth a CPU thread of one launch.
+MIN_THREAD_ROUTES = 2_000
+
+
+def contact_radius(host: _HostRoutes) -> float:
+    """The hash grid's cell and query radius [m]: the largest footprint diagonal (two
+    footprints whose centres are farther apart than the mean of their diagonals cannot
+    overlap), widened by 0.1 % against float32 rounding."""
+    v = host.params["vehicle"]
+    diag = np.hypot(v["length"].astype(np.float64), v["width"].astype(np.float64))
+    return float(diag.max()) * 1.001 if len(diag) else 1.0
+
+
+def run_interacting(
+    scene: Scene,
+    routes: Routes,
+    device,
+    options: SweepOptions,
+    progress: bool | Callable[[int], Any] = False,
+) -> SweepResult:
+    """Sweep ``routes`` on one Warp ``device`` with routes among routes (checked ``options``;
+    no provenance). ValueError when two routes start with overlapping footprints."""
+    dev, n = device, len(routes)
+    host = _HostRoutes(routes, options.n_records, scene)
+    plan = _Plan(
+        scene=scene,
+        device=dev,
+        steps=options.steps,
+        dt=options.dt,
+        seed=options.kernel_seed,
+        record_every=options.record_every,
+        n_rec=options.n_records,
+        chunk_steps=min(options.chunk_steps, max(options.steps, 1)),
+        table=options.kernel_struct(),
+    )
+    start_time = time.perf_counter()
+    if n:
+        with reporting(progress, n * plan.steps) as report:
+            _Stepper(plan, host, options, routes).run(report)
+    return host.result(routes, plan, options.seed, dev.alias, time.perf_counter() - start_time)
+
+
+class _Stepper:
+    """Device buffers of every route and the step loop."""
+
+    def __init__(self, plan: _Plan, host: _HostRoutes, options: SweepOptions, routes: Routes):
+        dev, n = plan.device, len(routes)
+        self.plan, self.host, self.routes, self.n = plan, host, routes, n
+        self.tol = float(options.tol)
+        self.radius = contact_radius(host)
+        workers = 1 if dev.is_cuda else check_workers(options.workers)
+        self.ranges = shard_bounds(n, n, workers, MIN_THREAD_ROUTES)
+        self.executor = Executor(workers, what="range of interacting routes")
+        self.terrain = [device_scene(plan.scene, dev).terrain, plan.table]
+        self.params = wp.array(host.params, dtype=RouteParams, device=dev)
+        self.start = wp.array(host.start, dtype=wp.vec3, device=dev)
+        self.waypoints = wp.array(host.waypoints, dtype=wp.vec2, device=dev)
+        self.state = [wp.empty(n, dtype=RouteState, device=dev) for _ in range(2)]
+        self.proposals = wp.empty(n, dtype=Proposal, device=dev)
+        self.points = wp.empty(2 * n, dtype=wp.vec3, device=dev)
+        rec = n if plan.n_rec else 0
+        self.traj = wp.zeros((rec, plan.n_rec, TRAJ_VALUES), dtype=float, device=dev)
+        self.traj_blocked = wp.zeros((rec, plan.n_rec), dtype=wp.uint8, device=dev)
+        self.grid = wp.HashGrid(HASH_GRID_DIM, 1, HASH_GRID_DIM, device=dev)
+
+    def run(self, report: Callable[[int], None]) -> None:
+        plan, host, dev, n = self.plan, self.host, self.plan.device, self.n
+        wp.launch(
+            init_kernel,
+            dim=n,
+            inputs=[*self.terrain, self.params, self.start, self.waypoints],
+            outputs=[self.state[0]],
+            device=dev,
+        )
+        self.check_starts()
+        for k in range(plan.steps):
+            cur, nxt = self.state[k % 2], self.state[(k + 1) % 2]
+            self.launch_ranges(propose_kernel, lambda off, k=k, cur=cur: [
+                *self.terrain, plan.seed, k, plan.dt, off, self.params, self.waypoints, cur,
+                self.proposals, self.points])  # fmt: skip
+            self.grid.build(self.points, self.radius)
+            self.launch_ranges(resolve_kernel, lambda off, k=k, cur=cur, nxt=nxt: [
+                self.grid.id, self.radius, self.tol, k, plan.dt, plan.record_every, off,
+                self.params, self.waypoints, cur, self.proposals, nxt, self.traj,
+                self.traj_blocked])  # fmt: skip
+            if (k + 1) % plan.chunk_steps == 0 or k + 1 == plan.steps:
+                if dev.is_cuda:
+                    wp.synchronize_device(dev)
+                report(n * ((k % plan.chunk_steps) + 1))
+        host.state[:] = self.state[plan.steps % 2].numpy()
+        if plan.n_rec:
+            host.traj[:] = self.traj.numpy()
+            host.traj_blocked[:] = self.traj_blocked.numpy()
+
+    def launch_ranges(self, kernel, inputs: Callable[[int], list]) -> None:
+        """``kernel`` over every route, one contiguous range a thread (``inputs(offset)``)."""
+        dev = self.plan.device
+
+        def launch(bounds: tuple[int, int]) -> None:
+            wp.launch(kernel, dim=bounds[1] - bounds[0], inputs=inputs(bounds[0]), device=dev)
+
+        self.executor.map(launch, self.ranges)
+
+    def check_starts(self) -> None:
+        """ValueError naming two routes whose start footprints overlap (SPEC §12 by ``tol``)."""
+        dev, n = self.plan.device, self.n
+        s = self.state[0].numpy()
+        pts = np.zeros((n, 3), np.float32)
+        pts[:, 0], pts[:, 2] = s["cx"], s["cz"]
+        starts = wp.array(pts, dtype=wp.vec3, device=dev)
+        self.grid.build(starts, self.radius)
+        other = wp.empty(n, dtype=int, device=dev)
+        wp.launch(
+            start_overlap_kernel,
+            dim=n,
+            inputs=[self.grid.id, self.radius, self.tol, self.params, self.state[0]],
+            outputs=[other],
+            device=dev,
+        )
+        other = other.numpy()
+        bad = np.flatnonzero(other >= 0)
+        if len(bad):
+            i, j = int(bad[0]), int(other[bad[0]])
+            rid = self.routes.route_id
+            raise ValueError(
+                f"interact=True: routes {rid[i]} and {rid[j]} (indices {i} and {j}) start with "
+                f"overlapping footprints ({len(bad)} of {n} routes overlap another's start, by "
+                f"more than tol={self.tol:g} m); place the starts apart"
+            )
