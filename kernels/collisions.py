@@ -1,5 +1,6 @@
-"""A stand-alone launch of the SPEC §12 collision test (kernels/objects.py), one thread a
-vehicle, for tests and benchmarks: the corners come from kernels/evaluate.py's
+"""Stand-alone launches of the SPEC §12 collision tests, for tests and benchmarks: vehicles
+against objects (kernels/objects.py), one thread a vehicle; pairs of vehicles
+(kernels/interact.py), one thread a pair. For objects: the corners come from kernels/evaluate.py's
 ``vehicle_corners`` (the tables' convention), so the same footprint is tested everywhere.
 Kept apart from objects.py so that evaluate.py can import ``first_collision`` without a cycle.
 """
@@ -7,6 +8,7 @@ Kept apart from objects.py so that evaluate.py can import ``first_collision`` wi
 import warp as wp
 
 from .evaluate import vehicle_corners
+from .interact import pose, poses_overlap
 from .objects import Objects, first_collision
 
 wp.set_module_options({"enable_backward": False})
@@ -30,3 +32,24 @@ def collisions_kernel(
     i = wp.tid()
     fp = vehicle_corners(wp.vec2(cx[i], cz[i]), heading_deg[i], length[i], width[i], 0.0)
     out[i] = first_collision(objects, fp, override[i], tol)
+
+
+@wp.kernel
+def vehicles_overlap_kernel(
+    # In: (V, 2) float32 two vehicles a pair: centres [m], headings [deg], sizes [m]
+    cx: wp.array2d(dtype=float),
+    cz: wp.array2d(dtype=float),
+    heading_deg: wp.array2d(dtype=float),
+    length: wp.array2d(dtype=float),
+    width: wp.array2d(dtype=float),
+    tol: float,
+    # Out: (V,) 1 where the pair overlaps by more than touching (SPEC §12 among vehicles)
+    out: wp.array(dtype=int),
+):
+    """The interacting sweep's pair test (``kernels/interact.py`` ``poses_overlap``)."""
+    i = wp.tid()
+    a = pose(cx[i, 0], cz[i, 0], heading_deg[i, 0])
+    b = pose(cx[i, 1], cz[i, 1], heading_deg[i, 1])
+    sa = wp.vec2(length[i, 0], width[i, 0])
+    sb = wp.vec2(length[i, 1], width[i, 1])
+    out[i] = int(poses_overlap(a, sa, b, sb, tol))

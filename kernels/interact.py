@@ -8,8 +8,8 @@ The host (``warp_terrain/sweep/interact.py``) runs each step as
 2. ``wp.HashGrid.build`` over those ``2 n`` points, cell = ``radius`` (the largest footprint
    diagonal: two footprints whose centres are farther apart cannot overlap);
 3. :func:`resolve_kernel`: a terrain-legal proposal collides when its footprint overlaps
-   (a) another route's footprint at the start of the step, or (b) the proposal of another
-   route of lower priority (route id, then index); a colliding proposal is judged
+   (a) another route's footprint at the start of the step, or (b) the proposal of a route
+   that goes first (a lower route id; equal ids: the lower index); a colliding proposal is judged
    ``COLLISION``; then ``settle_step`` (steps 4-5) writes the new state to a second buffer.
 
 Every thread reads only the step's starts and proposals and writes only its own route, so
@@ -19,9 +19,8 @@ the result is the same for any thread count or order. A done route proposes noth
 
 import warp as wp
 
-from .evaluate import vehicle_corners
 from .ground import TableOptions, Terrain
-from .objects import footprints_overlap
+from .objects import Box, boxes_overlap, heading_box
 from .sweep import (
     NO_PROPOSAL,
     Proposal,
@@ -31,7 +30,7 @@ from .sweep import (
     record_step,
     settle_step,
 )
-from .tables import STATUS_COLLISION, STATUS_OK, Footprint
+from .tables import STATUS_COLLISION, STATUS_OK
 
 wp.set_module_options({"enable_backward": False})
 
@@ -40,17 +39,16 @@ NO_ROUTE = wp.constant(-1)
 
 
 @wp.func
-def route_footprint(p: RouteParams, cx: float, cz: float, heading: float) -> Footprint:
-    """Route ``p``'s footprint at centre (cx, cz) [m] and ``heading`` [deg] (SPEC §1)."""
-    return vehicle_corners(wp.vec2(cx, cz), heading, p.vehicle.length, p.vehicle.width, 0.0)
+def half_diagonal(p: RouteParams) -> float:
+    """Half the diagonal of route ``p``'s footprint [m]: its bounding circle's radius."""
+    return 0.5 * wp.sqrt(p.vehicle.length * p.vehicle.length + p.vehicle.width * p.vehicle.width)
 
 
 @wp.func
-def yields_to(params: wp.array(dtype=RouteParams), i: int, j: int) -> bool:
-    """Does route ``i`` yield to route ``j``: a lower route id, or the same id earlier?"""
-    ri = params[i].route_id
-    rj = params[j].route_id
-    return rj < ri or (rj == ri and j < i)
+def pose(cx: float, cz: float, heading: float) -> wp.vec4:
+    """(cx, cz, cos ψ, sin ψ) of centre (cx, cz) [m] and heading ψ [deg]."""
+    psi = wp.radians(heading)
+    return wp.vec4(cx, cz, wp.cos(psi), wp.sin(psi))
 
 
 @wp.kernel
@@ -67,8 +65,12 @@ def propose_kernel(
     # Out:
     proposals: wp.array(dtype=Proposal),  # (n,)
     points: wp.array(dtype=wp.vec3),  # (2 n,) (x, 0, z): starts, then proposals [m]
+    poses: wp.array(dtype=wp.vec4),  # (2 n,) the points' (x, z, cos ψ, sin ψ)
+    reach: wp.array(dtype=float),  # (2 n,) the points' reach, see below
 ):
-    """Step 1 of the host loop: route ``offset + tid``'s proposal and its two grid points."""
+    """Step 1 of the host loop: route ``offset + tid``'s proposal and its two grid points,
+    with their poses: centre [m], unit forward (cos ψ, sin ψ), and reach (half the
+    footprint's diagonal [m]; -1 for the proposal of a route that proposes nothing)."""
     i = wp.tid() + offset
     n = params.shape[0]
     p = params[i]
@@ -85,6 +87,19 @@ def propose_kernel(
     proposals[i] = q
     points[i] = wp.vec3(s.cx, 0.0, s.cz)
     points[n + i] = wp.vec3(q.cx, 0.0, q.cz)
+    poses[i] = pose(s.cx, s.cz, s.heading)
+    poses[n + i] = pose(q.cx, q.cz, q.heading)
+    reach[i] = half_diagonal(p)
+    reach[n + i] = half_diagonal(p)
+    if q.status == NO_PROPOSAL:
+        reach[n + i] = -1.0
+
+
+@wp.func
+def pose_box(pose: wp.vec4, size: wp.vec2, tol: float) -> Box:
+    """The footprint box at ``pose`` (x, z [m], cos ψ, sin ψ) of a vehicle of ``size``
+    (length, width) [m], shrunk by ``tol`` [m] (``heading_box``)."""
+    return heading_box(wp.vec2(pose[0], pose[1]), wp.vec2(pose[2], pose[3]), size[0], size[1], tol)
 
 
 @wp.func
@@ -92,36 +107,38 @@ def proposal_collides(
     grid: wp.uint64,
     radius: float,
     tol: float,
-    params: wp.array(dtype=RouteParams),
-    state: wp.array(dtype=RouteState),
-    proposals: wp.array(dtype=Proposal),
+    poses: wp.array(dtype=wp.vec4),
+    reach: wp.array(dtype=float),
+    sizes: wp.array(dtype=wp.vec2),
+    priority: wp.array(dtype=int),
     i: int,
 ) -> bool:
     """SPEC §12's one-pass rule for route ``i``'s proposal: does it overlap another route's
-    start footprint, or the proposal of a route it yields to (:func:`yields_to`)?"""
-    n = params.shape[0]
-    q = proposals[i]
-    fp = route_footprint(params[i], q.cx, q.cz, q.heading)
-    query = wp.hash_grid_query(grid, wp.vec3(q.cx, 0.0, q.cz), radius)
+    start footprint, or the proposal of a route that goes first (lower ``priority``: a lower
+    route id)? Candidates come from the hash grid; those whose bounding circles are apart
+    are skipped."""
+    n = sizes.shape[0]
+    me = poses[n + i]
+    my_reach = reach[n + i]
+    box = pose_box(me, sizes[i], 0.0)
+    box_in = pose_box(me, sizes[i], tol)
+    query = wp.hash_grid_query(grid, wp.vec3(me[0], 0.0, me[1]), radius)
     j = int(0)
     hit = bool(False)
     while wp.hash_grid_query_next(query, j):
-        if not hit:
-            r = j
-            if r >= n:
-                r = j - n
-            if r != i:
-                if j < n:
-                    s = state[r]
-                    hit = footprints_overlap(
-                        fp, route_footprint(params[r], s.cx, s.cz, s.heading), tol
-                    )
-                else:
-                    o = proposals[r]
-                    if o.status != NO_PROPOSAL and yields_to(params, i, r):
-                        hit = footprints_overlap(
-                            fp, route_footprint(params[r], o.cx, o.cz, o.heading), tol
-                        )
+        r = j
+        if r >= n:
+            r = j - n
+        if not hit and r != i:
+            live = reach[j] >= 0.0
+            if j >= n:
+                live = live and priority[r] < priority[i]
+            if live:
+                o = poses[j]
+                d = wp.vec2(o[0] - me[0], o[1] - me[1])
+                if wp.length(d) < my_reach + reach[j]:
+                    size = sizes[r]
+                    hit = boxes_overlap(box, box_in, pose_box(o, size, 0.0), pose_box(o, size, tol))
     return hit
 
 
@@ -138,6 +155,10 @@ def resolve_kernel(
     waypoints: wp.array2d(dtype=wp.vec2),
     state: wp.array(dtype=RouteState),  # (n,) at the start of the step (read only)
     proposals: wp.array(dtype=Proposal),
+    poses: wp.array(dtype=wp.vec4),  # (2 n,) from propose_kernel
+    reach: wp.array(dtype=float),  # (2 n,) from propose_kernel
+    sizes: wp.array(dtype=wp.vec2),  # (n,) (length, width) [m]
+    priority: wp.array(dtype=int),  # (n,) rank by (route id, index): lower goes first
     # Out:
     state_out: wp.array(dtype=RouteState),  # (n,) after the step
     traj_out: wp.array3d(dtype=float),
@@ -152,7 +173,7 @@ def resolve_kernel(
     if q.status != NO_PROPOSAL:
         status = q.status
         if status == STATUS_OK:
-            if proposal_collides(grid, radius, tol, params, state, proposals, i):
+            if proposal_collides(grid, radius, tol, poses, reach, sizes, priority, i):
                 status = STATUS_COLLISION
         s = settle_step(p, s, q, status, waypoints, i % waypoints.shape[0], p.speed * dt)
         if status != STATUS_OK:
@@ -161,12 +182,22 @@ def resolve_kernel(
     state_out[i] = s
 
 
+@wp.func
+def poses_overlap(a: wp.vec4, size_a: wp.vec2, b: wp.vec4, size_b: wp.vec2, tol: float) -> bool:
+    """Do two vehicles at poses ``a`` and ``b`` (:func:`pose`) of sizes (length, width) [m]
+    overlap by more than touching (``boxes_overlap``, ``tol`` [m])?"""
+    return boxes_overlap(
+        pose_box(a, size_a, 0.0), pose_box(a, size_a, tol),
+        pose_box(b, size_b, 0.0), pose_box(b, size_b, tol),
+    )  # fmt: skip
+
+
 @wp.kernel
 def start_overlap_kernel(
     grid: wp.uint64,  # over the n start centres
     radius: float,
     tol: float,
-    params: wp.array(dtype=RouteParams),
+    sizes: wp.array(dtype=wp.vec2),  # (n,) (length, width) [m]
     state: wp.array(dtype=RouteState),  # (n,) the start states (init_kernel)
     # Out:
     other: wp.array(dtype=int),  # (n,) lowest index of a route whose start overlaps, or -1
@@ -175,13 +206,13 @@ def start_overlap_kernel(
     inside each other could never separate under the one-pass rule)."""
     i = wp.tid()
     s = state[i]
-    fp = route_footprint(params[i], s.cx, s.cz, s.heading)
+    me = pose(s.cx, s.cz, s.heading)
     query = wp.hash_grid_query(grid, wp.vec3(s.cx, 0.0, s.cz), radius)
     j = int(0)
     best = int(NO_ROUTE)
     while wp.hash_grid_query_next(query, j):
         if j != i and (best < 0 or j < best):
             t = state[j]
-            if footprints_overlap(fp, route_footprint(params[j], t.cx, t.cz, t.heading), tol):
+            if poses_overlap(me, sizes[i], pose(t.cx, t.cz, t.heading), sizes[j], tol):
                 best = j
     other[i] = best

@@ -84,6 +84,20 @@ def shrunk_box(fp: Footprint, tol: float) -> Box:
 
 
 @wp.func
+def heading_box(c: wp.vec2, fwd: wp.vec2, length: float, width: float, tol: float) -> Box:
+    """:func:`shrunk_box` of a vehicle's footprint straight from its centre ``c`` [m], unit
+    forward ``fwd`` = (cos ψ, sin ψ) and sizes [m] (``vehicle_corners``' rectangle: right =
+    (-sin ψ, cos ψ)), without the corners; equal to it up to float32 rounding."""
+    b = Box()
+    b.c = c
+    b.u = fwd
+    b.v = wp.vec2(-fwd[1], fwd[0])
+    b.hl = wp.max(0.5 * length - tol, 0.0)
+    b.hw = wp.max(0.5 * width - tol, 0.0)
+    return b
+
+
+@wp.func
 def piece_meets(objects: Objects, k: int, b: Box) -> bool:
     """Does the interior of convex piece ``k`` meet the closed box ``b``? Separating axes:
     the box's two axes, then each piece edge's outward normal (the piece is counter-clockwise,
@@ -149,13 +163,12 @@ def box_meets_box(a: Box, b: Box) -> bool:
 
 
 @wp.func
-def footprints_overlap(fa: Footprint, fb: Footprint, tol: float) -> bool:
-    """SPEC §12 between two vehicles (each an object to the other): some point of either
-    rectangle lies inside the other by more than ``tol`` [m], i.e. either one shrunk by
-    ``tol`` meets the other's interior (the objects' rule, made symmetric)."""
-    a = shrunk_box(fa, 0.0)
-    b = shrunk_box(fb, 0.0)
-    return box_meets_box(shrunk_box(fa, tol), b) or box_meets_box(shrunk_box(fb, tol), a)
+def boxes_overlap(a: Box, a_in: Box, b: Box, b_in: Box) -> bool:
+    """SPEC §12 between two vehicles (each an object to the other) with footprint boxes
+    ``a`` and ``b`` and the same shrunk by ``tol`` (``a_in``, ``b_in``): some point of either
+    rectangle lies inside the other by more than ``tol``, i.e. either one shrunk by ``tol``
+    meets the other's interior (the objects' rule, made symmetric)."""
+    return box_meets_box(a_in, b) or box_meets_box(b_in, a)
 
 
 @wp.func

@@ -27,8 +27,8 @@ from .local import _HostRoutes, _Plan
 from .result import SweepResult
 from .routes import Routes
 
-#: Cells of the hash grid along x and z (points hash into it modulo its size).
-HASH_GRID_DIM = 256
+#: Most cells of the hash grid along x and z (points hash into it modulo its size).
+MAX_HASH_GRID_DIM = 1024
 #: Fewest routes worth a CPU thread of one launch.
 MIN_THREAD_ROUTES = 2_000
 
@@ -40,6 +40,23 @@ def contact_radius(host: _HostRoutes) -> float:
     v = host.params["vehicle"]
     diag = np.hypot(v["length"].astype(np.float64), v["width"].astype(np.float64))
     return float(diag.max()) * 1.001 if len(diag) else 1.0
+
+
+def priority(route_id: np.ndarray) -> np.ndarray:
+    """(R,) int32 rank of each route in the order proposals go first (SPEC §12: the lower
+    route id; equal ids: the lower index)."""
+    order = np.argsort(route_id, kind="stable")
+    rank = np.empty(len(route_id), np.int32)
+    rank[order] = np.arange(len(route_id), dtype=np.int32)
+    return rank
+
+
+def hash_grid_dim(scene: Scene, radius: float) -> int:
+    """Cells of the hash grid along x and z: enough to cover the scene with cells of side
+    ``radius`` [m] (no two cells of the scene share a bucket), at most ``MAX_HASH_GRID_DIM``."""
+    (x0, z0), (x1, z1) = scene.bounds
+    extent = max(x1 - x0, z1 - z0, radius)
+    return int(min(MAX_HASH_GRID_DIM, np.ceil(extent / radius) + 2))
 
 
 def run_interacting(
@@ -89,10 +106,17 @@ class _Stepper:
         self.state = [wp.empty(n, dtype=RouteState, device=dev) for _ in range(2)]
         self.proposals = wp.empty(n, dtype=Proposal, device=dev)
         self.points = wp.empty(2 * n, dtype=wp.vec3, device=dev)
+        self.poses = wp.empty(2 * n, dtype=wp.vec4, device=dev)
+        self.reach = wp.empty(2 * n, dtype=float, device=dev)
+        v = host.params["vehicle"]
+        sizes = np.stack([v["length"], v["width"]], axis=1).astype(np.float32)
+        self.sizes = wp.array(sizes, dtype=wp.vec2, device=dev)
+        self.priority = wp.array(priority(routes.route_id), dtype=int, device=dev)
         rec = n if plan.n_rec else 0
         self.traj = wp.zeros((rec, plan.n_rec, TRAJ_VALUES), dtype=float, device=dev)
         self.traj_blocked = wp.zeros((rec, plan.n_rec), dtype=wp.uint8, device=dev)
-        self.grid = wp.HashGrid(HASH_GRID_DIM, 1, HASH_GRID_DIM, device=dev)
+        dim = hash_grid_dim(plan.scene, self.radius)
+        self.grid = wp.HashGrid(dim, 1, dim, device=dev)
 
     def run(self, report: Callable[[int], None]) -> None:
         plan, host, dev, n = self.plan, self.host, self.plan.device, self.n
@@ -108,12 +132,12 @@ class _Stepper:
             cur, nxt = self.state[k % 2], self.state[(k + 1) % 2]
             self.launch_ranges(propose_kernel, lambda off, k=k, cur=cur: [
                 *self.terrain, plan.seed, k, plan.dt, off, self.params, self.waypoints, cur,
-                self.proposals, self.points])  # fmt: skip
+                self.proposals, self.points, self.poses, self.reach])  # fmt: skip
             self.grid.build(self.points, self.radius)
             self.launch_ranges(resolve_kernel, lambda off, k=k, cur=cur, nxt=nxt: [
                 self.grid.id, self.radius, self.tol, k, plan.dt, plan.record_every, off,
-                self.params, self.waypoints, cur, self.proposals, nxt, self.traj,
-                self.traj_blocked])  # fmt: skip
+                self.params, self.waypoints, cur, self.proposals, self.poses, self.reach, self.sizes,
+                self.priority, nxt, self.traj, self.traj_blocked])  # fmt: skip
             if (k + 1) % plan.chunk_steps == 0 or k + 1 == plan.steps:
                 if dev.is_cuda:
                     wp.synchronize_device(dev)
@@ -144,7 +168,7 @@ class _Stepper:
         wp.launch(
             start_overlap_kernel,
             dim=n,
-            inputs=[self.grid.id, self.radius, self.tol, self.params, self.state[0]],
+            inputs=[self.grid.id, self.radius, self.tol, self.sizes, self.state[0]],
             outputs=[other],
             device=dev,
         )
