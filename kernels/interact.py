@@ -14,7 +14,9 @@ The host (``warp_terrain/sweep/interact.py``) runs each step as
 
 Every thread reads only the step's starts and proposals and writes only its own route, so
 the result is the same for any thread count or order. A done route proposes nothing
-(``NO_PROPOSAL``) and still occupies its start footprint, as does a blocked one.
+(``NO_PROPOSAL``) and still occupies its start footprint, as does a blocked one. The
+footprint a route occupies is that of its last accepted pose (``RouteState.pose_heading``):
+the turn after a blocked step only steers the next try, it does not pivot the hull.
 """
 
 import warp as wp
@@ -87,7 +89,7 @@ def propose_kernel(
     proposals[i] = q
     points[i] = wp.vec3(s.cx, 0.0, s.cz)
     points[n + i] = wp.vec3(q.cx, 0.0, q.cz)
-    poses[i] = pose(s.cx, s.cz, s.heading)
+    poses[i] = pose(s.cx, s.cz, s.pose_heading)  # the occupied footprint
     poses[n + i] = pose(q.cx, q.cz, q.heading)
     reach[i] = half_diagonal(p)
     reach[n + i] = half_diagonal(p)
@@ -206,13 +208,13 @@ def start_overlap_kernel(
     inside each other could never separate under the one-pass rule)."""
     i = wp.tid()
     s = state[i]
-    me = pose(s.cx, s.cz, s.heading)
+    me = pose(s.cx, s.cz, s.pose_heading)
     query = wp.hash_grid_query(grid, wp.vec3(s.cx, 0.0, s.cz), radius)
     j = int(0)
     best = int(NO_ROUTE)
     while wp.hash_grid_query_next(query, j):
         if j != i and (best < 0 or j < best):
             t = state[j]
-            if poses_overlap(me, sizes[i], pose(t.cx, t.cz, t.heading), sizes[j], tol):
+            if poses_overlap(me, sizes[i], pose(t.cx, t.cz, t.pose_heading), sizes[j], tol):
                 best = j
     other[i] = best

@@ -80,7 +80,9 @@ class RouteState:
     """A route's state between launches (and its per-route results at the end).
 
     Attributes:
-        cx, cz: centre [m]. heading: ψ [deg] in [0, 360).
+        cx, cz: centre [m]. heading: ψ [deg] in [0, 360), the next try's (turned after a
+            blocked step). pose_heading: heading of the last accepted pose (the start before
+            any) [deg]: the footprint the route occupies (SPEC §12 among routes).
         y, pitch, roll: pose of the last accepted position [m, rad, rad] (NaN before any).
         status: ``Status`` of the last try (the start pose before the first step).
         waypoint: index of the current waypoint. done: 1 once the last waypoint is passed.
@@ -97,6 +99,7 @@ class RouteState:
     cx: float
     cz: float
     heading: float
+    pose_heading: float
     y: float
     pitch: float
     roll: float
@@ -160,6 +163,7 @@ def init_kernel(
     s.cx = c[0]
     s.cz = c[1]
     s.heading = heading
+    s.pose_heading = heading
     s.status = st.status
     s.y = wp.nan
     s.pitch = wp.nan
@@ -271,6 +275,7 @@ def settle_step(
         s.cx = q.cx
         s.cz = q.cz
         s.heading = q.heading
+        s.pose_heading = q.heading
         s.y = q.y
         s.pitch = q.pitch
         s.roll = q.roll

@@ -27,7 +27,7 @@ COMMANDS = {"evaluate": EvaluateOptions, "bench": TableOptions, "map": TableOpti
 #: A valid value other than the default, for every field.
 OTHER = dict(samples=2, tol=0.25, hull_check=True, hull_grid=2, sort=True, bvh="median",
              multipass=True, steps=7, dt=0.3, seed=5, record_every=7, workers=1, chunk_steps=3,
-             chunk_routes=8, max_record_bytes=10**6)  # fmt: skip
+             chunk_routes=8, max_record_bytes=10**6, interact=True)  # fmt: skip
 
 #: A value each field refuses.
 BAD = dict(samples=0, tol=-1.0, hull_grid=65, bvh="bogus", steps=2**31, dt=0.0, seed=None,
@@ -160,7 +160,8 @@ def test_sweep_flags_reach_the_sweep(tmp_path, monkeypatch):
     seen = []
     _spy(monkeypatch, "warp_terrain.sweep", "sweep", seen)
     values = {f.name: OTHER[f.name] for f in fields_of(SweepOptions)}
-    args = ["sweep", "--scene", "flat_crater", "--routes", "20", "--device", "cpu",
+    # 4 routes: as many as fit apart (--interact) in flat_crater's 20 x 20 m of random starts
+    args = ["sweep", "--scene", "flat_crater", "--routes", "4", "--device", "cpu",
             "--no-png", "--no-progress", "--out", str(tmp_path)]  # fmt: skip
     res = runner.invoke(app, args + flag_args(values))
     assert res.exit_code == 0, res.output
@@ -170,7 +171,7 @@ def test_sweep_flags_reach_the_sweep(tmp_path, monkeypatch):
     assert {k: meta[k] for k in kernel} == {k: values[k] for k in kernel}
     assert json.loads(pq.read_schema(tmp_path / "sweep.parquet").metadata[b"warp_terrain.seed"])
     # the recorded trajectory follows --steps and --record-every
-    assert pq.read_table(tmp_path / "sweep.parquet").num_rows == 20
+    assert pq.read_table(tmp_path / "sweep.parquet").num_rows == 4
 
 
 def test_bench_flags_reach_its_evaluator(monkeypatch):

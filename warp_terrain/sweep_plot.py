@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from .plot import draw_features, draw_objects, draw_terrain, page_xy, top_view
+from .plot import draw_features, draw_terrain, page_xy, top_view
 from .scene import Scene
 from .sweep import BLOCKED_BY_CAUSE, SweepResult
 
@@ -67,7 +67,6 @@ def sweep_png(
     draw_terrain(ax, scene, resolution=resolution)
     north_up = scene.crs is not None  # easting/northing axes (plot.page_xy)
     draw_features(ax, scene.features, labels=False, color="0.15", north_up=north_up)
-    draw_objects(ax, scene.objects, scene.bounds, north_up=north_up)
 
     drawn = np.arange(n)
     if n > MAX_DRAWN_ROUTES:

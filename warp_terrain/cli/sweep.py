@@ -53,7 +53,11 @@ CAUSE_LABELS = {
 )
 def sweep_command(
     routes: Annotated[
-        int, typer.Option(help="number of routes (random starts and headings)")
+        int,
+        typer.Option(
+            help="number of routes (random starts and headings; with --interact on distinct "
+            "cells a footprint diagonal wide)"
+        ),
     ] = 10_000,
     scene: Annotated[
         str, typer.Option(help="bundled scene name or TOML scene file")
@@ -141,6 +145,7 @@ def sweep_command(
             block_turn_deg=block_turn,
             max_pitch_deg=max_pitch,
             max_roll_deg=max_roll,
+            apart=options.interact,  # interacting routes must start apart
         )
         t1 = time.perf_counter()
         with (

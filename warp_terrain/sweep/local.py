@@ -180,6 +180,7 @@ class _HostRoutes:
             final_cx=to_host("cx", s["cx"], origin),
             final_cz=to_host("cz", s["cz"], origin),
             final_heading_deg=s["heading"].astype(f32),
+            final_pose_heading_deg=s["pose_heading"].astype(f32),
             final_y=to_host("y", s["y"], origin),
             final_pitch=s["pitch"].astype(f32),
             final_roll=s["roll"].astype(f32),

@@ -68,6 +68,7 @@ RESULT_COLUMNS: dict[str, str | None] = {
     "final_cx": "m",
     "final_cz": "m",
     "final_heading_deg": "deg",
+    "final_pose_heading_deg": "deg",
     "final_y": "m",
     "final_pitch": "rad",
     "final_roll": "rad",
@@ -108,12 +109,14 @@ class SweepResult:
         distance: (R,) float32 path length of accepted steps [m].
         blocked_steps: (R,) int32 illegal proposals; by cause (``BLOCKED_BY_CAUSE``):
             blocked_belly_strike, blocked_too_steep, blocked_no_ground (a corner off the map
-            or over a hole), blocked_collision (an obstacle or a tree, SPEC §12), (R,) int32
+            or over a hole), blocked_collision (an obstacle, a tree or another route, SPEC §12), (R,) int32
             each. steps_taken: (R,) int32 steps tried (< steps for
             routes that reached their goal).
         max_abs_pitch, max_abs_roll: (R,) float32 over accepted poses and a legal start [rad].
         final_cx, final_cz: (R,) float64 final centre [m], world; final_heading_deg: (R,)
-            float32 [deg].
+            float32 [deg], the heading the next step would try (turned after a blocked step);
+            final_pose_heading_deg: (R,) float32 heading of the last accepted pose [deg] (the
+            footprint the route stands on; the start heading if it never moved).
         final_y, final_pitch, final_roll: (R,) float32 pose of the last accepted position
             [m, rad, rad]; NaN if the route never stood legally.
         last_status: (R,) int32 :class:`Status` of the last try (the start, with no step).
@@ -140,6 +143,7 @@ class SweepResult:
     final_cx: np.ndarray
     final_cz: np.ndarray
     final_heading_deg: np.ndarray
+    final_pose_heading_deg: np.ndarray
     final_y: np.ndarray
     final_pitch: np.ndarray
     final_roll: np.ndarray

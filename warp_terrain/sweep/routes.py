@@ -10,7 +10,7 @@ import numpy as np
 
 from ..checks import BYTES_PER_ROUTE, check_memory, shown
 from ..fleet import FIELD_RULES, check_field, numeric_field, resolve_azimuth
-from ..options import MAX_ROUTES, int_option, seed_value
+from ..options import MAX_ROUTES, bool_option, int_option, seed_value
 from ..scene import Scene
 from ..vehicle import DEFAULT_TANK, FIELDS, OFF, POSE_FIELDS, with_defaults
 
@@ -187,9 +187,15 @@ class Routes:
         block_turn_deg: float = 45.0,
         max_pitch_deg: float = OFF,
         max_roll_deg: float = OFF,
+        apart: bool = False,
     ) -> Routes:
         """``n`` routes with starts uniform in the scene bounds shrunk by ``margin`` [m] and
-        headings uniform in [0, 360), drawn with ``numpy.random.default_rng(seed)``."""
+        headings uniform in [0, 360), drawn with ``numpy.random.default_rng(seed)``.
+
+        ``apart=True`` (for ``sweep(..., interact=True)``, which refuses overlapping starts):
+        the starts are the centres of ``n`` distinct random cells of a lattice over that area
+        whose side is the footprint's diagonal, so no two footprints overlap (ValueError when
+        fewer than ``n`` cells fit)."""
         n = int_option("n", n, 1, MAX_ROUTES)
         check_memory(f"{n:,} routes", n * BYTES_PER_ROUTE, "sweep fewer routes")
         if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 0):
@@ -202,9 +208,14 @@ class Routes:
             )
         given = locals()  # the vehicle's fields by the table's names (vehicle.py)
         rng = np.random.default_rng(seed_value(seed))
+        lo, hi = (x0 + margin, z0 + margin), (x1 - margin, z1 - margin)
+        if bool_option("apart", apart):
+            cx, cz = _apart_starts(rng, n, lo, hi, math.hypot(length, width) * APART_SLACK)
+        else:
+            cx, cz = rng.uniform(lo[0], hi[0], n), rng.uniform(lo[1], hi[1], n)
         return cls(
-            cx=rng.uniform(x0 + margin, x1 - margin, n),
-            cz=rng.uniform(z0 + margin, z1 - margin, n),
+            cx=cx,
+            cz=cz,
             heading_deg=rng.uniform(0.0, 360.0, n),
             speed=speed,
             heading_noise_deg=heading_noise_deg,
@@ -215,6 +226,25 @@ class Routes:
     def field(self, name: str) -> np.ndarray:
         """Field ``name`` broadcast to (R,)."""
         return np.broadcast_to(getattr(self, name), (len(self),))
+
+
+#: ``Routes.random(apart=True)``'s lattice side over the footprint's diagonal (a margin over
+#: float32 rounding and ``tol``).
+APART_SLACK = 1.01
+
+
+def _apart_starts(rng, n: int, lo: tuple, hi: tuple, side: float) -> tuple:
+    """Centres (x, z) [m] of ``n`` distinct random cells of side ``side`` [m] in the box
+    ``lo``..``hi``."""
+    nx, nz = int((hi[0] - lo[0]) // side), int((hi[1] - lo[1]) // side)
+    if n > nx * nz:
+        raise ValueError(
+            f"apart=True: at most {nx * nz:,} routes fit apart (cells of {side:.2f} m in "
+            f"x [{lo[0]:g}, {hi[0]:g}] z [{lo[1]:g}, {hi[1]:g}] m), asked for {n:,}; sweep "
+            "fewer routes, smaller vehicles or a smaller margin"
+        )
+    cells = rng.choice(nx * nz, n, replace=False)
+    return lo[0] + side * (cells % nx + 0.5), lo[1] + side * (cells // nx + 0.5)
 
 
 def _float_field(name: str, value: Any) -> np.ndarray:
