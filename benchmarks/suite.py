@@ -79,6 +79,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "objects",
         "1 M objects (#24): checks, pack (pieces + grid) [s], first_collision [vehicles/s]",
     ),
+    Benchmark(
+        "interact",
+        "interact",
+        "sweep(interact=True) of 100 k routes against the same not interacting: rates, ratio (#24)",
+    ),
     Benchmark("batch", "batch", "one evaluate() larger than a launch (100 M vehicles on CUDA)"),
     Benchmark(
         "scale",

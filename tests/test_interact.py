@@ -196,6 +196,9 @@ def test_thread_count_never_changes_an_interacting_sweep(flat, crowd, monkeypatc
     assert one.blocked_collision.sum() > 0
     for workers in (2, 3):
         assert_same(wt.sweep(flat, crowd, workers=workers, chunk_steps=7, **kw), one)
+    # nor does the routes' order (ids travel with them; the engine stores them spatially)
+    perm = np.random.default_rng(0).permutation(len(crowd))
+    assert_same(one, wt.sweep(flat, crowd[perm], workers=2, **kw), rows=perm)
 
 
 def test_routes_that_never_meet_equal_the_non_interacting_sweep():
@@ -263,6 +266,6 @@ def test_random_routes_apart(flat):
                    for i, f in enumerate(feet) for j in tree.query(f))  # fmt: skip
     res = wt.sweep(flat, routes, steps=5, dt=0.5, device="cpu", interact=True)
     assert res.steps_taken.sum() == 1500
-    # 160 x 160 m of starts, cells of 1.01 x 7.83 m: 20 x 20 fit
+    # 160 x 160 m of starts, cells of 7.90 m (1.01 diagonals): 20 x 20 fit
     with pytest.raises(ValueError, match=r"apart=True: at most 400 routes fit apart"):
         wt.Routes.random(flat, 401, apart=True)

@@ -4,7 +4,10 @@ Every route lives in one set of buffers on one device (interacting routes cannot
 and the host runs one round of launches a step (``kernels/interact.py``): propose, a
 ``wp.HashGrid`` over the starts and proposals, resolve. On the CPU each launch is split into
 ``workers`` contiguous route ranges run on threads; every thread writes only its own routes,
-so the result is bit for bit the same for any ``workers``.
+so the result is bit for bit the same for any ``workers``. The routes are stored in the Morton
+order of their starts (:func:`spatial_order`), so that a route's neighbours in the hash grid
+are near it in memory too (random order made the collision pass 3-4 x slower on the CPU);
+the result comes back in the routes' order, and the storage order changes nothing else.
 """
 
 from __future__ import annotations
@@ -42,6 +45,23 @@ def contact_radius(host: _HostRoutes) -> float:
     return float(diag.max()) * 1.001 if len(diag) else 1.0
 
 
+def spread_bits(v: np.ndarray) -> np.ndarray:
+    """The low 16 bits of ``v`` (uint64) spread to the even bits (a Morton code's half)."""
+    v = v & 0xFFFF
+    for shift, mask in ((8, 0x00FF00FF), (4, 0x0F0F0F0F), (2, 0x33333333), (1, 0x55555555)):
+        v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+    return v
+
+
+def spatial_order(x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """(R,) indices that visit the points (x, z) [m] in Morton (Z-curve) order on a
+    65,536-cell grid over their extent."""
+    span = max(float(np.ptp(x)), float(np.ptp(z)), 1e-9) if len(x) else 1.0
+    ix = ((x - x.min()) * (65535.0 / span)).astype(np.uint64) if len(x) else x.astype(np.uint64)
+    iz = ((z - z.min()) * (65535.0 / span)).astype(np.uint64) if len(z) else z.astype(np.uint64)
+    return np.argsort(spread_bits(ix) | (spread_bits(iz) << np.uint64(1)), kind="stable")
+
+
 def priority(route_id: np.ndarray) -> np.ndarray:
     """(R,) int32 rank of each route in the order proposals go first (SPEC §12: the lower
     route id; equal ids: the lower index)."""
@@ -69,7 +89,9 @@ def run_interacting(
     """Sweep ``routes`` on one Warp ``device`` with routes among routes (checked ``options``;
     no provenance). ValueError when two routes start with overlapping footprints."""
     dev, n = device, len(routes)
-    host = _HostRoutes(routes, options.n_records, scene)
+    order = spatial_order(routes.field("cx"), routes.field("cz"))
+    stored = routes[order]
+    host = _HostRoutes(stored, options.n_records, scene)
     plan = _Plan(
         scene=scene,
         device=dev,
@@ -84,16 +106,32 @@ def run_interacting(
     start_time = time.perf_counter()
     if n:
         with reporting(progress, n * plan.steps) as report:
-            _Stepper(plan, host, options, routes).run(report)
+            _Stepper(plan, host, options, stored, priority(routes.route_id)[order], order).run(
+                report
+            )
+    back = np.empty_like(order)
+    back[order] = np.arange(n)
+    for name in ("state", "start", "traj", "traj_blocked"):  # storage -> the routes' order
+        setattr(host, name, getattr(host, name)[back])
     return host.result(routes, plan, options.seed, dev.alias, time.perf_counter() - start_time)
 
 
 class _Stepper:
     """Device buffers of every route and the step loop."""
 
-    def __init__(self, plan: _Plan, host: _HostRoutes, options: SweepOptions, routes: Routes):
+    def __init__(
+        self,
+        plan: _Plan,
+        host: _HostRoutes,
+        options: SweepOptions,
+        routes: Routes,
+        rank: np.ndarray,
+        index: np.ndarray,
+    ):
+        """``routes`` in storage order, their ``rank`` (:func:`priority`) and ``index`` in the
+        caller's routes."""
         dev, n = plan.device, len(routes)
-        self.plan, self.host, self.routes, self.n = plan, host, routes, n
+        self.plan, self.host, self.routes, self.n, self.index = plan, host, routes, n, index
         self.tol = float(options.tol)
         self.radius = contact_radius(host)
         workers = 1 if dev.is_cuda else check_workers(options.workers)
@@ -111,7 +149,7 @@ class _Stepper:
         v = host.params["vehicle"]
         sizes = np.stack([v["length"], v["width"]], axis=1).astype(np.float32)
         self.sizes = wp.array(sizes, dtype=wp.vec2, device=dev)
-        self.priority = wp.array(priority(routes.route_id), dtype=int, device=dev)
+        self.priority = wp.array(rank, dtype=int, device=dev)
         rec = n if plan.n_rec else 0
         self.traj = wp.zeros((rec, plan.n_rec, TRAJ_VALUES), dtype=float, device=dev)
         self.traj_blocked = wp.zeros((rec, plan.n_rec), dtype=wp.uint8, device=dev)
@@ -175,10 +213,12 @@ class _Stepper:
         other = other.numpy()
         bad = np.flatnonzero(other >= 0)
         if len(bad):
-            i, j = int(bad[0]), int(other[bad[0]])
+            first = bad[np.argmin(self.index[bad])]  # the lowest index of the caller's
+            i, j = sorted((first, other[first]), key=lambda k: self.index[k])
             rid = self.routes.route_id
             raise ValueError(
-                f"interact=True: routes {rid[i]} and {rid[j]} (indices {i} and {j}) start with "
+                f"interact=True: routes {rid[i]} and {rid[j]} (indices {self.index[i]} and "
+                f"{self.index[j]}) start with "
                 f"overlapping footprints ({len(bad)} of {n} routes overlap another's start, by "
                 f"more than tol={self.tol:g} m); place the starts apart"
             )
