@@ -3,10 +3,11 @@
 The host (``warp_terrain/sweep/interact.py``) runs each step as
 
 1. :func:`propose_kernel`: every route makes its proposal (``kernels/sweep.py``
-   ``propose_step``, the same steps 1-3 as ``sweep_kernel``) and writes two points for the
-   hash grid: its start centre at ``i`` and its proposed centre at ``n + i``;
-2. ``wp.HashGrid.build`` over those ``2 n`` points, cell = ``radius`` (the largest footprint
-   diagonal: two footprints whose centres are farther apart cannot overlap);
+   ``propose_step``, the same steps 1-3 as ``sweep_kernel``) and writes its start centre as
+   a point for the hash grid;
+2. ``wp.HashGrid.build`` over those ``n`` points, cell = ``radius``: the largest footprint
+   diagonal plus the longest step (two footprints whose centres are farther apart than the
+   diagonal cannot overlap, and a proposal lies within a step of its start);
 3. :func:`resolve_kernel`: a terrain-legal proposal collides when its footprint overlaps
    (a) another route's footprint at the start of the step, or (b) the proposal of a route
    that goes first (a lower route id; equal ids: the lower index); a colliding proposal is judged
@@ -66,13 +67,14 @@ def propose_kernel(
     state: wp.array(dtype=RouteState),  # (n,) at the start of the step
     # Out:
     proposals: wp.array(dtype=Proposal),  # (n,)
-    points: wp.array(dtype=wp.vec3),  # (2 n,) (x, 0, z): starts, then proposals [m]
+    points: wp.array(dtype=wp.vec3),  # (n,) (x, 0, z): the starts [m], for the hash grid
     poses: wp.array(dtype=wp.vec4),  # (2 n,) the points' (x, z, cos ψ, sin ψ)
     reach: wp.array(dtype=float),  # (2 n,) the points' reach, see below
 ):
-    """Step 1 of the host loop: route ``offset + tid``'s proposal and its two grid points,
-    with their poses: centre [m], unit forward (cos ψ, sin ψ), and reach (half the
-    footprint's diagonal [m]; -1 for the proposal of a route that proposes nothing)."""
+    """Step 1 of the host loop: route ``offset + tid``'s proposal, its start as a grid point,
+    and the poses of both (start at ``i``, proposal at ``n + i``): centre [m], unit forward
+    (cos ψ, sin ψ), and reach (half the footprint's diagonal [m]; -1 for the proposal of a
+    route that proposes nothing)."""
     i = wp.tid() + offset
     n = params.shape[0]
     p = params[i]
@@ -88,7 +90,6 @@ def propose_kernel(
         q = propose_step(terrain, options, p, s, waypoints, wp_row, route_key, step, p.speed * dt)
     proposals[i] = q
     points[i] = wp.vec3(s.cx, 0.0, s.cz)
-    points[n + i] = wp.vec3(q.cx, 0.0, q.cz)
     poses[i] = pose(s.cx, s.cz, s.pose_heading)  # the occupied footprint
     poses[n + i] = pose(q.cx, q.cz, q.heading)
     reach[i] = half_diagonal(p)
@@ -128,26 +129,31 @@ def proposal_collides(
     j = int(0)
     hit = bool(False)
     while wp.hash_grid_query_next(query, j):
-        r = j
-        if r >= n:
-            r = j - n
-        if not hit and r != i:
-            live = reach[j] >= 0.0
-            if j >= n:
-                live = live and priority[r] < priority[i]
-            if live:
-                o = poses[j]
+        if j != i:
+            # (a) route j's footprint at the start of the step
+            o = poses[j]
+            d = wp.vec2(o[0] - me[0], o[1] - me[1])
+            if wp.length(d) < my_reach + reach[j]:
+                size = sizes[j]
+                if boxes_overlap(box, box_in, pose_box(o, size, 0.0), pose_box(o, size, tol)):
+                    hit = True
+                    break
+            # (b) its proposal, if it goes first (none from a done route: reach -1)
+            if reach[n + j] >= 0.0 and priority[j] < priority[i]:
+                o = poses[n + j]
                 d = wp.vec2(o[0] - me[0], o[1] - me[1])
-                if wp.length(d) < my_reach + reach[j]:
-                    size = sizes[r]
-                    hit = boxes_overlap(box, box_in, pose_box(o, size, 0.0), pose_box(o, size, tol))
+                if wp.length(d) < my_reach + reach[n + j]:
+                    size = sizes[j]
+                    if boxes_overlap(box, box_in, pose_box(o, size, 0.0), pose_box(o, size, tol)):
+                        hit = True
+                        break
     return hit
 
 
 @wp.kernel
 def resolve_kernel(
     grid: wp.uint64,
-    radius: float,  # [m] the largest footprint diagonal
+    radius: float,  # [m] the largest footprint diagonal + the longest step
     tol: float,  # [m] the tables' tol
     step: int,
     dt: float,  # [s]

@@ -2,7 +2,7 @@
 
 Every route lives in one set of buffers on one device (interacting routes cannot be sharded)
 and the host runs one round of launches a step (``kernels/interact.py``): propose, a
-``wp.HashGrid`` over the starts and proposals, resolve. On the CPU each launch is split into
+``wp.HashGrid`` over the starts, resolve. On the CPU each launch is split into
 ``workers`` contiguous route ranges run on threads; every thread writes only its own routes,
 so the result is bit for bit the same for any ``workers``. The routes are stored in the Morton
 order of their starts (:func:`spatial_order`), so that a route's neighbours in the hash grid
@@ -36,13 +36,15 @@ MAX_HASH_GRID_DIM = 1024
 MIN_THREAD_ROUTES = 2_000
 
 
-def contact_radius(host: _HostRoutes) -> float:
-    """The hash grid's cell and query radius [m]: the largest footprint diagonal (two
-    footprints whose centres are farther apart than the mean of their diagonals cannot
-    overlap), widened by 0.1 % against float32 rounding."""
+def contact_radius(host: _HostRoutes, dt: float) -> float:
+    """The hash grid's cell and query radius [m] around a start: the largest footprint
+    diagonal (two footprints whose centres are farther apart than the mean of their
+    diagonals cannot overlap) plus the longest step v·dt (a proposal lies within a step of
+    its start), widened by 0.1 % against float32 rounding; > 0."""
     v = host.params["vehicle"]
     diag = np.hypot(v["length"].astype(np.float64), v["width"].astype(np.float64))
-    return float(diag.max()) * 1.001 if len(diag) else 1.0
+    step = host.params["speed"].astype(np.float64) * dt
+    return float(diag.max() + step.max()) * 1.001 if len(diag) else 1.0
 
 
 def spread_bits(v: np.ndarray) -> np.ndarray:
@@ -133,7 +135,7 @@ class _Stepper:
         dev, n = plan.device, len(routes)
         self.plan, self.host, self.routes, self.n, self.index = plan, host, routes, n, index
         self.tol = float(options.tol)
-        self.radius = contact_radius(host)
+        self.radius = contact_radius(host, plan.dt)
         workers = 1 if dev.is_cuda else check_workers(options.workers)
         self.ranges = shard_bounds(n, n, workers, MIN_THREAD_ROUTES)
         self.executor = Executor(workers, what="range of interacting routes")
@@ -143,7 +145,7 @@ class _Stepper:
         self.waypoints = wp.array(host.waypoints, dtype=wp.vec2, device=dev)
         self.state = [wp.empty(n, dtype=RouteState, device=dev) for _ in range(2)]
         self.proposals = wp.empty(n, dtype=Proposal, device=dev)
-        self.points = wp.empty(2 * n, dtype=wp.vec3, device=dev)
+        self.points = wp.empty(n, dtype=wp.vec3, device=dev)
         self.poses = wp.empty(2 * n, dtype=wp.vec4, device=dev)
         self.reach = wp.empty(2 * n, dtype=float, device=dev)
         v = host.params["vehicle"]
