@@ -8,10 +8,11 @@ The host (``warp_terrain/sweep/interact.py``) runs each step as
 2. ``wp.HashGrid.build`` over those ``n`` points, cell = ``radius``: the largest footprint
    diagonal plus the longest step (two footprints whose centres are farther apart than the
    diagonal cannot overlap, and a proposal lies within a step of its start);
-3. :func:`resolve_kernel`: a terrain-legal proposal collides when its footprint overlaps
+3. :func:`resolve_kernel`: a proposal collides when its footprint overlaps
    (a) another route's footprint at the start of the step, or (b) the proposal of a route
    that goes first (a lower route id; equal ids: the lower index); a colliding proposal is judged
-   ``COLLISION``; then ``settle_step`` (steps 4-5) writes the new state to a second buffer.
+   ``COLLISION`` (over the table's BELLY_STRIKE / TOO_STEEP, not over NO_GROUND: SPEC §12's
+   precedence); then ``settle_step`` (steps 4-5) writes the new state to a second buffer.
 
 Every thread reads only the step's starts and proposals and writes only its own route, so
 the result is the same for any thread count or order. A done route proposes nothing
@@ -33,7 +34,7 @@ from .sweep import (
     record_step,
     settle_step,
 )
-from .tables import STATUS_COLLISION, STATUS_OK
+from .tables import STATUS_COLLISION, STATUS_NO_GROUND, STATUS_OK
 
 wp.set_module_options({"enable_backward": False})
 
@@ -180,7 +181,8 @@ def resolve_kernel(
     was_blocked = int(0)
     if q.status != NO_PROPOSAL:
         status = q.status
-        if status == STATUS_OK:
+        # SPEC §12 precedence: NO_GROUND, then COLLISION, then the table's statuses
+        if status != STATUS_NO_GROUND:
             if proposal_collides(grid, radius, tol, poses, reach, sizes, priority, i):
                 status = STATUS_COLLISION
         s = settle_step(p, s, q, status, waypoints, i % waypoints.shape[0], p.speed * dt)

@@ -269,3 +269,21 @@ def test_random_routes_apart(flat):
     # 160 x 160 m of starts, cells of 7.90 m (1.01 diagonals): 20 x 20 fit
     with pytest.raises(ValueError, match=r"apart=True: at most 400 routes fit apart"):
         wt.Routes.random(flat, 401, apart=True)
+
+
+def test_collision_over_the_tables_statuses_not_over_no_ground():
+    # SPEC §12 precedence: a slope too steep for every pose (10 % grade, max pitch 1°); the
+    # rear tank's proposal also enters the front tank: COLLISION, not TOO_STEEP
+    x = np.arange(101) * 2.0
+    slope = wt.Scene.from_heightmap(np.tile(0.1 * x, (101, 1)).astype(np.float32), 2.0)
+    routes = wt.Routes(cx=[100.0, 107.5], cz=100.0, heading_deg=[0.0, 0.0], speed=1.0,
+                       max_pitch_deg=1.0, heading_noise_deg=0.0, block_turn_deg=0.0)  # fmt: skip
+    res = wt.sweep(slope, routes, steps=3, dt=1.0, device="cpu", interact=True)
+    assert res.blocked_collision.tolist() == [3, 0]
+    assert res.blocked_too_steep.tolist() == [0, 3]
+    # off the map stays NO_GROUND: the proposal's front leaves the scene (x = 200) and enters
+    # a parked tank across the edge (its start touches, at x = 199.5)
+    edge = wt.Routes(cx=[196.0, 201.25], cz=100.0, heading_deg=[0.0, 90.0], speed=[1.0, 0.0],
+                     heading_noise_deg=0.0, block_turn_deg=0.0)  # fmt: skip
+    res = wt.sweep(slope, edge, steps=2, dt=1.0, device="cpu", interact=True)
+    assert res.blocked_no_ground[0] == 2 and res.blocked_collision[0] == 0
