@@ -80,6 +80,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "1 M objects (#24): checks, pack (pieces + grid) [s], first_collision [vehicles/s]",
     ),
     Benchmark(
+        "objects-rates",
+        "objects_rates",
+        "evaluate and sweep on proving_ground with 10 k buildings + 100 k trees vs none (#24)",
+    ),
+    Benchmark(
         "interact",
         "interact",
         "sweep(interact=True) of 100 k routes against the same not interacting: rates, ratio (#24)",

@@ -158,7 +158,7 @@ def init_kernel(
     s0 = start[i]
     c = wp.vec2(s0[0], s0[1])
     heading = angle_mod360(s0[2])
-    st, branch, feature, angles = match_vehicle(terrain, options, route_vehicle(p, c, heading))
+    st, branch, feature, angles, obj = match_vehicle(terrain, options, route_vehicle(p, c, heading))
     s = RouteState()
     s.cx = c[0]
     s.cz = c[1]
@@ -245,7 +245,7 @@ def propose_step(
     # 3. propose and evaluate
     rad = wp.radians(psi)
     c_new = wp.vec2(s.cx + step_len * wp.cos(rad), s.cz + step_len * wp.sin(rad))
-    st, branch, feature, angles = match_vehicle(terrain, options, route_vehicle(p, c_new, psi))
+    st, branch, feature, angles, obj = match_vehicle(terrain, options, route_vehicle(p, c_new, psi))
     q.cx = c_new[0]
     q.cz = c_new[1]
     q.heading = psi

@@ -109,8 +109,8 @@ class SweepResult:
         distance: (R,) float32 path length of accepted steps [m].
         blocked_steps: (R,) int32 illegal proposals; by cause (``BLOCKED_BY_CAUSE``):
             blocked_belly_strike, blocked_too_steep, blocked_no_ground (a corner off the map
-            or over a hole), blocked_collision (an obstacle, a tree or another route, SPEC §12), (R,) int32
-            each. steps_taken: (R,) int32 steps tried (< steps for
+            or over a hole), blocked_collision (an obstacle, a tree or another route, SPEC
+            §12), (R,) int32 each. steps_taken: (R,) int32 steps tried (< steps for
             routes that reached their goal).
         max_abs_pitch, max_abs_roll: (R,) float32 over accepted poses and a legal start [rad].
         final_cx, final_cz: (R,) float64 final centre [m], world; final_heading_deg: (R,)
