@@ -56,8 +56,8 @@ def spread_bits(v: np.ndarray) -> np.ndarray:
 
 
 def spatial_order(x: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """(R,) indices that visit the points (x, z) [m] in Morton (Z-curve) order on a
-    65,536-cell grid over their extent."""
+    """(R,) indices that visit the points (x, z) [m] in Morton (Z-curve) order on a grid
+    of 65,536 cells a side over their extent."""
     span = max(float(np.ptp(x)), float(np.ptp(z)), 1e-9) if len(x) else 1.0
     ix = ((x - x.min()) * (65535.0 / span)).astype(np.uint64) if len(x) else x.astype(np.uint64)
     iz = ((z - z.min()) * (65535.0 / span)).astype(np.uint64) if len(z) else z.astype(np.uint64)
