@@ -84,6 +84,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "objects_rates",
         "evaluate and sweep on proving_ground with 10 k buildings + 100 k trees vs none (#24)",
     ),
+    Benchmark(
+        "interact",
+        "interact",
+        "sweep(interact=True) of 100 k routes against the same not interacting: rates, ratio (#24)",
+    ),
     Benchmark("batch", "batch", "one evaluate() larger than a launch (100 M vehicles on CUDA)"),
     Benchmark(
         "scale",

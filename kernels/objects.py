@@ -84,6 +84,20 @@ def shrunk_box(fp: Footprint, tol: float) -> Box:
 
 
 @wp.func
+def heading_box(c: wp.vec2, fwd: wp.vec2, length: float, width: float, tol: float) -> Box:
+    """:func:`shrunk_box` of a vehicle's footprint straight from its centre ``c`` [m], unit
+    forward ``fwd`` = (cos ψ, sin ψ) and sizes [m] (``vehicle_corners``' rectangle: right =
+    (-sin ψ, cos ψ)), without the corners; equal to it up to float32 rounding."""
+    b = Box()
+    b.c = c
+    b.u = fwd
+    b.v = wp.vec2(-fwd[1], fwd[0])
+    b.hl = wp.max(0.5 * length - tol, 0.0)
+    b.hw = wp.max(0.5 * width - tol, 0.0)
+    return b
+
+
+@wp.func
 def piece_meets(objects: Objects, k: int, b: Box) -> bool:
     """Does the interior of convex piece ``k`` meet the closed box ``b``? Separating axes:
     the box's two axes, then each piece edge's outward normal (the piece is counter-clockwise,
@@ -124,6 +138,37 @@ def disc_meets(disc: wp.vec3, b: Box) -> bool:
     qu = wp.max(wp.abs(wp.dot(p, b.u)) - b.hl, 0.0)
     qv = wp.max(wp.abs(wp.dot(p, b.v)) - b.hw, 0.0)
     return qu * qu + qv * qv < disc[2] * disc[2]
+
+
+@wp.func
+def box_reach(b: Box, n: wp.vec2) -> float:
+    """Half-extent of box ``b`` along the direction ``n`` (not normalised: scaled by |n|)."""
+    return b.hl * wp.abs(wp.dot(n, b.u)) + b.hw * wp.abs(wp.dot(n, b.v))
+
+
+@wp.func
+def box_meets_box(a: Box, b: Box) -> bool:
+    """Does the closed box ``a`` meet the interior of box ``b``? Separating axes: the four
+    box axes; touching along one (distance = sum of the reaches) separates."""
+    d = b.c - a.c
+    if wp.abs(wp.dot(d, a.u)) >= a.hl + box_reach(b, a.u):
+        return False
+    if wp.abs(wp.dot(d, a.v)) >= a.hw + box_reach(b, a.v):
+        return False
+    if wp.abs(wp.dot(d, b.u)) >= b.hl + box_reach(a, b.u):
+        return False
+    if wp.abs(wp.dot(d, b.v)) >= b.hw + box_reach(a, b.v):
+        return False
+    return True
+
+
+@wp.func
+def boxes_overlap(a: Box, a_in: Box, b: Box, b_in: Box) -> bool:
+    """SPEC §12 between two vehicles (each an object to the other) with footprint boxes
+    ``a`` and ``b`` and the same shrunk by ``tol`` (``a_in``, ``b_in``): some point of either
+    rectangle lies inside the other by more than ``tol``, i.e. either one shrunk by ``tol``
+    meets the other's interior (the objects' rule, made symmetric)."""
+    return box_meets_box(a_in, b) or box_meets_box(b_in, a)
 
 
 @wp.func

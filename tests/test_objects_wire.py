@@ -490,7 +490,7 @@ def test_cli_scene_show_and_sweep_among_trees(tmp_path):
                 "--device", "cpu", "--no-png"]  # fmt: skip
         res = CliRunner().invoke(app, args)
         assert res.exit_code == 0, res.output
-        assert "collision (objects)" in res.output
+        assert "collision (objects, routes)" in res.output
         blocked[override] = int(pd.read_parquet(out / "sweep.parquet")["blocked_collision"].sum())
     assert blocked["0"] > 0 and blocked["0.5"] == 0  # 0.3 m stems pushed over
 

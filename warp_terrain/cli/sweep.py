@@ -36,7 +36,7 @@ CAUSE_LABELS = {
     "belly strike": "blocked_belly_strike_pct",
     "too steep": "blocked_too_steep_pct",
     "no ground (off the map)": "blocked_no_ground_pct",
-    "collision (objects)": "blocked_collision_pct",
+    "collision (objects, routes)": "blocked_collision_pct",
 }
 
 
@@ -53,7 +53,11 @@ CAUSE_LABELS = {
 )
 def sweep_command(
     routes: Annotated[
-        int, typer.Option(help="number of routes (random starts and headings)")
+        int,
+        typer.Option(
+            help="number of routes (random starts and headings; with --interact on distinct "
+            "cells a footprint diagonal wide)"
+        ),
     ] = 10_000,
     scene: Annotated[
         str, typer.Option(help="bundled scene name or TOML scene file")
@@ -146,6 +150,7 @@ def sweep_command(
             max_pitch_deg=max_pitch,
             max_roll_deg=max_roll,
             override_diameter=override_diameter,
+            apart=options.interact,  # interacting routes must start apart
         )
         t1 = time.perf_counter()
         with (

@@ -1,0 +1,226 @@
+"""The interacting sweep engine (SPEC §12 "vehicles among vehicles", ``interact=True``).
+
+Every route lives in one set of buffers on one device (interacting routes cannot be sharded)
+and the host runs one round of launches a step (``kernels/interact.py``): propose, a
+``wp.HashGrid`` over the starts, resolve. On the CPU each launch is split into
+``workers`` contiguous route ranges run on threads; every thread writes only its own routes,
+so the result is bit for bit the same for any ``workers``. The routes are stored in the Morton
+order of their starts (:func:`spatial_order`), so that a route's neighbours in the hash grid
+are near it in memory too (random order made the collision pass 3-4 x slower on the CPU);
+the result comes back in the routes' order, and the storage order changes nothing else.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import warp as wp
+
+from ..device_scene import device_scene
+from ..executor import Executor, shard_bounds
+from ..kernels.interact import propose_kernel, resolve_kernel, start_overlap_kernel
+from ..kernels.sweep import TRAJ_VALUES, Proposal, RouteParams, RouteState, init_kernel
+from ..options import SweepOptions, check_workers
+from ..progress import reporting
+from ..scene import Scene
+from .local import _HostRoutes, _Plan
+from .result import SweepResult
+from .routes import Routes
+
+#: Most cells of the hash grid along x and z (points hash into it modulo its size).
+MAX_HASH_GRID_DIM = 1024
+#: Fewest routes worth a CPU thread of one launch.
+MIN_THREAD_ROUTES = 2_000
+
+
+def contact_radius(host: _HostRoutes, dt: float) -> float:
+    """The hash grid's cell and query radius [m] around a start: the largest footprint
+    diagonal (two footprints whose centres are farther apart than the mean of their
+    diagonals cannot overlap) plus the longest step v·dt (a proposal lies within a step of
+    its start), widened by 0.1 % against float32 rounding; > 0."""
+    v = host.params["vehicle"]
+    diag = np.hypot(v["length"].astype(np.float64), v["width"].astype(np.float64))
+    step = host.params["speed"].astype(np.float64) * dt
+    return float(diag.max() + step.max()) * 1.001 if len(diag) else 1.0
+
+
+def spread_bits(v: np.ndarray) -> np.ndarray:
+    """The low 16 bits of ``v`` (uint64) spread to the even bits (a Morton code's half)."""
+    v = v & 0xFFFF
+    for shift, mask in ((8, 0x00FF00FF), (4, 0x0F0F0F0F), (2, 0x33333333), (1, 0x55555555)):
+        v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+    return v
+
+
+def spatial_order(x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """(R,) indices that visit the points (x, z) [m] in Morton (Z-curve) order on a grid
+    of 65,536 cells a side over their extent."""
+    span = max(float(np.ptp(x)), float(np.ptp(z)), 1e-9) if len(x) else 1.0
+    ix = ((x - x.min()) * (65535.0 / span)).astype(np.uint64) if len(x) else x.astype(np.uint64)
+    iz = ((z - z.min()) * (65535.0 / span)).astype(np.uint64) if len(z) else z.astype(np.uint64)
+    return np.argsort(spread_bits(ix) | (spread_bits(iz) << np.uint64(1)), kind="stable")
+
+
+def priority(route_id: np.ndarray) -> np.ndarray:
+    """(R,) int32 rank of each route in the order proposals go first (SPEC §12: the lower
+    route id; equal ids: the lower index)."""
+    order = np.argsort(route_id, kind="stable")
+    rank = np.empty(len(route_id), np.int32)
+    rank[order] = np.arange(len(route_id), dtype=np.int32)
+    return rank
+
+
+def hash_grid_dim(scene: Scene, radius: float) -> int:
+    """Cells of the hash grid along x and z: enough to cover the scene with cells of side
+    ``radius`` [m] (no two cells of the scene share a bucket), at most ``MAX_HASH_GRID_DIM``."""
+    (x0, z0), (x1, z1) = scene.bounds
+    extent = max(x1 - x0, z1 - z0, radius)
+    return int(min(MAX_HASH_GRID_DIM, np.ceil(extent / radius) + 2))
+
+
+def run_interacting(
+    scene: Scene,
+    routes: Routes,
+    device,
+    options: SweepOptions,
+    progress: bool | Callable[[int], Any] = False,
+) -> SweepResult:
+    """Sweep ``routes`` on one Warp ``device`` with routes among routes (checked ``options``;
+    no provenance). ValueError when two routes start with overlapping footprints."""
+    dev, n = device, len(routes)
+    order = spatial_order(routes.field("cx"), routes.field("cz"))
+    stored = routes[order]
+    host = _HostRoutes(stored, options.n_records, scene)
+    plan = _Plan(
+        scene=scene,
+        device=dev,
+        steps=options.steps,
+        dt=options.dt,
+        seed=options.kernel_seed,
+        record_every=options.record_every,
+        n_rec=options.n_records,
+        chunk_steps=min(options.chunk_steps, max(options.steps, 1)),
+        table=options.kernel_struct(),
+    )
+    start_time = time.perf_counter()
+    if n:
+        with reporting(progress, n * plan.steps) as report:
+            _Stepper(plan, host, options, stored, priority(routes.route_id)[order], order).run(
+                report
+            )
+    back = np.empty_like(order)
+    back[order] = np.arange(n)
+    for name in ("state", "start", "traj", "traj_blocked"):  # storage -> the routes' order
+        setattr(host, name, getattr(host, name)[back])
+    return host.result(routes, plan, options.seed, dev.alias, time.perf_counter() - start_time)
+
+
+class _Stepper:
+    """Device buffers of every route and the step loop."""
+
+    def __init__(
+        self,
+        plan: _Plan,
+        host: _HostRoutes,
+        options: SweepOptions,
+        routes: Routes,
+        rank: np.ndarray,
+        index: np.ndarray,
+    ):
+        """``routes`` in storage order, their ``rank`` (:func:`priority`) and ``index`` in the
+        caller's routes."""
+        dev, n = plan.device, len(routes)
+        self.plan, self.host, self.routes, self.n, self.index = plan, host, routes, n, index
+        self.tol = float(options.tol)
+        self.radius = contact_radius(host, plan.dt)
+        workers = 1 if dev.is_cuda else check_workers(options.workers)
+        self.ranges = shard_bounds(n, n, workers, MIN_THREAD_ROUTES)
+        self.executor = Executor(workers, what="range of interacting routes")
+        self.terrain = [device_scene(plan.scene, dev).terrain, plan.table]
+        self.params = wp.array(host.params, dtype=RouteParams, device=dev)
+        self.start = wp.array(host.start, dtype=wp.vec3, device=dev)
+        self.waypoints = wp.array(host.waypoints, dtype=wp.vec2, device=dev)
+        self.state = [wp.empty(n, dtype=RouteState, device=dev) for _ in range(2)]
+        self.proposals = wp.empty(n, dtype=Proposal, device=dev)
+        self.points = wp.empty(n, dtype=wp.vec3, device=dev)
+        self.poses = wp.empty(2 * n, dtype=wp.vec4, device=dev)
+        self.reach = wp.empty(2 * n, dtype=float, device=dev)
+        v = host.params["vehicle"]
+        sizes = np.stack([v["length"], v["width"]], axis=1).astype(np.float32)
+        self.sizes = wp.array(sizes, dtype=wp.vec2, device=dev)
+        self.priority = wp.array(rank, dtype=int, device=dev)
+        rec = n if plan.n_rec else 0
+        self.traj = wp.zeros((rec, plan.n_rec, TRAJ_VALUES), dtype=float, device=dev)
+        self.traj_blocked = wp.zeros((rec, plan.n_rec), dtype=wp.uint8, device=dev)
+        dim = hash_grid_dim(plan.scene, self.radius)
+        self.grid = wp.HashGrid(dim, 1, dim, device=dev)
+
+    def run(self, report: Callable[[int], None]) -> None:
+        plan, host, dev, n = self.plan, self.host, self.plan.device, self.n
+        wp.launch(
+            init_kernel,
+            dim=n,
+            inputs=[*self.terrain, self.params, self.start, self.waypoints],
+            outputs=[self.state[0]],
+            device=dev,
+        )
+        self.check_starts()
+        for k in range(plan.steps):
+            cur, nxt = self.state[k % 2], self.state[(k + 1) % 2]
+            self.launch_ranges(propose_kernel, lambda off, k=k, cur=cur: [
+                *self.terrain, plan.seed, k, plan.dt, off, self.params, self.waypoints, cur,
+                self.proposals, self.points, self.poses, self.reach])  # fmt: skip
+            self.grid.build(self.points, self.radius)
+            self.launch_ranges(resolve_kernel, lambda off, k=k, cur=cur, nxt=nxt: [
+                self.grid.id, self.radius, self.tol, k, plan.dt, plan.record_every, off,
+                self.params, self.waypoints, cur, self.proposals, self.poses, self.reach, self.sizes,
+                self.priority, nxt, self.traj, self.traj_blocked])  # fmt: skip
+            if (k + 1) % plan.chunk_steps == 0 or k + 1 == plan.steps:
+                if dev.is_cuda:
+                    wp.synchronize_device(dev)
+                report(n * ((k % plan.chunk_steps) + 1))
+        host.state[:] = self.state[plan.steps % 2].numpy()
+        if plan.n_rec:
+            host.traj[:] = self.traj.numpy()
+            host.traj_blocked[:] = self.traj_blocked.numpy()
+
+    def launch_ranges(self, kernel, inputs: Callable[[int], list]) -> None:
+        """``kernel`` over every route, one contiguous range a thread (``inputs(offset)``)."""
+        dev = self.plan.device
+
+        def launch(bounds: tuple[int, int]) -> None:
+            wp.launch(kernel, dim=bounds[1] - bounds[0], inputs=inputs(bounds[0]), device=dev)
+
+        self.executor.map(launch, self.ranges)
+
+    def check_starts(self) -> None:
+        """ValueError naming two routes whose start footprints overlap (SPEC §12 by ``tol``)."""
+        dev, n = self.plan.device, self.n
+        s = self.state[0].numpy()
+        pts = np.zeros((n, 3), np.float32)
+        pts[:, 0], pts[:, 2] = s["cx"], s["cz"]
+        starts = wp.array(pts, dtype=wp.vec3, device=dev)
+        self.grid.build(starts, self.radius)
+        other = wp.empty(n, dtype=int, device=dev)
+        wp.launch(
+            start_overlap_kernel,
+            dim=n,
+            inputs=[self.grid.id, self.radius, self.tol, self.sizes, self.state[0]],
+            outputs=[other],
+            device=dev,
+        )
+        other = other.numpy()
+        bad = np.flatnonzero(other >= 0)
+        if len(bad):
+            first = bad[np.argmin(self.index[bad])]  # the lowest index of the caller's
+            i, j = sorted((first, other[first]), key=lambda k: self.index[k])
+            rid = self.routes.route_id
+            raise ValueError(
+                f"interact=True: routes {rid[i]} and {rid[j]} (indices {self.index[i]} and "
+                f"{self.index[j]}) start with "
+                f"overlapping footprints ({len(bad)} of {n} routes overlap another's start, by "
+                f"more than tol={self.tol:g} m); place the starts apart"
+            )
