@@ -16,17 +16,21 @@ from .ground import (
     TableOptions,
     Terrain,
     ground_height,
+    terrain_headroom_hit,
     vehicle_ground,
 )
 from .kinds import governing_at, special_table
 from .tables import (
     BRANCH_NORMAL,
     STATUS_BELLY_STRIKE,
+    STATUS_HEADROOM,
     STATUS_NO_GROUND,
     STATUS_OK,
     STATUS_TOO_STEEP,
     Footprint,
     TableState,
+    pair_sample_point,
+    sample_height,
     settle,
     start_state,
 )
@@ -47,6 +51,8 @@ class FleetArrays:
     Attributes:
         cx, cz: centre [m]; heading_deg [deg]; length, width, clearance [m];
         max_pitch, max_roll: SPEC §9 limits [rad] (inf: off).
+        y_ref: SPEC §13 level [m, local] (NaN: off); reach [m] (NaN: length / 2);
+        hull_height [m] (NaN: off).
     """
 
     cx: wp.array(dtype=float)
@@ -57,6 +63,9 @@ class FleetArrays:
     clearance: wp.array(dtype=float)
     max_pitch: wp.array(dtype=float)
     max_roll: wp.array(dtype=float)
+    y_ref: wp.array(dtype=float)
+    reach: wp.array(dtype=float)
+    hull_height: wp.array(dtype=float)
 
 
 @wp.struct
@@ -70,6 +79,9 @@ class Vehicle:
     clearance: float
     max_pitch: float
     max_roll: float
+    y_ref: float
+    reach: float
+    hull_height: float
 
 
 @wp.func
@@ -83,7 +95,27 @@ def vehicle_at(fleet: FleetArrays, i: int) -> Vehicle:
     v.clearance = broadcast(fleet.clearance, i)
     v.max_pitch = broadcast(fleet.max_pitch, i)
     v.max_roll = broadcast(fleet.max_roll, i)
+    v.y_ref = broadcast(fleet.y_ref, i)
+    v.reach = broadcast(fleet.reach, i)
+    v.hull_height = broadcast(fleet.hull_height, i)
     return v
+
+
+@wp.func
+def vehicle_y_from(v: Vehicle) -> float:
+    """SPEC §13: where vehicle ``v``'s rays start, ``y_ref + reach`` [m] (``reach`` NaN:
+    ``length / 2``); NaN when ``y_ref`` is off (every ray from the top, SPEC §2)."""
+    reach = v.reach
+    if wp.isnan(reach):
+        reach = 0.5 * v.length
+    return v.y_ref + reach
+
+
+@wp.func
+def ground_of(terrain: Terrain, options: TableOptions, feature: int, v: Vehicle) -> Ground:
+    """The ground vehicle ``v`` governed by ``feature`` (-1: none) reads: §6 (other craters
+    filled back) from its level (§13)."""
+    return vehicle_ground(terrain, options, feature, vehicle_y_from(v), v.hull_height)
 
 
 @wp.func
@@ -115,6 +147,61 @@ def hull_strikes(ground: Ground, fp: Footprint, h: wp.vec4, grid: int) -> bool:
                 if g - plane > fp.clearance:
                     return True
     return False
+
+
+@wp.func
+def roof_over(ground: Ground, x: float, z: float, g: float, plane: float) -> bool:
+    """SPEC §13 roof strike at (x, z) [m] with ground ``g`` and contact-plane height ``plane``
+    [m]: a surface in the band ``(g + s, max(g, plane) + H)`` (docs/notes.md "Spec")."""
+    if wp.isnan(g):
+        return False
+    reach_up = wp.max(g, plane) - g + ground.hull_height
+    return terrain_headroom_hit(ground.terrain, x, z, g, reach_up, ground.options.tol)
+
+
+@wp.func
+def headroom_strikes(ground: Ground, fp: Footprint, h: wp.vec4) -> bool:
+    """SPEC §13 headroom test on the table's heights ``h``: a roof within ``hull_height`` over
+    a corner, over one of the K samples of each of the four sides (pairs of
+    ``tables.pair_index``), or over a §9 hull-check point when ``hull_grid`` > 0."""
+    for k in range(4):
+        if roof_over(ground, fp.px[k], fp.pz[k], fp.g[k], h[k]):
+            return True
+    samples = ground.options.samples
+    for pair in range(4):
+        lo = 2 * pair
+        hi = lo + 1
+        if pair >= 2:
+            lo = pair - 2
+            hi = lo + 2
+        for j in range(1, samples + 1):
+            p = pair_sample_point(fp, pair, j, samples)
+            s = float(j) / float(samples + 1)
+            line = h[lo] + s * (h[hi] - h[lo])
+            if roof_over(ground, p[0], p[1], sample_height(ground, fp, lo, hi, j), line):
+                return True
+    grid = ground.options.hull_grid
+    for i in range(1, grid + 1):
+        a = float(i) / float(grid + 1)
+        for j in range(1, grid + 1):
+            b = float(j) / float(grid + 1)
+            w0 = a * (1.0 - b)
+            w1 = a * b
+            w2 = (1.0 - a) * (1.0 - b)
+            w3 = (1.0 - a) * b
+            x = w0 * fp.px[0] + w1 * fp.px[1] + w2 * fp.px[2] + w3 * fp.px[3]
+            z = w0 * fp.pz[0] + w1 * fp.pz[1] + w2 * fp.pz[2] + w3 * fp.pz[3]
+            plane = w0 * h[0] + w1 * h[1] + w2 * h[2] + w3 * h[3]
+            if roof_over(ground, x, z, ground_height(ground, x, z), plane):
+                return True
+    return False
+
+
+@wp.func
+def headroom_applies(status: int) -> bool:
+    """Whether the headroom test may still set HEADROOM: SPEC §13's precedence NO_GROUND >
+    COLLISION > HEADROOM > BELLY_STRIKE > TOO_STEEP."""
+    return status == STATUS_OK or status == STATUS_BELLY_STRIKE or status == STATUS_TOO_STEEP
 
 
 @wp.func
@@ -199,11 +286,15 @@ def normal_table(fp: Footprint) -> TableState:
 
 @wp.func
 def legality_extensions(ground: Ground, fp: Footprint, st: TableState, v: Vehicle):
-    """SPEC §9 on a position the table found legal: hull check, then the pitch/roll limits.
+    """SPEC §13 headroom (when ``hull_height`` is given), then SPEC §9 on a position the
+    table found legal: hull check, then the pitch/roll limits.
 
     Returns (state, angles) with ``angles = (pitch, roll)`` [rad] of the state's heights.
     """
     out = st
+    if not wp.isnan(ground.hull_height):
+        if headroom_applies(out.status) and headroom_strikes(ground, fp, out.h):
+            out.status = STATUS_HEADROOM
     hull_grid = ground.options.hull_grid
     if out.status == STATUS_OK and hull_grid > 0:
         out.rays = out.rays + hull_grid * hull_grid
@@ -224,8 +315,8 @@ def match_vehicle(terrain: Terrain, options: TableOptions, v: Vehicle):
     the governing feature (-1: none) and ``angles = (pitch, roll)`` [rad] of the table's
     heights; the caller applies SPEC §8's previous-pose rule.
     """
-    feature = governing_at(terrain, v.c)  # §7
-    ground = vehicle_ground(terrain, options, feature)  # §6: other craters filled back
+    feature = governing_at(terrain, v.c, v.y_ref)  # §7 (a culvert: §13)
+    ground = ground_of(terrain, options, feature, v)  # §6: other craters filled back; §13
     fp = vehicle_footprint(ground, v.c, v.heading, v.length, v.width, v.clearance)  # §1, §2
     branch = BRANCH_NORMAL
     if runs_special_table(feature, fp.g):  # §5, §6

@@ -16,6 +16,7 @@ wp.set_module_options({"enable_backward": False})
 
 KIND_RIDGE = wp.constant(int(FeatureKind.RIDGE))  # warp_terrain/enums.py
 KIND_CRATER = wp.constant(int(FeatureKind.CRATER))
+KIND_CULVERT = wp.constant(int(FeatureKind.CULVERT))
 REGION_OUTSIDE = wp.constant(-1)
 REGION_TOP = wp.constant(0)
 
@@ -33,6 +34,8 @@ class FeatureParams:
         side_run, end_run: Rs, Re [m].
         top_height: y_base + H [m].
         radius: crater radius Rc [m]; depth: crater depth D [m].
+        roof_height: a culvert's tunnel roof, y_base + tunnel_height [m] (SPEC §13; a
+            culvert also fills the ridge fields: its embankment).
     """
 
     kind: int
@@ -48,6 +51,7 @@ class FeatureParams:
     top_height: float
     radius: float
     depth: float
+    roof_height: float
 
 
 @wp.func

@@ -1,9 +1,10 @@
-"""The ground under a point, as a vehicle sees it (SPEC §2, §6).
+"""The ground under a point, as a vehicle sees it (SPEC §2, §6, §13).
 
 Every height in warp_terrain comes from a vertical ray cast straight down from ``top`` (the
 scene's highest point + 1 m) against the terrain's ``wp.Mesh`` BVH: :func:`terrain_height` is
-that ray alone (``ray_heights``), :func:`ground_height` the ray as one vehicle sees it — the
-craters that do not govern the vehicle filled back (SPEC §6) — which every corner ray,
+that ray alone (``ray_heights``), :func:`ground_height` the ray as one vehicle sees it — from
+the vehicle's level when it has one (SPEC §13, :func:`terrain_level_height`; kernels/levels.py),
+the craters that do not govern the vehicle filled back (SPEC §6) — which every corner ray,
 obstruction sample and hull sample of the tables reads.
 """
 
@@ -11,6 +12,7 @@ import warp as wp
 
 from .features import KIND_CRATER, FeatureGrid, FeatureParams, feature_cell
 from .heightfield import Heightfield, heightfield_height
+from .levels import headroom_hit, level_height
 
 wp.set_module_options({"enable_backward": False})
 
@@ -74,6 +76,9 @@ class Ground:
             ``kernels/pipeline.py`` (row layout: ``tables.pair_sample_point``); unused when
             ``sample_row < 0``.
         sample_row: this vehicle's row of ``sample_heights``, or -1: cast the samples here.
+        y_from: SPEC §13 where the vehicle's rays start, ``y_ref + reach`` [m, local]; NaN:
+            ``y_ref`` off, every ray from ``terrain.top`` (SPEC §2).
+        hull_height: SPEC §13 H [m]; NaN: no headroom test.
     """
 
     terrain: Terrain
@@ -81,16 +86,23 @@ class Ground:
     governing: int
     sample_heights: wp.array2d(dtype=float)
     sample_row: int
+    y_from: float
+    hull_height: float
 
 
 @wp.func
-def vehicle_ground(terrain: Terrain, options: TableOptions, governing: int) -> Ground:
-    """The ground of a vehicle governed by feature ``governing`` (-1: none)."""
+def vehicle_ground(
+    terrain: Terrain, options: TableOptions, governing: int, y_from: float, hull_height: float
+) -> Ground:
+    """The ground of a vehicle governed by feature ``governing`` (-1: none) whose rays start
+    at ``y_from`` [m] (NaN: at the top) with a hull ``hull_height`` high [m] (NaN: off)."""
     g = Ground()
     g.terrain = terrain
     g.options = options
     g.governing = governing
     g.sample_row = -1
+    g.y_from = y_from
+    g.hull_height = hull_height
     return g
 
 
@@ -117,6 +129,39 @@ def terrain_height(terrain: Terrain, x: float, z: float) -> float:
     if q.result:
         return terrain.top - q.t
     return wp.nan
+
+
+@wp.func
+def terrain_level_height(terrain: Terrain, x: float, z: float, y_from: float) -> float:
+    """SPEC §13 ``ray(p)`` of a vehicle whose rays start at ``y_from = y_ref + reach`` [m].
+
+    ``y_from`` NaN (``y_ref`` off): ``terrain_height``, the ray from ``Terrain.top`` (SPEC §2).
+    Else, on a mesh terrain, :func:`level_height` from ``min(y_from, top)`` down to the
+    terrain's bottom (``top - depth``). A heightfield terrain holds one surface per point:
+    its height where that is at or below ``y_from``, else NaN (what the mesh of a single
+    sheet answers).
+    """
+    if wp.isnan(y_from):
+        return terrain_height(terrain, x, z)
+    if terrain.kind == TERRAIN_HEIGHTFIELD:
+        h = terrain_height(terrain, x, z)
+        if h <= y_from:
+            return h
+        return wp.nan
+    y0 = wp.min(y_from, terrain.top)
+    return level_height(terrain.mesh, x, z, y0, y0 - (terrain.top - terrain.depth))
+
+
+@wp.func
+def terrain_headroom_hit(
+    terrain: Terrain, x: float, z: float, y_ground: float, hull_height: float, tol: float
+) -> bool:
+    """SPEC §13 roof strike over (x, z): :func:`headroom_hit` on a mesh terrain. False when
+    ``hull_height`` or ``y_ground`` is NaN (off, or no ground) and on a heightfield terrain
+    (one surface per point: nothing is over the ground)."""
+    if wp.isnan(hull_height) or wp.isnan(y_ground) or terrain.kind == TERRAIN_HEIGHTFIELD:
+        return False
+    return headroom_hit(terrain.mesh, x, z, y_ground, hull_height, tol)
 
 
 @wp.func
@@ -148,8 +193,9 @@ def crater_fill(terrain: Terrain, governing: int, x: float, z: float) -> float:
 
 @wp.func
 def ground_height(ground: Ground, x: float, z: float) -> float:
-    """The ground under (x, z) as the vehicle sees it [m]: SPEC §2 ``ray(p)`` plus the SPEC §6
-    fill of the craters that do not govern it; NaN on a miss."""
-    return terrain_height(ground.terrain, x, z) + crater_fill(
+    """The ground under (x, z) as the vehicle sees it [m]: SPEC §2 ``ray(p)`` (from the
+    vehicle's level, SPEC §13, when ``ground.y_from`` is not NaN) plus the SPEC §6 fill of the
+    craters that do not govern it; NaN on a miss."""
+    return terrain_level_height(ground.terrain, x, z, ground.y_from) + crater_fill(
         ground.terrain, ground.governing, x, z
     )

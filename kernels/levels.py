@@ -11,9 +11,9 @@ over a culvert's floor, an overhang), a vehicle reads the ground of *its* level 
 * :func:`headroom_hit` -- any surface in the band over a point's ground that the hull fills:
   an upward cast from just above the ground.
 
-:func:`terrain_level_height` and :func:`terrain_headroom_hit` are what a ground lookup calls
-per ray: the same on a scene's :class:`~.ground.Terrain`, off (SPEC §2 unchanged) when the
-vehicle's field is NaN.
+:func:`~.ground.terrain_level_height` and :func:`~.ground.terrain_headroom_hit`
+(kernels/ground.py, which imports this module) are what the ground lookup calls per ray: the
+same on a scene's ``Terrain``, off (SPEC §2 unchanged) when the vehicle's field is NaN.
 
 The two mesh functions take the terrain's ``wp.Mesh`` id and cast as ``terrain_height`` does: straight down or
 up along Y, ``t`` in metres (unit direction), a hit height ``origin - t`` (down) or
@@ -32,8 +32,6 @@ among the faces whose bounds cross the nudge band (:func:`upward_face_near`).
 """
 
 import warp as wp
-
-from .ground import TERRAIN_HEIGHTFIELD, Terrain, terrain_height
 
 wp.set_module_options({"enable_backward": False})
 
@@ -147,36 +145,3 @@ def headroom_hit(
         mesh, wp.vec3(x, y_ground + skip, z), wp.vec3(0.0, 1.0, 0.0), hull_height - skip
     )
     return q.result
-
-
-@wp.func
-def terrain_level_height(terrain: Terrain, x: float, z: float, y_from: float) -> float:
-    """SPEC §13 ``ray(p)`` of a vehicle whose rays start at ``y_from = y_ref + reach`` [m].
-
-    ``y_from`` NaN (``y_ref`` off): ``terrain_height``, the ray from ``Terrain.top`` (SPEC §2).
-    Else, on a mesh terrain, :func:`level_height` from ``min(y_from, top)`` down to the
-    terrain's bottom (``top - depth``). A heightfield terrain holds one surface per point:
-    its height where that is at or below ``y_from``, else NaN (what the mesh of a single
-    sheet answers).
-    """
-    if wp.isnan(y_from):
-        return terrain_height(terrain, x, z)
-    if terrain.kind == TERRAIN_HEIGHTFIELD:
-        h = terrain_height(terrain, x, z)
-        if h <= y_from:
-            return h
-        return wp.nan
-    y0 = wp.min(y_from, terrain.top)
-    return level_height(terrain.mesh, x, z, y0, y0 - (terrain.top - terrain.depth))
-
-
-@wp.func
-def terrain_headroom_hit(
-    terrain: Terrain, x: float, z: float, y_ground: float, hull_height: float, tol: float
-) -> bool:
-    """SPEC §13 roof strike over (x, z): :func:`headroom_hit` on a mesh terrain. False when
-    ``hull_height`` or ``y_ground`` is NaN (off, or no ground) and on a heightfield terrain
-    (one surface per point: nothing is over the ground)."""
-    if wp.isnan(hull_height) or wp.isnan(y_ground) or terrain.kind == TERRAIN_HEIGHTFIELD:
-        return False
-    return headroom_hit(terrain.mesh, x, z, y_ground, hull_height, tol)

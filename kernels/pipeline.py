@@ -34,6 +34,7 @@ from .evaluate import (
     FleetArrays,
     Outputs,
     Vehicle,
+    ground_of,
     legality_extensions,
     normal_table,
     runs_special_table,
@@ -47,7 +48,6 @@ from .ground import (
     TableOptions,
     Terrain,
     ground_height,
-    vehicle_ground,
     with_sample_heights,
 )
 from .kinds import governing_at, special_table
@@ -97,12 +97,12 @@ def corner_rays_kernel(
     k = tid & 3
     i = vehicle_index(order, t)
     v = vehicle_at(fleet, i)
-    feature = governing_at(terrain, v.c)  # §7
+    feature = governing_at(terrain, v.c, v.y_ref)  # §7
     if k == 0:
         governing_out[i] = feature
     fp = corners_of(v)
-    ground = vehicle_ground(terrain, options, feature)
-    corner_heights_out[i, k] = ground_height(ground, fp.px[k], fp.pz[k])  # §2, §6
+    ground = ground_of(terrain, options, feature, v)
+    corner_heights_out[i, k] = ground_height(ground, fp.px[k], fp.pz[k])  # §2, §6, §13
 
 
 @wp.kernel
@@ -130,7 +130,7 @@ def ordinary_kernel(
         special_out[i] = 1
         return
     special_out[i] = 0
-    ground = vehicle_ground(terrain, options, feature)
+    ground = ground_of(terrain, options, feature, v)
     st = normal_table(fp)  # §2 NO_GROUND or §4
     finish_vehicle(ground, fp, st, BRANCH_NORMAL, v, i, previous, out)
 
@@ -196,10 +196,11 @@ def sample_rays_kernel(
         j = column - pair * samples + 1
         r = row_begin + local_row
         i = special_list[r]
-        fp = corners_of(vehicle_at(fleet, i))
+        v = vehicle_at(fleet, i)
+        fp = corners_of(v)
         p = pair_sample_point(fp, pair, j, samples)
-        ground = vehicle_ground(terrain, options, governing[i])
-        sample_heights_out[r, column] = ground_height(ground, p[0], p[1])  # §3, §6
+        ground = ground_of(terrain, options, governing[i], v)
+        sample_heights_out[r, column] = ground_height(ground, p[0], p[1])  # §3, §6, §13
 
 
 @wp.kernel
@@ -229,7 +230,7 @@ def special_kernel(
         fp = corners_of(v)
         fp.g = corner_heights[i]
         ground = with_sample_heights(
-            vehicle_ground(terrain, options, governing[i]), sample_heights, r
+            ground_of(terrain, options, governing[i], v), sample_heights, r
         )
         st, branch = special_table(ground, fp, v.heading)  # §5, §6
         finish_vehicle(ground, fp, st, branch, v, i, previous, out)

@@ -23,13 +23,26 @@ One step (SPEC §10; the choices marked [gap] are this module's):
 5. Illegal: the previous state is kept whole: centre, pose and the heading *before* this
    step's noise [gap]; the step counts as blocked. With block_turn > 0 the heading then turns
    by U(-block_turn, block_turn) (seeded) before the next try.
+
+Levels (SPEC §13): for a route with ``RouteParams.levels`` set (the host sets it where the
+scene has levels or the route gives ``y_ref``: ``warp_terrain.sweep.local``; per route, so a
+route's result does not depend on the others), every step's vehicle stands at the route's
+last accepted ``y`` (its ``y_ref``); before any accepted pose, the route's own ``y_ref`` (NaN:
+the rays from the top). Without it every step reads the route's ``y_ref`` as given (NaN: off,
+today's path).
 """
 
 import warp as wp
 
 from .evaluate import Vehicle, match_vehicle
 from .ground import TableOptions, Terrain
-from .tables import STATUS_BELLY_STRIKE, STATUS_OK, STATUS_TOO_STEEP, angle_mod360
+from .tables import (
+    STATUS_BELLY_STRIKE,
+    STATUS_HEADROOM,
+    STATUS_OK,
+    STATUS_TOO_STEEP,
+    angle_mod360,
+)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -58,6 +71,7 @@ class RouteParams:
         block_turn: half range of the turn after a blocked step [deg]; 0 = no turn.
         waypoint_radius: a waypoint is passed within this distance [m].
         waypoint_count: waypoints of this route (0: noise steering only).
+        levels: 1: each step at the last accepted ``y`` (SPEC §13; module doc), 0: not.
     """
 
     route_id: int
@@ -67,6 +81,7 @@ class RouteParams:
     block_turn: float
     waypoint_radius: float
     waypoint_count: int
+    levels: int
 
 
 @wp.struct
@@ -82,9 +97,10 @@ class RouteState:
         distance: path length of accepted steps [m]. blocked: blocked steps.
         steps_taken: steps tried (fewer than ``steps`` once done).
         max_pitch, max_roll: max |pitch|, |roll| over accepted poses (and a legal start) [rad].
-        blocked_belly, blocked_steep, blocked_no_ground: blocked steps by cause (their
-            ``Status``: BELLY_STRIKE, TOO_STEEP, NO_GROUND — a corner off the map or over a
-            hole); they sum to ``blocked``. Zero from ``RouteState()``.
+        blocked_belly, blocked_steep, blocked_no_ground, blocked_headroom: blocked steps by
+            cause (their ``Status``: BELLY_STRIKE, TOO_STEEP, NO_GROUND — a corner off the
+            map or over a hole —, HEADROOM); they sum to ``blocked``. Zero from
+            ``RouteState()``.
     """
 
     cx: float
@@ -105,6 +121,7 @@ class RouteState:
     blocked_belly: int
     blocked_steep: int
     blocked_no_ground: int
+    blocked_headroom: int
 
 
 @wp.func
@@ -121,12 +138,14 @@ def pass_waypoints(
 
 
 @wp.func
-def route_vehicle(p: RouteParams, c: wp.vec2, heading: float) -> Vehicle:
+def route_vehicle(p: RouteParams, c: wp.vec2, heading: float, y_ref: float) -> Vehicle:
     """The vehicle of route ``p`` (its record, every field) centred at ``c`` [m] with
-    ``heading`` [deg]."""
+    ``heading`` [deg] at level ``y_ref`` [m, local] (NaN: the route's own ``y_ref``)."""
     v = p.vehicle
     v.c = c
     v.heading = heading
+    if not wp.isnan(y_ref):
+        v.y_ref = y_ref
     return v
 
 
@@ -147,7 +166,8 @@ def init_kernel(
     s0 = start[i]
     c = wp.vec2(s0[0], s0[1])
     heading = angle_mod360(s0[2])
-    st, branch, feature, angles = match_vehicle(terrain, options, route_vehicle(p, c, heading))
+    v = route_vehicle(p, c, heading, wp.nan)
+    st, branch, feature, angles = match_vehicle(terrain, options, v)
     s = RouteState()
     s.cx = c[0]
     s.cz = c[1]
@@ -241,8 +261,11 @@ def sweep_kernel(
             # 3. propose and evaluate
             rad = wp.radians(psi)
             c_new = wp.vec2(cx + step_len * wp.cos(rad), cz + step_len * wp.sin(rad))
+            level = float(wp.nan)
+            if p.levels != 0:
+                level = y
             st, branch, feature, angles = match_vehicle(
-                terrain, options, route_vehicle(p, c_new, psi)
+                terrain, options, route_vehicle(p, c_new, psi, level)
             )
             steps_taken = steps_taken + 1
             status = st.status
@@ -272,6 +295,8 @@ def sweep_kernel(
                     s.blocked_belly = s.blocked_belly + 1
                 elif st.status == STATUS_TOO_STEEP:
                     s.blocked_steep = s.blocked_steep + 1
+                elif st.status == STATUS_HEADROOM:
+                    s.blocked_headroom = s.blocked_headroom + 1
                 else:
                     s.blocked_no_ground = s.blocked_no_ground + 1
                 if p.block_turn > 0.0:

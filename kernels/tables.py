@@ -23,6 +23,7 @@ STATUS_OK = wp.constant(int(Status.OK))
 STATUS_BELLY_STRIKE = wp.constant(int(Status.BELLY_STRIKE))
 STATUS_NO_GROUND = wp.constant(int(Status.NO_GROUND))
 STATUS_TOO_STEEP = wp.constant(int(Status.TOO_STEEP))
+STATUS_HEADROOM = wp.constant(int(Status.HEADROOM))
 FLAG_UNRESOLVED = wp.constant(int(Flags.UNRESOLVED))
 
 BRANCH_NORMAL = wp.constant(int(Branch.NORMAL))

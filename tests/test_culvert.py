@@ -1,4 +1,4 @@
-"""warp_terrain/culvert.py (SPEC §13): the Culvert record, its mesh (trimesh: watertight,
+"""warp_terrain/scene/feature_culvert.py (SPEC §13): the Culvert record, its mesh (trimesh: watertight,
 oriented, the frustum's volume less the tunnel's), its surface against the SPEC §5 ridge, and
 the tunnel walls' footprints (shapely)."""
 
@@ -12,7 +12,7 @@ import shapely
 import trimesh
 
 from tests import oracle_levels as oracle
-from warp_terrain.culvert import (
+from warp_terrain.scene.feature_culvert import (
     BASE_QUADS,
     Culvert,
     culvert_mesh,
@@ -20,6 +20,7 @@ from warp_terrain.culvert import (
     quads_to_triangles,
     roof_height,
 )
+from warp_terrain.scene.feature_ridge import Ridge
 
 ARGS = dict(
     cx=3.0,
@@ -61,7 +62,7 @@ def test_record_round_trip_and_ridge():
     assert d == {"kind": "culvert", **ARGS}
     assert Culvert.from_dict(d) == c
     assert roof_height(c) == 3.0 and roof_height(c, 10.0) == 13.0
-    r = c.ridge(1.5)
+    r = Ridge(**{**c.ridge_fields(), "y_base": 1.5})
     assert (r.top_length, r.top_width, r.height, r.side_run, r.end_run, r.y_base) == (
         20.0,
         8.0,
@@ -95,8 +96,10 @@ def test_invalid_fields_are_named(change, message):
 def test_from_dict_errors():
     with pytest.raises(TypeError, match=r"Culvert.height must be a number, got '5'"):
         Culvert.from_dict({**ARGS, "height": "5"})
-    with pytest.raises(ValueError, match=r"unknown culvert field\(s\) \['y_base'\]"):
-        Culvert.from_dict({**ARGS, "y_base": 0.0})
+    with pytest.raises(ValueError, match=r"unknown culvert field\(s\) \['y_bass'\]"):
+        Culvert.from_dict({**ARGS, "y_bass": 0.0})
+    assert Culvert.from_dict({**ARGS, "y_base": 2.0}).y_base == 2.0  # optional, as a ridge's
+    assert "y_base" not in Culvert(**ARGS).to_dict() and Culvert(**ARGS).y_base is None
     with pytest.raises(ValueError, match=r"missing field\(s\) \['tunnel_height'\]"):
         Culvert.from_dict({k: v for k, v in ARGS.items() if k != "tunnel_height"})
     with pytest.raises(ValueError, match="kind must be 'culvert', got 'ridge'"):
@@ -142,7 +145,7 @@ def test_surface_is_the_ridge_over_the_tunnel(c):
     tunnel's open mouths (no surface over the floor); under the roof, the roof at
     tunnel_height faces down and the embankment's surface is above it."""
     v, f = culvert_mesh(c, 1.0)
-    ridge = c.ridge(1.0)
+    ridge = Ridge(**{**c.ridge_fields(), "y_base": 1.0})
     hx, hz = ridge.half_extents()
     rng = np.random.default_rng(0)
     xl, zl = rng.uniform(-hx, hx, 4000), rng.uniform(-hz, hz, 4000)

@@ -227,7 +227,7 @@ def imported_by(graph: dict[str, dict[str, int]], module: str) -> set[str]:
 #: A kind's module (``feature_*.py``, ``surface_*.py``) joins the bottom layer by its name.
 SCENE_LAYERS = (
     # the frame, the limits and grid geometry, the kinds' one table (and the kinds)
-    {"frame", "limits", "fields", "grid", "kinds"},
+    {"frame", "limits", "fields", "footprint", "grid", "kinds"},
     {"model"},
     {"build", "bundled", "io"},  # builders and files, above the model
 )  # fmt: skip
@@ -279,7 +279,12 @@ def test_arrows_run_one_way():
         "warp_terrain.scene.bundled",
         "warp_terrain.device_scene",
     }, below_model
-    for bottom in ("frame", "limits", "fields"):  # the very bottom: nothing of the scene
+    for bottom in (
+        "frame",
+        "limits",
+        "fields",
+        "footprint",
+    ):  # the very bottom: nothing of the scene
         assert not imported_by(graph, f"warp_terrain.scene.{bottom}") & scene
     # each feature kind stands alone: no feature module reaches another, nor the table
     kinds = {m for m in scene if m.startswith("warp_terrain.scene.feature_")}
@@ -287,7 +292,8 @@ def test_arrows_run_one_way():
         assert not imported_by(graph, k) & (kinds | {"warp_terrain.scene.kinds"}) - {k}
     assert kinds <= imported_by(graph, "warp_terrain.scene.kinds")
     # the kernels' one dispatch reaches every kind's kernel module; nothing below it does
-    assert {"warp_terrain.kernels.ridge", "warp_terrain.kernels.crater"} <= imported_by(
+    kernel_kinds = {"ridge", "crater", "culvert"}
+    assert {f"warp_terrain.kernels.{k}" for k in kernel_kinds} <= imported_by(
         graph, "warp_terrain.kernels.kinds"
     )
     for low in ("features", "ground", "tables", "heightfield"):

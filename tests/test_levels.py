@@ -12,19 +12,20 @@ import shapely
 import trimesh
 import warp as wp
 from warp_terrain.kernels.features import FeatureParams
-from warp_terrain.kernels.ground import TERRAIN_HEIGHTFIELD, TERRAIN_MESH, Terrain, terrain_height
-from warp_terrain.kernels.levels import (
-    headroom_hit,
-    level_height,
-    level_nudge,
+from warp_terrain.kernels.ground import (
+    TERRAIN_HEIGHTFIELD,
+    TERRAIN_MESH,
+    Terrain,
     terrain_headroom_hit,
+    terrain_height,
     terrain_level_height,
 )
+from warp_terrain.kernels.levels import headroom_hit, level_height, level_nudge
 
 from tests import oracle_levels as oracle
-from warp_terrain.culvert import Culvert, culvert_mesh
 from warp_terrain.device_scene import build_feature_grid
 from warp_terrain.scene.bundled import flat_heights, noise_heights
+from warp_terrain.scene.feature_culvert import Culvert, culvert_mesh
 from warp_terrain.scene.feature_ridge import Ridge, frustum_mesh
 from warp_terrain.scene.grid import grid_faces, grid_vertices
 
@@ -156,7 +157,7 @@ def culvert_scene(offset: tuple, tunnel_height: float):
 
 
 def local(c: Culvert, x, z):
-    xl, zl, _, _ = c.ridge().local_uv(x, z)
+    xl, zl, _, _ = Ridge(**c.ridge_fields()).local_uv(x, z)
     return xl, zl
 
 
@@ -229,7 +230,7 @@ def test_culvert_tunnel_reads_floor(device, offset, tunnel_height):
     y_from = y_base + L / 2
     got = kernel_levels(v, f, x, z, y_from, device)
     want, keep = assert_levels_agree(v, f, x, z, y_from, got, abs(offset[1]))
-    above = c.ridge().surface(x, z, y_base)
+    above = Ridge(**c.ridge_fields()).surface(x, z, y_base)
     covered = keep & (above > y_from + 0.01)
     np.testing.assert_allclose(got[covered], y_base, rtol=0, atol=margin_at(abs(offset[1])))
     _, zl = local(c, x, z)

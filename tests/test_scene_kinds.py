@@ -16,8 +16,8 @@ from warp_terrain.scene.io import parse_features
 from warp_terrain.scene.kinds import FEATURE_KINDS, kind_of, pack
 
 #: What every feature kind's entry answers (scene.kinds reads these and nothing else).
-KIND_API = ("name", "record", "code", "height_fields", "solid_vertices", "to_local", "resolve",
-            "check_heights", "solid", "outlines", "pack")  # fmt: skip
+KIND_API = ("name", "record", "code", "levels", "height_fields", "solid_vertices", "to_local",
+            "resolve", "check_heights", "solid", "outlines", "pack")  # fmt: skip
 
 
 def test_every_feature_kind_has_the_whole_entry_and_its_own_code():
@@ -34,6 +34,8 @@ def _example(record):
     """A valid record of each kind, world frame."""
     if record is wt.Ridge:
         return wt.Ridge(3.0, 4.0, 30.0, 6.0, 2.0, 1.5, 2.0, 3.0, y_base=0.5)
+    if record is wt.Culvert:
+        return wt.Culvert(3.0, 4.0, 30.0, 12.0, 6.0, 4.0, 5.0, 6.0, 4.0, 2.5, y_base=0.5)
     return wt.Crater(3.0, 4.0, radius=2.0, depth=0.5, rim_height=0.2, rim_width=1.0)
 
 
@@ -43,7 +45,7 @@ def test_a_kind_round_trips_its_file_form_and_frame(name):
     assert parse_features([f.to_dict()]) == [f]
     local = kind_of(f).to_local(f, (100.0, 10.0, -50.0))
     assert (local.cx, local.cz) == (f.cx - 100.0, f.cz + 50.0)
-    if name == "ridge":
+    if name in ("ridge", "culvert"):
         assert local.y_base == f.y_base - 10.0
     (p,) = pack([local])
     assert p.kind == int(FEATURE_KINDS[name].code) and (p.cx, p.cz) == (local.cx, local.cz)

@@ -23,6 +23,7 @@ from warp_terrain.vehicle import (
     DEFAULT_TANK,
     FIELDS,
     KERNEL_FLEET_FIELDS,
+    LIMIT_FIELDS,
     OFF,
     OFF_FIELDS,
     POSE_FIELDS,
@@ -35,7 +36,7 @@ KERNEL_NAMES = [f.kernel for f in VEHICLE_FIELDS]
 def distinct_values() -> dict[str, float]:
     """A valid value of every vehicle field, each different (so a field copied into another's
     slot, or not at all, shows)."""
-    return {f.name: f.low + 1.25 + 0.5 * i for i, f in enumerate(VEHICLE_FIELDS)}
+    return {f.name: max(f.low, 0.0) + 1.25 + 0.5 * i for i, f in enumerate(VEHICLE_FIELDS)}
 
 
 def expected_kernel_values(values: dict[str, float]) -> dict[str, np.float32]:
@@ -61,7 +62,7 @@ def _vehicle_at_kernel(fleet: FleetArrays, out: wp.array(dtype=KernelVehicle)):
 @wp.kernel
 def _route_vehicle_kernel(params: wp.array(dtype=RouteParams), out: wp.array(dtype=KernelVehicle)):
     i = wp.tid()
-    out[i] = route_vehicle(params[i], wp.vec2(1.5, -2.5), 33.0)
+    out[i] = route_vehicle(params[i], wp.vec2(1.5, -2.5), 33.0, wp.nan)
 
 
 def test_every_field_reaches_the_kernels_vehicle_through_a_fleet():
@@ -115,6 +116,10 @@ def _bad_value(f) -> float:
 @pytest.mark.parametrize("f", VEHICLE_FIELDS, ids=lambda f: f.name)
 def test_every_field_is_checked_by_its_rule_everywhere(f):
     """The table's rule, in its words, in a Fleet, Routes, evaluate_device and a Vehicle."""
+    if f.low == -math.inf:  # y_ref: every finite height keeps the rule
+        with pytest.raises(ValueError, match=f"'{f.name}' must be finite"):
+            wt.Fleet(cx=0.0, cz=0.0, heading_deg=0.0, **DEFAULT_TANK, **{f.name: math.inf})
+        return
     good = {k: v for k, v in DEFAULT_TANK.items()}
     bad = {**good, f.name: _bad_value(f)}
     match = re.escape(f"'{f.name}' {f.rule}")
@@ -142,7 +147,9 @@ def test_constructors_take_every_field_with_the_tables_default():
         params = inspect.signature(fn).parameters
         for f in VEHICLE_FIELDS:
             want = f.default if required_default is None or not f.required else required_default
-            assert params[f.name].default == want, (fn.__qualname__, f.name)
+            got = params[f.name].default
+            same = got == want or (isinstance(got, float) and math.isnan(got) and math.isnan(want))
+            assert same, (fn.__qualname__, f.name)
             assert f.name in doc, (fn.__qualname__, f.name, "not documented")
     assert DEFAULT_TANK == {"length": 7.0, "width": 3.5, "clearance": 0.45}
     for cls in (wt.Fleet, wt.Routes):  # and each is an attribute (a column)
@@ -152,7 +159,10 @@ def test_constructors_take_every_field_with_the_tables_default():
 def test_off_is_inf_and_none_is_read_as_off(tmp_path):
     """One spelling: a limit that is off is inf in a Vehicle, a Fleet, Routes and the kernels;
     None (and an omitted limit) reads as inf; files write null, and null reads back as inf."""
-    assert OFF == math.inf and set(OFF_FIELDS) == {"max_pitch_deg", "max_roll_deg"}
+    assert OFF == math.inf and set(LIMIT_FIELDS) == {"max_pitch_deg", "max_roll_deg"}
+    # the SPEC §13 level fields are off as NaN (every kernel comparison false)
+    assert set(OFF_FIELDS) - set(LIMIT_FIELDS) == {"y_ref", "reach", "hull_height"}
+    assert all(math.isnan(FIELDS[k].off) for k in set(OFF_FIELDS) - set(LIMIT_FIELDS))
     tank = dict(length=6.9, width=3.4, clearance=0.45)
     for v in (wt.Vehicle(**tank), wt.Vehicle(**tank, max_pitch_deg=None, max_roll_deg=None),
               wt.Vehicle(**tank, max_pitch_deg=math.inf, max_roll_deg=np.inf)):  # fmt: skip

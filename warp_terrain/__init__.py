@@ -17,6 +17,7 @@ from .enums import Branch, Flags, Status
 from .evaluate import evaluate, evaluate_device
 from .evaluator import Evaluator
 from .scene.feature_crater import Crater
+from .scene.feature_culvert import Culvert
 from .scene.feature_ridge import Ridge
 from .fleet import Fleet
 from .mobility import MapClass, MobilityMap, mobility_map
@@ -30,6 +31,7 @@ from .vehicle import Vehicle
 __all__ = [
     "Branch",
     "Crater",
+    "Culvert",
     "DeviceResult",
     "Evaluator",
     "Flags",

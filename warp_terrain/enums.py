@@ -16,6 +16,7 @@ class Status(IntEnum):
     BELLY_STRIKE = 1  # a strike test (SPEC §3) or the hull check (§9) failed
     NO_GROUND = 2  # a corner ray missed the terrain (SPEC §2)
     TOO_STEEP = 3  # |pitch| > max_pitch or |roll| > max_roll (SPEC §9)
+    HEADROOM = 5  # a roof within hull_height over a corner or a sample (SPEC §13)
 
 
 class Branch(IntEnum):
@@ -48,3 +49,4 @@ class FeatureKind(IntEnum):
 
     RIDGE = 0
     CRATER = 1
+    CULVERT = 2

@@ -319,7 +319,9 @@ class Evaluator:
         # world -> the scene's local float32 frame (#15), in float64
         cols["cx"], cols["cz"] = self.scene.to_local(cols["cx"], cols["cz"])
         # the vehicle's, in the kernels' units (the float32 product evaluate_device makes)
-        cols.update(kernel_columns(lambda k: fleet.field(k, start, stop)))
+        cols.update(
+            kernel_columns(lambda k: fleet.field(k, start, stop), self.scene.height_to_local)
+        )
         return {k: wp.array(v, dtype=float, device=device, copy=False) for k, v in cols.items()}
 
     def _previous(self, prev: np.ndarray | None, start: int, stop: int, device):

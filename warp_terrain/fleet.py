@@ -21,6 +21,7 @@ from .vehicle import (
     DEFAULT_TANK,  # noqa: F401 (the one default tank, imported from here too)
     FIELDS,
     LIMIT_FIELDS,  # noqa: F401 (the SPEC §9 limits, imported from here too)
+    NAN,
     OFF,
     OFF_FIELDS,
     OPTIONAL_FIELDS,
@@ -52,6 +53,12 @@ class Fleet:
         clearance: belly height above the track contact plane [m], >= 0.
         max_pitch_deg, max_roll_deg: trafficability limits [deg] (SPEC §9); inf = off (``None``
             is read as off).
+        y_ref: level [m, world]: the height of the ground the vehicle stands on; its rays read
+            the highest upward-facing surface at or below ``y_ref + reach`` (SPEC §13); NaN =
+            off (rays from the top).
+        reach: [m], > 0; NaN = ``length / 2``.
+        hull_height: hull height above the contact plane [m], > 0 (SPEC §13 ``HEADROOM``);
+            NaN = off.
         extra: other columns (ids, labels: any dtype, shape (V,) or (1,)), carried through
             to result tables and files unchanged.
 
@@ -68,6 +75,9 @@ class Fleet:
     clearance: np.ndarray
     max_pitch_deg: np.ndarray
     max_roll_deg: np.ndarray
+    y_ref: np.ndarray
+    reach: np.ndarray
+    hull_height: np.ndarray
     extra: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     def __init__(
@@ -80,6 +90,9 @@ class Fleet:
         clearance: Any,
         max_pitch_deg: Any = OFF,
         max_roll_deg: Any = OFF,
+        y_ref: Any = NAN,
+        reach: Any = NAN,
+        hull_height: Any = NAN,
         *,
         extra: Mapping[str, Any] | None = None,
         azimuth_deg: Any = None,

@@ -28,6 +28,7 @@ CAUSE_STYLE = {
     "blocked_belly_strike": ("belly strike", "tab:red"),
     "blocked_too_steep": ("too steep", "tab:orange"),
     "blocked_no_ground": ("no ground\n(off the map)", "tab:gray"),
+    "blocked_headroom": ("headroom\n(a roof)", "tab:purple"),
 }
 
 

@@ -33,7 +33,7 @@ from .result import OUTPUT_FIELDS, DeviceResult, Result
 from .scene import shift_into
 from .schedules import Scratch
 from .shards import part_bounds, worker_pool
-from .vehicle import KERNEL_SCALES, KERNEL_SOURCES
+from .vehicle import HEIGHT_FIELDS, KERNEL_SCALES, KERNEL_SOURCES
 
 #: Slots (stream + buffers) the pieces cycle through: one copying in, one computing, one
 #: copying out.
@@ -162,6 +162,8 @@ class HostPipeline:
         self.y0 = float(evaluator.scene.local_origin[1])
         x0, _, z0 = evaluator.scene.local_origin
         self.shift = {"cx": -float(x0), "cz": -float(z0)}
+        if self.y0 != 0:  # world heights (y_ref) -> local, as Scene.height_to_local
+            self.shift.update({k: -self.y0 for k in HEIGHT_FIELDS})
         self.shared = frozenset(k for k, f in KERNEL_INPUTS.items() if len(getattr(fleet, f)) == 1)
         self.pool = worker_pool(threads) if threads > 1 else None
         self.threads = threads

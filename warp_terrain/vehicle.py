@@ -41,6 +41,9 @@ from .checks import shown
 DEG_TO_RAD = np.float32(math.pi / 180.0)
 #: The one public spelling of a limit that is off.
 OFF = math.inf
+#: The "off" of a SPEC §13 level field (``y_ref``, ``reach``, ``hull_height``): NaN, so that
+#: a field that is off makes every comparison false in the kernels.
+NAN = math.nan
 #: The pose fields of a fleet (not the vehicle's: where it stands), in the kernels' order.
 POSE_FIELDS = ("cx", "cz", "heading_deg")
 #: Their units.
@@ -63,6 +66,9 @@ class VehicleField:
         low, strict: the lower bound: ``> low`` (strict) or ``>= low``.
         kernel: its name in the kernels' structs (``FleetArrays``, ``Vehicle``, ``RouteParams``).
         scale: host -> kernel factor (``DEG_TO_RAD``: degrees to radians; ``inf`` stays ``inf``).
+        frame: ``"height"`` for a world height (``y_ref``): the host paths move it to the
+            scene's local frame where they move ``cx`` / ``cz`` (:data:`HEIGHT_FIELDS`);
+            ``None``: not a coordinate.
     """
 
     name: str
@@ -75,11 +81,14 @@ class VehicleField:
     strict: bool
     kernel: str
     scale: float
+    frame: str | None = None
 
     @property
     def rule(self) -> str:
         """The range rule in words: ``must be > 0 deg (inf = off)``."""
         off = "" if self.off is None else f" ({self.off} = off)"
+        if self.low == -math.inf:
+            return f"any height [{self.unit}]{off}"
         return f"must be {'>' if self.strict else '>='} {self.low:g} {self.unit}{off}"
 
     def is_off(self, a: np.ndarray) -> np.ndarray:
@@ -120,11 +129,12 @@ def vehicle_field(
     strict: bool = False,
     kernel: str | None = None,
     scale: float = 1.0,
+    frame: str | None = None,
 ) -> Any:
     """A :class:`Vehicle` field that is a row of the table (see :class:`VehicleField`); a
     ``required`` field has no default in ``Vehicle(...)``."""
     row = dict(unit=unit, doc=doc, default=default, required=required, off=off, low=low,
-               strict=strict, kernel=kernel, scale=scale)  # fmt: skip
+               strict=strict, kernel=kernel, scale=scale, frame=frame)  # fmt: skip
     if required:
         return field(metadata={"vehicle": row})
     return field(default=default, metadata={"vehicle": row})
@@ -149,6 +159,18 @@ class Vehicle:
                                          strict=True, kernel="max_pitch", scale=DEG_TO_RAD)  # fmt: skip
     max_roll_deg: float = vehicle_field("deg", "roll limit (SPEC §9, TOO_STEEP)", OFF, off=OFF,
                                         strict=True, kernel="max_roll", scale=DEG_TO_RAD)  # fmt: skip
+    y_ref: float = vehicle_field(
+        "m", "level: height of the ground the vehicle stands on, world (SPEC §13; nan = off: "
+        "rays from the top)", NAN, off=NAN, low=-math.inf, frame="height",
+    )  # fmt: skip
+    reach: float = vehicle_field(
+        "m", "how far above y_ref the rays start (SPEC §13; nan = length / 2)", NAN, off=NAN,
+        strict=True,
+    )  # fmt: skip
+    hull_height: float = vehicle_field(
+        "m", "hull height above the contact plane (SPEC §13 HEADROOM; nan = off)", NAN,
+        off=NAN, strict=True,
+    )  # fmt: skip
     name: str | None = field(default=None, kw_only=True)
 
     def __post_init__(self) -> None:
@@ -242,6 +264,9 @@ KERNEL_SOURCES: dict[str, str] = {
     **{k: k for k in POSE_FIELDS},
     **{f.kernel: f.name for f in VEHICLE_FIELDS},
 }
+#: Kernel inputs that are world heights (``y_ref``): moved to the scene's local frame by
+#: ``Scene.height_to_local`` where ``cx`` / ``cz`` are moved (NaN stays NaN).
+HEIGHT_FIELDS = tuple(f.kernel for f in VEHICLE_FIELDS if f.frame == "height")
 #: The host -> kernel factor of each kernel input that is scaled (degrees -> radians).
 KERNEL_SCALES: dict[str, float] = {f.kernel: f.scale for f in VEHICLE_FIELDS if f.scale != 1}
 
@@ -249,10 +274,18 @@ if list(fields(Vehicle))[len(REQUIRED_FIELDS) - 1].name != REQUIRED_FIELDS[-1]:
     raise AssertionError("the required vehicle fields come first (Vehicle's positional order)")
 
 
-def kernel_columns(column: Callable[[str], np.ndarray]) -> dict[str, np.ndarray]:
+def kernel_columns(
+    column: Callable[[str], np.ndarray], height_to_local: Callable | None = None
+) -> dict[str, np.ndarray]:
     """The kernels' vehicle inputs (``FleetArrays`` / ``RouteParams`` names, kernel units) of
-    the host columns ``column(name)`` gives (float32 arrays, or broadcastable)."""
-    return {f.kernel: f.to_kernel(column(f.name)) for f in VEHICLE_FIELDS}
+    the host columns ``column(name)`` gives (float32 arrays, or broadcastable); the world
+    heights (:data:`HEIGHT_FIELDS`) through ``height_to_local`` (``Scene.height_to_local``;
+    ``None``: a scene at the world origin, or the caller moves them)."""
+    out = {f.kernel: f.to_kernel(column(f.name)) for f in VEHICLE_FIELDS}
+    if height_to_local is not None:
+        for k in HEIGHT_FIELDS:
+            out[k] = np.asarray(height_to_local(out[k]), np.float32)
+    return out
 
 
 def fields_doc() -> str:

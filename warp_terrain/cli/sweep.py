@@ -36,6 +36,7 @@ CAUSE_LABELS = {
     "belly strike": "blocked_belly_strike_pct",
     "too steep": "blocked_too_steep_pct",
     "no ground (off the map)": "blocked_no_ground_pct",
+    "headroom (a roof)": "blocked_headroom_pct",
 }
 
 

@@ -21,7 +21,7 @@ from .frame import OriginSpec
 from .grid import check_heights, check_pair, check_positive
 from .kinds import Feature, as_features
 from .model import S, building
-from .surface_mesh import raycast_down, validate_mesh
+from .surface_mesh import has_overhangs, raycast_down, validate_mesh
 
 
 def from_arrays(
@@ -34,8 +34,17 @@ def from_arrays(
     local_origin: OriginSpec = "auto",
 ) -> S:
     """A scene from a mesh used as given (world coordinates); ``features`` are metadata for
-    the tables. ``local_origin``: see :class:`~warp_terrain.Scene`."""
-    return cls(vertices, faces, features, name=name, local_origin=local_origin)
+    the tables. ``local_origin``: see :class:`~warp_terrain.Scene`. A mesh with overhangs
+    (SPEC §13, :func:`~.surface_mesh.has_overhangs`) answers rays by level."""
+    scene = cls(vertices, faces, features, name=name, local_origin=local_origin)
+    return _with_overhangs(scene, scene.world_vertices(), scene.faces)
+
+
+def _with_overhangs(scene: S, vertices: np.ndarray, faces: np.ndarray) -> S:
+    """``scene`` with ``overhangs`` set from its base mesh (world ``vertices``, ``faces``)."""
+    with building(scene):
+        scene.overhangs = has_overhangs(vertices, faces)
+    return scene
 
 
 def from_heightmap(
@@ -107,6 +116,14 @@ def _grid_only(cls: type[S], h, cell, origin, features, crater_cells, name, loca
     checks and extent as the mesh would have, nothing built but the crater patches'
     extent."""
     nz, nx = h.shape
+    culverts = [i for i, f in enumerate(features) if kinds.kind_of(f).levels]
+    if culverts:
+        raise ValueError(
+            f"{name}: features[{culverts[0]}] is a culvert, whose levels (SPEC §13) need the "
+            f"scene's mesh, but the {nx} x {nz} grid is too large for one "
+            f"(warp_terrain.scene.limits.MAX_VERTICES = {limits.MAX_VERTICES:,}); use a "
+            "coarser cell or a smaller grid"
+        )
     if nz * nx > limits.MAX_GRID_VERTICES:
         raise ValueError(
             f"{name}: a {nx} x {nz} grid is more than warp_terrain.scene.limits."
@@ -157,5 +174,7 @@ def from_mesh(
         "simplify or crop the mesh",
     )  # fmt: skip
     feats = kinds.resolve(feats, lambda x, z: raycast_down(v, f, x, z))
+    base_v, base_f = v, f
     v, f = kinds.append_solids(v, f.astype(np.int64), feats)
-    return cls(v, f, feats, name=name, local_origin=local_origin)
+    scene = cls(v, f, feats, name=name, local_origin=local_origin)
+    return _with_overhangs(scene, base_v, base_f)  # the base's: not the features' solids

@@ -218,6 +218,8 @@ class CraterKind:
     name = "crater"
     record = Crater
     code = FeatureKind.CRATER
+    #: Whether the kind stacks surfaces (SPEC §13 levels: ``Scene.has_levels``).
+    levels = False
     #: The fields that are heights [m] (checked against the scene's extent).
     height_fields = ("depth", "rim_height")
     #: Vertices of its closed solid: none (its share of the mesh is grid patches).

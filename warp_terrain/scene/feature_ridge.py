@@ -16,6 +16,7 @@ import numpy as np
 
 from ..enums import FeatureKind
 from .fields import check_finite, check_not_negative, check_positive
+from .footprint import check_y_base, pack_frustum, rect_aabb, rect_corners
 
 
 @dataclass(frozen=True)
@@ -62,10 +63,7 @@ class Ridge:
 
     def footprint_aabb(self) -> tuple[float, float, float, float]:
         """Axis-aligned bounds of the footprint ``(xmin, zmin, xmax, zmax)`` [m]."""
-        hx, hz = self.half_extents()
-        c, s = math.cos(math.radians(self.yaw_deg)), math.sin(math.radians(self.yaw_deg))
-        ex, ez = abs(c) * hx + abs(s) * hz, abs(s) * hx + abs(c) * hz
-        return self.cx - ex, self.cz - ez, self.cx + ex, self.cz + ez
+        return rect_aabb(self.cx, self.cz, self.yaw_deg, *self.half_extents())
 
     def local_uv(self, x: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, ...]:
         """Local coordinates and normalised face distances (SPEC §5).
@@ -141,19 +139,9 @@ def frustum_mesh(ridge: Ridge, y_base: float) -> tuple[np.ndarray, np.ndarray]:
 
 def ridge_outlines(ridge: Ridge) -> tuple[np.ndarray, np.ndarray]:
     """``(footprint (4, 2), top (4, 2))`` corners in (x, z) [m], counter-clockwise."""
-    yaw = math.radians(ridge.yaw_deg)
-    c, s = math.cos(yaw), math.sin(yaw)
-    signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], np.float64)
-
-    def corners(hx: float, hz: float) -> np.ndarray:
-        loc = signs * [hx, hz]
-        return np.stack(
-            [ridge.cx + loc[:, 0] * c - loc[:, 1] * s, ridge.cz + loc[:, 0] * s + loc[:, 1] * c],
-            axis=1,
-        )
-
-    hx, hz = ridge.half_extents()
-    return corners(hx, hz), corners(ridge.top_length / 2, ridge.top_width / 2)
+    foot = rect_corners(ridge.cx, ridge.cz, ridge.yaw_deg, *ridge.half_extents())
+    top = rect_corners(ridge.cx, ridge.cz, ridge.yaw_deg, ridge.top_length / 2, ridge.top_width / 2)
+    return foot, top
 
 
 class RidgeKind:
@@ -162,6 +150,8 @@ class RidgeKind:
     name = "ridge"
     record = Ridge
     code = FeatureKind.RIDGE
+    #: Whether the kind stacks surfaces (SPEC §13 levels: ``Scene.has_levels``).
+    levels = False
     #: The fields that are heights [m] (checked against the scene's extent).
     height_fields = ("height",)
     #: Vertices of its closed solid (:meth:`solid`), for the size checks.
@@ -190,16 +180,7 @@ class RidgeKind:
     def check_heights(where: str, f: Ridge, extent: float, ground: tuple[float, float]) -> None:
         """ValueError when an explicit ``y_base`` puts the frustum outside the ground's
         heights ``ground`` widened by the scene's ``extent`` [m]."""
-        if f.y_base is None:
-            return
-        lo, hi = ground[0] - extent, ground[1] + extent
-        if f.y_base < lo or f.y_base + f.height > hi:
-            raise ValueError(
-                f"{where}: y_base {f.y_base:g} m puts the ridge at [{f.y_base:g}, "
-                f"{f.y_base + f.height:g}] m, outside [{lo:g}, {hi:g}] m (the ground's "
-                f"heights [{ground[0]:g}, {ground[1]:g}] m widened by the scene's extent "
-                f"{extent:g} m)"
-            )
+        check_y_base(where, "ridge", f.y_base, f.height, extent, ground)
 
     @staticmethod
     def solid(f: Ridge) -> tuple[np.ndarray, np.ndarray] | None:
@@ -221,8 +202,4 @@ class RidgeKind:
                 f"features[{k}]: Ridge.y_base is None; build the scene with "
                 "Scene.from_heightmap/Scene.load (which resolve it) or give it explicitly"
             )
-        yaw = math.radians(f.yaw_deg)
-        p.cos_yaw, p.sin_yaw, p.yaw_deg = math.cos(yaw), math.sin(yaw), float(f.yaw_deg)
-        p.half_top_length, p.half_top_width = f.top_length / 2, f.top_width / 2
-        p.side_run, p.end_run = float(f.side_run), float(f.end_run)
-        p.top_height = float(f.y_base + f.height)
+        pack_frustum(p, f, f.y_base + f.height)

@@ -19,14 +19,15 @@ import numpy as np
 from ..checks import shown
 from ..kernels.features import FeatureParams
 from .feature_crater import Crater, CraterKind
+from .feature_culvert import Culvert, CulvertKind
 from .feature_ridge import Ridge, RidgeKind
 
 #: Every feature kind, by the name its records carry (``record.kind``) and files spell.
-FEATURE_KINDS = {k.name: k for k in (RidgeKind, CraterKind)}
+FEATURE_KINDS = {k.name: k for k in (RidgeKind, CraterKind, CulvertKind)}
 #: The feature records (for ``isinstance``).
 RECORDS = tuple(k.record for k in FEATURE_KINDS.values())
 
-Feature = Ridge | Crater
+Feature = Ridge | Crater | Culvert
 
 _NAMES = " or ".join(repr(n) for n in FEATURE_KINDS)
 
@@ -58,12 +59,14 @@ def as_features(features: Sequence[Feature]) -> list[Feature]:
     """``features`` as a list of feature records, else TypeError naming the first stray."""
     if isinstance(features, (*RECORDS, str, bytes, dict)):
         raise TypeError(
-            f"features must be a sequence of Ridge/Crater, got {type(features).__name__}"
+            f"features must be a sequence of Ridge/Crater/Culvert, got {type(features).__name__}"
         )
     out = list(features)
     for i, f in enumerate(out):
         if not isinstance(f, RECORDS):
-            raise TypeError(f"features[{i}] must be a Ridge or Crater, got {type(f).__name__}")
+            raise TypeError(
+                f"features[{i}] must be a Ridge, Crater or Culvert, got {type(f).__name__}"
+            )
     return out
 
 
@@ -95,7 +98,7 @@ def append_solids(vertices: np.ndarray, faces: np.ndarray, features) -> tuple:
 
 
 def solid_vertex_count(features) -> int:
-    """Vertices :func:`append_solids` adds (8 a ridge), from the records alone."""
+    """Vertices :func:`append_solids` adds (8 a ridge, 16 a culvert), from the records alone."""
     return sum(kind_of(f).solid_vertices for f in features)
 
 

@@ -192,6 +192,23 @@ class SceneModel:
             return self._surface
         return "mesh" if self.heightfield is None else "grid"
 
+    #: SPEC §13: whether the scene's base mesh has overhangs (a downward face above an upward
+    #: one: a bridge deck, an overhanging rock; :func:`surface_mesh.has_overhangs`), set by
+    #: the mesh builders (``from_mesh``, ``from_arrays``); a height grid has none.
+    overhangs: bool = False
+
+    @property
+    def culverts(self) -> list:
+        """The scene's culverts (SPEC §13), in governing order."""
+        return [f for f in self.features if kinds.kind_of(f).levels]
+
+    @property
+    def has_levels(self) -> bool:
+        """SPEC §13: does the scene stack surfaces (a culvert, or a base mesh with overhangs)?
+        Such a scene answers rays from its mesh, and sweeps pass each route's last accepted
+        ``y`` as its ``y_ref`` (docs/notes.md "Levels and culverts")."""
+        return self.overhangs or bool(self.culverts)
+
     #: The scene's objects (issue #24 adds their kinds); none yet.
     objects: tuple = ()
 
@@ -308,6 +325,14 @@ def uses_heightfield(scene: SceneModel) -> bool:
         )
     if backend == "mesh" and not scene.has_mesh:
         raise ValueError(scene._no_mesh() + "; ray_backend='mesh' needs the mesh")
+    if has_grid and scene.has_levels:  # SPEC §13: a height grid holds one surface a point
+        if backend == "heightfield":
+            raise ValueError(
+                f"scene {scene.name!r} has levels (a culvert: several surfaces over one point) "
+                "and a height grid holds one surface per point: ray_backend='heightfield' "
+                "cannot answer it; use 'auto' or 'mesh'"
+            )
+        return False
     return has_grid and backend != "mesh"
 
 

@@ -200,6 +200,37 @@ def _key(bx: np.ndarray, bz: np.ndarray) -> np.ndarray:
     return (bz + (1 << 30)) * (1 << 31) + (bx + (1 << 30))
 
 
+#: Faces whose unit normal has |y| below this are vertical (neither upward nor downward).
+FACING_EPS = 1e-6
+#: How far [m] an upward face must lie below a downward one for :func:`has_overhangs` to call
+#: it a level (faces closer are coincident: a closed solid's bottom on the ground).
+OVERHANG_GAP = 1e-3
+
+
+def has_overhangs(vertices: np.ndarray, faces: np.ndarray) -> bool:
+    """SPEC §13: does the mesh stack surfaces: a downward-facing face (a roof's underside, unit
+    normal y < 0 by the winding) with an upward-facing one more than :data:`OVERHANG_GAP`
+    below its centre? (A bridge deck over a river bed: yes; a sheet of terrain, or a closed
+    solid standing on the ground, a ridge frustum's bottom on flat ground: no.)
+
+    Cheap: one pass over the normals, and when there are downward faces, one float64 ray per
+    downward face against the upward faces (:class:`DownRays` with heights negated gives the
+    *lowest* upward surface under each centre).
+    """
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    n = np.cross(p1 - p0, p2 - p0)
+    ny = n[:, 1] / np.maximum(np.linalg.norm(n, axis=1), 1e-300)
+    down, up = ny < -FACING_EPS, ny > FACING_EPS
+    if not down.any() or not up.any():
+        return False
+    centre = (p0[down] + p1[down] + p2[down]) / 3.0
+    flipped = v * [1.0, -1.0, 1.0]
+    lowest_up = -DownRays(flipped, f[up]).heights(centre[:, 0], centre[:, 2])
+    return bool(np.any(lowest_up < centre[:, 1] - OVERHANG_GAP))
+
+
 def raycast_down(vertices: np.ndarray, faces: np.ndarray, x: np.ndarray, z: np.ndarray):
     """One-shot :class:`DownRays`: the highest surface at each ``(x, z)``, NaN on a miss."""
     return DownRays(vertices, faces).heights(x, z)

@@ -107,6 +107,17 @@ def _shards_per_worker(route_steps: int, n_workers: int) -> int:
     return max(1, min(SHARDS_PER_WORKER, route_steps // (n_workers * MIN_SHARD_ROUTE_STEPS)))
 
 
+def route_levels(routes: Routes, scene: Scene) -> np.ndarray:
+    """(R,) int32: 1 where a route's steps stand at its last accepted ``y`` (SPEC §13,
+    kernels/sweep.py): every route on a scene with levels (``Scene.has_levels``: a culvert or
+    a mesh with overhangs), and a route that gives ``y_ref``. 0 elsewhere, so a plain scene's
+    routes without ``y_ref`` run today's path, bit for bit. Decided per route (not per
+    launch), so a route's result does not depend on which routes share its launch."""
+    if scene.has_levels:
+        return np.ones(len(routes), np.int32)
+    return np.isfinite(routes.field("y_ref")).astype(np.int32)
+
+
 @dataclass
 class _Plan:
     scene: Scene
@@ -135,9 +146,11 @@ class _HostRoutes:
             ("waypoint_radius", "waypoint_radius"),
         ):
             params[k] = routes.field(name)
-        for k, a in kernel_columns(routes.field).items():  # the vehicle record (vehicle.py)
+        # the vehicle record (vehicle.py); y_ref world -> local (#15)
+        for k, a in kernel_columns(routes.field, scene.height_to_local).items():
             params["vehicle"][k] = a
         params["waypoint_count"] = routes.field("waypoint_count")
+        params["levels"] = route_levels(routes, scene)
         self.params = params
         # world -> the scene's local float32 frame (#15): starts and waypoints
         start_x, start_z = scene.to_local(routes.field("cx"), routes.field("cz"))
@@ -182,6 +195,7 @@ class _HostRoutes:
             blocked_belly_strike=s["blocked_belly"].astype(np.int32),
             blocked_too_steep=s["blocked_steep"].astype(np.int32),
             blocked_no_ground=s["blocked_no_ground"].astype(np.int32),
+            blocked_headroom=s["blocked_headroom"].astype(np.int32),
             steps_taken=s["steps_taken"].astype(np.int32),
             max_abs_pitch=s["max_pitch"].astype(f32),
             max_abs_roll=s["max_roll"].astype(f32),

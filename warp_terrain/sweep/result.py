@@ -61,6 +61,7 @@ RESULT_COLUMNS: dict[str, str | None] = {
     "blocked_belly_strike": None,
     "blocked_too_steep": None,
     "blocked_no_ground": None,
+    "blocked_headroom": None,
     "steps_taken": None,
     "max_abs_pitch": "rad",
     "max_abs_roll": "rad",
@@ -93,6 +94,7 @@ BLOCKED_BY_CAUSE = {
     "blocked_belly_strike": Status.BELLY_STRIKE,
     "blocked_too_steep": Status.TOO_STEEP,
     "blocked_no_ground": Status.NO_GROUND,
+    "blocked_headroom": Status.HEADROOM,
 }
 
 
@@ -106,7 +108,8 @@ class SweepResult:
         distance: (R,) float32 path length of accepted steps [m].
         blocked_steps: (R,) int32 illegal proposals; by cause (``BLOCKED_BY_CAUSE``):
             blocked_belly_strike, blocked_too_steep, blocked_no_ground (a corner off the map
-            or over a hole), (R,) int32 each. steps_taken: (R,) int32 steps tried (< steps for
+            or over a hole), blocked_headroom (SPEC §13: a roof within hull_height), (R,)
+            int32 each. steps_taken: (R,) int32 steps tried (< steps for
             routes that reached their goal).
         max_abs_pitch, max_abs_roll: (R,) float32 over accepted poses and a legal start [rad].
         final_cx, final_cz: (R,) float64 final centre [m], world; final_heading_deg: (R,)
@@ -130,6 +133,7 @@ class SweepResult:
     blocked_belly_strike: np.ndarray
     blocked_too_steep: np.ndarray
     blocked_no_ground: np.ndarray
+    blocked_headroom: np.ndarray
     steps_taken: np.ndarray
     max_abs_pitch: np.ndarray
     max_abs_roll: np.ndarray
@@ -303,6 +307,15 @@ def _sig(x: float, digits: int = 3) -> float:
     return float(f"{x:.{digits}g}")
 
 
+def _setting(a: np.ndarray) -> float | str | None:
+    """A routes' column in the provenance: its shared value (NaN, a SPEC §13 field that is
+    off: ``None``, so that provenances compare equal), or ``"per route"``."""
+    if len(a) != 1:
+        return "per route"
+    v = float(a[0])
+    return None if math.isnan(v) else v
+
+
 def with_provenance(
     result: SweepResult, scene: Scene, routes: Routes, options, engine: str = "local"
 ) -> SweepResult:
@@ -310,7 +323,7 @@ def with_provenance(
     :class:`~warp_terrain.options.SweepOptions`, with the routes' shared settings, or
     ``"per route"``), device, versions, seed."""
     shared = {
-        k: float(getattr(routes, k)[0]) if len(getattr(routes, k)) == 1 else "per route"
+        k: _setting(getattr(routes, k))
         for k in ROUTE_FIELDS
         if k not in ("cx", "cz", "heading_deg")
     }

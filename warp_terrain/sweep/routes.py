@@ -12,7 +12,7 @@ from ..checks import BYTES_PER_ROUTE, check_memory, shown
 from ..fleet import FIELD_RULES, check_field, numeric_field, resolve_azimuth
 from ..options import MAX_ROUTES, int_option, seed_value
 from ..scene import Scene
-from ..vehicle import DEFAULT_TANK, FIELDS, OFF, POSE_FIELDS, with_defaults
+from ..vehicle import DEFAULT_TANK, FIELDS, NAN, OFF, POSE_FIELDS, with_defaults
 
 #: Steering fields of :class:`Routes` (the route's, not the vehicle's).
 STEERING_FIELDS = ("heading_noise_deg", "block_turn_deg", "waypoint_radius")
@@ -35,6 +35,11 @@ class Routes:
         speed: v [m/s], >= 0; each step moves v·dt.
         length, width: hull sizes [m], > 0. clearance: belly height [m], >= 0.
         max_pitch_deg, max_roll_deg: SPEC §9 limits [deg]; inf = off (``None`` is read as off).
+        y_ref: the start's level [m, world] (SPEC §13); NaN = off: the first step's rays from
+            the top; on a scene with levels each later step reads the last accepted ``y``.
+        reach: [m], > 0; NaN = ``length / 2``.
+        hull_height: hull height above the contact plane [m], > 0 (SPEC §13 ``HEADROOM``);
+            NaN = off.
         heading_noise_deg: std of the seeded heading change of every step [deg], >= 0.
         block_turn_deg: after a blocked step turn by U(-b, b) [deg], 0 <= b <= 180; 0 = no turn.
         waypoint_radius: a waypoint counts as passed within this distance [m], > 0.
@@ -53,6 +58,9 @@ class Routes:
     clearance: np.ndarray
     max_pitch_deg: np.ndarray
     max_roll_deg: np.ndarray
+    y_ref: np.ndarray
+    reach: np.ndarray
+    hull_height: np.ndarray
     heading_noise_deg: np.ndarray
     block_turn_deg: np.ndarray
     waypoint_radius: np.ndarray
@@ -72,6 +80,9 @@ class Routes:
         *,
         max_pitch_deg: Any = OFF,
         max_roll_deg: Any = OFF,
+        y_ref: Any = NAN,
+        reach: Any = NAN,
+        hull_height: Any = NAN,
         heading_noise_deg: Any = 0.0,
         block_turn_deg: Any = 0.0,
         waypoints: Any = None,
@@ -187,6 +198,9 @@ class Routes:
         block_turn_deg: float = 45.0,
         max_pitch_deg: float = OFF,
         max_roll_deg: float = OFF,
+        y_ref: float = NAN,
+        reach: float = NAN,
+        hull_height: float = NAN,
     ) -> Routes:
         """``n`` routes with starts uniform in the scene bounds shrunk by ``margin`` [m] and
         headings uniform in [0, 360), drawn with ``numpy.random.default_rng(seed)``."""

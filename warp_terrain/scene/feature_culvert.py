@@ -1,4 +1,6 @@
-"""Culverts (涵洞, SPEC §13): a road embankment with a rectangular tunnel through it.
+"""The culvert feature kind (涵洞, SPEC §13): a road embankment with a rectangular tunnel
+through it; its record, file form, kernel packing and mesh share (:class:`CulvertKind`), its
+kernel module ``kernels/culvert.py``.
 
 The embankment is a ridge (SPEC §5, :class:`~warp_terrain.Ridge`): centre, yaw of
 its long axis x' (the road), flat top ``top_length`` x ``top_width``, ``height``, side and end
@@ -9,19 +11,24 @@ has no bottom. A vehicle above the roof meets a ridge; one below it meets the fl
 tunnel's two side walls (obstacles, SPEC §12: :func:`culvert_walls`) and the roof
 (headroom).
 
-Everything here is float64 numpy; kernels read the mesh through ``kernels/levels.py``.
+Everything here is float64 numpy; kernels read the mesh through ``kernels/levels.py``. For
+the tables a culvert is a ridge for a vehicle above its roof (its ``FeatureParams`` carry the
+embankment's ridge fields and ``roof_height``) and no feature for one below it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from .checks import shown
-from .scene.feature_ridge import Ridge
-from .scene.fields import check_finite, check_positive
+from ..checks import shown
+from ..enums import FeatureKind
+from .fields import check_finite, check_positive
+from .footprint import check_y_base, pack_frustum, rect_aabb, rect_corners
 
 #: Plan thickness [m] of each tunnel-wall footprint of :func:`culvert_walls`: a thin strip on
 #: the embankment's side of the wall plane (a vehicle crossing the plane overlaps it).
@@ -75,6 +82,8 @@ class Culvert:
         end_run: horizontal run of the end faces (±x') [m], > 0.
         tunnel_width: the tunnel's width along x' [m], > 0 and < ``top_length``.
         tunnel_height: the roof's height above the floor [m], > 0 and < ``height``.
+        y_base: the floor's height [m]; ``None`` (default) means the base terrain's height at
+            the centre (resolved when the scene is built, as a ridge's).
     """
 
     cx: float
@@ -87,6 +96,7 @@ class Culvert:
     end_run: float
     tunnel_width: float
     tunnel_height: float
+    y_base: float | None = None
 
     kind = "culvert"
 
@@ -107,8 +117,12 @@ class Culvert:
             )
 
     def to_dict(self) -> dict:
-        """The scene-file form: ``{"kind": "culvert", <field>: value, ...}``."""
-        return {"kind": self.kind, **asdict(self)}
+        """The scene-file form: ``{"kind": "culvert", <field>: value, ...}`` (``y_base`` left
+        out while it is ``None``)."""
+        d = asdict(self)
+        if d["y_base"] is None:
+            del d["y_base"]
+        return {"kind": self.kind, **d}
 
     @classmethod
     def from_dict(cls, d: dict) -> Culvert:
@@ -121,37 +135,36 @@ class Culvert:
         unknown = sorted(set(d) - set(names))
         if unknown:
             raise ValueError(f"unknown culvert field(s) {unknown}; allowed: {sorted(names)}")
-        missing = [n for n in names if n not in d]
+        missing = [n for n in names if n not in d and n != "y_base"]
         if missing:
             raise ValueError(f"culvert: missing field(s) {missing}")
         return cls(**d)
 
-    def ridge(self, y_base: float | None = None) -> Ridge:
-        """The embankment as a SPEC §5 ridge (the tables for a vehicle above the roof)."""
-        return Ridge(
-            self.cx,
-            self.cz,
-            self.yaw_deg,
-            self.top_length,
-            self.top_width,
-            self.height,
-            self.side_run,
-            self.end_run,
-            y_base,
-        )
+    def ridge_fields(self) -> dict:
+        """The embankment as a SPEC §5 ridge's fields (``Ridge(**c.ridge_fields())``: the
+        tables for a vehicle above the roof)."""
+        names = ("cx", "cz", "yaw_deg", "top_length", "top_width", "height", "side_run",
+                 "end_run", "y_base")  # fmt: skip
+        return {n: getattr(self, n) for n in names}
+
+    def half_extents(self) -> tuple[float, float]:
+        """Half size of the embankment's footprint along x' and z' [m]."""
+        return self.top_length / 2 + self.end_run, self.top_width / 2 + self.side_run
 
     def footprint_aabb(self) -> tuple[float, float, float, float]:
         """Axis-aligned bounds of the embankment's footprint ``(xmin, zmin, xmax, zmax)`` [m]."""
-        return self.ridge().footprint_aabb()
+        return rect_aabb(self.cx, self.cz, self.yaw_deg, *self.half_extents())
 
     def mouth_half_length(self) -> float:
         """Half the roof's length along z' [m]: where the side faces cross the roof's height."""
         return self.top_width / 2 + self.side_run * (1.0 - self.tunnel_height / self.height)
 
 
-def roof_height(c: Culvert, y_base: float = 0.0) -> float:
-    """Height [m] of the tunnel roof's underside: ``y_base + tunnel_height`` (with the default
-    ``y_base = 0``, the height above the floor)."""
+def roof_height(c: Culvert, y_base: float | None = None) -> float:
+    """Height [m] of the tunnel roof's underside: ``y_base + tunnel_height`` (``y_base``
+    ``None``: the culvert's own, and 0 while that is unresolved: the height above the floor)."""
+    if y_base is None:
+        y_base = 0.0 if c.y_base is None else c.y_base
     return y_base + c.tunnel_height
 
 
@@ -217,3 +230,74 @@ def culvert_walls(c: Culvert, thickness: float = WALL_THICKNESS) -> list[np.ndar
         x, z = _to_world(c, xl, zl)
         out.append(np.stack([x, z], axis=1))
     return out
+
+
+def tunnel_outline(c: Culvert) -> np.ndarray:
+    """(4, 2) float64 world (x, z) corners of the tunnel's plan (``|x'| <= tunnel_width/2``,
+    ``|z'| <= top_width/2 + side_run``: the floor under the embankment), counter-clockwise."""
+    return rect_corners(c.cx, c.cz, c.yaw_deg, c.tunnel_width / 2, c.half_extents()[1])
+
+
+class CulvertKind:
+    """The culvert kind's entry in :data:`warp_terrain.scene.kinds.FEATURE_KINDS`."""
+
+    name = "culvert"
+    record = Culvert
+    code = FeatureKind.CULVERT
+    #: Whether the kind stacks surfaces (SPEC §13 levels: ``Scene.has_levels``).
+    levels = True
+    #: The fields that are heights [m] (checked against the scene's extent).
+    height_fields = ("height",)
+    #: Vertices of its mesh share (:func:`culvert_mesh`), for the size checks.
+    solid_vertices = 16
+
+    @staticmethod
+    def to_local(f: Culvert, origin: tuple[float, float, float]) -> Culvert:
+        """``f`` with its centre and ``y_base`` in the local frame of world ``origin``."""
+        x0, y0, z0 = origin
+        kw: dict[str, float] = {"cx": f.cx - x0, "cz": f.cz - z0}
+        if f.y_base is not None:
+            kw["y_base"] = f.y_base - y0
+        return dataclasses.replace(f, **kw)
+
+    @staticmethod
+    def resolve(f: Culvert, ground: Callable) -> Culvert:
+        """``f`` with ``y_base=None`` replaced by ``ground(cx, cz)`` (the base's height)."""
+        if f.y_base is not None:
+            return f
+        y = float(np.asarray(ground(np.array([f.cx]), np.array([f.cz])))[0])
+        if not math.isfinite(y):
+            raise ValueError(f"culvert at ({f.cx:g}, {f.cz:g}): no base terrain at its centre")
+        return dataclasses.replace(f, y_base=y)
+
+    @staticmethod
+    def check_heights(where: str, f: Culvert, extent: float, ground: tuple[float, float]) -> None:
+        """ValueError when an explicit ``y_base`` puts the embankment outside the ground's
+        heights ``ground`` widened by the scene's ``extent`` [m]."""
+        check_y_base(where, "culvert", f.y_base, f.height, extent, ground)
+
+    @staticmethod
+    def solid(f: Culvert) -> tuple[np.ndarray, np.ndarray] | None:
+        """The culvert's share of the mesh: :func:`culvert_mesh` (``y_base`` resolved; open
+        at the bottom, the ground mesh is the tunnel's floor)."""
+        return culvert_mesh(f, f.y_base)
+
+    @staticmethod
+    def outlines(f: Culvert) -> list:
+        """What a top view draws, ``(shape, dashed)``: the embankment's footprint, its top
+        (the road) dashed, and the tunnel's outline dashed ((4, 2) polygons in (x, z) [m])."""
+        foot = rect_corners(f.cx, f.cz, f.yaw_deg, *f.half_extents())
+        top = rect_corners(f.cx, f.cz, f.yaw_deg, f.top_length / 2, f.top_width / 2)
+        return [(foot, False), (top, True), (tunnel_outline(f), True)]
+
+    @staticmethod
+    def pack(k: int, f: Culvert, p) -> None:
+        """Fill the kernels' ``FeatureParams`` ``p`` for feature ``k`` (local frame): the
+        embankment's ridge fields and the roof's height."""
+        if f.y_base is None:
+            raise ValueError(
+                f"features[{k}]: Culvert.y_base is None; build the scene with "
+                "Scene.from_heightmap/Scene.load (which resolve it) or give it explicitly"
+            )
+        pack_frustum(p, f, f.y_base + f.height)
+        p.roof_height = float(roof_height(f))
