@@ -11,6 +11,7 @@ neighbours in memory and in space.
 import warp as wp
 
 from .tables import STATUS_BELLY_STRIKE as BELLY_STRIKE
+from .tables import STATUS_HEADROOM as HEADROOM
 from .tables import STATUS_NO_GROUND as NO_GROUND
 from .tables import STATUS_OK as OK
 from .tables import STATUS_TOO_STEEP as TOO_STEEP
@@ -59,7 +60,7 @@ def cell_layers_kernel(
     """Cell ``first_cell + j`` from its H evaluations (rows ``j * H ..``): legal headings
     (count and bit mask, bit h = heading h), max |pitch| and |roll| over them [deg] (NaN when
     none), the most frequent cause of the illegal ones (ties: BELLY_STRIKE, TOO_STEEP,
-    NO_GROUND; OK when none) and the governing feature (SPEC §7: of the centre, the same in
+    NO_GROUND, HEADROOM; OK when none) and the governing feature (SPEC §7: of the centre, the same in
     every heading)."""
     j = wp.tid()
     c = first_cell + j
@@ -69,6 +70,7 @@ def cell_layers_kernel(
     n_belly = int(0)
     n_steep = int(0)
     n_ground = int(0)
+    n_headroom = int(0)
     mp = float(-1.0)
     mr = float(-1.0)
     for h in range(headings):
@@ -82,6 +84,8 @@ def cell_layers_kernel(
             n_belly += 1
         elif s == TOO_STEEP:
             n_steep += 1
+        elif s == HEADROOM:
+            n_headroom += 1
         else:
             n_ground += 1
     legal_count[c] = n_ok
@@ -103,6 +107,9 @@ def cell_layers_kernel(
         most = n_steep
     if n_ground > most:
         worst = NO_GROUND
+        most = n_ground
+    if n_headroom > most:
+        worst = HEADROOM
     cause[c] = worst
     governing[c] = feature[base]
 

@@ -124,7 +124,11 @@ def test_pipeline_on_the_cpu_equals_the_chunked_path(chunk, with_previous, threa
     per_in, per_out = transfer.transfer_bytes(fleet, with_previous)
     pieces = len(transfer.piece_bounds(N, chunk))
     assert moved["bytes_out"] == N * per_out
-    assert moved["bytes_in"] == N * per_in + 4 * 3 * pieces  # three shared columns a piece
+    # the shared columns cross once a piece: width, clearance, max_roll and the SPEC §13
+    # fields left off (y_ref, reach, hull_height)
+    shared = {k for k, f in transfer.KERNEL_INPUTS.items() if len(getattr(fleet, f)) == 1}
+    assert shared == {"width", "clearance", "max_roll", "y_ref", "reach", "hull_height"}
+    assert moved["bytes_in"] == N * per_in + 4 * len(shared) * pieces
 
 
 def one_sample_row_ahead(monkeypatch) -> list[bool]:

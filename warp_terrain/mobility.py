@@ -21,6 +21,7 @@ edges; a region snaps outward to those edges.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -93,7 +94,7 @@ class MapClass(IntEnum):
 
 
 #: Causes of illegal headings, in the order that breaks ties (the ``cause`` layer).
-CAUSES = (Status.BELLY_STRIKE, Status.TOO_STEEP, Status.NO_GROUND)
+CAUSES = (Status.BELLY_STRIKE, Status.TOO_STEEP, Status.NO_GROUND, Status.HEADROOM)
 
 
 @dataclass(frozen=True)
@@ -176,8 +177,8 @@ class MobilityMap:
     * ``max_abs_pitch_deg``, ``max_abs_roll_deg`` float32: the largest |pitch| and |roll|
       over the legal headings [deg]; NaN where none is legal.
     * ``cause`` int8: the most frequent :class:`Status` of the illegal headings
-      (BELLY_STRIKE, TOO_STEEP or NO_GROUND; ties in that order); OK where every heading is
-      legal.
+      (BELLY_STRIKE, TOO_STEEP, NO_GROUND or HEADROOM; ties in that order); OK where every
+      heading is legal.
     * ``feature`` int32: the feature governing the cell centre (SPEC §7), -1 for none.
     * :attr:`map_class`: :class:`MapClass` (GO: all headings legal, PARTIAL: some, NO_GO:
       none). ``reachable`` (bool, after :meth:`reach`): cells reached from the start.
@@ -326,6 +327,7 @@ def mobility_map(
     workers: int | None = None,
     progress: bool | Any = False,
     options: TableOptions | None = None,
+    y_ref: float | None = None,
 ) -> MobilityMap | list[MobilityMap]:
     """The mobility map of ``vehicle`` (or one map per vehicle of a list) over ``region``.
 
@@ -354,6 +356,10 @@ def mobility_map(
             evaluations done so far.
         options: ``samples, tol, hull_check, hull_grid`` as one
             :class:`~warp_terrain.options.TableOptions` (then leave those keywords unset).
+        y_ref: the level mapped [m, world] (SPEC §13): every pose reads the highest
+            upward-facing surface at or below ``y_ref + reach`` (a culvert's floor below its
+            roof, a bridge's river bed below its deck); ``None`` (default): the vehicle's own
+            ``y_ref``, which by default is off: the top surface.
 
     Returns:
         A :class:`MobilityMap`, or a list of them for a list of vehicles.
@@ -362,6 +368,8 @@ def mobility_map(
     check_scene(scene)
     many = isinstance(vehicle, (list, tuple))
     vehicles = [Vehicle.from_any(v) for v in (vehicle if many else [vehicle])]
+    if y_ref is not None:  # the map's level (SPEC §13), checked by the record's rule
+        vehicles = [dataclasses.replace(v, y_ref=y_ref) for v in vehicles]
     if not vehicles:
         raise ValueError("vehicle list is empty: give at least one vehicle")
     grid = map_grid(scene, cell, headings, region)
@@ -520,6 +528,9 @@ def _map_one(
         "feature": wp.empty(n_cells, dtype=int, device=dev),
     }
     shared = {f.name: getattr(vehicle, f.name) for f in VEHICLE_FIELDS}  # the record's fields
+    for f in VEHICLE_FIELDS:  # world heights -> local, as the lattice's centres are
+        if f.frame == "height":
+            shared[f.name] = float(scene.height_to_local(np.float64(shared[f.name])))
 
     def run(piece: tuple[int, int, int]) -> None:
         """Cells [c0, c1) of the map into rows from ``offset`` of the chunk buffers."""
