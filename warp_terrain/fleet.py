@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 
 from .checks import shown
+from .executor import part_bounds, worker_pool
 from .gis import AZIMUTH_FIELD, heading_from_azimuth
 from .outputs import RESULT_UNITS
-from .shards import part_bounds, worker_pool
 from .vehicle import (
     DEFAULT_TANK,  # noqa: F401 (the one default tank, imported from here too)
     FIELDS,

@@ -27,7 +27,6 @@ import math
 import os
 import time
 import warnings
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from enum import IntEnum
 from functools import cached_property
@@ -37,9 +36,11 @@ import numpy as np
 import warp as wp
 
 from .checks import atomic_path, shown
+from .conversions import to_kernel
 from .device_scene import resolve_device
 from .enums import Status
 from .evaluate import evaluate_device
+from .executor import Executor
 from .kernels import mobility as mobility_kernels
 from .options import (
     EvaluateOptions,
@@ -50,10 +51,10 @@ from .options import (
     int_option,
     resolve_options,
 )
-from .progress import progress_reporter
+from .progress import reporting
 from .result import DeviceResult, _json_safe, provenance, write_parquet
 from .scene import Scene
-from .vehicle import VEHICLE_FIELDS, Vehicle
+from .vehicle import HEIGHT_FIELDS, VEHICLE_FIELDS, Vehicle
 
 #: Most headings a map takes: the heading mask is one uint64 a cell (bit h = heading h).
 MAX_HEADINGS = 64
@@ -512,10 +513,9 @@ def _map_one(
     H, n_cells = grid.headings, grid.cells
     cells_per_chunk = max(1, chunk // H)
     size = min(cells_per_chunk, n_cells) * H
-    lx, _ = scene.to_local(grid.xs, np.zeros(grid.nx))
-    _, lz = scene.to_local(np.zeros(grid.nz), grid.zs)
-    xs = wp.array(lx.astype(np.float32), dtype=float, device=dev)
-    zs = wp.array(lz.astype(np.float32), dtype=float, device=dev)
+    origin = scene.local_origin  # the lattice's axes world -> local at the loop's edge
+    xs = wp.array(to_kernel("cx", grid.xs, origin), dtype=float, device=dev)
+    zs = wp.array(to_kernel("cz", grid.zs, origin), dtype=float, device=dev)
     hdeg = wp.array(grid.headings_deg.astype(np.float32), dtype=float, device=dev)
     fleet_cols = {k_: wp.empty(size, dtype=float, device=dev) for k_ in ("cx", "cz", "heading_deg")}
     out = DeviceResult.allocate(size, dev)
@@ -528,9 +528,8 @@ def _map_one(
         "feature": wp.empty(n_cells, dtype=int, device=dev),
     }
     shared = {f.name: getattr(vehicle, f.name) for f in VEHICLE_FIELDS}  # the record's fields
-    for f in VEHICLE_FIELDS:  # world heights -> local, as the lattice's centres are
-        if f.frame == "height":
-            shared[f.name] = float(scene.height_to_local(np.float64(shared[f.name])))
+    for k in HEIGHT_FIELDS:  # world heights (y_ref) -> local, as the lattice's centres are
+        shared[k] = float(to_kernel(k, np.float64(shared[k]), origin))
 
     def run(piece: tuple[int, int, int]) -> None:
         """Cells [c0, c1) of the map into rows from ``offset`` of the chunk buffers."""
@@ -551,29 +550,22 @@ def _map_one(
         )  # fmt: skip
         report((c1 - c0) * H)
 
-    bar, report = progress_reporter(progress, n_cells * H, unit="cell-heading", desc="map")
-    pool = ThreadPoolExecutor(n_workers) if n_workers > 1 else None
-    try:
+    executor = Executor(n_workers, what="piece of cells")
+    with reporting(progress, n_cells * H, unit="cell-heading", desc="map") as report:
         wp.synchronize_device(dev)
         t0 = time.perf_counter()
         for first in range(0, n_cells, cells_per_chunk):
             last = min(first + cells_per_chunk, n_cells)
-            if pool is None:
-                run((first, last, 0))
-                continue
-            if first == 0:  # load the kernel modules once before threads launch them
-                run((0, 1, 0))
-                first = 1
-            per = max(1, MIN_PIECE // H, -(-(last - first) // (4 * n_workers)))
-            pieces = [(c, min(c + per, last), c - first) for c in range(first, last, per)]
-            list(pool.map(run, pieces))
+            pieces = [(first, last, 0)]
+            if n_workers > 1:
+                if first == 0:  # load the kernel modules once before threads launch them
+                    run((0, 1, 0))
+                    first = 1
+                per = max(1, MIN_PIECE // H, -(-(last - first) // (4 * n_workers)))
+                pieces = [(c, min(c + per, last), c - first) for c in range(first, last, per)]
+            executor.run(run, pieces)
         wp.synchronize_device(dev)
         evaluate_s = time.perf_counter() - t0
-    finally:
-        if pool is not None:
-            pool.shutdown()
-        if bar is not None:
-            bar.close()
     shape = (grid.nz, grid.nx)
     host = {k_: v.numpy().reshape(shape) for k_, v in layers.items()}
     count = host["legal_count"].astype(np.int32)

@@ -27,15 +27,15 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from .executor import shard_bounds
 from .kernels.morton import morton_ranks_kernel
 from .ordering import morton_scale
-from .shards import shard_bounds
 
 #: Samples taken from each sorted run to choose the splitters (PSRS's regular sample).
 SAMPLES_PER_RUN = 1024
 
 
-@dataclass
+@dataclass(repr=False)
 class Tile:
     """The vehicles of one tile as pieces of the sorted runs.
 
@@ -48,6 +48,9 @@ class Tile:
 
     def __len__(self) -> int:
         return sum(len(p) for p in self.pieces)
+
+    def __repr__(self) -> str:  # what an error note names (executor.describe)
+        return f"Tile of {len(self)} vehicles in {len(self.pieces)} sorted runs"
 
     def order(self, device) -> wp.array:
         """(m,) int32 Morton processing order of the tile's vehicles, made on this thread

@@ -66,9 +66,9 @@ class VehicleField:
         low, strict: the lower bound: ``> low`` (strict) or ``>= low``.
         kernel: its name in the kernels' structs (``FleetArrays``, ``Vehicle``, ``RouteParams``).
         scale: host -> kernel factor (``DEG_TO_RAD``: degrees to radians; ``inf`` stays ``inf``).
-        frame: ``"height"`` for a world height (``y_ref``): the host paths move it to the
-            scene's local frame where they move ``cx`` / ``cz`` (:data:`HEIGHT_FIELDS`);
-            ``None``: not a coordinate.
+        frame: ``"height"`` for a world height (``y_ref``): the host loop's edge moves it to
+            the scene's local frame with ``cx`` / ``cz`` (:data:`HEIGHT_FIELDS`,
+            ``conversions.to_kernel``); ``None``: not a coordinate.
     """
 
     name: str
@@ -264,8 +264,8 @@ KERNEL_SOURCES: dict[str, str] = {
     **{k: k for k in POSE_FIELDS},
     **{f.kernel: f.name for f in VEHICLE_FIELDS},
 }
-#: Kernel inputs that are world heights (``y_ref``): moved to the scene's local frame by
-#: ``Scene.height_to_local`` where ``cx`` / ``cz`` are moved (NaN stays NaN).
+#: Kernel inputs that are world heights (``y_ref``): moved to the scene's local frame where
+#: ``cx`` / ``cz`` are (``conversions.WORLD_AXIS``; NaN stays NaN).
 HEIGHT_FIELDS = tuple(f.kernel for f in VEHICLE_FIELDS if f.frame == "height")
 #: The host -> kernel factor of each kernel input that is scaled (degrees -> radians).
 KERNEL_SCALES: dict[str, float] = {f.kernel: f.scale for f in VEHICLE_FIELDS if f.scale != 1}
@@ -274,18 +274,12 @@ if list(fields(Vehicle))[len(REQUIRED_FIELDS) - 1].name != REQUIRED_FIELDS[-1]:
     raise AssertionError("the required vehicle fields come first (Vehicle's positional order)")
 
 
-def kernel_columns(
-    column: Callable[[str], np.ndarray], height_to_local: Callable | None = None
-) -> dict[str, np.ndarray]:
+def kernel_columns(column: Callable[[str], np.ndarray]) -> dict[str, np.ndarray]:
     """The kernels' vehicle inputs (``FleetArrays`` / ``RouteParams`` names, kernel units) of
     the host columns ``column(name)`` gives (float32 arrays, or broadcastable); the world
-    heights (:data:`HEIGHT_FIELDS`) through ``height_to_local`` (``Scene.height_to_local``;
-    ``None``: a scene at the world origin, or the caller moves them)."""
-    out = {f.kernel: f.to_kernel(column(f.name)) for f in VEHICLE_FIELDS}
-    if height_to_local is not None:
-        for k in HEIGHT_FIELDS:
-            out[k] = np.asarray(height_to_local(out[k]), np.float32)
-    return out
+    heights (:data:`HEIGHT_FIELDS`) as given: the host loop's edge moves them
+    (``conversions.to_kernel``)."""
+    return {f.kernel: f.to_kernel(column(f.name)) for f in VEHICLE_FIELDS}
 
 
 def fields_doc() -> str:
