@@ -5,6 +5,7 @@ levels. The kernels' level functions alone are tests/test_levels.py."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -176,15 +177,18 @@ def test_a_map_takes_a_level(scene):
     assert tall.cause[centre] == wt.Status.HEADROOM and tall.legal_count[centre] == 0
 
 
-def test_the_culvert_kind_in_a_scene_file(tmp_path):
+def culvert_toml(tmp_path) -> Path:
+    """A scene file: flat 80 x 80 m ground and :data:`CULVERT` as ``kind = "culvert"``."""
+    lines = [f"{k} = {v!r}" if isinstance(v, str) else f"{k} = {float(v)}"
+             for k, v in CULVERT.to_dict().items()]  # fmt: skip
     path = tmp_path / "c.toml"
-    path.write_text(
-        '[terrain]\nkind = "flat"\nsize = [80.0, 80.0]\ncell = 2.0\n\n'
-        "[[feature]]\n"
-        + "".join(f"{k} = {v!r}\n" if isinstance(v, str) else f"{k} = {float(v)}\n"
-                  for k, v in CULVERT.to_dict().items())
-    )  # fmt: skip
-    scene = wt.Scene.load(path)
+    path.write_text('[terrain]\nkind = "flat"\nsize = [80.0, 80.0]\ncell = 2.0\n\n'
+                    "[[feature]]\n" + "\n".join(lines) + "\n")  # fmt: skip
+    return path
+
+
+def test_the_culvert_kind_in_a_scene_file(tmp_path):
+    scene = wt.Scene.load(culvert_toml(tmp_path))
     assert scene.has_levels and isinstance(scene.features[0], wt.Culvert)
     r = one(scene, cx=40.0, cz=40.0, heading_deg=90.0, y_ref=0.0)
     assert r.legal[0] and r.feature[0] == -1
@@ -291,3 +295,23 @@ def test_a_culvert_picture_draws_the_tunnel(tmp_path):
     np.testing.assert_allclose(shapes[2][0], tunnel_outline(CULVERT))
     xs, zs = tunnel_outline(CULVERT).T
     assert (xs.min(), xs.max(), zs.min(), zs.max()) == pytest.approx((37.0, 43.0, 28.0, 52.0))
+
+
+def test_scene_show_lists_levels(tmp_path):
+    from typer.testing import CliRunner
+
+    from warp_terrain.cli import app
+
+    path = tmp_path / "bridge.ply"
+    bridge_mesh().export(path)
+    runner = CliRunner()
+    r = runner.invoke(app, ["scene", "show", str(path)], terminal_width=200)
+    assert r.exit_code == 0, r.output
+    assert "mesh overhangs" in r.output
+    r = runner.invoke(app, ["scene", "show", "flat_ridge"], terminal_width=200)
+    assert r.exit_code == 0 and "one (no culvert, no overhang)" in r.output
+    toml = culvert_toml(tmp_path)
+    png = tmp_path / "c.png"
+    r = runner.invoke(app, ["scene", "show", str(toml), "--png", str(png)], terminal_width=200)
+    assert r.exit_code == 0, r.output
+    assert "culvert #0 (roof 4 m)" in r.output and "tunnel 6x4" in r.output and png.is_file()

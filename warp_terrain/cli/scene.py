@@ -64,10 +64,13 @@ def summary_tables(
     if scene.terrain is not None:
         t.add_row("terrain", str(scene.terrain.get("kind")))
     t.add_row("rays", scene.rays)
-    n_r = sum(f.kind == "ridge" for f in scene.features)
+    counts = {k: sum(f.kind == k for f in scene.features) for k in ("ridge", "crater", "culvert")}
     t.add_row(
-        "features", f"{len(scene.features)} ({n_r} ridges, {len(scene.features) - n_r} craters)"
+        "features",
+        f"{len(scene.features)} ({counts['ridge']} ridges, {counts['crater']} craters, "
+        f"{counts['culvert']} culverts)",
     )
+    t.add_row("levels (SPEC §13)", levels_text(scene))
     if build_s is not None:
         t.add_row("build [s]", f"{build_s:.2f}")
     ft = Table(title="features (governing order)")
@@ -78,8 +81,10 @@ def summary_tables(
     if len(shown) < len(scene.features):
         ft.caption = f"... and {len(scene.features) - len(shown)} more"
     for i, f in enumerate(shown):
-        if f.kind == "ridge":
+        if f.kind in ("ridge", "culvert"):
             size = f"top {f.top_length:g}x{f.top_width:g}, runs {f.side_run:g}/{f.end_run:g}"
+            if f.kind == "culvert":
+                size += f", tunnel {f.tunnel_width:g}x{f.tunnel_height:g}"
             hd = (
                 f"H {f.height:g} (base {f.y_base:.3f})"
                 if f.y_base is not None
@@ -97,6 +102,19 @@ def summary_tables(
         )
         ft.add_row(str(i), f.kind, *pos, size, hd, extra)
     return t, ft
+
+
+def levels_text(scene) -> str:
+    """What stacks surfaces in ``scene`` (SPEC §13): its culverts (index and roof height,
+    world) and whether its base mesh has overhangs (``surface_mesh.has_overhangs``: a
+    downward face with an upward one below it), or "one (no culvert, no overhang)"."""
+    parts = []
+    for i, f in enumerate(scene.features):
+        if f.kind == "culvert" and f.y_base is not None:
+            parts.append(f"culvert #{i} (roof {f.y_base + f.tunnel_height:g} m)")
+    if scene.overhangs:
+        parts.append("mesh overhangs (downward faces above upward ones)")
+    return "; ".join(parts) if parts else "one (no culvert, no overhang)"
 
 
 @scene_app.command("list")
