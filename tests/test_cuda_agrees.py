@@ -138,3 +138,29 @@ def test_cuda_sweep_agrees_with_cpu(backend):
     np.testing.assert_allclose(cuda.final_cz[same], cpu.final_cz[same], atol=1e-3)
     ok = same & np.isfinite(cpu.final_y)
     np.testing.assert_allclose(cuda.final_y[ok], cpu.final_y[ok], atol=2e-4)
+
+
+@pytest.mark.parametrize("multipass", [False, True])
+def test_cuda_levels_agree_with_cpu(multipass):
+    """SPEC §13 on CUDA: tanks around a culvert at the floor's level and from the top, hulls
+    that fit and that strike the roof (HEADROOM), every ray from the level (both schedules),
+    and routes through the tunnel."""
+    from test_levels_wire import TANK, culvert_scene
+
+    scene = culvert_scene()
+    rng = np.random.default_rng(13)
+    n = 20_000
+    fleet = dict(cx=rng.uniform(25.0, 55.0, n), cz=rng.uniform(20.0, 60.0, n),
+                 heading_deg=rng.uniform(0.0, 360.0, n), **TANK,
+                 y_ref=np.where(rng.random(n) < 0.5, 0.0, np.nan),
+                 hull_height=rng.uniform(2.0, 5.0, n))  # fmt: skip
+    cpu = wt.evaluate(scene, fleet, device="cpu", workers=1)
+    cuda = wt.evaluate(scene, fleet, device=CUDA, multipass=multipass)
+    assert_agree(cpu, cuda, scene, fleet)
+    assert (cpu.status == wt.Status.HEADROOM).sum() > 100 and cpu.legal.sum() > 100
+    routes = wt.Routes(cx=rng.uniform(39.0, 41.0, 200), cz=8.0, heading_deg=90.0, speed=2.0,
+                       waypoints=[[40.0, 72.0]], waypoint_radius=3.0, hull_height=3.0)  # fmt: skip
+    a = wt.sweep(scene, routes, steps=40, dt=1.0, device="cpu", workers=1)
+    b = wt.sweep(scene, routes, steps=40, dt=1.0, device=CUDA)
+    assert (a.reached_goal == b.reached_goal).mean() >= 0.99 and a.reached_goal.mean() > 0.9
+    np.testing.assert_allclose(b.final_y[a.reached_goal], a.final_y[a.reached_goal], atol=2e-4)
