@@ -79,6 +79,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "objects",
         "1 M objects (#24): checks, pack (pieces + grid) [s], first_collision [vehicles/s]",
     ),
+    Benchmark(
+        "levels",
+        "levels",
+        "SPEC §13 levels (#25): evaluate with y_ref / hull_height against off [vehicles/s, x]",
+    ),
     Benchmark("batch", "batch", "one evaluate() larger than a launch (100 M vehicles on CUDA)"),
     Benchmark(
         "scale",

@@ -16,6 +16,7 @@ from .ground import (
     TableOptions,
     Terrain,
     ground_height,
+    terrain_has_roofs,
     terrain_headroom_hit,
     vehicle_ground,
 )
@@ -163,7 +164,10 @@ def roof_over(ground: Ground, x: float, z: float, g: float, plane: float) -> boo
 def headroom_strikes(ground: Ground, fp: Footprint, h: wp.vec4) -> bool:
     """SPEC §13 headroom test on the table's heights ``h``: a roof within ``hull_height`` over
     a corner, over one of the K samples of each of the four sides (pairs of
-    ``tables.pair_index``), or over a §9 hull-check point when ``hull_grid`` > 0."""
+    ``tables.pair_index``), or over a §9 hull-check point when ``hull_grid`` > 0. Nothing is
+    cast on a terrain without roofs (``ground.terrain_has_roofs``)."""
+    if not terrain_has_roofs(ground.terrain):
+        return False
     for k in range(4):
         if roof_over(ground, fp.px[k], fp.pz[k], fp.g[k], h[k]):
             return True

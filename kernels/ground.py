@@ -37,6 +37,8 @@ class Terrain:
             every table function copies, stays a few words.
         features: (F,) the ridges and craters in governing order (SPEC §7).
         feature_grid: the grid over their footprints (SPEC §7 lookup).
+        roofs: 1 when a surface may lie over the ground (SPEC §13: ``Scene.has_levels``, a
+            culvert or a mesh with overhangs), else 0: the headroom test is skipped.
     """
 
     kind: int
@@ -46,6 +48,7 @@ class Terrain:
     heightfield: wp.uint64
     features: wp.array(dtype=FeatureParams)
     feature_grid: FeatureGrid
+    roofs: int
 
 
 @wp.struct
@@ -153,13 +156,21 @@ def terrain_level_height(terrain: Terrain, x: float, z: float, y_from: float) ->
 
 
 @wp.func
+def terrain_has_roofs(terrain: Terrain) -> bool:
+    """SPEC §13: may a surface lie over the ground? Not on a heightfield terrain (one surface
+    per point) nor on a mesh without levels (``Terrain.roofs`` 0: one sheet, ridge frusta
+    standing on it), where the headroom test costs nothing."""
+    return terrain.kind != TERRAIN_HEIGHTFIELD and terrain.roofs != 0
+
+
+@wp.func
 def terrain_headroom_hit(
     terrain: Terrain, x: float, z: float, y_ground: float, hull_height: float, tol: float
 ) -> bool:
-    """SPEC §13 roof strike over (x, z): :func:`headroom_hit` on a mesh terrain. False when
-    ``hull_height`` or ``y_ground`` is NaN (off, or no ground) and on a heightfield terrain
-    (one surface per point: nothing is over the ground)."""
-    if wp.isnan(hull_height) or wp.isnan(y_ground) or terrain.kind == TERRAIN_HEIGHTFIELD:
+    """SPEC §13 roof strike over (x, z): :func:`headroom_hit` on a terrain with roofs
+    (:func:`terrain_has_roofs`). False when ``hull_height`` or ``y_ground`` is NaN (off, or no
+    ground) and on a terrain without roofs."""
+    if wp.isnan(hull_height) or wp.isnan(y_ground) or not terrain_has_roofs(terrain):
         return False
     return headroom_hit(terrain.mesh, x, z, y_ground, hull_height, tol)
 

@@ -419,7 +419,7 @@ def test_terrain_wrappers(device):
     v, f, _ = bridge_scene()
     m = _mesh(v, f, device)
     t = Terrain()
-    t.kind, t.mesh, t.heightfield = TERRAIN_MESH, m.id, 0
+    t.kind, t.mesh, t.heightfield, t.roofs = TERRAIN_MESH, m.id, 0, 1
     t.top = float(v[:, 1].max() + 1.0)
     t.depth = t.top - float(v[:, 1].min()) + 1.0
     t.features = wp.empty(0, dtype=FeatureParams, device=device)

@@ -268,8 +268,14 @@ def test_tunnel_fleets_match_the_float64_oracle_by_level():
     y_from = y0 + TANK["length"] / 2
     v, f = scene.vertices.astype(np.float64), scene.faces
 
-    def level_ray(xz):
-        return oracle_levels.level_height(v, f, xz[:, 0], xz[:, 1], y_from)
+    fx = v[f][:, :, 0]
+    f_near = f[(fx.max(1) > 33.0) & (fx.min(1) < 47.0)]  # the faces the tanks stand over
+
+    def level_ray(xz):  # in pieces: the brute force holds P x M floats
+        return np.concatenate([
+            oracle_levels.level_height(v, f_near, p[:, 0], p[:, 1], y_from)
+            for p in np.array_split(xz, max(1, len(xz) // 2000))
+        ])  # fmt: skip
 
     want = evaluate_oracle(v, f, [], fleet, ray=level_ray)
     got = wt.evaluate(scene, wt.Fleet(**fleet, y_ref=y0), device="cpu")

@@ -104,6 +104,7 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     terrain.features, terrain.feature_grid = features, feature_grid
     terrain.kind, terrain.mesh = kind, mesh.id if mesh is not None else 0
     terrain.heightfield = pointer
+    terrain.roofs = int(scene.has_levels)  # SPEC §13: the headroom test runs only then
     wp.synchronize_device(dev)
     return DeviceScene(
         device=dev,
