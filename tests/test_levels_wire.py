@@ -321,3 +321,18 @@ def test_scene_show_lists_levels(tmp_path):
     r = runner.invoke(app, ["scene", "show", str(toml), "--png", str(png)], terminal_width=200)
     assert r.exit_code == 0, r.output
     assert "culvert #0 (roof 4 m)" in r.output and "tunnel 6x4" in r.output and png.is_file()
+
+
+def test_without_levels_the_headroom_test_casts_nothing():
+    """Terrain.roofs = Scene.has_levels: on a one-level scene (ridge frusta standing on the
+    ground included) a hull height changes no result, on either ray backend."""
+    scene = wt.Scene.load("ridge_and_crater")
+    assert not scene.has_levels
+    from tests.test_evaluate import random_fleet
+
+    fleet = random_fleet(scene, 3000, seed=4)
+    for sc in (scene, scene.with_ray_backend("mesh")):
+        a = wt.evaluate(sc, fleet, device="cpu")
+        b = wt.evaluate(sc, {**fleet, "hull_height": 0.5}, device="cpu")
+        np.testing.assert_array_equal(a.status, b.status)
+        np.testing.assert_array_equal(a.heights, b.heights)
