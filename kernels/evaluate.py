@@ -160,12 +160,13 @@ def roof_over(ground: Ground, x: float, z: float, g: float, plane: float) -> boo
     return terrain_headroom_hit(ground.terrain, x, z, g, reach_up, ground.options.tol)
 
 
-@wp.func
+@wp.func(inline=False)
 def headroom_strikes(ground: Ground, fp: Footprint, h: wp.vec4) -> bool:
     """SPEC §13 headroom test on the table's heights ``h``: a roof within ``hull_height`` over
     a corner, over one of the K samples of each of the four sides (pairs of
     ``tables.pair_index``), or over a §9 hull-check point when ``hull_grid`` > 0. Nothing is
-    cast on a terrain without roofs (``ground.terrain_has_roofs``)."""
+    cast on a terrain without roofs (``ground.terrain_has_roofs``). Out of line, as
+    ``ground.level_ray``: only a vehicle with a ``hull_height`` calls it."""
     if not terrain_has_roofs(ground.terrain):
         return False
     for k in range(4):

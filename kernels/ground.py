@@ -146,6 +146,14 @@ def terrain_level_height(terrain: Terrain, x: float, z: float, y_from: float) ->
     """
     if wp.isnan(y_from):
         return terrain_height(terrain, x, z)
+    return level_ray(terrain, x, z, y_from)
+
+
+@wp.func(inline=False)
+def level_ray(terrain: Terrain, x: float, z: float, y_from: float) -> float:
+    """:func:`terrain_level_height` with ``y_from`` given. Kept out of line (CUDA
+    ``__noinline__``): inlined into every ray of the tables, its cast loop slowed the path with
+    ``y_ref`` off too (proving_ground on the heightfield, CPU: ~0.7 x; docs/notes.md)."""
     if terrain.kind == TERRAIN_HEIGHTFIELD:
         h = terrain_height(terrain, x, z)
         if h <= y_from:

@@ -338,6 +338,8 @@ def _sweep_params(scene: Scene, routes: Routes, options: SweepOptions) -> dict:
             value = None
         elif name in ROUTE_FIELDS and len(a) == 1:
             value = float(str(a[0]))  # a shared value: float32's shortest repr (unique)
+            if math.isnan(value):  # a SPEC §13 field that is off: None (NaN != NaN)
+                value = None
         else:
             value = "sha256:" + _array_digest(a)
         params[f"route {name}"] = value
