@@ -70,7 +70,7 @@ def summary_tables(
         f"{len(scene.features)} ({counts['ridge']} ridges, {counts['crater']} craters, "
         f"{counts['culvert']} culverts)",
     )
-    t.add_row("levels (SPEC §13)", levels_text(scene))
+    t.add_row("levels", levels_text(scene))  # SPEC §13
     if build_s is not None:
         t.add_row("build [s]", f"{build_s:.2f}")
     ft = Table(title="features (governing order)")
