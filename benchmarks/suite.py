@@ -80,6 +80,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "1 M objects (#24): checks, pack (pieces + grid) [s], first_collision [vehicles/s]",
     ),
     Benchmark(
+        "objects-rates",
+        "objects_rates",
+        "evaluate and sweep on proving_ground with 10 k buildings + 100 k trees vs none (#24)",
+    ),
+    Benchmark(
         "levels",
         "levels",
         "SPEC §13 levels (#25): evaluate with y_ref / hull_height against off [vehicles/s, x]",

@@ -38,6 +38,7 @@ from .evaluate import Vehicle, match_vehicle
 from .ground import TableOptions, Terrain
 from .tables import (
     STATUS_BELLY_STRIKE,
+    STATUS_COLLISION,
     STATUS_HEADROOM,
     STATUS_OK,
     STATUS_TOO_STEEP,
@@ -97,10 +98,11 @@ class RouteState:
         distance: path length of accepted steps [m]. blocked: blocked steps.
         steps_taken: steps tried (fewer than ``steps`` once done).
         max_pitch, max_roll: max |pitch|, |roll| over accepted poses (and a legal start) [rad].
-        blocked_belly, blocked_steep, blocked_no_ground, blocked_headroom: blocked steps by
-            cause (their ``Status``: BELLY_STRIKE, TOO_STEEP, NO_GROUND — a corner off the
-            map or over a hole —, HEADROOM); they sum to ``blocked``. Zero from
-            ``RouteState()``.
+        blocked_belly, blocked_steep, blocked_no_ground, blocked_collision, blocked_headroom:
+            blocked steps by cause (their ``Status``: BELLY_STRIKE, TOO_STEEP, NO_GROUND — a
+            corner off the map or over a hole —, COLLISION — an obstacle or a tree, SPEC §12
+            —, HEADROOM — a roof within hull_height, SPEC §13); they sum to ``blocked``. Zero
+            from ``RouteState()``.
     """
 
     cx: float
@@ -121,6 +123,7 @@ class RouteState:
     blocked_belly: int
     blocked_steep: int
     blocked_no_ground: int
+    blocked_collision: int
     blocked_headroom: int
 
 
@@ -167,7 +170,7 @@ def init_kernel(
     c = wp.vec2(s0[0], s0[1])
     heading = angle_mod360(s0[2])
     v = route_vehicle(p, c, heading, wp.nan)
-    st, branch, feature, angles = match_vehicle(terrain, options, v)
+    st, branch, feature, angles, obj = match_vehicle(terrain, options, v)
     s = RouteState()
     s.cx = c[0]
     s.cz = c[1]
@@ -264,7 +267,7 @@ def sweep_kernel(
             level = float(wp.nan)
             if p.levels != 0:
                 level = y
-            st, branch, feature, angles = match_vehicle(
+            st, branch, feature, angles, obj = match_vehicle(
                 terrain, options, route_vehicle(p, c_new, psi, level)
             )
             steps_taken = steps_taken + 1
@@ -295,6 +298,8 @@ def sweep_kernel(
                     s.blocked_belly = s.blocked_belly + 1
                 elif st.status == STATUS_TOO_STEEP:
                     s.blocked_steep = s.blocked_steep + 1
+                elif st.status == STATUS_COLLISION:
+                    s.blocked_collision = s.blocked_collision + 1
                 elif st.status == STATUS_HEADROOM:
                     s.blocked_headroom = s.blocked_headroom + 1
                 else:

@@ -53,6 +53,8 @@ class Fleet:
         clearance: belly height above the track contact plane [m], >= 0.
         max_pitch_deg, max_roll_deg: trafficability limits [deg] (SPEC §9); inf = off (``None``
             is read as off).
+        override_diameter: trees of stem diameter <= this are pushed over [m], >= 0
+            (SPEC §12; default 0: every tree collides).
         y_ref: level [m, world]: the height of the ground the vehicle stands on; its rays read
             the highest upward-facing surface at or below ``y_ref + reach`` (SPEC §13); NaN =
             off (rays from the top).
@@ -75,6 +77,7 @@ class Fleet:
     clearance: np.ndarray
     max_pitch_deg: np.ndarray
     max_roll_deg: np.ndarray
+    override_diameter: np.ndarray
     y_ref: np.ndarray
     reach: np.ndarray
     hull_height: np.ndarray
@@ -90,6 +93,7 @@ class Fleet:
         clearance: Any,
         max_pitch_deg: Any = OFF,
         max_roll_deg: Any = OFF,
+        override_diameter: Any = 0.0,
         y_ref: Any = NAN,
         reach: Any = NAN,
         hull_height: Any = NAN,

@@ -159,6 +159,9 @@ class Vehicle:
                                          strict=True, kernel="max_pitch", scale=DEG_TO_RAD)  # fmt: skip
     max_roll_deg: float = vehicle_field("deg", "roll limit (SPEC §9, TOO_STEEP)", OFF, off=OFF,
                                         strict=True, kernel="max_roll", scale=DEG_TO_RAD)  # fmt: skip
+    override_diameter: float = vehicle_field(
+        "m", "pushes over every tree of stem diameter <= this (SPEC §12, COLLISION)", 0.0
+    )
     y_ref: float = vehicle_field(
         "m", "level: height of the ground the vehicle stands on, world (SPEC §13; nan = off: "
         "rays from the top)", NAN, off=NAN, low=-math.inf, frame="height",

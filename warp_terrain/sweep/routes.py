@@ -35,6 +35,7 @@ class Routes:
         speed: v [m/s], >= 0; each step moves v·dt.
         length, width: hull sizes [m], > 0. clearance: belly height [m], >= 0.
         max_pitch_deg, max_roll_deg: SPEC §9 limits [deg]; inf = off (``None`` is read as off).
+        override_diameter: trees of stem diameter <= this are pushed over [m], >= 0 (SPEC §12).
         y_ref: the start's level [m, world] (SPEC §13); NaN = off: the first step's rays from
             the top; on a scene with levels each later step reads the last accepted ``y``.
         reach: [m], > 0; NaN = ``length / 2``.
@@ -58,6 +59,7 @@ class Routes:
     clearance: np.ndarray
     max_pitch_deg: np.ndarray
     max_roll_deg: np.ndarray
+    override_diameter: np.ndarray
     y_ref: np.ndarray
     reach: np.ndarray
     hull_height: np.ndarray
@@ -80,6 +82,7 @@ class Routes:
         *,
         max_pitch_deg: Any = OFF,
         max_roll_deg: Any = OFF,
+        override_diameter: Any = 0.0,
         y_ref: Any = NAN,
         reach: Any = NAN,
         hull_height: Any = NAN,
@@ -198,6 +201,7 @@ class Routes:
         block_turn_deg: float = 45.0,
         max_pitch_deg: float = OFF,
         max_roll_deg: float = OFF,
+        override_diameter: float = 0.0,
         y_ref: float = NAN,
         reach: float = NAN,
         hull_height: float = NAN,
