@@ -307,6 +307,25 @@ def colliding_object(terrain: Terrain, fp: Footprint, override_diameter: float, 
 
 
 @wp.func
+def colliding_wall(terrain: Terrain, fp: Footprint, y_ref: float, tol: float) -> int:
+    """SPEC §13: a culvert's tunnel walls are obstacles (§12) for a vehicle whose level
+    ``y_ref`` [m] is below the culvert's roof (not for one with ``y_ref`` off or above it, on
+    the road): the first wall ``fp`` collides with, as its ``object`` number (after the
+    scene's objects: ``Terrain.walls_first``), or -1. Culverts whose walls overlap in plan: only
+    the first wall met is weighed."""
+    if terrain.walls == wp.uint64(0) or wp.isnan(y_ref):
+        return NO_OBJECT
+    walls = wp.array(ptr=terrain.walls, shape=(1,), dtype=Objects)[0]
+    w = first_collision(walls, fp, 0.0, tol)
+    if w < 0:
+        return NO_OBJECT
+    roof = wp.array(ptr=terrain.wall_roofs, shape=(w + 1,), dtype=float)[w]
+    if y_ref < roof:
+        return terrain.walls_first + w
+    return NO_OBJECT
+
+
+@wp.func
 def legality_extensions(ground: Ground, fp: Footprint, st: TableState, v: Vehicle):
     """What follows the table, in SPEC §12's and §13's precedence (NO_GROUND, COLLISION,
     HEADROOM, the table's BELLY_STRIKE, TOO_STEEP): the collision test (§12), the headroom
@@ -318,6 +337,8 @@ def legality_extensions(ground: Ground, fp: Footprint, st: TableState, v: Vehicl
     """
     out = st
     obj = colliding_object(ground.terrain, fp, v.override_diameter, ground.options.tol)
+    if obj < 0:  # §13: a culvert's walls, below its roof
+        obj = colliding_wall(ground.terrain, fp, v.y_ref, ground.options.tol)
     if obj >= 0 and out.status != STATUS_NO_GROUND:
         out.status = STATUS_COLLISION
     if not wp.isnan(ground.hull_height):

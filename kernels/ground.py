@@ -43,6 +43,11 @@ class Terrain:
             pays one comparison per vehicle.
         roofs: 1 when a surface may lie over the ground (SPEC §13: ``Scene.has_levels``, a
             culvert or a mesh with overhangs), else 0: the headroom test is skipped.
+        walls: device pointer to one ``kernels.objects.Objects`` of the culverts' tunnel walls
+            (SPEC §13: obstacles, §12, for a vehicle below the roof), 0 for none.
+        wall_roofs: device pointer to each wall's roof height (float32, local [m]).
+        walls_first: the ``object`` number of wall 0 (the scene's object count: walls are
+            numbered after the scene's objects).
     """
 
     kind: int
@@ -54,6 +59,9 @@ class Terrain:
     feature_grid: FeatureGrid
     objects: wp.uint64
     roofs: int
+    walls: wp.uint64
+    wall_roofs: wp.uint64
+    walls_first: int
 
 
 @wp.struct

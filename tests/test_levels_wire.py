@@ -174,7 +174,18 @@ def test_a_map_takes_a_level(scene):
     assert floor.vehicle.y_ref == 0.0
     tall = wt.mobility_map(scene, {**TANK, "hull_height": 4.5}, cell=4.0, headings=4,
                            region=region, device="cpu", y_ref=0.0)  # fmt: skip
-    assert tall.cause[centre] == wt.Status.HEADROOM and tall.legal_count[centre] == 0
+    # along the tunnel the roof strikes, across it the walls: 2 headings each, COLLISION first
+    assert tall.cause[centre] == wt.Status.COLLISION and tall.legal_count[centre] == 0
+    along = wt.mobility_map(
+        scene,
+        {**TANK, "hull_height": 4.5},
+        cell=4.0,
+        headings=2,
+        region=region,
+        device="cpu",
+        y_ref=0.0,
+    )  # 0 and 180 deg: across
+    assert along.cause[centre] == wt.Status.COLLISION
 
 
 def culvert_toml(tmp_path) -> Path:
@@ -253,7 +264,7 @@ def test_overhangs_are_told_from_closed_solids_on_the_ground():
 
 
 def test_tunnel_fleets_match_the_float64_oracle_by_level():
-    """Random tanks in and around the tunnel of a culvert on rough ground, y_ref at the floor:
+    """Random tanks through the tunnel of a culvert on rough ground, y_ref at the floor:
     the tables (SPEC §1-§9, no feature governs below the roof) on the float64 oracle's level
     rays (tests/oracle_levels.py: every crossing, by facing) agree with the kernels."""
     from warp_terrain.scene.bundled import noise_heights
@@ -263,8 +274,9 @@ def test_tunnel_fleets_match_the_float64_oracle_by_level():
     y0 = scene.features[0].y_base
     rng = np.random.default_rng(7)
     n = 400
-    fleet = dict(cx=rng.uniform(37.5, 42.5, n), cz=rng.uniform(20.0, 60.0, n),
-                 heading_deg=90.0 + rng.uniform(-8.0, 8.0, n), **TANK)  # fmt: skip
+    # clear of the tunnel's walls (obstacles for these tanks, which the oracle has not)
+    fleet = dict(cx=rng.uniform(39.3, 40.7, n), cz=rng.uniform(20.0, 60.0, n),
+                 heading_deg=90.0 + rng.uniform(-4.0, 4.0, n), **TANK)  # fmt: skip
     y_from = y0 + TANK["length"] / 2
     v, f = scene.vertices.astype(np.float64), scene.faces
 
@@ -336,3 +348,28 @@ def test_without_levels_the_headroom_test_casts_nothing():
         b = wt.evaluate(sc, {**fleet, "hull_height": 0.5}, device="cpu")
         np.testing.assert_array_equal(a.status, b.status)
         np.testing.assert_array_equal(a.heights, b.heights)
+
+
+def test_a_hull_wider_than_the_tunnel_collides_with_its_walls(scene):
+    """SPEC §13: the tunnel's walls are obstacles (§12) below the roof: a 6.5 m wide vehicle in
+    the 6 m tunnel is COLLISION, numbered after the scene's objects (walls 0, 1: x' = -3, +3);
+    the same vehicle on the road above (y_ref off or at the road) is not."""
+    pose = dict(cx=40.0, cz=40.0, heading_deg=90.0, length=7.0, width=6.5, clearance=0.45)
+    r = wt.evaluate(scene, wt.Fleet(**pose, y_ref=0.0), device="cpu")
+    assert r.status[0] == wt.Status.COLLISION and r.object[0] in (0, 1)
+    assert len(scene.objects) == 0
+    # off to one side: the wall on that side (heading +z: the left is -x... x' = -3 is wall 0)
+    r = wt.evaluate(scene, wt.Fleet(**{**pose, "width": 3.5, "cx": 38.5}, y_ref=0.0),
+                    device="cpu")  # fmt: skip
+    assert r.status[0] == wt.Status.COLLISION and r.object[0] == 0
+    fits = wt.evaluate(scene, wt.Fleet(**{**pose, "width": 3.5}, y_ref=0.0), device="cpu")
+    assert fits.legal[0] and fits.object[0] == -1
+    for y_ref in (math.nan, 6.0):
+        r = wt.evaluate(scene, wt.Fleet(**{**pose, "heading_deg": 0.0}, y_ref=y_ref),
+                        device="cpu")  # fmt: skip
+        assert r.legal[0] and r.object[0] == -1, y_ref
+    # with the scene's own objects, the walls come after them
+    tree = wt.Tree(cx=10.0, cz=10.0, stem_diameter=0.3)
+    with_tree = scene.with_objects([tree])
+    r = wt.evaluate(with_tree, wt.Fleet(**pose, y_ref=0.0), device="cpu")
+    assert r.status[0] == wt.Status.COLLISION and r.object[0] in (1, 2)

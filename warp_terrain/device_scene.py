@@ -18,8 +18,10 @@ import warp as wp
 
 from .kernels.features import FeatureGrid, FeatureParams
 from .kernels.ground import Terrain
+from .objects.records import ObjectsHost
 from .scene import Scene, kinds
 from .scene import objects as scene_objects
+from .scene.feature_culvert import culvert_walls, roof_height
 from .scene.model import ray_surface
 from .warp_init import init as init_warp
 
@@ -55,6 +57,7 @@ class DeviceScene:
     heightfield_arrays: dict  # the device arrays terrain.heightfield points at (kept alive)
     build_seconds: float
     objects: object = None  # the device arrays terrain.objects points at (kept alive)
+    walls: object = None  # the culverts' walls and roofs terrain.walls points at (kept alive)
 
     @property
     def features(self) -> wp.array:
@@ -112,6 +115,10 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     # the objects' one host -> device step, moved into the local frame
     terrain.objects, objects = scene_objects.to_device(scene.objects, scene.frame.plan_origin, dev)
     terrain.roofs = int(scene.has_levels)  # SPEC §13: the headroom test runs only then
+    walls, roofs = culvert_wall_objects(scene)  # SPEC §13: the tunnels' walls, obstacles
+    terrain.walls, wall_objects = scene_objects.to_device(walls, scene.frame.plan_origin, dev)
+    wall_roofs = wp.array(roofs, dtype=float, device=dev)
+    terrain.wall_roofs, terrain.walls_first = wall_roofs.ptr or 0, len(scene.objects)
     wp.synchronize_device(dev)
     return DeviceScene(
         device=dev,
@@ -120,7 +127,25 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
         heightfield_arrays=arrays,
         build_seconds=time.perf_counter() - start,
         objects=objects,
+        walls=(wall_objects, wall_roofs),
     )
+
+
+def culvert_wall_objects(scene: Scene) -> tuple[ObjectsHost, np.ndarray]:
+    """The scene's culverts' tunnel walls (SPEC §13: ``feature_culvert.culvert_walls``, two a
+    culvert in governing order, world) as obstacles ``roof - y_base`` high, and each wall's
+    roof height (local float32 [m]): the kernels test them only for a vehicle below it."""
+    culverts = scene.culverts
+    rings = [w for c in culverts for w in culvert_walls(c)]
+    if not rings:
+        return ObjectsHost.from_arrays(), np.zeros(0, np.float32)
+    roofs = np.repeat([roof_height(c) for c in culverts], 2)
+    base = np.repeat([c.y_base for c in culverts], 2)
+    host = ObjectsHost.from_arrays(
+        np.arange(len(rings) + 1) * 4, np.concatenate(rings), roofs - base, y_base=base,
+        name=lambda i: f"culvert wall {i}",
+    )  # fmt: skip
+    return host, scene.height_to_local(roofs)
 
 
 #: At most this many grid cells along each axis of the feature grid.
