@@ -89,6 +89,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "interact",
         "sweep(interact=True) of 100 k routes against the same not interacting: rates, ratio (#24)",
     ),
+    Benchmark(
+        "levels",
+        "levels",
+        "SPEC §13 levels (#25): evaluate with y_ref / hull_height against off [vehicles/s, x]",
+    ),
     Benchmark("batch", "batch", "one evaluate() larger than a launch (100 M vehicles on CUDA)"),
     Benchmark(
         "scale",

@@ -17,6 +17,8 @@ from .ground import (
     TableOptions,
     Terrain,
     ground_height,
+    terrain_has_roofs,
+    terrain_headroom_hit,
     vehicle_ground,
 )
 from .kinds import governing_at, special_table
@@ -25,11 +27,14 @@ from .tables import (
     BRANCH_NORMAL,
     STATUS_BELLY_STRIKE,
     STATUS_COLLISION,
+    STATUS_HEADROOM,
     STATUS_NO_GROUND,
     STATUS_OK,
     STATUS_TOO_STEEP,
     Footprint,
     TableState,
+    pair_sample_point,
+    sample_height,
     settle,
     start_state,
 )
@@ -51,6 +56,8 @@ class FleetArrays:
         cx, cz: centre [m]; heading_deg [deg]; length, width, clearance [m];
         max_pitch, max_roll: SPEC §9 limits [rad] (inf: off).
         override_diameter: SPEC §12 trees of stem diameter <= this are pushed over [m].
+        y_ref: SPEC §13 level [m, local] (NaN: off); reach [m] (NaN: length / 2);
+        hull_height [m] (NaN: off).
     """
 
     cx: wp.array(dtype=float)
@@ -62,6 +69,9 @@ class FleetArrays:
     max_pitch: wp.array(dtype=float)
     max_roll: wp.array(dtype=float)
     override_diameter: wp.array(dtype=float)
+    y_ref: wp.array(dtype=float)
+    reach: wp.array(dtype=float)
+    hull_height: wp.array(dtype=float)
 
 
 @wp.struct
@@ -76,6 +86,9 @@ class Vehicle:
     max_pitch: float
     max_roll: float
     override_diameter: float
+    y_ref: float
+    reach: float
+    hull_height: float
 
 
 @wp.func
@@ -90,7 +103,27 @@ def vehicle_at(fleet: FleetArrays, i: int) -> Vehicle:
     v.max_pitch = broadcast(fleet.max_pitch, i)
     v.max_roll = broadcast(fleet.max_roll, i)
     v.override_diameter = broadcast(fleet.override_diameter, i)
+    v.y_ref = broadcast(fleet.y_ref, i)
+    v.reach = broadcast(fleet.reach, i)
+    v.hull_height = broadcast(fleet.hull_height, i)
     return v
+
+
+@wp.func
+def vehicle_y_from(v: Vehicle) -> float:
+    """SPEC §13: where vehicle ``v``'s rays start, ``y_ref + reach`` [m] (``reach`` NaN:
+    ``length / 2``); NaN when ``y_ref`` is off (every ray from the top, SPEC §2)."""
+    reach = v.reach
+    if wp.isnan(reach):
+        reach = 0.5 * v.length
+    return v.y_ref + reach
+
+
+@wp.func
+def ground_of(terrain: Terrain, options: TableOptions, feature: int, v: Vehicle) -> Ground:
+    """The ground vehicle ``v`` governed by ``feature`` (-1: none) reads: §6 (other craters
+    filled back) from its level (§13)."""
+    return vehicle_ground(terrain, options, feature, vehicle_y_from(v), v.hull_height)
 
 
 @wp.func
@@ -122,6 +155,65 @@ def hull_strikes(ground: Ground, fp: Footprint, h: wp.vec4, grid: int) -> bool:
                 if g - plane > fp.clearance:
                     return True
     return False
+
+
+@wp.func
+def roof_over(ground: Ground, x: float, z: float, g: float, plane: float) -> bool:
+    """SPEC §13 roof strike at (x, z) [m] with ground ``g`` and contact-plane height ``plane``
+    [m]: a surface in the band ``(g + s, max(g, plane) + H)`` (docs/notes.md "Spec")."""
+    if wp.isnan(g):
+        return False
+    reach_up = wp.max(g, plane) - g + ground.hull_height
+    return terrain_headroom_hit(ground.terrain, x, z, g, reach_up, ground.options.tol)
+
+
+@wp.func(inline=False)
+def headroom_strikes(ground: Ground, fp: Footprint, h: wp.vec4) -> bool:
+    """SPEC §13 headroom test on the table's heights ``h``: a roof within ``hull_height`` over
+    a corner, over one of the K samples of each of the four sides (pairs of
+    ``tables.pair_index``), or over a §9 hull-check point when ``hull_grid`` > 0. Nothing is
+    cast on a terrain without roofs (``ground.terrain_has_roofs``). Out of line, as
+    ``ground.level_ray``: only a vehicle with a ``hull_height`` calls it."""
+    if not terrain_has_roofs(ground.terrain):
+        return False
+    for k in range(4):
+        if roof_over(ground, fp.px[k], fp.pz[k], fp.g[k], h[k]):
+            return True
+    samples = ground.options.samples
+    for pair in range(4):
+        lo = 2 * pair
+        hi = lo + 1
+        if pair >= 2:
+            lo = pair - 2
+            hi = lo + 2
+        for j in range(1, samples + 1):
+            p = pair_sample_point(fp, pair, j, samples)
+            s = float(j) / float(samples + 1)
+            line = h[lo] + s * (h[hi] - h[lo])
+            if roof_over(ground, p[0], p[1], sample_height(ground, fp, lo, hi, j), line):
+                return True
+    grid = ground.options.hull_grid
+    for i in range(1, grid + 1):
+        a = float(i) / float(grid + 1)
+        for j in range(1, grid + 1):
+            b = float(j) / float(grid + 1)
+            w0 = a * (1.0 - b)
+            w1 = a * b
+            w2 = (1.0 - a) * (1.0 - b)
+            w3 = (1.0 - a) * b
+            x = w0 * fp.px[0] + w1 * fp.px[1] + w2 * fp.px[2] + w3 * fp.px[3]
+            z = w0 * fp.pz[0] + w1 * fp.pz[1] + w2 * fp.pz[2] + w3 * fp.pz[3]
+            plane = w0 * h[0] + w1 * h[1] + w2 * h[2] + w3 * h[3]
+            if roof_over(ground, x, z, ground_height(ground, x, z), plane):
+                return True
+    return False
+
+
+@wp.func
+def headroom_applies(status: int) -> bool:
+    """Whether the headroom test may still set HEADROOM: SPEC §13's precedence NO_GROUND >
+    COLLISION > HEADROOM > BELLY_STRIKE > TOO_STEEP."""
+    return status == STATUS_OK or status == STATUS_BELLY_STRIKE or status == STATUS_TOO_STEEP
 
 
 @wp.func
@@ -215,18 +307,44 @@ def colliding_object(terrain: Terrain, fp: Footprint, override_diameter: float, 
 
 
 @wp.func
+def colliding_wall(terrain: Terrain, fp: Footprint, y_ref: float, tol: float) -> int:
+    """SPEC §13: a culvert's tunnel walls are obstacles (§12) for a vehicle whose level
+    ``y_ref`` [m] is below the culvert's roof (not for one with ``y_ref`` off or above it, on
+    the road): the first wall ``fp`` collides with, as its ``object`` number (after the
+    scene's objects: ``Terrain.walls_first``), or -1. Culverts whose walls overlap in plan: only
+    the first wall met is weighed."""
+    if terrain.walls == wp.uint64(0) or wp.isnan(y_ref):
+        return NO_OBJECT
+    walls = wp.array(ptr=terrain.walls, shape=(1,), dtype=Objects)[0]
+    w = first_collision(walls, fp, 0.0, tol)
+    if w < 0:
+        return NO_OBJECT
+    roof = wp.array(ptr=terrain.wall_roofs, shape=(w + 1,), dtype=float)[w]
+    if y_ref < roof:
+        return terrain.walls_first + w
+    return NO_OBJECT
+
+
+@wp.func
 def legality_extensions(ground: Ground, fp: Footprint, st: TableState, v: Vehicle):
-    """What follows the table, in SPEC §12's precedence (NO_GROUND, COLLISION, the table's
-    BELLY_STRIKE, TOO_STEEP): the collision test (§12), then on a position still legal the
-    §9 hull check and the pitch/roll limits.
+    """What follows the table, in SPEC §12's and §13's precedence (NO_GROUND, COLLISION,
+    HEADROOM, the table's BELLY_STRIKE, TOO_STEEP): the collision test (§12), the headroom
+    test when ``hull_height`` is given (§13), then on a position still legal the §9 hull
+    check and the pitch/roll limits.
 
     Returns ``(state, angles, object)``: ``angles = (pitch, roll)`` [rad] of the state's
     heights, ``object`` the first colliding object (-1: none), whatever the status.
     """
     out = st
     obj = colliding_object(ground.terrain, fp, v.override_diameter, ground.options.tol)
+    if obj < 0:  # §13: a culvert's walls, below its roof
+        obj = colliding_wall(ground.terrain, fp, v.y_ref, ground.options.tol)
     if obj >= 0 and out.status != STATUS_NO_GROUND:
         out.status = STATUS_COLLISION
+    if not wp.isnan(ground.hull_height):
+        if headroom_applies(out.status):  # (nested: the cast only where it may count)
+            if headroom_strikes(ground, fp, out.h):
+                out.status = STATUS_HEADROOM
     hull_grid = ground.options.hull_grid
     if out.status == STATUS_OK and hull_grid > 0:
         out.rays = out.rays + hull_grid * hull_grid
@@ -248,8 +366,8 @@ def match_vehicle(terrain: Terrain, options: TableOptions, v: Vehicle):
     the state's heights and the first colliding object (SPEC §12, -1: none); the caller
     applies SPEC §8's previous-pose rule.
     """
-    feature = governing_at(terrain, v.c)  # §7
-    ground = vehicle_ground(terrain, options, feature)  # §6: other craters filled back
+    feature = governing_at(terrain, v.c, v.y_ref)  # §7 (a culvert: §13)
+    ground = ground_of(terrain, options, feature, v)  # §6: other craters filled back; §13
     fp = vehicle_footprint(ground, v.c, v.heading, v.length, v.width, v.clearance)  # §1, §2
     branch = BRANCH_NORMAL
     if runs_special_table(feature, fp.g):  # §5, §6

@@ -24,6 +24,7 @@ STATUS_BELLY_STRIKE = wp.constant(int(Status.BELLY_STRIKE))
 STATUS_NO_GROUND = wp.constant(int(Status.NO_GROUND))
 STATUS_TOO_STEEP = wp.constant(int(Status.TOO_STEEP))
 STATUS_COLLISION = wp.constant(int(Status.COLLISION))
+STATUS_HEADROOM = wp.constant(int(Status.HEADROOM))
 FLAG_UNRESOLVED = wp.constant(int(Flags.UNRESOLVED))
 
 BRANCH_NORMAL = wp.constant(int(Branch.NORMAL))

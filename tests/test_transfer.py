@@ -124,8 +124,12 @@ def test_pipeline_on_the_cpu_equals_the_chunked_path(chunk, with_previous, threa
     per_in, per_out = transfer.transfer_bytes(fleet, with_previous)
     pieces = len(transfer.piece_bounds(N, chunk))
     assert moved["bytes_out"] == N * per_out
-    # four shared columns a piece (width, clearance, max_roll, override_diameter)
-    assert moved["bytes_in"] == N * per_in + 4 * 4 * pieces
+    # the shared columns cross once a piece: width, clearance, max_roll, override_diameter
+    # and the SPEC §13 fields left off (y_ref, reach, hull_height)
+    shared = {k for k, f in transfer.KERNEL_INPUTS.items() if len(getattr(fleet, f)) == 1}
+    assert shared == {"width", "clearance", "max_roll", "override_diameter", "y_ref", "reach",
+                      "hull_height"}  # fmt: skip
+    assert moved["bytes_in"] == N * per_in + 4 * len(shared) * pieces
 
 
 def one_sample_row_ahead(monkeypatch) -> list[bool]:

@@ -15,14 +15,16 @@ from collections.abc import Sequence
 import numpy as np
 
 from .scene import shift_into
-from .vehicle import FIELDS, KERNEL_SOURCES
+from .vehicle import FIELDS, HEIGHT_FIELDS, KERNEL_SOURCES
 
 #: The kernels' fleet input columns (``FleetArrays``) and the host field each is made from
 #: (the vehicle table's, :mod:`warp_terrain.vehicle`).
 KERNEL_INPUTS = KERNEL_SOURCES
 
-#: Fields in world coordinates [m] and the axis of ``local_origin`` each is shifted by.
-WORLD_AXIS = {"cx": 0, "y": 1, "heights": 1, "cz": 2}
+#: Fields in world coordinates [m] and the axis of ``local_origin`` each is shifted by: the
+#: pose, the outputs' heights and the vehicle table's world heights (``y_ref``, SPEC §13:
+#: NaN, off, stays NaN).
+WORLD_AXIS = {"cx": 0, "y": 1, "heights": 1, "cz": 2, **{k: 1 for k in HEIGHT_FIELDS}}
 
 
 def to_kernel(
@@ -30,7 +32,8 @@ def to_kernel(
 ) -> np.ndarray:
     """Host column ``name`` as the kernels read it.
 
-    * ``cx``, ``cz`` [m] (world, any float dtype) and heights ``y`` / ``heights`` [m]:
+    * ``cx``, ``cz`` [m] (world, any float dtype) and heights ``y`` / ``heights`` / the
+      vehicle's ``y_ref`` [m]:
       local float32 ``value - origin[axis]``, subtracted in float64 and rounded once
       (``Scene.to_local`` / ``Scene.height_to_local``'s bits);
     * a vehicle field the kernels read scaled (``max_pitch_deg``, ``max_roll_deg`` [deg]):

@@ -17,6 +17,7 @@ class Status(IntEnum):
     NO_GROUND = 2  # a corner ray missed the terrain (SPEC §2)
     TOO_STEEP = 3  # |pitch| > max_pitch or |roll| > max_roll (SPEC §9)
     COLLISION = 4  # the footprint enters an obstacle, a tree or another route by > tol (SPEC §12)
+    HEADROOM = 5  # a roof within hull_height over a corner or a sample (SPEC §13)
 
 
 class Branch(IntEnum):
@@ -49,3 +50,4 @@ class FeatureKind(IntEnum):
 
     RIDGE = 0
     CRATER = 1
+    CULVERT = 2

@@ -29,6 +29,7 @@ CAUSE_STYLE = {
     "blocked_too_steep": ("too steep", "tab:orange"),
     "blocked_no_ground": ("no ground\n(off the map)", "tab:gray"),
     "blocked_collision": ("collision\n(objects, routes)", "tab:brown"),
+    "blocked_headroom": ("headroom\n(a roof)", "tab:purple"),
 }
 
 

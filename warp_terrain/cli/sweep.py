@@ -37,6 +37,7 @@ CAUSE_LABELS = {
     "too steep": "blocked_too_steep_pct",
     "no ground (off the map)": "blocked_no_ground_pct",
     "collision (objects, routes)": "blocked_collision_pct",
+    "headroom (a roof)": "blocked_headroom_pct",
 }
 
 

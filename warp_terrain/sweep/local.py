@@ -31,7 +31,7 @@ from ..kernels.sweep import (
 from ..options import SweepOptions, check_workers
 from ..progress import reporting
 from ..scene import Scene
-from ..vehicle import kernel_columns
+from ..vehicle import HEIGHT_FIELDS, kernel_columns
 from .result import SweepResult, Trajectory
 from .routes import Routes
 
@@ -98,6 +98,17 @@ def _shards_per_worker(route_steps: int, n_workers: int) -> int:
     return max(1, min(SHARDS_PER_WORKER, route_steps // (n_workers * MIN_SHARD_ROUTE_STEPS)))
 
 
+def route_levels(routes: Routes, scene: Scene) -> np.ndarray:
+    """(R,) int32: 1 where a route's steps stand at its last accepted ``y`` (SPEC §13,
+    kernels/sweep.py): every route on a scene with levels (``Scene.has_levels``: a culvert or
+    a mesh with overhangs), and a route that gives ``y_ref``. 0 elsewhere, so a plain scene's
+    routes without ``y_ref`` run today's path, bit for bit. Decided per route (not per
+    launch), so a route's result does not depend on which routes share its launch."""
+    if scene.has_levels:
+        return np.ones(len(routes), np.int32)
+    return np.isfinite(routes.field("y_ref")).astype(np.int32)
+
+
 @dataclass
 class _Plan:
     scene: Scene
@@ -130,8 +141,9 @@ class _HostRoutes:
         # VehicleField.to_kernel, which conversions.to_kernel calls too); starts and waypoints
         # world -> the scene's local float32 frame (#15, conversions.to_kernel)
         for k, a in kernel_columns(routes.field).items():
-            params["vehicle"][k] = a
+            params["vehicle"][k] = to_kernel(k, a, origin) if k in HEIGHT_FIELDS else a
         params["waypoint_count"] = routes.field("waypoint_count")
+        params["levels"] = route_levels(routes, scene)
         self.params = params
         start_x, start_z = (to_kernel(k, routes.field(k), origin) for k in ("cx", "cz"))
         self.start = np.ascontiguousarray(
@@ -176,6 +188,7 @@ class _HostRoutes:
             blocked_too_steep=s["blocked_steep"].astype(np.int32),
             blocked_no_ground=s["blocked_no_ground"].astype(np.int32),
             blocked_collision=s["blocked_collision"].astype(np.int32),
+            blocked_headroom=s["blocked_headroom"].astype(np.int32),
             steps_taken=s["steps_taken"].astype(np.int32),
             max_abs_pitch=s["max_pitch"].astype(f32),
             max_abs_roll=s["max_roll"].astype(f32),
