@@ -3,6 +3,7 @@
 # `bash .device/b/install.sh`: the CUDA tests, or the benchmarks against a baseline tree.
 #   bash benchmarks/device_call.sh tests            # CUDA (+ torch) tests -> $OUT/tests.log
 #   bash benchmarks/device_call.sh bench NAME...    # NAMEs vs .device/base -> $OUT/bench.jsonl
+#                                                    # (DEVICE=cpu, LIMIT=SECS, ROUNDS=N to change)
 #   bash benchmarks/device_call.sh both SECS NAME... # the tests (at most SECS s), then NAMEs
 #                                                    # (no baseline) in what is left of $TOTAL (580) s
 #   bash benchmarks/device_call.sh profile SECS [ARGS] # `tune` (at most SECS s; ARGS: its -p ...),
@@ -20,7 +21,7 @@ case $what in
   bench)
     base=()
     [[ -d .device/base ]] && base=(--baseline .device/base --rounds "${ROUNDS:-2}")
-    timeout 540 python3 -m benchmarks "$@" --device cuda:0 "${base[@]}" \
+    timeout "${LIMIT:-540}" python3 -m benchmarks "$@" --device "${DEVICE:-cuda:0}" "${base[@]}" \
       --out "$OUT/bench.jsonl" 2>&1 | tee "$OUT/bench.log" | tail -60 ;;
   both)
     secs=$1; shift

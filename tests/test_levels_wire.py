@@ -373,3 +373,26 @@ def test_a_hull_wider_than_the_tunnel_collides_with_its_walls(scene):
     with_tree = scene.with_objects([tree])
     r = wt.evaluate(with_tree, wt.Fleet(**pose, y_ref=0.0), device="cpu")
     assert r.status[0] == wt.Status.COLLISION and r.object[0] in (1, 2)
+
+
+def test_interacting_routes_read_their_level_in_the_tunnel(scene):
+    """The interact engine (SPEC §12) runs the same step functions, levels included: two
+    routes far apart (one through the tunnel with a hull that fits, one too tall for it)
+    equal the non-interacting sweep, and the tall one's blocked steps are all HEADROOM."""
+    routes = wt.Routes(cx=[40.0, 8.0], cz=[8.0, 8.0], heading_deg=90.0, speed=2.0,
+                       waypoints=[[[40.0, 72.0]], [[8.0, 72.0]]], waypoint_radius=3.0,
+                       hull_height=[3.0, 4.5])  # fmt: skip
+    tall = wt.Routes(cx=[40.0, 8.0], cz=[8.0, 8.0], heading_deg=90.0, speed=2.0,
+                     waypoints=[[[40.0, 72.0]], [[8.0, 72.0]]], waypoint_radius=3.0,
+                     hull_height=[4.5, 3.0])  # fmt: skip
+    for r in (routes, tall):
+        alone = wt.sweep(scene, r, steps=40, dt=1.0, record_every=1, device="cpu")
+        among = wt.sweep(scene, r, steps=40, dt=1.0, record_every=1, device="cpu", interact=True)
+        np.testing.assert_array_equal(among.trajectory.y, alone.trajectory.y)
+        np.testing.assert_array_equal(among.blocked_headroom, alone.blocked_headroom)
+        assert among.blocked_collision.sum() == 0
+        if r is routes:  # through the tunnel on its floor, not lifted onto the road
+            assert among.reached_goal[0]
+            np.testing.assert_allclose(among.trajectory.y[0], 0.0, atol=1e-4)
+    assert among.blocked_headroom[0] == among.blocked_steps[0] > 0  # the tall one, in `tall`
+    assert among.reached_goal[1]

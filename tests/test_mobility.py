@@ -347,7 +347,8 @@ def test_map_command_writes_its_files(tmp_path):
     for name in ("map.png", "map.npz", "map_summary.parquet"):
         assert (out / name).is_file(), name
     assert 20_000 < (out / "map.png").stat().st_size < 1_000_000
-    assert len(pd.read_parquet(out / "map_summary.parquet")) == 8  # 3 classes, 4 causes, reach
+    summary = pd.read_parquet(out / "map_summary.parquet")
+    assert len(summary) == 9  # 3 classes, 5 causes (COLLISION, HEADROOM too), reach
     # two vehicle types: one raster and picture each, one summary
     res = runner.invoke(app, [
         "map", "flat_crater", "--length", "6.9", "--width", "3.4", "--clearance", "0.45",
