@@ -18,7 +18,6 @@ embankment's ridge fields and ``roof_height``) and no feature for one below it.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
@@ -28,7 +27,14 @@ import numpy as np
 from ..checks import shown
 from ..enums import FeatureKind
 from .fields import check_finite, check_positive
-from .footprint import check_y_base, pack_frustum, rect_aabb, rect_corners
+from .footprint import (
+    check_y_base,
+    frustum_to_local,
+    pack_frustum,
+    rect_aabb,
+    rect_corners,
+    resolve_y_base,
+)
 
 #: Plan thickness [m] of each tunnel-wall footprint of :func:`culvert_walls`: a thin strip on
 #: the embankment's side of the wall plane (a vehicle crossing the plane overlaps it).
@@ -254,21 +260,12 @@ class CulvertKind:
     @staticmethod
     def to_local(f: Culvert, origin: tuple[float, float, float]) -> Culvert:
         """``f`` with its centre and ``y_base`` in the local frame of world ``origin``."""
-        x0, y0, z0 = origin
-        kw: dict[str, float] = {"cx": f.cx - x0, "cz": f.cz - z0}
-        if f.y_base is not None:
-            kw["y_base"] = f.y_base - y0
-        return dataclasses.replace(f, **kw)
+        return frustum_to_local(f, origin)
 
     @staticmethod
     def resolve(f: Culvert, ground: Callable) -> Culvert:
         """``f`` with ``y_base=None`` replaced by ``ground(cx, cz)`` (the base's height)."""
-        if f.y_base is not None:
-            return f
-        y = float(np.asarray(ground(np.array([f.cx]), np.array([f.cz])))[0])
-        if not math.isfinite(y):
-            raise ValueError(f"culvert at ({f.cx:g}, {f.cz:g}): no base terrain at its centre")
-        return dataclasses.replace(f, y_base=y)
+        return resolve_y_base(f, ground, "culvert")
 
     @staticmethod
     def check_heights(where: str, f: Culvert, extent: float, ground: tuple[float, float]) -> None:

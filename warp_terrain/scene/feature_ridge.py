@@ -7,7 +7,6 @@ A ridge is an earth frustum laid on the ground: its share of the mesh is a close
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
@@ -16,7 +15,14 @@ import numpy as np
 
 from ..enums import FeatureKind
 from .fields import check_finite, check_not_negative, check_positive
-from .footprint import check_y_base, pack_frustum, rect_aabb, rect_corners
+from .footprint import (
+    check_y_base,
+    frustum_to_local,
+    pack_frustum,
+    rect_aabb,
+    rect_corners,
+    resolve_y_base,
+)
 
 
 @dataclass(frozen=True)
@@ -160,21 +166,12 @@ class RidgeKind:
     @staticmethod
     def to_local(f: Ridge, origin: tuple[float, float, float]) -> Ridge:
         """``f`` with its centre and ``y_base`` in the local frame of world ``origin``."""
-        x0, y0, z0 = origin
-        kw: dict[str, float] = {"cx": f.cx - x0, "cz": f.cz - z0}
-        if f.y_base is not None:
-            kw["y_base"] = f.y_base - y0
-        return dataclasses.replace(f, **kw)
+        return frustum_to_local(f, origin)
 
     @staticmethod
     def resolve(f: Ridge, ground: Callable) -> Ridge:
         """``f`` with ``y_base=None`` replaced by ``ground(cx, cz)`` (the base's height)."""
-        if f.y_base is not None:
-            return f
-        y = float(np.asarray(ground(np.array([f.cx]), np.array([f.cz])))[0])
-        if not math.isfinite(y):
-            raise ValueError(f"ridge at ({f.cx:g}, {f.cz:g}): no base terrain at its centre")
-        return dataclasses.replace(f, y_base=y)
+        return resolve_y_base(f, ground, "ridge")
 
     @staticmethod
     def check_heights(where: str, f: Ridge, extent: float, ground: tuple[float, float]) -> None:

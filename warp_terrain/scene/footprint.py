@@ -1,12 +1,15 @@
 """The frustum footprint (SPEC §5) that more than one feature kind stands on: a ridge, and a
 culvert's embankment (SPEC §13). Its rotated-rectangle corners and bounds, its kernel record
-fields and its ``y_base`` check, so that each kind's module (``feature_ridge.py``,
-``feature_culvert.py``) reaches none of the others (tests/test_layout.py).
+fields, its move to the local frame and its ``y_base`` (resolved, checked), so that each
+kind's module (``feature_ridge.py``, ``feature_culvert.py``) reaches none of the others
+(tests/test_layout.py).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -58,3 +61,24 @@ def check_y_base(
             f"heights [{ground[0]:g}, {ground[1]:g}] m widened by the scene's extent "
             f"{extent:g} m)"
         )
+
+
+def frustum_to_local(f, origin: tuple[float, float, float]):
+    """Record ``f`` (a frustum kind's: ``cx``, ``cz``, optional ``y_base``) with its centre and
+    ``y_base`` in the local frame of world ``origin`` (x0, y0, z0) [m]."""
+    x0, y0, z0 = origin
+    kw: dict[str, float] = {"cx": f.cx - x0, "cz": f.cz - z0}
+    if f.y_base is not None:
+        kw["y_base"] = f.y_base - y0
+    return dataclasses.replace(f, **kw)
+
+
+def resolve_y_base(f, ground: Callable, kind: str):
+    """Record ``f`` with ``y_base=None`` replaced by ``ground(cx, cz)`` (the base's height [m]);
+    ValueError naming the ``kind`` where there is no base terrain at its centre."""
+    if f.y_base is not None:
+        return f
+    y = float(np.asarray(ground(np.array([f.cx]), np.array([f.cz])))[0])
+    if not math.isfinite(y):
+        raise ValueError(f"{kind} at ({f.cx:g}, {f.cz:g}): no base terrain at its centre")
+    return dataclasses.replace(f, y_base=y)
