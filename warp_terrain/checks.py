@@ -10,6 +10,7 @@ truncated file under the final name.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import tempfile
 from collections.abc import Iterator
@@ -35,6 +36,19 @@ def shown(value: Any) -> str:
     """How a message shows a value: its ``repr`` (strings quoted) with NumPy numbers plain
     (:func:`plain`): ``1.5``, ``nan``, ``(0.0, inf)``, ``'abc'``."""
     return repr(plain(value))
+
+
+def record_from_table(cls: type, kind: str, table: dict) -> Any:
+    """``cls(**table)`` for a scene file's table of ``kind`` (a feature or an object record):
+    ValueError naming any unknown field (and the allowed ones) or the record's own refusal."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(table) - names
+    if unknown:
+        raise ValueError(f"unknown {kind} field(s) {sorted(unknown)}; allowed: {sorted(names)}")
+    try:
+        return cls(**table)
+    except TypeError as e:
+        raise ValueError(f"{kind}: {e}") from None
 
 
 #: Host bytes a random vehicle costs from drawing to the written table (fleet, result, table).

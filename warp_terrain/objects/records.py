@@ -18,7 +18,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..checks import shown
+from ..checks import record_from_table, shown
 
 #: Rings of one vertex count whose edge pairs are tested together (bounds the temporaries).
 _PAIRS_PER_CHUNK = 1 << 21
@@ -368,14 +368,7 @@ def object_from_dict(d: Mapping[str, Any]) -> Object:
     cls = KINDS.get(kind)
     if cls is None:
         raise ValueError(f"object kind must be 'obstacle' or 'tree', got {shown(kind)}")
-    names = {f.name for f in fields(cls)}
-    unknown = set(d) - names
-    if unknown:
-        raise ValueError(f"unknown {kind} field(s) {sorted(unknown)}; allowed: {sorted(names)}")
-    try:
-        return cls(**d)
-    except TypeError as e:
-        raise ValueError(f"{kind}: {e}") from None
+    return record_from_table(cls, kind, d)
 
 
 def objects_from_dicts(rows: Iterable[Mapping[str, Any]], where: str = "object") -> list[Object]:

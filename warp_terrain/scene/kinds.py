@@ -12,11 +12,10 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import fields
 
 import numpy as np
 
-from ..checks import shown
+from ..checks import record_from_table, shown
 from ..kernels.features import FeatureParams
 from .feature_crater import Crater, CraterKind
 from .feature_culvert import Culvert, CulvertKind
@@ -45,14 +44,7 @@ def feature_from_dict(d: dict) -> Feature:
     if entry is None:
         raise ValueError(f"feature kind must be {_NAMES}, got {shown(kind)}")
     cls = entry.record
-    names = {f.name for f in fields(cls)}
-    unknown = set(d) - names
-    if unknown:
-        raise ValueError(f"unknown {kind} field(s) {sorted(unknown)}; allowed: {sorted(names)}")
-    try:
-        return cls(**d)
-    except TypeError as e:
-        raise ValueError(f"{kind}: {e}") from None
+    return record_from_table(cls, kind, d)
 
 
 def as_features(features: Sequence[Feature]) -> list[Feature]:
