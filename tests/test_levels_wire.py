@@ -205,6 +205,47 @@ def test_the_culvert_kind_in_a_scene_file(tmp_path):
     assert r.legal[0] and r.feature[0] == -1
 
 
+def test_the_map_and_sweep_commands_take_the_level_fields(tmp_path):
+    """``warp-terrain map --y-ref --hull-height --override-diameter`` and ``sweep
+    --hull-height``: the floor's map of a tall hull has HEADROOM where the top's has none; a
+    tall hull's routes count blocked_headroom steps where the default's count none."""
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from warp_terrain.cli import app
+
+    path = culvert_toml(tmp_path)
+
+    def headroom_share(*extra: str) -> float:
+        out = tmp_path / f"map{len(extra)}"
+        args = ["map", str(path), "--cell", "4", "--headings", "4", "--region", "30", "30",
+                "50", "50", "--device", "cpu", "--out", str(out), "--no-png", "--no-progress",
+                *extra]  # fmt: skip
+        res = CliRunner().invoke(app, args)
+        assert res.exit_code == 0, res.output
+        summary = pd.read_parquet(out / "map_summary.parquet").set_index("name")
+        return float(summary.loc["HEADROOM", "share"])
+
+    assert headroom_share() == 0.0
+    tall = headroom_share("--y-ref", "0", "--hull-height", "4.5", "--override-diameter", "1")
+    assert tall > headroom_share("--y-ref", "0", "--hull-height", "3") > 0.0
+    res = CliRunner().invoke(app, ["map", str(path), "--hull-height", "3", "--hull-height", "4",
+                                   "--out", str(tmp_path / "bad")])  # fmt: skip
+    assert res.exit_code != 0 and "give one --hull-height, or one per vehicle (1), got 2" in (
+        res.output
+    )
+
+    def blocked_headroom(*extra: str) -> int:
+        out = tmp_path / f"sweep{len(extra)}"
+        args = ["sweep", "--scene", str(path), "--routes", "200", "--steps", "40", "--device",
+                "cpu", "--out", str(out), "--no-png", "--no-progress", *extra]  # fmt: skip
+        res = CliRunner().invoke(app, args)
+        assert res.exit_code == 0, res.output
+        return int(pd.read_parquet(out / "sweep.parquet")["blocked_headroom"].sum())
+
+    assert blocked_headroom() == 0 and blocked_headroom("--hull-height", "4.5") > 0
+
+
 # ------------------------------------------------------------------------------- a bridge
 
 

@@ -51,6 +51,28 @@ def map_command(
         Optional[list[float]],  # noqa: UP045
         typer.Option(help="roll limit [deg] (default off): one, or one per vehicle"),
     ] = None,
+    override_diameter: Annotated[
+        Optional[list[float]],  # noqa: UP045
+        typer.Option(
+            help="push over trees of stem diameter <= this [m] (SPEC §12; default 0): one, "
+            "or one per vehicle"
+        ),
+    ] = None,
+    hull_height: Annotated[
+        Optional[list[float]],  # noqa: UP045
+        typer.Option(
+            help="hull height above the contact plane [m]: a roof within it is HEADROOM "
+            "(SPEC §13; default off): one, or one per vehicle"
+        ),
+    ] = None,
+    y_ref: Annotated[
+        Optional[float],  # noqa: UP045
+        typer.Option(
+            help="the level mapped, a world height [m] (SPEC §13: every pose reads the highest "
+            "upward-facing surface at or below it + length / 2, e.g. a culvert's floor; "
+            "default: the top surface)"
+        ),
+    ] = None,
     cell: Annotated[
         Optional[float],  # noqa: UP045
         typer.Option(
@@ -115,9 +137,20 @@ def map_command(
         return list(values) * n if len(values) == 1 else list(values)
 
     pitches, rolls = per_vehicle("max-pitch", max_pitch), per_vehicle("max-roll", max_roll)
+    overrides = per_vehicle("override-diameter", override_diameter)
+    hulls = per_vehicle("hull-height", hull_height)
     try:
         vehicles = [
-            Vehicle(length[i], width[i], clearance[i], pitches[i], rolls[i]) for i in range(n)
+            Vehicle(
+                length[i],
+                width[i],
+                clearance[i],
+                pitches[i],
+                rolls[i],
+                override_diameter=overrides[i],  # None: the field's default (0, off)
+                hull_height=hulls[i],
+            )
+            for i in range(n)
         ]
         if n > 1:  # "vehicle 0: 6.9 x 3.4 m, clearance 0.45 m", ...
             vehicles = [replace(v, name=f"vehicle {i}: {v.label}") for i, v in enumerate(vehicles)]
@@ -134,7 +167,7 @@ def map_command(
         with out_of_memory_fails("map a smaller --region, with a coarser --cell or fewer "
                                  "--headings, or on --device cpu"):  # fmt: skip
             maps = mobility_map(sc, vehicles, cell=cell, headings=headings, region=region,
-                                device=device, options=table, workers=workers,
+                                device=device, options=table, workers=workers, y_ref=y_ref,
                                 progress=progress)  # fmt: skip
             if start is not None:
                 for m in maps:

@@ -10,6 +10,7 @@ Registered on the main app in ``warp_terrain/cli/__init__.py``. Example::
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 from typing import Annotated, Optional
@@ -88,6 +89,13 @@ def sweep_command(
         float,
         typer.Option(help="push over trees of stem diameter <= this [m] (SPEC §12; default 0)"),
     ] = 0.0,
+    hull_height: Annotated[
+        Optional[float],  # noqa: UP045
+        typer.Option(
+            help="hull height above the contact plane [m]: a roof within it is HEADROOM "
+            "(SPEC §13; default off)"
+        ),
+    ] = None,
     engine: Annotated[
         str,
         typer.Option(help="local (this process) or ray (chunks as Ray tasks on a cluster)"),
@@ -151,6 +159,7 @@ def sweep_command(
             max_pitch_deg=max_pitch,
             max_roll_deg=max_roll,
             override_diameter=override_diameter,
+            hull_height=math.nan if hull_height is None else hull_height,
             apart=options.interact,  # interacting routes must start apart
         )
         t1 = time.perf_counter()
