@@ -22,6 +22,20 @@ NO_OBJECT = wp.constant(-1)
 
 
 @wp.struct
+class CellItem:
+    """One entry of the grid's cell lists, all :func:`first_collision` reads before a piece's
+    vertices: a circle (``x``, ``z``) [m] of radius ``|r|`` [m] and the shape's object (scene
+    index). ``r > 0``: a tree, the circle its stem disc itself (the exact test); ``r < 0``: a
+    convex piece, the circle one around its vertices, padded past float32 rounding (a cheap
+    reject: a piece whose circle misses the box misses it), its index in ``Objects.item_piece``."""
+
+    x: float
+    z: float
+    r: float
+    object: int
+
+
+@wp.struct
 class Objects:
     """A scene's objects as the kernels read them (host: ``objects.pack.pack``).
 
@@ -35,6 +49,9 @@ class Objects:
         object_kind: int32 (N,) ``ObjectKind`` of each object (0 obstacle, 1 tree).
         piece_count: P.
         grid: uniform grid whose ``items`` are shape indices, ascending object order per cell.
+        cell_items: :class:`CellItem` (E,) of every ``grid.items`` entry, in the same order
+            (a cell's scan reads one contiguous run).
+        item_piece: int32 (E,) the piece of each ``grid.items`` entry (-1: a disc).
     """
 
     piece_start: wp.array(dtype=int)
@@ -44,6 +61,8 @@ class Objects:
     object_kind: wp.array(dtype=int)
     piece_count: int
     grid: FeatureGrid
+    cell_items: wp.array(dtype=CellItem)
+    item_piece: wp.array(dtype=int)
 
 
 @wp.struct
@@ -171,16 +190,8 @@ def boxes_overlap(a: Box, a_in: Box, b: Box, b_in: Box) -> bool:
     return box_meets_box(a_in, b) or box_meets_box(b_in, a)
 
 
-@wp.func
-def shape_meets(objects: Objects, s: int, b: Box, override_diameter: float) -> bool:
-    """SPEC §12 for shape ``s``: a piece always counts; a disc unless its tree's stem
-    diameter (2 r) is <= ``override_diameter`` (pushed over)."""
-    if s < objects.piece_count:
-        return piece_meets(objects, s, b)
-    disc = objects.discs[s - objects.piece_count]
-    if 2.0 * disc[2] <= override_diameter:
-        return False
-    return disc_meets(disc, b)
+#: Larger than any object index: "none found yet" in :func:`first_collision`'s scan.
+NO_BEST = wp.constant(2147483647)
 
 
 @wp.func
@@ -189,8 +200,10 @@ def first_collision(objects: Objects, fp: Footprint, override_diameter: float, t
 
     Collides: the object's footprint interior meets the rectangle shrunk by ``tol`` [m]; trees
     of stem diameter <= ``override_diameter`` [m] never collide. The cells that the shrunk
-    rectangle's bounding box covers are visited; each lists its shapes in ascending object
-    order, so a cell's scan stops at its first hit or at an object past the best so far.
+    rectangle's bounding box covers are visited a row at a time (a row's cells are one
+    contiguous run of :class:`CellItem`); an entry of an object not below the best so far is
+    skipped, the others go through their circle (a tree's exact test, a piece's reject) and a
+    piece that passes through the separating axes. The lowest colliding object wins.
     """
     g = objects.grid
     if objects.shape_object.shape[0] == 0:
@@ -209,16 +222,18 @@ def first_collision(objects: Objects, fp: Footprint, override_diameter: float, t
     iz0 = int(wp.floor(wp.max(fz0, 0.0)))
     ix1 = int(wp.floor(wp.min(fx1, float(g.nx - 1))))  # clamped before int(): no overflow
     iz1 = int(wp.floor(wp.min(fz1, float(g.nz - 1))))
-    best = int(NO_OBJECT)
+    best = int(NO_BEST)
     for iz in range(iz0, iz1 + 1):
-        for ix in range(ix0, ix1 + 1):
-            cell = iz * g.nx + ix
-            for j in range(g.offsets[cell], g.offsets[cell + 1]):
-                s = g.items[j]
-                obj = objects.shape_object[s]
-                if best >= 0 and obj >= best:
-                    break
-                if shape_meets(objects, s, b, override_diameter):
-                    best = obj
-                    break
+        row = iz * g.nx
+        for j in range(g.offsets[row + ix0], g.offsets[row + ix1 + 1]):
+            it = objects.cell_items[j]
+            if it.object < best:
+                if disc_meets(wp.vec3(it.x, it.z, wp.abs(it.r)), b):
+                    if it.r > 0.0:  # a tree: its disc met, unless pushed over
+                        if not (2.0 * it.r <= override_diameter):
+                            best = it.object
+                    elif piece_meets(objects, objects.item_piece[j], b):
+                        best = it.object
+    if best == NO_BEST:
+        return NO_OBJECT
     return best

@@ -12,7 +12,13 @@ import warp as wp
 from warp_terrain.kernels.collisions import collisions_kernel
 
 import warp_terrain as wt
-from warp_terrain.objects.pack import MAX_PIECE_VERTICES, decompose, pack, pack_host
+from warp_terrain.objects.pack import (
+    MAX_PIECE_VERTICES,
+    cell_items,
+    decompose,
+    pack,
+    pack_host,
+)
 from warp_terrain.objects.records import ObjectsHost, object_from_dict, objects_from_dicts, shifted
 
 TOL = 0.05
@@ -202,6 +208,29 @@ def test_grid_lists_every_shape_in_every_cell_of_its_box_in_object_order():
         for j in range(j0, j1 + 1):
             for i in range(i0, i1 + 1):
                 assert s in cells[j * nx + i], (s, i, j)
+
+
+def test_cell_items_are_the_grid_entries_with_their_circles():
+    """``cell_items``: one record a grid entry, in ``items`` order: its object, a tree's own
+    disc (r > 0) and a piece's circle (r < 0) holding every vertex of the piece by its pad."""
+    rng = np.random.default_rng(5)
+    objs = random_objects(rng, 80, side=60.0)
+    packed = pack_host(ObjectsHost.from_objects(objs), cell=2.5)
+    items = packed.grid[1]
+    circles, objects, pieces = cell_items(packed)
+    k = len(packed.piece_object)
+    shape_object = np.concatenate([packed.piece_object, packed.disc_object])
+    assert len(circles) == len(objects) == len(pieces) == len(items)
+    np.testing.assert_array_equal(objects, shape_object[items])
+    np.testing.assert_array_equal(pieces, np.where(items < k, items, -1))
+    tree = items >= k
+    np.testing.assert_array_equal(circles[tree], packed.discs[items[tree] - k].astype(np.float32))
+    assert np.all(circles[~tree, 2] < 0)
+    for e in np.flatnonzero(~tree):
+        a, b = packed.pieces.start[items[e]], packed.pieces.start[items[e] + 1]
+        xz = packed.pieces.xz[a:b].astype(np.float32).astype(np.float64)
+        d = np.hypot(*(xz - circles[e, :2].astype(np.float64)).T)
+        assert d.max() + 1e-3 <= -float(circles[e, 2]), e
 
 
 # ------------------------------------------------------------------------ the collision test

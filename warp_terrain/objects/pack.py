@@ -17,7 +17,7 @@ import numpy as np
 import warp as wp
 
 from ..kernels.features import FeatureGrid
-from ..kernels.objects import Objects
+from ..kernels.objects import CellItem, Objects
 from .records import ObjectKind, ObjectsHost, signed_areas
 
 #: The most vertices of a convex piece (a piece's test costs O(its vertices)).
@@ -188,6 +188,44 @@ def build_grid(boxes: np.ndarray, shape_object: np.ndarray, cell: float | None =
     return offsets, items, float(lo[0]), float(lo[1]), cell, int(nx), int(nz)
 
 
+def piece_circles(pieces: Pieces) -> np.ndarray:
+    """(K, 3) float64 circles ``(cx, cz, r)`` [m] around the pieces' float32 vertices (as the
+    kernels see them): centre the float32 centre of the piece's box, radius its farthest
+    vertex plus a pad past float32 rounding (1 mm + 4e-5 of the largest coordinate: a few
+    hundred float32 steps), so that a piece the separating-axes test (float32) finds meeting
+    a box always has its circle meeting that box too."""
+    k = len(pieces.obstacle)
+    if k == 0:
+        return np.zeros((0, 3))
+    xz = pieces.xz.astype(np.float32).astype(np.float64)
+    s = pieces.start[:-1]
+    lo = np.stack([np.minimum.reduceat(xz[:, a], s) for a in (0, 1)], axis=1)
+    hi = np.stack([np.maximum.reduceat(xz[:, a], s) for a in (0, 1)], axis=1)
+    centre = (0.5 * (lo + hi)).astype(np.float32).astype(np.float64)
+    counts = np.diff(pieces.start)
+    d = np.hypot(*(xz - np.repeat(centre, counts, axis=0)).T)
+    pad = 1e-3 + 4e-5 * float(np.abs(xz).max())
+    return np.column_stack([centre, np.maximum.reduceat(d, s) + pad])
+
+
+def cell_items(packed: PackedObjects) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The :class:`~warp_terrain.kernels.objects.CellItem` fields of every grid entry, in
+    ``grid.items`` order: ``(circles (E, 3) float32 (x, z, r), objects (E,) int32, pieces (E,)
+    int32)``; a tree's circle is its disc (``r > 0``), a piece's :func:`piece_circles`' with
+    ``r < 0``; ``pieces`` the piece index (-1: a disc)."""
+    items = packed.grid[1].astype(np.int64)
+    k = len(packed.piece_object)
+    circle = np.concatenate([piece_circles(packed.pieces), packed.discs.reshape(-1, 3)])
+    circle[:k, 2] *= -1.0
+    shape_object = np.concatenate([packed.piece_object, packed.disc_object])
+    piece = np.where(items < k, items, -1)
+    return (
+        circle[items].astype(np.float32),
+        shape_object[items].astype(np.int32),
+        piece.astype(np.int32),
+    )
+
+
 @dataclass(frozen=True)
 class PackedObjects:
     """The host arrays of :class:`Objects` (float64 local coordinates until :func:`to_device`).
@@ -222,6 +260,16 @@ class PackedObjects:
         o.object_kind = wp.array(self.kind.astype(np.int32), dtype=wp.int32, device=device)
         o.piece_count = len(self.piece_object)
         o.grid = g
+        circles, objects, pieces = cell_items(self)
+        rec = np.zeros(len(objects), dtype=CellItem.numpy_dtype())
+        rec["x"], rec["z"], rec["r"], rec["object"] = (
+            circles.T[0],
+            circles.T[1],
+            circles.T[2],
+            objects,
+        )
+        o.cell_items = wp.array(rec, dtype=CellItem, device=device)
+        o.item_piece = wp.array(pieces, dtype=wp.int32, device=device)
         return o
 
 
