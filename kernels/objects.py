@@ -223,16 +223,21 @@ def first_collision(objects: Objects, fp: Footprint, override_diameter: float, t
     ix1 = int(wp.floor(wp.min(fx1, float(g.nx - 1))))  # clamped before int(): no overflow
     iz1 = int(wp.floor(wp.min(fz1, float(g.nz - 1))))
     best = int(NO_BEST)
-    for iz in range(iz0, iz1 + 1):
-        row = iz * g.nx
-        for j in range(g.offsets[row + ix0], g.offsets[row + ix1 + 1]):
+    row = iz0 * g.nx
+    row_end = iz1 * g.nx
+    while row <= row_end:
+        j = g.offsets[row + ix0]
+        j_end = g.offsets[row + ix1 + 1]
+        row += g.nx
+        while j < j_end:
             it = objects.cell_items[j]
+            j += 1
             if it.object < best:
                 if disc_meets(wp.vec3(it.x, it.z, wp.abs(it.r)), b):
                     if it.r > 0.0:  # a tree: its disc met, unless pushed over
                         if not (2.0 * it.r <= override_diameter):
                             best = it.object
-                    elif piece_meets(objects, objects.item_piece[j], b):
+                    elif piece_meets(objects, objects.item_piece[j - 1], b):
                         best = it.object
     if best == NO_BEST:
         return NO_OBJECT
