@@ -3,8 +3,9 @@
 Host: ``warp_terrain/objects/pack.py`` builds :class:`Objects` once per scene and device.
 Every obstacle is cut at build time into convex pieces (counter-clockwise, <= 8 vertices);
 every tree is a disc. One uniform grid lists, per cell, the shapes whose box overlaps it,
-in ascending object (scene) order, so :func:`first_collision` reads a few cells and stops at
-the first hit of each. The rule (SPEC §12, gap filled in docs/notes.md "Spec"): a vehicle collides
+in ascending object (scene) order, each entry also as a 16-byte :class:`CellItem` (a circle
+and the object), so :func:`first_collision` reads a few rows of cells as contiguous runs and
+runs a piece's separating axes only past its circle (docs/notes.md "Objects speed"). The rule (SPEC §12, gap filled in docs/notes.md "Spec"): a vehicle collides
 with an object when the *interior* of the object's footprint meets the vehicle's rectangle
 shrunk by ``tol`` on every side, i.e. some point of the object lies inside the rectangle by
 more than ``tol``. That is exact for any simple polygon through its convex pieces (the union

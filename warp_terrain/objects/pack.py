@@ -5,7 +5,9 @@
 convex one is fanned into chunks, a concave one is ear-clipped into triangles
 (``mapbox_earcut``, a dependency of trimesh). :func:`build_grid` lists, per cell, the shapes
 (pieces, then discs) whose box overlaps it, by cell and then object index, without a Python
-loop over shapes. :func:`pack` puts the lot into the kernels' :class:`Objects` struct.
+loop over shapes; :func:`cell_items` gives each grid entry its circle (a tree's disc, a
+piece's padded bounding circle: :func:`piece_circles`) and object, the records the kernels'
+scan reads. :func:`pack` puts the lot into the kernels' :class:`Objects` struct.
 Measured here (2 cores): 900 k trees + 100 k 4-8 vertex buildings pack in about 2 s (docs/notes.md).
 """
 
