@@ -10,6 +10,8 @@ import pytest
 import shapely
 import warp as wp
 from warp_terrain.kernels.collisions import collisions_kernel
+from warp_terrain.kernels.evaluate import vehicle_corners
+from warp_terrain.kernels.objects import Objects, disc_meets, piece_meets, shrunk_box
 
 import warp_terrain as wt
 from warp_terrain.objects.pack import (
@@ -288,6 +290,86 @@ def test_first_collision_agrees_with_shapely(seed, device):
     assert clear.mean() > 0.97
     assert 0.2 < np.mean(expect[clear] >= 0) < 0.8  # both outcomes well represented
     np.testing.assert_array_equal(got[clear], expect[clear])
+
+
+@wp.kernel
+def brute_force_kernel(
+    objects: Objects,
+    cx: wp.array(dtype=float),
+    cz: wp.array(dtype=float),
+    heading_deg: wp.array(dtype=float),
+    length: wp.array(dtype=float),
+    width: wp.array(dtype=float),
+    override: float,
+    tol: float,
+    out: wp.array(dtype=int),
+):
+    """first_collision without the grid or the circles: every shape through its own float32
+    predicate (``piece_meets`` / ``disc_meets``), the lowest object."""
+    i = wp.tid()
+    fp = vehicle_corners(wp.vec2(cx[i], cz[i]), heading_deg[i], length[i], width[i], 0.0)
+    b = shrunk_box(fp, tol)
+    best = int(-1)
+    for s in range(objects.shape_object.shape[0]):
+        hit = bool(False)
+        if s < objects.piece_count:
+            hit = piece_meets(objects, s, b)
+        else:
+            disc = objects.discs[s - objects.piece_count]
+            hit = not (2.0 * disc[2] <= override) and disc_meets(disc, b)
+        obj = objects.shape_object[s]
+        if hit and (best < 0 or obj < best):
+            best = obj
+    out[i] = best
+
+
+def test_grid_and_circles_change_no_answer_on_grazing_vehicles():
+    """Vehicles whose front edge grazes a piece's vertex or a tree's rim (within +-1 mm, the
+    cases the shapely oracle sets aside): the grid scan with its circles gives exactly the
+    brute-force answer of the same float32 predicates (a circle never rejects a piece that
+    its separating axes accept)."""
+    rng = np.random.default_rng(7)
+    objs = random_objects(rng, 150, side=300.0)
+    host = ObjectsHost.from_objects(objs)
+    packed = pack_host(host)
+    n = 4000
+    k = len(packed.piece_object)
+    # a piece's vertex farthest from its box centre (where its circle is tight) or a point of
+    # a tree's rim, approached from outside along the centre's direction (then the front
+    # edge is a supporting line: it meets the shape at that point only)
+    start, xz = packed.pieces.start, packed.pieces.xz
+    mid = 0.5 * (np.minimum.reduceat(xz, start[:-1]) + np.maximum.reduceat(xz, start[:-1]))
+    far = np.hypot(*(xz - np.repeat(mid, np.diff(start), axis=0)).T)
+    tip = np.array([a + np.argmax(far[a:b]) for a, b in zip(start[:-1], start[1:], strict=True)])
+    pick = rng.integers(0, k + len(packed.discs), n)
+    target, inward = np.empty((n, 2)), np.empty((n, 2))
+    on_piece = pick < k
+    target[on_piece] = xz[tip[pick[on_piece]]]
+    inward[on_piece] = mid[pick[on_piece]] - target[on_piece]
+    d = packed.discs[pick[~on_piece] - k]
+    ang = rng.uniform(0, 2 * np.pi, len(d))
+    target[~on_piece] = d[:, :2] + d[:, 2:3] * np.column_stack([np.cos(ang), np.sin(ang)])
+    inward[~on_piece] = d[:, :2] - target[~on_piece]
+    heading = np.degrees(np.arctan2(inward[:, 1], inward[:, 0])) + rng.uniform(-1, 1, n)
+    length, width = rng.uniform(3, 9, n), rng.uniform(1.5, 4, n)
+    psi = np.radians(heading)
+    f = np.column_stack([np.cos(psi), np.sin(psi)])
+    r = np.column_stack([-f[:, 1], f[:, 0]])
+    reach = length / 2 - TOL + rng.uniform(-1e-3, 1e-3, n)
+    c = target - reach[:, None] * f + rng.uniform(-0.45, 0.45, n)[:, None] * width[:, None] * r
+    objects = pack(host, "cpu")
+
+    def arr(v):
+        return wp.array(np.asarray(v, np.float32), dtype=float, device="cpu")
+
+    ins = [objects, arr(c[:, 0]), arr(c[:, 1]), arr(heading), arr(length), arr(width)]
+    for override in (0.0, 0.8):
+        want = wp.zeros(n, dtype=int, device="cpu")
+        wp.launch(brute_force_kernel, n, inputs=[*ins, override, TOL, want], device="cpu")
+        got = collide(host, c[:, 0], c[:, 1], heading, length, width, override, TOL)
+        np.testing.assert_array_equal(got, want.numpy())
+        assert 0.01 < np.mean(got < 0) < 0.5  # both outcomes
+    assert k > 0
 
 
 def test_touching_and_the_tolerance_band():
