@@ -22,7 +22,7 @@ from .ground import (
     vehicle_ground,
 )
 from .kinds import governing_at, special_table
-from .objects import NO_OBJECT, Objects, first_collision
+from .objects import NO_OBJECT, Box, collision_at, shrunk_box
 from .tables import (
     BRANCH_NORMAL,
     STATUS_BELLY_STRIKE,
@@ -167,7 +167,7 @@ def roof_over(ground: Ground, x: float, z: float, g: float, plane: float) -> boo
     return terrain_headroom_hit(ground.terrain, x, z, g, reach_up, ground.options.tol)
 
 
-@wp.func(inline=False)
+@wp.func
 def headroom_strikes(ground: Ground, fp: Footprint, h: wp.vec4) -> bool:
     """SPEC §13 headroom test on the table's heights ``h``: a roof within ``hull_height`` over
     a corner, over one of the K samples of each of the four sides (pairs of
@@ -297,26 +297,24 @@ def normal_table(fp: Footprint) -> TableState:
 
 
 @wp.func
-def colliding_object(terrain: Terrain, fp: Footprint, override_diameter: float, tol: float) -> int:
-    """SPEC §12: the first object (scene order) the footprint ``fp`` collides with, or -1
-    (also for a scene without objects: one comparison)."""
+def colliding_object(terrain: Terrain, b: Box, override_diameter: float) -> int:
+    """SPEC §12: the first object (scene order) the footprint, shrunk by ``tol`` into box
+    ``b``, collides with, or -1 (also for a scene without objects: one comparison)."""
     if terrain.objects == wp.uint64(0):
         return NO_OBJECT
-    objects = wp.array(ptr=terrain.objects, shape=(1,), dtype=Objects)[0]
-    return first_collision(objects, fp, override_diameter, tol)
+    return collision_at(terrain.objects, b, override_diameter)
 
 
 @wp.func
-def colliding_wall(terrain: Terrain, fp: Footprint, y_ref: float, tol: float) -> int:
+def colliding_wall(terrain: Terrain, b: Box, y_ref: float) -> int:
     """SPEC §13: a culvert's tunnel walls are obstacles (§12) for a vehicle whose level
     ``y_ref`` [m] is below the culvert's roof (not for one with ``y_ref`` off or above it, on
-    the road): the first wall ``fp`` collides with, as its ``object`` number (after the
-    scene's objects: ``Terrain.walls_first``), or -1. Culverts whose walls overlap in plan: only
-    the first wall met is weighed."""
+    the road): the first wall the footprint (shrunk by ``tol`` into box ``b``) collides with,
+    as its ``object`` number (after the scene's objects: ``Terrain.walls_first``), or -1.
+    Culverts whose walls overlap in plan: only the first wall met is weighed."""
     if terrain.walls == wp.uint64(0) or wp.isnan(y_ref):
         return NO_OBJECT
-    walls = wp.array(ptr=terrain.walls, shape=(1,), dtype=Objects)[0]
-    w = first_collision(walls, fp, 0.0, tol)
+    w = collision_at(terrain.walls, b, 0.0)
     if w < 0:
         return NO_OBJECT
     roof = wp.array(ptr=terrain.wall_roofs, shape=(w + 1,), dtype=float)[w]
@@ -336,9 +334,10 @@ def legality_extensions(ground: Ground, fp: Footprint, st: TableState, v: Vehicl
     heights, ``object`` the first colliding object (-1: none), whatever the status.
     """
     out = st
-    obj = colliding_object(ground.terrain, fp, v.override_diameter, ground.options.tol)
+    box = shrunk_box(fp, ground.options.tol)
+    obj = colliding_object(ground.terrain, box, v.override_diameter)
     if obj < 0:  # §13: a culvert's walls, below its roof
-        obj = colliding_wall(ground.terrain, fp, v.y_ref, ground.options.tol)
+        obj = colliding_wall(ground.terrain, box, v.y_ref)
     if obj >= 0 and out.status != STATUS_NO_GROUND:
         out.status = STATUS_COLLISION
     if not wp.isnan(ground.hull_height):

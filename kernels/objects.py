@@ -195,6 +195,20 @@ def boxes_overlap(a: Box, a_in: Box, b: Box, b_in: Box) -> bool:
 NO_BEST = wp.constant(2147483647)
 
 
+@wp.func(inline=False)
+def collision_at(objects_ptr: wp.uint64, b: Box, override_diameter: float) -> int:
+    """:func:`first_collision_in_box` of the one :class:`Objects` at device pointer
+    ``objects_ptr`` (``Terrain.objects`` or ``Terrain.walls``; 0: none, -1). Kept out of line
+    (CUDA ``__noinline__``) with a pointer and the box as arguments: the evaluate kernels call
+    it for the objects and for the tunnel walls, and each inlined copy, with its ``Objects``
+    header loaded into the caller, cost ptxas registers and stack (sm_90; docs/notes.md
+    "Registers")."""
+    if objects_ptr == wp.uint64(0):
+        return NO_OBJECT
+    objects = wp.array(ptr=objects_ptr, shape=(1,), dtype=Objects)[0]
+    return first_collision_in_box(objects, b, override_diameter)
+
+
 @wp.func
 def first_collision(objects: Objects, fp: Footprint, override_diameter: float, tol: float) -> int:
     """SPEC §12: the first object (scene order) the footprint ``fp`` collides with, or -1.
@@ -206,10 +220,15 @@ def first_collision(objects: Objects, fp: Footprint, override_diameter: float, t
     skipped, the others go through their circle (a tree's exact test, a piece's reject) and a
     piece that passes through the separating axes. The lowest colliding object wins.
     """
+    return first_collision_in_box(objects, shrunk_box(fp, tol), override_diameter)
+
+
+@wp.func
+def first_collision_in_box(objects: Objects, b: Box, override_diameter: float) -> int:
+    """:func:`first_collision` of the footprint already shrunk by ``tol`` into box ``b``."""
     g = objects.grid
     if objects.shape_object.shape[0] == 0:
         return NO_OBJECT
-    b = shrunk_box(fp, tol)
     ex = b.hl * wp.abs(b.u[0]) + b.hw * wp.abs(b.v[0])
     ez = b.hl * wp.abs(b.u[1]) + b.hw * wp.abs(b.v[1])
     fx0 = (b.c[0] - ex - g.x0) * g.inv_cell
