@@ -167,7 +167,7 @@ def roof_over(ground: Ground, x: float, z: float, g: float, plane: float) -> boo
     return terrain_headroom_hit(ground.terrain, x, z, g, reach_up, ground.options.tol)
 
 
-@wp.func
+@wp.func(inline=False)
 def headroom_strikes(ground: Ground, fp: Footprint, h: wp.vec4) -> bool:
     """SPEC §13 headroom test on the table's heights ``h``: a roof within ``hull_height`` over
     a corner, over one of the K samples of each of the four sides (pairs of

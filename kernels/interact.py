@@ -207,6 +207,7 @@ def start_overlap_kernel(
     grid: wp.uint64,  # over the n start centres
     radius: float,
     tol: float,
+    offset: int,  # first route of this launch
     sizes: wp.array(dtype=wp.vec2),  # (n,) (length, width) [m]
     state: wp.array(dtype=RouteState),  # (n,) the start states (init_kernel)
     # Out:
@@ -214,7 +215,7 @@ def start_overlap_kernel(
 ):
     """Routes whose start footprints overlap (refused by the host: vehicles that start
     inside each other could never separate under the one-pass rule)."""
-    i = wp.tid()
+    i = wp.tid() + offset
     s = state[i]
     me = pose(s.cx, s.cz, s.pose_heading)
     query = wp.hash_grid_query(grid, wp.vec3(s.cx, 0.0, s.cz), radius)

@@ -287,3 +287,29 @@ def test_collision_over_the_tables_statuses_not_over_no_ground():
                      heading_noise_deg=0.0, block_turn_deg=0.0)  # fmt: skip
     res = wt.sweep(slope, edge, steps=2, dt=1.0, device="cpu", interact=True)
     assert res.blocked_no_ground[0] == 2 and res.blocked_collision[0] == 0
+
+
+def test_storage_order_helpers_equal_their_numpy_definitions():
+    """spatial_order is the stable argsort of the Morton keys (ties in input order);
+    take_rows is ``a[rows]`` for structured and multi-dimensional arrays."""
+    from warp_terrain.kernels.sweep import RouteState
+
+    from warp_terrain.sweep.interact import spatial_order, spread_bits, take_rows
+
+    rng = np.random.default_rng(3)
+    x = np.round(rng.uniform(0, 50, 5000), 0)  # many ties
+    z = np.round(rng.uniform(0, 50, 5000), 0)
+    span = max(np.ptp(x), np.ptp(z))
+    ix = ((x - x.min()) * (65535.0 / span)).astype(np.uint64)
+    iz = ((z - z.min()) * (65535.0 / span)).astype(np.uint64)
+    keys = spread_bits(ix) | (spread_bits(iz) << np.uint64(1))
+    np.testing.assert_array_equal(spatial_order(x, z), np.argsort(keys, kind="stable"))
+    assert spatial_order(np.zeros(0), np.zeros(0)).shape == (0,)
+    rows = rng.permutation(300)
+    state = wp.zeros(300, dtype=RouteState, device="cpu").numpy()
+    state["cx"] = np.arange(300)
+    state["done"] = np.arange(300) % 2
+    assert take_rows(state, rows).tobytes() == state[rows].tobytes()
+    traj = rng.random((300, 4, 3)).astype(np.float32)
+    np.testing.assert_array_equal(take_rows(traj, rows), traj[rows])
+    np.testing.assert_array_equal(take_rows(np.zeros((0, 4)), rows[:0]), np.zeros((0, 4)))
