@@ -152,28 +152,28 @@ def terrain_level_height(terrain: Terrain, x: float, z: float, y_from: float) ->
     """SPEC §13 ``ray(p)`` of a vehicle whose rays start at ``y_from = y_ref + reach`` [m].
 
     ``y_from`` NaN (``y_ref`` off): ``terrain_height``, the ray from ``Terrain.top`` (SPEC §2).
-    Else, on a mesh terrain, :func:`level_ray` from ``min(y_from, top)`` down to the
+    Else, on a mesh terrain, :func:`level_height` from ``min(y_from, top)`` down to the
     terrain's bottom (``top - depth``). A heightfield terrain holds one surface per point:
     its height where that is at or below ``y_from``, else NaN (what the mesh of a single
     sheet answers).
     """
-    if wp.isnan(y_from) or terrain.kind == TERRAIN_HEIGHTFIELD:
-        h = terrain_height(terrain, x, z)
-        if wp.isnan(y_from) or h <= y_from:
-            return h
-        return wp.nan
-    y0 = wp.min(y_from, terrain.top)
-    return level_ray(terrain.mesh, x, z, y0, y0 - (terrain.top - terrain.depth))
+    if wp.isnan(y_from):
+        return terrain_height(terrain, x, z)
+    return level_ray(terrain, x, z, y_from)
 
 
 @wp.func(inline=False)
-def level_ray(mesh: wp.uint64, x: float, z: float, y_from: float, depth: float) -> float:
-    """:func:`~.levels.level_height` kept out of line (CUDA ``__noinline__``), with scalar
-    arguments only: inlined into every ray of the tables, its cast loop slowed the path with
-    ``y_ref`` off too (proving_ground on the heightfield, CPU: ~0.7 x); handed the whole
-    ``Terrain`` by value, the call made every ray kernel copy it to the stack (sm_90: the
-    corner-ray pass 68 -> 127 registers, 352 -> 1184 B; docs/notes.md "Registers")."""
-    return level_height(mesh, x, z, y_from, depth)
+def level_ray(terrain: Terrain, x: float, z: float, y_from: float) -> float:
+    """:func:`terrain_level_height` with ``y_from`` given. Kept out of line (CUDA
+    ``__noinline__``): inlined into every ray of the tables, its cast loop slowed the path with
+    ``y_ref`` off too (proving_ground on the heightfield, CPU: ~0.7 x; docs/notes.md)."""
+    if terrain.kind == TERRAIN_HEIGHTFIELD:
+        h = terrain_height(terrain, x, z)
+        if h <= y_from:
+            return h
+        return wp.nan
+    y0 = wp.min(y_from, terrain.top)
+    return level_height(terrain.mesh, x, z, y0, y0 - (terrain.top - terrain.depth))
 
 
 @wp.func
@@ -193,16 +193,7 @@ def terrain_headroom_hit(
     ground) and on a terrain without roofs."""
     if wp.isnan(hull_height) or wp.isnan(y_ground) or not terrain_has_roofs(terrain):
         return False
-    return headroom_ray(terrain.mesh, x, z, y_ground, hull_height, tol)
-
-
-@wp.func(inline=False)
-def headroom_ray(
-    mesh: wp.uint64, x: float, z: float, y_ground: float, hull_height: float, tol: float
-) -> bool:
-    """:func:`~.levels.headroom_hit` kept out of line with scalar arguments only, as
-    :func:`level_ray` (its upward cast is made only under a roof, from many call sites)."""
-    return headroom_hit(mesh, x, z, y_ground, hull_height, tol)
+    return headroom_hit(terrain.mesh, x, z, y_ground, hull_height, tol)
 
 
 @wp.func
