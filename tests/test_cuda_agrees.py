@@ -192,3 +192,20 @@ def test_cuda_levels_agree_with_cpu(multipass):
     b = wt.sweep(scene, routes, steps=40, dt=1.0, device=CUDA)
     assert (a.reached_goal == b.reached_goal).mean() >= 0.99 and a.reached_goal.mean() > 0.9
     np.testing.assert_allclose(b.final_y[a.reached_goal], a.final_y[a.reached_goal], atol=2e-4)
+
+
+def test_cuda_interacting_sweep_agrees_with_cpu():
+    """SPEC §12 tanks among tanks on CUDA: the one-pass rule in one launch a step gives the
+    CPU's answer (the same blocked-by-collision counts and final poses for nearly every
+    route: float32 differences may flip a grazing contact)."""
+    from test_interact import random_apart_routes
+
+    flat = wt.Scene.from_heightmap(np.zeros((101, 101), np.float32), 2.0, name="flat")
+    routes = random_apart_routes(200.0, 200, seed=2)
+    cpu = wt.sweep(flat, routes, steps=60, dt=0.5, device="cpu", workers=2, interact=True, seed=3)
+    cuda = wt.sweep(flat, routes, steps=60, dt=0.5, device=CUDA, interact=True, seed=3)
+    assert cpu.blocked_collision.sum() > 50  # the routes met
+    same = (cpu.blocked_collision == cuda.blocked_collision) & (
+        np.abs(cpu.final_cx - cuda.final_cx) < 1e-3
+    )
+    assert same.mean() >= 0.98
