@@ -6,11 +6,12 @@ this module is the table above the ground, which ``kinds.special_table`` dispatc
 the feature's kind code. Host side: warp_terrain/scene/feature_crater.py.
 """
 
+from typing import Any
+
 import warp as wp
 
 from ..enums import Branch
 from .features import FeatureParams, crater_inside
-from .ground import Ground
 from .tables import (
     FLAG_UNRESOLVED,
     STATUS_OK,
@@ -38,7 +39,7 @@ BRANCH_CRATER_IN_3 = wp.constant(int(Branch.CRATER_IN_3))
 
 
 @wp.func
-def crater_all_inside(ground: Ground, fp: Footprint, st: TableState) -> TableState:
+def crater_all_inside(ground: Any, fp: Footprint, st: TableState) -> TableState:
     """SPEC §6.2: all four corners inside the rim."""
     g = fp.g
     # a. T = the corner with the highest ground (tie: lowest id); keep the three lower points.
@@ -62,7 +63,7 @@ def crater_all_inside(ground: Ground, fp: Footprint, st: TableState) -> TableSta
 
 
 @wp.func
-def crater_one_inside(ground: Ground, fp: Footprint, st: TableState, v: int) -> TableState:
+def crater_one_inside(ground: Any, fp: Footprint, st: TableState, v: int) -> TableState:
     """SPEC §6.3, |I| = 1 with corner v inside (v takes its ray height)."""
     out = st
     out.h = fp.g
@@ -78,7 +79,7 @@ def crater_one_inside(ground: Ground, fp: Footprint, st: TableState, v: int) -> 
 
 
 @wp.func
-def crater_two_same_track_try(ground: Ground, fp: Footprint, st: TableState, o: int) -> TableState:
+def crater_two_same_track_try(ground: Any, fp: Footprint, st: TableState, o: int) -> TableState:
     """One try of SPEC §6.3 |I| = 2 same track, starting at outside corner o."""
     out = st
     # 1. h_o by ray; strike test on (o, its edge neighbour, inside).
@@ -92,7 +93,7 @@ def crater_two_same_track_try(ground: Ground, fp: Footprint, st: TableState, o: 
 
 
 @wp.func
-def crater_two_same_track(ground: Ground, fp: Footprint, st: TableState, o: int) -> TableState:
+def crater_two_same_track(ground: Any, fp: Footprint, st: TableState, o: int) -> TableState:
     """SPEC §6.3 |I| = 2 on one track; ``o`` is the lower-id outside corner."""
     out = st
     out.h = fp.g  # inside corners take ray heights
@@ -111,7 +112,7 @@ def crater_two_same_track(ground: Ground, fp: Footprint, st: TableState, o: int)
 
 
 @wp.func
-def crater_two_other_try(ground: Ground, fp: Footprint, st: TableState, o: int, q: int):
+def crater_two_other_try(ground: Any, fp: Footprint, st: TableState, o: int, q: int):
     """One try of SPEC §6.3 |I| = 2 not on one track: ray at outside corner o, compute q.
 
     Returns (state, whether q then has an obstruction with its track neighbour).
@@ -127,7 +128,7 @@ def crater_two_other_try(ground: Ground, fp: Footprint, st: TableState, o: int, 
 
 
 @wp.func
-def crater_two_other(ground: Ground, fp: Footprint, st: TableState, o: int, q: int) -> TableState:
+def crater_two_other(ground: Any, fp: Footprint, st: TableState, o: int, q: int) -> TableState:
     """SPEC §6.3 |I| = 2 front pair, rear pair or diagonal; outside corners o < q."""
     out = st
     out.h = fp.g  # inside corners take ray heights
@@ -141,7 +142,7 @@ def crater_two_other(ground: Ground, fp: Footprint, st: TableState, o: int, q: i
 
 
 @wp.func
-def crater_three_inside(ground: Ground, fp: Footprint, st: TableState, p: int) -> TableState:
+def crater_three_inside(ground: Any, fp: Footprint, st: TableState, p: int) -> TableState:
     """SPEC §6.3 |I| = 3 with P = ``p`` outside, S its track and X its edge neighbour."""
     s = p ^ 2
     x = p ^ 1
@@ -165,7 +166,7 @@ def crater_three_inside(ground: Ground, fp: Footprint, st: TableState, p: int) -
 
 
 @wp.func
-def crater_table(ground: Ground, fp: Footprint, st: TableState, f: FeatureParams):
+def crater_table(ground: Any, fp: Footprint, st: TableState, f: FeatureParams):
     """SPEC §6: the crater table for a vehicle whose centre is inside crater ``f``.
     Returns (state, branch)."""
     inside_count = int(0)

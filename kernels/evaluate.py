@@ -10,13 +10,18 @@ so results come back in input order.
 splits the same functions into passes that keep a GPU busy (the CUDA default).
 """
 
+from typing import Any
+
 import warp as wp
 
 from .ground import (
     Ground,
+    LevelGround,
     TableOptions,
     Terrain,
     ground_height,
+    level_ground,
+    on_a_level,
     terrain_has_roofs,
     terrain_headroom_hit,
     vehicle_ground,
@@ -135,7 +140,7 @@ def vehicle_index(order: wp.array(dtype=int), t: int) -> int:
 
 
 @wp.func
-def hull_strikes(ground: Ground, fp: Footprint, h: wp.vec4, grid: int) -> bool:
+def hull_strikes(ground: Any, fp: Footprint, h: wp.vec4, grid: int) -> bool:
     """SPEC §9 hull check: does the ground rise more than the clearance above the contact plane
     anywhere on a ``grid`` x ``grid`` lattice under the hull (parameters i/(grid+1))?"""
     for i in range(1, grid + 1):
@@ -158,7 +163,7 @@ def hull_strikes(ground: Ground, fp: Footprint, h: wp.vec4, grid: int) -> bool:
 
 
 @wp.func
-def roof_over(ground: Ground, x: float, z: float, g: float, plane: float) -> bool:
+def roof_over(ground: LevelGround, x: float, z: float, g: float, plane: float) -> bool:
     """SPEC §13 roof strike at (x, z) [m] with ground ``g`` and contact-plane height ``plane``
     [m]: a surface in the band ``(g + s, max(g, plane) + H)`` (docs/notes.md "Spec")."""
     if wp.isnan(g):
@@ -168,7 +173,7 @@ def roof_over(ground: Ground, x: float, z: float, g: float, plane: float) -> boo
 
 
 @wp.func(inline=False)
-def headroom_strikes(ground: Ground, fp: Footprint, h: wp.vec4) -> bool:
+def headroom_strikes(ground: LevelGround, fp: Footprint, h: wp.vec4) -> bool:
     """SPEC §13 headroom test on the table's heights ``h``: a roof within ``hull_height`` over
     a corner, over one of the K samples of each of the four sides (pairs of
     ``tables.pair_index``), or over a §9 hull-check point when ``hull_grid`` > 0. Nothing is
@@ -250,7 +255,7 @@ def vehicle_corners(
 
 
 @wp.func
-def cast_corner_rays(ground: Ground, fp: Footprint) -> Footprint:
+def cast_corner_rays(ground: Any, fp: Footprint) -> Footprint:
     """SPEC §2 the four corner rays, as the vehicle sees the ground (§6; NaN: a miss)."""
     out = fp
     out.g = wp.vec4(
@@ -264,7 +269,7 @@ def cast_corner_rays(ground: Ground, fp: Footprint) -> Footprint:
 
 @wp.func
 def vehicle_footprint(
-    ground: Ground, c: wp.vec2, heading: float, length: float, width: float, clearance: float
+    ground: Any, c: wp.vec2, heading: float, length: float, width: float, clearance: float
 ) -> Footprint:
     """SPEC §1 corners of the hull footprint and SPEC §2 the four corner rays (NaN: a miss)."""
     return cast_corner_rays(ground, vehicle_corners(c, heading, length, width, clearance))
@@ -324,7 +329,25 @@ def colliding_wall(terrain: Terrain, b: Box, y_ref: float) -> int:
 
 
 @wp.func
-def legality_extensions(ground: Ground, fp: Footprint, st: TableState, v: Vehicle):
+def headroom_step(ground: Ground, fp: Footprint, st: TableState) -> TableState:
+    """No headroom test for a vehicle without ``hull_height`` or ``y_ref`` (a plain ground)."""
+    return st
+
+
+@wp.func
+def headroom_step(ground: LevelGround, fp: Footprint, st: TableState) -> TableState:  # noqa: F811 (a Warp overload)
+    """SPEC §13: ``HEADROOM`` where a roof lies within ``hull_height`` over the table's heights,
+    for a status it outranks."""
+    out = st
+    if not wp.isnan(ground.hull_height):
+        if headroom_applies(out.status):  # (nested: the cast only where it may count)
+            if headroom_strikes(ground, fp, out.h):
+                out.status = STATUS_HEADROOM
+    return out
+
+
+@wp.func
+def legality_extensions(ground: Any, fp: Footprint, st: TableState, v: Vehicle):
     """What follows the table, in SPEC §12's and §13's precedence (NO_GROUND, COLLISION,
     HEADROOM, the table's BELLY_STRIKE, TOO_STEEP): the collision test (§12), the headroom
     test when ``hull_height`` is given (§13), then on a position still legal the §9 hull
@@ -340,10 +363,7 @@ def legality_extensions(ground: Ground, fp: Footprint, st: TableState, v: Vehicl
         obj = colliding_wall(ground.terrain, box, v.y_ref)
     if obj >= 0 and out.status != STATUS_NO_GROUND:
         out.status = STATUS_COLLISION
-    if not wp.isnan(ground.hull_height):
-        if headroom_applies(out.status):  # (nested: the cast only where it may count)
-            if headroom_strikes(ground, fp, out.h):
-                out.status = STATUS_HEADROOM
+    out = headroom_step(ground, fp, out)  # §13 (a vehicle on a level only)
     hull_grid = ground.options.hull_grid
     if out.status == STATUS_OK and hull_grid > 0:
         out.rays = out.rays + hull_grid * hull_grid
@@ -367,14 +387,31 @@ def match_vehicle(terrain: Terrain, options: TableOptions, v: Vehicle):
     """
     feature = governing_at(terrain, v.c, v.y_ref)  # §7 (a culvert: §13)
     ground = ground_of(terrain, options, feature, v)  # §6: other craters filled back; §13
+    if on_a_level(ground.y_from, ground.hull_height):
+        st, branch, angles, obj = match_on_level(level_ground(ground), v)
+    else:
+        st, branch, angles, obj = match_on(ground, v)
+    return st, branch, feature, angles, obj
+
+
+@wp.func
+def match_on(ground: Any, v: Vehicle):
+    """:func:`match_vehicle` on the vehicle's ground: ``(state, branch, angles, object)``."""
     fp = vehicle_footprint(ground, v.c, v.heading, v.length, v.width, v.clearance)  # §1, §2
     branch = BRANCH_NORMAL
-    if runs_special_table(feature, fp.g):  # §5, §6
+    if runs_special_table(ground.governing, fp.g):  # §5, §6
         st, branch = special_table(ground, fp, v.heading)
     else:  # §2 NO_GROUND or §4 normal terrain
         st = normal_table(fp)
     st, angles, obj = legality_extensions(ground, fp, st, v)  # §12, §9
-    return st, branch, feature, angles, obj
+    return st, branch, angles, obj
+
+
+@wp.func(inline=False)
+def match_on_level(ground: LevelGround, v: Vehicle):
+    """:func:`match_on` for a vehicle on a level (SPEC §13), out of line: the level casts
+    and the headroom test stay out of the plain path's registers."""
+    return match_on(ground, v)
 
 
 @wp.struct

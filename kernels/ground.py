@@ -8,6 +8,8 @@ the craters that do not govern the vehicle filled back (SPEC §6) — which ever
 obstruction sample and hull sample of the tables reads.
 """
 
+from typing import Any
+
 import warp as wp
 
 from .features import KIND_CRATER, FeatureGrid, FeatureParams, feature_cell
@@ -106,6 +108,45 @@ class Ground:
     hull_height: float
 
 
+@wp.struct
+class LevelGround:
+    """:class:`Ground` of a vehicle with ``y_ref`` or ``hull_height`` given (SPEC §13): the same
+    fields, another type. The table functions take either (``ground: Any``: Warp compiles
+    them once per type), and only this one's :func:`ground_height` casts from the level and
+    only its ``evaluate.headroom_step`` tests the roof, so a vehicle without levels runs
+    code without them (their out-of-line calls made the table kernels spill: docs/notes.md
+    "Registers")."""
+
+    terrain: Terrain
+    options: TableOptions
+    governing: int
+    sample_heights: wp.array2d(dtype=float)
+    sample_row: int
+    y_from: float
+    hull_height: float
+
+
+@wp.func
+def on_a_level(y_from: float, hull_height: float) -> bool:
+    """Does a vehicle read the ground as a :class:`LevelGround` (``y_ref`` or ``hull_height``
+    given, SPEC §13)?"""
+    return not (wp.isnan(y_from) and wp.isnan(hull_height))
+
+
+@wp.func
+def level_ground(ground: Ground) -> LevelGround:
+    """``ground`` as a :class:`LevelGround` (the same fields)."""
+    g = LevelGround()
+    g.terrain = ground.terrain
+    g.options = ground.options
+    g.governing = ground.governing
+    g.sample_heights = ground.sample_heights
+    g.sample_row = ground.sample_row
+    g.y_from = ground.y_from
+    g.hull_height = ground.hull_height
+    return g
+
+
 @wp.func
 def vehicle_ground(
     terrain: Terrain, options: TableOptions, governing: int, y_from: float, hull_height: float
@@ -123,9 +164,7 @@ def vehicle_ground(
 
 
 @wp.func
-def with_sample_heights(
-    ground: Ground, sample_heights: wp.array2d(dtype=float), row: int
-) -> Ground:
+def with_sample_heights(ground: Any, sample_heights: wp.array2d(dtype=float), row: int):
     """``ground`` reading this vehicle's obstruction samples from row ``row`` (-1: cast them)."""
     g = ground
     g.sample_heights = sample_heights
@@ -225,9 +264,17 @@ def crater_fill(terrain: Terrain, governing: int, x: float, z: float) -> float:
 
 @wp.func
 def ground_height(ground: Ground, x: float, z: float) -> float:
-    """The ground under (x, z) as the vehicle sees it [m]: SPEC §2 ``ray(p)`` (from the
-    vehicle's level, SPEC §13, when ``ground.y_from`` is not NaN) plus the SPEC §6 fill of the
-    craters that do not govern it; NaN on a miss."""
+    """The ground under (x, z) as the vehicle sees it [m]: SPEC §2 ``ray(p)`` from the top plus
+    the SPEC §6 fill of the craters that do not govern it; NaN on a miss."""
+    return terrain_height(ground.terrain, x, z) + crater_fill(
+        ground.terrain, ground.governing, x, z
+    )
+
+
+@wp.func
+def ground_height(ground: LevelGround, x: float, z: float) -> float:  # noqa: F811 (a Warp overload)
+    """:func:`ground_height` of a vehicle on a level: SPEC §2 ``ray(p)`` from its level (SPEC
+    §13, when ``ground.y_from`` is not NaN) plus the SPEC §6 fill."""
     return terrain_level_height(ground.terrain, x, z, ground.y_from) + crater_fill(
         ground.terrain, ground.governing, x, z
     )

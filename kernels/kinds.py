@@ -9,6 +9,8 @@ The geometry the ground itself reads (a ridge's regions for the heightfield's fr
 crater's disc for the other craters' fill) sits below the ground, in kernels/features.py.
 """
 
+from typing import Any
+
 import warp as wp
 
 from .crater import crater_table
@@ -23,7 +25,7 @@ from .features import (
     feature_cell,
     ridge_region,
 )
-from .ground import Ground, Terrain
+from .ground import Terrain
 from .ridge import ridge_table
 from .tables import Footprint, start_state
 
@@ -71,7 +73,7 @@ def governing_at(terrain: Terrain, c: wp.vec2, y_ref: float) -> int:
 
 
 @wp.func
-def special_table(ground: Ground, fp: Footprint, heading: float):
+def special_table(ground: Any, fp: Footprint, heading: float):
     """SPEC §5 or §6 for a vehicle governed by feature ``ground.governing`` (>= 0): the one
     dispatch of the tables on the feature's kind code, to its kind's kernel module
     (kernels/ridge.py, kernels/crater.py; a culvert governs as a ridge, SPEC §13). Returns

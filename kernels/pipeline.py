@@ -28,6 +28,8 @@ CPU results are bit for bit the same; on CUDA the compiler contracts the same ex
 differently in different kernels, so floats agree to rounding (tests/test_evaluate.py).
 """
 
+from typing import Any
+
 import warp as wp
 
 from .evaluate import (
@@ -45,9 +47,12 @@ from .evaluate import (
 )
 from .ground import (
     Ground,
+    LevelGround,
     TableOptions,
     Terrain,
     ground_height,
+    level_ground,
+    on_a_level,
     with_sample_heights,
 )
 from .kinds import governing_at, special_table
@@ -64,7 +69,7 @@ def corners_of(v: Vehicle) -> Footprint:
 
 @wp.func
 def finish_vehicle(
-    ground: Ground,
+    ground: Any,
     fp: Footprint,
     st: TableState,
     branch: int,
@@ -77,6 +82,45 @@ def finish_vehicle(
     final, angles, obj = legality_extensions(ground, fp, st, v)  # §12, §9
     # §8
     store_result(i, final, branch, ground.governing, obj, angles, v.length, v.width, previous, out)
+
+
+@wp.func
+def corner_or_sample_height(ground: Ground, x: float, z: float) -> float:
+    """The ground at (x, z) [m] as the vehicle reads it: from its level when it is on one
+    (``ground.on_a_level``, a :class:`LevelGround`), else from the top."""
+    if on_a_level(ground.y_from, ground.hull_height):
+        return ground_height(level_ground(ground), x, z)
+    return ground_height(ground, x, z)
+
+
+@wp.func(inline=False)
+def finish_on_level(
+    ground: LevelGround,
+    fp: Footprint,
+    st: TableState,
+    branch: int,
+    v: Vehicle,
+    i: int,
+    previous: wp.array(dtype=wp.vec4),
+    out: Outputs,
+):
+    """:func:`finish_vehicle` of a vehicle on a level (SPEC §13), out of line (the headroom
+    test stays out of the plain path's registers)."""
+    finish_vehicle(ground, fp, st, branch, v, i, previous, out)
+
+
+@wp.func(inline=False)
+def special_on_level(
+    ground: LevelGround,
+    fp: Footprint,
+    v: Vehicle,
+    i: int,
+    previous: wp.array(dtype=wp.vec4),
+    out: Outputs,
+):
+    """Pass 4's tables and :func:`finish_vehicle` for a vehicle on a level, out of line."""
+    st, branch = special_table(ground, fp, v.heading)  # §5, §6
+    finish_vehicle(ground, fp, st, branch, v, i, previous, out)
 
 
 @wp.kernel
@@ -102,7 +146,7 @@ def corner_rays_kernel(
         governing_out[i] = feature
     fp = corners_of(v)
     ground = ground_of(terrain, options, feature, v)
-    corner_heights_out[i, k] = ground_height(ground, fp.px[k], fp.pz[k])  # §2, §6, §13
+    corner_heights_out[i, k] = corner_or_sample_height(ground, fp.px[k], fp.pz[k])  # §2, §6, §13
 
 
 @wp.kernel
@@ -132,7 +176,10 @@ def ordinary_kernel(
     special_out[i] = 0
     ground = ground_of(terrain, options, feature, v)
     st = normal_table(fp)  # §2 NO_GROUND or §4
-    finish_vehicle(ground, fp, st, BRANCH_NORMAL, v, i, previous, out)
+    if on_a_level(ground.y_from, ground.hull_height):
+        finish_on_level(level_ground(ground), fp, st, BRANCH_NORMAL, v, i, previous, out)
+    else:
+        finish_vehicle(ground, fp, st, BRANCH_NORMAL, v, i, previous, out)
 
 
 @wp.kernel
@@ -200,7 +247,7 @@ def sample_rays_kernel(
         fp = corners_of(v)
         p = pair_sample_point(fp, pair, j, samples)
         ground = ground_of(terrain, options, governing[i], v)
-        sample_heights_out[r, column] = ground_height(ground, p[0], p[1])  # §3, §6, §13
+        sample_heights_out[r, column] = corner_or_sample_height(ground, p[0], p[1])  # §3, §6, §13
 
 
 @wp.kernel
@@ -232,5 +279,8 @@ def special_kernel(
         ground = with_sample_heights(
             ground_of(terrain, options, governing[i], v), sample_heights, r
         )
-        st, branch = special_table(ground, fp, v.heading)  # §5, §6
-        finish_vehicle(ground, fp, st, branch, v, i, previous, out)
+        if on_a_level(ground.y_from, ground.hull_height):
+            special_on_level(level_ground(ground), fp, v, i, previous, out)
+        else:
+            st, branch = special_table(ground, fp, v.heading)  # §5, §6
+            finish_vehicle(ground, fp, st, branch, v, i, previous, out)

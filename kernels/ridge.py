@@ -6,11 +6,12 @@ test read it); this module is the table above the ground, which ``kinds.special_
 dispatches to by the feature's kind code. Host side: warp_terrain/scene/feature_ridge.py.
 """
 
+from typing import Any
+
 import warp as wp
 
 from ..enums import Branch
 from .features import REGION_TOP, FeatureParams, ridge_face_angle, ridge_region
-from .ground import Ground
 from .tables import (
     FRONT_LEFT,
     FRONT_RIGHT,
@@ -64,7 +65,7 @@ def ridge_case(face_deg: float, heading_deg: float) -> int:
 
 @wp.func
 def ridge_side_case(
-    ground: Ground,
+    ground: Any,
     fp: Footprint,
     st: TableState,
     region: wp.vec4i,
@@ -105,7 +106,7 @@ def ridge_side_case(
 
 @wp.func
 def ridge_edge_case(
-    ground: Ground,
+    ground: Any,
     fp: Footprint,
     st: TableState,
     region: wp.vec4i,
@@ -145,9 +146,7 @@ def ridge_edge_case(
 
 
 @wp.func
-def ridge_table(
-    ground: Ground, fp: Footprint, st: TableState, f: FeatureParams, heading_deg: float
-):
+def ridge_table(ground: Any, fp: Footprint, st: TableState, f: FeatureParams, heading_deg: float):
     """SPEC §5: the ridge table for a vehicle whose centre is on ridge ``f``.
     Returns (state, branch)."""
     region = wp.vec4i(

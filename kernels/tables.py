@@ -11,10 +11,12 @@ A table reads the vehicle's :class:`Footprint` (corner positions and corner-ray 
 that finds an illegal position sets ``status`` and returns at once (SPEC §3 "stop").
 """
 
+from typing import Any
+
 import warp as wp
 
 from ..enums import Branch, Flags, Status
-from .ground import Ground, ground_height
+from .ground import ground_height
 
 wp.set_module_options({"enable_backward": False})
 
@@ -91,7 +93,7 @@ def set_height(h: wp.vec4, k: int, value: float) -> wp.vec4:
 
 
 @wp.func
-def below_terrain(ground: Ground, fp: Footprint, h: wp.vec4, k: int) -> bool:
+def below_terrain(ground: Any, fp: Footprint, h: wp.vec4, k: int) -> bool:
     """SPEC §2: corner k's computed height is below the terrain (h < ray(p) - tol)."""
     return h[k] < fp.g[k] - ground.options.tol
 
@@ -121,7 +123,7 @@ def pair_sample_point(fp: Footprint, pair: int, j: int, samples: int) -> wp.vec2
 
 
 @wp.func
-def sample_height(ground: Ground, fp: Footprint, a: int, b: int, k: int) -> float:
+def sample_height(ground: Any, fp: Footprint, a: int, b: int, k: int) -> float:
     """Ground height of SPEC §3 sample k (1..K) from corner a toward b; NaN on a miss."""
     j = k
     if a > b:
@@ -134,7 +136,7 @@ def sample_height(ground: Ground, fp: Footprint, a: int, b: int, k: int) -> floa
 
 
 @wp.func
-def obstruction(ground: Ground, fp: Footprint, a: int, b: int, ha: float, hb: float):
+def obstruction(ground: Any, fp: Footprint, a: int, b: int, ha: float, hb: float):
     """SPEC §3 ``obstruction(a, b)`` between corners a, b with heights ``ha``, ``hb``.
 
     Returns ``(o, pivot_hb)``: the obstruction height ``o = max_k(g_k - l_k)`` [m] and the
@@ -154,7 +156,7 @@ def obstruction(ground: Ground, fp: Footprint, a: int, b: int, ha: float, hb: fl
 
 
 @wp.func(inline=False)
-def sample_pair(ground: Ground, fp: Footprint, st: TableState, a: int, b: int):
+def sample_pair(ground: Any, fp: Footprint, st: TableState, a: int, b: int):
     """SPEC §3 obstruction(a, b) with the current heights; returns (state, o, pivot height of b about a).
 
     Kept out of line (CUDA ``__noinline__``): the tables call it from nine places, and each
@@ -169,7 +171,7 @@ def sample_pair(ground: Ground, fp: Footprint, st: TableState, a: int, b: int):
 
 
 @wp.func
-def lift_if_obstructed(ground: Ground, fp: Footprint, st: TableState, a: int, b: int) -> TableState:
+def lift_if_obstructed(ground: Any, fp: Footprint, st: TableState, a: int, b: int) -> TableState:
     """SPEC §3 "if obstruction(a, b): lift a and b" by the obstruction height o."""
     out, o, pivot_hb = sample_pair(ground, fp, st, a, b)
     if o > ground.options.tol:
@@ -182,7 +184,7 @@ def lift_if_obstructed(ground: Ground, fp: Footprint, st: TableState, a: int, b:
 
 @wp.func
 def pivot_if_obstructed(
-    ground: Ground, fp: Footprint, st: TableState, fixed: int, moving: int
+    ground: Any, fp: Footprint, st: TableState, fixed: int, moving: int
 ) -> TableState:
     """SPEC §3 "if obstruction: pivot-raise ``moving`` about ``fixed``"."""
     out, o, pivot_h = sample_pair(ground, fp, st, fixed, moving)
@@ -192,7 +194,7 @@ def pivot_if_obstructed(
 
 
 @wp.func
-def strike_test(ground: Ground, fp: Footprint, st: TableState, a: int, b: int) -> TableState:
+def strike_test(ground: Any, fp: Footprint, st: TableState, a: int, b: int) -> TableState:
     """SPEC §3 strike test on edge pair (a, b): an obstruction above the clearance is illegal."""
     out, o, pivot_hb = sample_pair(ground, fp, st, a, b)
     if o > fp.clearance:
@@ -201,7 +203,7 @@ def strike_test(ground: Ground, fp: Footprint, st: TableState, a: int, b: int) -
 
 
 @wp.func
-def obstructed(ground: Ground, fp: Footprint, st: TableState, a: int, b: int):
+def obstructed(ground: Any, fp: Footprint, st: TableState, a: int, b: int):
     """(state, whether the pair a-b has an obstruction: o > tol)."""
     out, o, pivot_hb = sample_pair(ground, fp, st, a, b)
     return out, o > ground.options.tol
