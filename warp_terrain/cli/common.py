@@ -132,6 +132,15 @@ def load_or_exit(name_or_path: str, cell: float | None = None):
         fail(e)
 
 
+def vehicle_help(name: str, extra: str = "") -> str:
+    """A ``--flag``'s help for vehicle field ``name`` from the vehicle table
+    (:data:`warp_terrain.vehicle.FIELDS`): its doc and unit, then ``extra``."""
+    from ..vehicle import FIELDS
+
+    f = FIELDS[name]
+    return f"{f.doc} [{f.unit}]{extra}"
+
+
 def option_flags(
     cls: type,
     defaults: Mapping[str, Any] | None = None,

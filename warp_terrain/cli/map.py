@@ -28,6 +28,7 @@ from .common import (
     load_or_exit,
     option_flags,
     out_of_memory_fails,
+    vehicle_help,
 )
 
 
@@ -53,17 +54,11 @@ def map_command(
     ] = None,
     override_diameter: Annotated[
         Optional[list[float]],  # noqa: UP045
-        typer.Option(
-            help="push over trees of stem diameter <= this [m] (SPEC §12; default 0): one, "
-            "or one per vehicle"
-        ),
+        typer.Option(help=vehicle_help("override_diameter", ": one, or one per vehicle")),
     ] = None,
     hull_height: Annotated[
         Optional[list[float]],  # noqa: UP045
-        typer.Option(
-            help="hull height above the contact plane [m]: a roof within it is HEADROOM "
-            "(SPEC §13; default off): one, or one per vehicle"
-        ),
+        typer.Option(help=vehicle_help("hull_height", ": one, or one per vehicle")),
     ] = None,
     y_ref: Annotated[
         Optional[float],  # noqa: UP045

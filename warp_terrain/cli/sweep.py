@@ -29,6 +29,7 @@ from .common import (
     load_or_exit,
     option_flags,
     out_of_memory_fails,
+    vehicle_help,
     warn,
 )
 
@@ -87,14 +88,11 @@ def sweep_command(
     ] = None,
     override_diameter: Annotated[
         float,
-        typer.Option(help="push over trees of stem diameter <= this [m] (SPEC §12; default 0)"),
+        typer.Option(help=vehicle_help("override_diameter")),
     ] = 0.0,
     hull_height: Annotated[
         Optional[float],  # noqa: UP045
-        typer.Option(
-            help="hull height above the contact plane [m]: a roof within it is HEADROOM "
-            "(SPEC §13; default off)"
-        ),
+        typer.Option(help=vehicle_help("hull_height")),
     ] = None,
     engine: Annotated[
         str,
