@@ -7,12 +7,15 @@ wide, as ``--interact`` draws them), 5 m/s, 5° heading noise, 45° block turns,
 steps of 0.2 s, no trajectory. The two sweeps are timed in alternating ``rounds`` (this
 machine is shared: interleaving keeps a slow spell from landing on one side), each the
 median of ``repeats`` after a warm-up. Records: both rates [route-steps/s] per round, the
-ratio of their medians, and the share of steps blocked by another route.
+ratio of their medians, and the share of steps blocked by another route; on CUDA also the
+GPU activity (kernels, copies, memsets) of one call of each against its wall time (a call
+whose GPU share is small is bound by the host).
 """
 
 from __future__ import annotations
 
 import statistics
+import time
 
 
 def defaults(device, quick: bool) -> dict:
@@ -58,6 +61,13 @@ def run(ctx) -> None:
                 ctx.record(f"sweep(), {label}", rate, "route-steps/s", workers=w, round=k)
         ratio = statistics.median(rates[True]) / statistics.median(rates[False])
         ctx.record("interacting / not interacting (medians)", ratio, "x", workers=w)
+        if ctx.device.is_cuda:  # where a call's wall time goes: the GPU's share of it
+            for interact, label in ((False, "not interacting"), (True, "interacting")):
+                start = time.perf_counter()
+                busy = sum(bench.gpu_times(lambda i=interact: sweep(i)).values())
+                wall = 1e3 * (time.perf_counter() - start)
+                ctx.record(f"sweep(), {label}: GPU activity of one call", busy, "ms", workers=w,
+                           wall_ms=wall)  # fmt: skip
         res = sweep(True)
         ctx.record("steps blocked by another route", 100.0 * res.blocked_collision.sum()
                    / res.route_steps, "%", workers=w)  # fmt: skip

@@ -35,7 +35,6 @@ def defaults(device, quick: bool) -> dict:
 
 
 def run(ctx) -> None:
-    import warp as wp
 
     import warp_terrain as wt
     from warp_terrain import bench
@@ -85,11 +84,7 @@ def run(ctx) -> None:
     differences("multi-pass, count read mid-way")
 
     if dev.is_cuda:
-        wp.timing_begin(cuda_filter=wp.TIMING_ALL)
-        passes.launch(arrays, out, scratch=scratch_pass)
-        activities: dict[str, float] = {}
-        for result in wp.timing_end():
-            activities[result.name] = activities.get(result.name, 0.0) + result.elapsed
+        activities = bench.gpu_times(lambda: passes.launch(arrays, out, scratch=scratch_pass))
         for name, ms in activities.items():
             ctx.record(f"GPU time of one multi-pass launch: {name}", ms, "ms")
 

@@ -75,11 +75,9 @@ def run(ctx) -> None:
         shares = m.class_shares()
         ctx.record("share of the cells GO", shares["GO"], "fraction", **extra)
     if dev.is_cuda:
-        wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
-        m = one()
-        kernels: dict[str, float] = {}
-        for result in wp.timing_end():
-            kernels[result.name] = kernels.get(result.name, 0.0) + result.elapsed
+        maps = []
+        kernels = bench.gpu_times(lambda: maps.append(one()), wp.TIMING_KERNEL)
+        m = maps[-1]
         for name, ms in sorted(kernels.items(), key=lambda kv: -kv[1]):
             ctx.record(f"GPU kernel time of one map: {name}", ms, "ms")
         total = sum(kernels.values())

@@ -70,6 +70,18 @@ def timed(fn: Callable[[], object], device, repeats: int) -> float:
     return statistics.median(times)
 
 
+def gpu_times(fn: Callable[[], object], cuda_filter: int = wp.TIMING_ALL) -> dict[str, float]:
+    """GPU time [ms] of one call of ``fn`` by activity name (kernels, copies, memsets as
+    ``cuda_filter`` selects; Warp's ``timing_begin``), summed over repeats of a name; CUDA
+    only."""
+    wp.timing_begin(cuda_filter=cuda_filter)
+    fn()
+    times: dict[str, float] = {}
+    for result in wp.timing_end():
+        times[result.name] = times.get(result.name, 0.0) + result.elapsed
+    return times
+
+
 def random_points(scene: Scene, n: int, seed: int = 0) -> np.ndarray:
     """(n, 2) float32 uniform random points inside the scene's bounds."""
     rng = np.random.default_rng(seed)
