@@ -201,10 +201,12 @@ class _Stepper:
                 if dev.is_cuda:
                     wp.synchronize_device(dev)
                 report(n * ((k % plan.chunk_steps) + 1))
-        host.state[:] = self.state[plan.steps % 2].numpy()
+        # the final buffers themselves (run_interacting permutes them back into fresh rows):
+        # a structured ``host.state[:] = ...`` copies field by field (~10 ms for 100 k routes)
+        host.state = self.state[plan.steps % 2].numpy()
         if plan.n_rec:
-            host.traj[:] = self.traj.numpy()
-            host.traj_blocked[:] = self.traj_blocked.numpy()
+            host.traj = self.traj.numpy()
+            host.traj_blocked = self.traj_blocked.numpy()
 
     def launch_ranges(self, kernel, inputs: Callable[[int], list]) -> None:
         """``kernel`` over every route, one contiguous range a thread (``inputs(offset)``)."""
