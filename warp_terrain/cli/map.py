@@ -19,7 +19,6 @@ import typer
 from rich.table import Table
 
 from ..options import TableOptions
-from ..vehicle import DEFAULT_TANK
 from .common import (
     EXIT_FAILURE,
     DemCell,
@@ -28,40 +27,23 @@ from .common import (
     load_or_exit,
     option_flags,
     out_of_memory_fails,
-    vehicle_help,
+    per_vehicle_fields,
+    vehicle_flags,
 )
+
+#: The vehicle fields ``map`` takes as flags, one value per vehicle type (``--y-ref`` is the
+#: map's own level, for every vehicle: ``mobility_map(y_ref=...)``).
+MAP_VEHICLE_FIELDS = ("length", "width", "clearance", "max_pitch_deg", "max_roll_deg",
+                      "override_diameter", "hull_height")  # fmt: skip
 
 
 @option_flags(TableOptions)
+@vehicle_flags(MAP_VEHICLE_FIELDS, per_vehicle=True)
 def map_command(
     scene: Annotated[str, typer.Argument(help="bundled scene name or scene file")],
-    length: Annotated[
-        list[float], typer.Option(help="hull length [m]; repeat for several vehicle types")
-    ] = [DEFAULT_TANK["length"]],  # noqa: B006 (typer's list default)
-    width: Annotated[list[float], typer.Option(help="hull width [m], one per --length")] = [  # noqa: B006
-        DEFAULT_TANK["width"]
-    ],
-    clearance: Annotated[
-        list[float], typer.Option(help="belly clearance [m], one per --length")
-    ] = [DEFAULT_TANK["clearance"]],  # noqa: B006
-    max_pitch: Annotated[
-        Optional[list[float]],  # noqa: UP045 (typer needs Optional on 3.10)
-        typer.Option(help="pitch limit [deg] (SPEC §9; default off): one, or one per vehicle"),
-    ] = None,
-    max_roll: Annotated[
-        Optional[list[float]],  # noqa: UP045
-        typer.Option(help="roll limit [deg] (default off): one, or one per vehicle"),
-    ] = None,
-    override_diameter: Annotated[
-        Optional[list[float]],  # noqa: UP045
-        typer.Option(help=vehicle_help("override_diameter", ": one, or one per vehicle")),
-    ] = None,
-    hull_height: Annotated[
-        Optional[list[float]],  # noqa: UP045
-        typer.Option(help=vehicle_help("hull_height", ": one, or one per vehicle")),
-    ] = None,
+    vehicle: dict | None = None,  # the vehicle-field flags, by field (vehicle_flags)
     y_ref: Annotated[
-        Optional[float],  # noqa: UP045
+        Optional[float],  # noqa: UP045 (typer needs Optional on 3.10)
         typer.Option(
             help="the level mapped, a world height [m] (SPEC §13: every pose reads the highest "
             "upward-facing surface at or below it + length / 2, e.g. a culvert's floor; "
@@ -117,36 +99,10 @@ def map_command(
     )
 
     # every option checked before the scene is built
-    n = len(length)
-    if len(width) != n or len(clearance) != n:
-        fail(
-            f"give one --width and one --clearance per --length: got {n} --length, "
-            f"{len(width)} --width, {len(clearance)} --clearance"
-        )
-
-    def per_vehicle(name: str, values: list[float] | None) -> list[float | None]:
-        if not values:
-            return [None] * n
-        if len(values) not in (1, n):
-            fail(f"give one --{name}, or one per vehicle ({n}), got {len(values)}")
-        return list(values) * n if len(values) == 1 else list(values)
-
-    pitches, rolls = per_vehicle("max-pitch", max_pitch), per_vehicle("max-roll", max_roll)
-    overrides = per_vehicle("override-diameter", override_diameter)
-    hulls = per_vehicle("hull-height", hull_height)
+    fields = per_vehicle_fields(vehicle)  # one dict of fields per vehicle type
+    n = len(fields)
     try:
-        vehicles = [
-            Vehicle(
-                length[i],
-                width[i],
-                clearance[i],
-                pitches[i],
-                rolls[i],
-                override_diameter=overrides[i],  # None: the field's default (0, off)
-                hull_height=hulls[i],
-            )
-            for i in range(n)
-        ]
+        vehicles = [Vehicle(**v) for v in fields]  # None: the field's default (a limit: off)
         if n > 1:  # "vehicle 0: 6.9 x 3.4 m, clearance 0.45 m", ...
             vehicles = [replace(v, name=f"vehicle {i}: {v.label}") for i, v in enumerate(vehicles)]
         check_lattice(cell, headings)

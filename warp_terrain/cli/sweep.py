@@ -10,7 +10,6 @@ Registered on the main app in ``warp_terrain/cli/__init__.py``. Example::
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Annotated, Optional
@@ -20,7 +19,6 @@ from rich.table import Table
 
 from ..checks import shown
 from ..options import SweepOptions
-from ..vehicle import DEFAULT_TANK
 from .common import (
     EXIT_FAILURE,
     LoadCell,
@@ -29,7 +27,7 @@ from .common import (
     load_or_exit,
     option_flags,
     out_of_memory_fails,
-    vehicle_help,
+    vehicle_flags,
     warn,
 )
 
@@ -41,6 +39,11 @@ CAUSE_LABELS = {
     "collision (objects, routes)": "blocked_collision_pct",
     "headroom (a roof)": "blocked_headroom_pct",
 }
+
+#: The vehicle fields ``sweep`` takes as flags, one value for every route (its size: the
+#: default tank's ``length`` and ``width``).
+SWEEP_VEHICLE_FIELDS = ("clearance", "max_pitch_deg", "max_roll_deg", "override_diameter",
+                        "hull_height")  # fmt: skip
 
 
 @option_flags(
@@ -54,6 +57,7 @@ CAUSE_LABELS = {
         "chunk_routes": "with --engine ray: routes per Ray task",
     },
 )
+@vehicle_flags(SWEEP_VEHICLE_FIELDS)
 def sweep_command(
     routes: Annotated[
         int,
@@ -75,25 +79,7 @@ def sweep_command(
     block_turn: Annotated[
         float, typer.Option(help="after a blocked step turn by up to +-this [deg]")
     ] = 45.0,
-    clearance: Annotated[float, typer.Option(help="belly clearance [m]")] = DEFAULT_TANK[
-        "clearance"
-    ],
-    max_pitch: Annotated[
-        Optional[float],  # noqa: UP045
-        typer.Option(help="pitch limit [deg] (SPEC §9; default off)"),
-    ] = None,
-    max_roll: Annotated[
-        Optional[float],  # noqa: UP045
-        typer.Option(help="roll limit [deg] (SPEC §9; default off)"),
-    ] = None,
-    override_diameter: Annotated[
-        float,
-        typer.Option(help=vehicle_help("override_diameter")),
-    ] = 0.0,
-    hull_height: Annotated[
-        Optional[float],  # noqa: UP045
-        typer.Option(help=vehicle_help("hull_height")),
-    ] = None,
+    vehicle: dict | None = None,  # the vehicle-field flags, by field (vehicle_flags)
     engine: Annotated[
         str,
         typer.Option(help="local (this process) or ray (chunks as Ray tasks on a cluster)"),
@@ -151,13 +137,9 @@ def sweep_command(
             routes,
             seed=options.seed,
             speed=speed,
-            clearance=clearance,
             heading_noise_deg=heading_noise,
             block_turn_deg=block_turn,
-            max_pitch_deg=max_pitch,
-            max_roll_deg=max_roll,
-            override_diameter=override_diameter,
-            hull_height=math.nan if hull_height is None else hull_height,
+            **vehicle,  # None: the field's default (a limit: off)
             apart=options.interact,  # interacting routes must start apart
         )
         t1 = time.perf_counter()
