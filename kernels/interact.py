@@ -203,6 +203,18 @@ def poses_overlap(a: wp.vec4, size_a: wp.vec2, b: wp.vec4, size_b: wp.vec2, tol:
 
 
 @wp.kernel
+def start_points_kernel(
+    offset: int,  # first route of this launch
+    state: wp.array(dtype=RouteState),  # (n,) the start states (init_kernel)
+    # Out:
+    points: wp.array(dtype=wp.vec3),  # (n,) (x, 0, z): the start centres [m], for the hash grid
+):
+    """The hash grid's points of :func:`start_overlap_kernel`: route ``offset + tid``'s start."""
+    i = wp.tid() + offset
+    points[i] = wp.vec3(state[i].cx, 0.0, state[i].cz)
+
+
+@wp.kernel
 def start_overlap_kernel(
     grid: wp.uint64,  # over the n start centres
     radius: float,

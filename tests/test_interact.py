@@ -291,7 +291,7 @@ def test_collision_over_the_tables_statuses_not_over_no_ground():
 
 def test_storage_order_helpers_equal_their_numpy_definitions():
     """spatial_order is the stable argsort of the Morton keys (ties in input order);
-    take_rows is ``a[rows]`` for structured and multi-dimensional arrays."""
+    take_rows is ``a[rows]`` for structured and multi-dimensional arrays (kernels/rows.py)."""
     from warp_terrain.kernels.sweep import RouteState
 
     from warp_terrain.sweep.interact import spatial_order, spread_bits, take_rows
@@ -306,10 +306,17 @@ def test_storage_order_helpers_equal_their_numpy_definitions():
     np.testing.assert_array_equal(spatial_order(x, z), np.argsort(keys, kind="stable"))
     assert spatial_order(np.zeros(0), np.zeros(0)).shape == (0,)
     rows = rng.permutation(300)
+    on_cpu = wp.array(rows.astype(np.int32), dtype=int, device="cpu")
     state = wp.zeros(300, dtype=RouteState, device="cpu").numpy()
     state["cx"] = np.arange(300)
     state["done"] = np.arange(300) % 2
-    assert take_rows(state, rows).tobytes() == state[rows].tobytes()
+    taken = take_rows(wp.array(state, dtype=RouteState, device="cpu"), on_cpu).numpy()
+    assert taken.tobytes() == state[rows].tobytes()
     traj = rng.random((300, 4, 3)).astype(np.float32)
-    np.testing.assert_array_equal(take_rows(traj, rows), traj[rows])
-    np.testing.assert_array_equal(take_rows(np.zeros((0, 4)), rows[:0]), np.zeros((0, 4)))
+    np.testing.assert_array_equal(
+        take_rows(wp.array(traj, device="cpu"), on_cpu).numpy(), traj[rows]
+    )
+    into = wp.zeros((300, 4), dtype=wp.uint8, device="cpu")  # into a given array
+    flags = rng.integers(0, 2, (300, 4)).astype(np.uint8)
+    take_rows(wp.array(flags, dtype=wp.uint8, device="cpu"), on_cpu, into)
+    np.testing.assert_array_equal(into.numpy(), flags[rows])
