@@ -394,6 +394,39 @@ def match_vehicle(terrain: Terrain, options: TableOptions, v: Vehicle):
     return st, branch, feature, angles, obj
 
 
+@wp.struct
+class AnyLevels:
+    """Tag (a :func:`match_vehicle_in` argument) of a launch whose vehicles may stand on a
+    level or test their headroom (SPEC §13): each vehicle is tested (:func:`match_vehicle`)."""
+
+    unused: int
+
+
+@wp.struct
+class NoLevels:
+    """Tag of a launch none of whose vehicles has ``y_ref`` or ``hull_height`` (SPEC §13 off,
+    the host's promise): every vehicle takes the plain path, and the launch's kernel holds no
+    out-of-line level call (its address-taken results doubled the GPU sweep kernel's local
+    memory traffic: docs/notes.md "Registers")."""
+
+    unused: int
+
+
+@wp.func
+def match_vehicle_in(levels: AnyLevels, terrain: Terrain, options: TableOptions, v: Vehicle):
+    """:func:`match_vehicle` (the tag picks the kernel's variant at compile time)."""
+    return match_vehicle(terrain, options, v)
+
+
+@wp.func
+def match_vehicle_in(levels: NoLevels, terrain: Terrain, options: TableOptions, v: Vehicle):  # noqa: F811 (a Warp overload)
+    """:func:`match_vehicle` of a vehicle without ``y_ref`` and ``hull_height``: its plain path
+    alone (what :func:`match_vehicle` runs for it)."""
+    feature = governing_at(terrain, v.c, v.y_ref)  # §7
+    st, branch, angles, obj = match_on(ground_of(terrain, options, feature, v), v)
+    return st, branch, feature, angles, obj
+
+
 @wp.func
 def match_on(ground: Any, v: Vehicle):
     """:func:`match_vehicle` on the vehicle's ground: ``(state, branch, angles, object)``."""

@@ -23,6 +23,7 @@ the turn after a blocked step only steers the next try, it does not pivot the hu
 
 import warp as wp
 
+from .evaluate import AnyLevels
 from .ground import TableOptions, Terrain
 from .objects import Box, boxes_overlap, heading_box
 from .sweep import (
@@ -88,7 +89,8 @@ def propose_kernel(
     if s.done == 0:
         route_key = int(wp.rand_init(seed, p.route_id))
         wp_row = i % waypoints.shape[0]
-        q = propose_step(terrain, options, p, s, waypoints, wp_row, route_key, step, p.speed * dt)
+        q = propose_step(terrain, options, p, s, waypoints, wp_row, route_key, step,
+                         p.speed * dt, AnyLevels())  # fmt: skip
     proposals[i] = q
     points[i] = wp.vec3(s.cx, 0.0, s.cz)
     poses[i] = pose(s.cx, s.cz, s.pose_heading)  # the occupied footprint

@@ -32,9 +32,11 @@ the rays from the top). Without it every step reads the route's ``y_ref`` as giv
 today's path).
 """
 
+from typing import Any
+
 import warp as wp
 
-from .evaluate import Vehicle, match_vehicle
+from .evaluate import AnyLevels, NoLevels, Vehicle, match_vehicle, match_vehicle_in
 from .ground import TableOptions, Terrain
 from .tables import (
     STATUS_BELLY_STRIKE,
@@ -243,9 +245,11 @@ def propose_step(
     route_key: int,
     k: int,
     step_len: float,
+    levels: Any,
 ) -> Proposal:
     """Steps 1-3 of step ``k`` of a route in state ``s`` (not done): aim, noise, propose
-    c' = c + ``step_len``·(cos ψ_try, sin ψ_try) [m] and evaluate it on the terrain."""
+    c' = c + ``step_len``·(cos ψ_try, sin ψ_try) [m] and evaluate it on the terrain
+    (``levels``: the launch's ``evaluate.AnyLevels`` or ``NoLevels`` tag)."""
     rng = wp.rand_init(route_key, k)  # fresh per (seed, route, step)
     noise = wp.randn(rng)
     q = Proposal()
@@ -263,8 +267,8 @@ def propose_step(
     level = float(wp.nan)  # SPEC §13: at the last accepted y (NaN before any: own y_ref)
     if p.levels != 0:
         level = s.y
-    st, branch, feature, angles, obj = match_vehicle(
-        terrain, options, route_vehicle(p, c_new, psi, level)
+    st, branch, feature, angles, obj = match_vehicle_in(
+        levels, terrain, options, route_vehicle(p, c_new, psi, level)
     )
     q.cx = c_new[0]
     q.cz = c_new[1]
@@ -355,6 +359,7 @@ def record_step(
 def sweep_kernel(
     terrain: Terrain,
     options: TableOptions,
+    levels: Any,  # evaluate.NoLevels when no route has a level (host: sweep_levels), else AnyLevels
     # Sweep:
     seed: int,
     steps: int,  # total steps of the sweep
@@ -383,12 +388,18 @@ def sweep_kernel(
     for k in range(k0, k1):
         was_blocked = int(0)
         if s.done == 0:
-            q = propose_step(terrain, options, p, s, waypoints, wp_row, route_key, k, step_len)
+            q = propose_step(
+                terrain, options, p, s, waypoints, wp_row, route_key, k, step_len, levels
+            )
             s = settle_step(p, s, q, q.status, waypoints, wp_row, step_len)
             if q.status != STATUS_OK:
                 was_blocked = 1
         record_step(traj_out, traj_blocked_out, i, k, record_every, s, was_blocked)
     state[i] = s
+
+
+for _tag in (NoLevels, AnyLevels):  # both variants in the module from the start: no reload
+    wp.overload(sweep_kernel, {"levels": _tag})
 
 
 @wp.kernel

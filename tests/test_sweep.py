@@ -83,6 +83,39 @@ def test_each_shard_moves_its_own_rows(scene, device):
             assert_same(res, one, rows=slice(i, i + 1))
 
 
+def test_routes_without_levels_run_the_kernel_without_the_level_path(scene, routes, device):
+    """SPEC §13 off costs nothing (#25): a sweep whose routes give neither ``y_ref`` nor
+    ``hull_height`` (on a scene without levels) runs the sweep kernel's ``NoLevels`` variant
+    (``local.sweep_levels``), any level makes it ``AnyLevels``, and a plain route's result in
+    the first is the one it gets in the second beside a route with ``y_ref``, bit for bit."""
+    from warp_terrain.kernels.evaluate import AnyLevels, NoLevels
+
+    from warp_terrain.sweep.local import _HostRoutes, sweep_levels
+
+    n = len(routes)
+
+    def like_routes(**fields) -> wt.Routes:
+        start = {k: routes.field(k) for k in ("cx", "cz", "heading_deg")}
+        return wt.Routes(**start, speed=4.0, heading_noise_deg=3.0, **fields)
+
+    def levels(r: wt.Routes, edit=None):
+        params = _HostRoutes(r, 0, scene).params
+        if edit:
+            edit(params)
+        return sweep_levels(params).cls  # the struct's Python class
+
+    one = np.full(n, np.nan)
+    one[-1] = 0.5
+    plain, one_level = like_routes(), like_routes(y_ref=one)
+    assert levels(plain) is NoLevels.cls
+    assert levels(one_level) is AnyLevels.cls
+    assert levels(like_routes(hull_height=np.where(np.isnan(one), np.nan, 3.0))) is AnyLevels.cls
+    assert levels(plain, lambda p: p["levels"].fill(1)) is AnyLevels.cls  # a scene with levels
+    alone = run(scene, plain[: n - 1], device)
+    beside = run(scene, one_level, device)
+    assert_same(beside, alone, rows=slice(0, n - 1))
+
+
 def test_shards_per_worker_keeps_shards_large():
     from warp_terrain.sweep.local import (
         MIN_SHARD_ROUTE_STEPS,

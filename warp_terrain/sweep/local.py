@@ -20,6 +20,7 @@ from ..blocks import block_dim
 from ..conversions import to_host, to_kernel
 from ..device_scene import device_scene
 from ..executor import Executor, shard_bounds
+from ..kernels.evaluate import AnyLevels, NoLevels
 from ..kernels.sweep import (
     TRAJ_VALUES,
     RouteParams,
@@ -107,6 +108,16 @@ def route_levels(routes: Routes, scene: Scene) -> np.ndarray:
     if scene.has_levels:
         return np.ones(len(routes), np.int32)
     return np.isfinite(routes.field("y_ref")).astype(np.int32)
+
+
+def sweep_levels(params: np.ndarray) -> Any:
+    """The sweep kernel's levels tag for routes ``params`` (``RouteParams`` rows):
+    ``NoLevels()`` when no route stands on a level (``route_levels`` 0) nor gives ``y_ref`` or
+    ``hull_height``, so the kernel compiled without the level path runs them (what the other
+    one answers for such routes, bit for bit); else ``AnyLevels()``: each route tested."""
+    v = params["vehicle"]
+    levels = params["levels"].any() or np.isfinite(v["y_ref"]).any()
+    return AnyLevels() if levels or np.isfinite(v["hull_height"]).any() else NoLevels()
 
 
 @dataclass
@@ -273,6 +284,7 @@ class _Runner:
             self.waypoints = wp.array(host.waypoints, dtype=wp.vec2, device=dev)
         self.graphs: dict[tuple[int, int | None], Any] = {}
         self.ds = device_scene(plan.scene, dev)
+        self.levels = sweep_levels(host.params)  # one tag for every shard of the call
 
     def run_shard(self, start: int, stop: int, report: Callable[[int], None]) -> None:
         plan, host, dev, m = self.plan, self.host, self.plan.device, stop - start
@@ -297,7 +309,7 @@ class _Runner:
         traj, traj_blocked = self.traj, self.traj_blocked  # empty without recording
         if plan.n_rec:
             traj, traj_blocked = self.traj[:m], self.traj_blocked[:m]
-        sweep_inputs = [*terrain, plan.seed, plan.steps, plan.chunk_steps, plan.dt,
+        sweep_inputs = [*terrain, self.levels, plan.seed, plan.steps, plan.chunk_steps, plan.dt,
                         self.step_begin, plan.record_every, params, wps, state]  # fmt: skip
         sweep_block = block_dim("sweep", dev)
 
