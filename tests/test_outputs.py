@@ -217,7 +217,8 @@ def test_the_api_prints_nothing_unless_asked():
 def test_a_log_level_set_before_import_is_kept():
     script = "import warp as wp\nwp.config.log_level = wp.LOG_DEBUG\nimport warp_terrain\n"
     done = _python(script + "print(wp.config.log_level == wp.LOG_DEBUG)")
-    assert done.stdout.strip() == "True", done.stderr
+    # (Warp's own debug lines, asked for, may come first: e.g. the import's kernel overloads)
+    assert done.stdout.strip().splitlines()[-1] == "True", done.stdout + done.stderr
 
 
 def test_bracketed_text_is_printed_intact(tmp_path):
