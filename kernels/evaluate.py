@@ -311,12 +311,20 @@ def colliding_object(terrain: Terrain, b: Box, override_diameter: float) -> int:
 
 
 @wp.func
-def colliding_wall(terrain: Terrain, b: Box, y_ref: float) -> int:
+def colliding_wall(ground: Ground, b: Box, y_ref: float) -> int:
+    """No wall for a vehicle without ``y_ref`` (a plain ground): it is on the road, not in a
+    tunnel, and its code holds no second out-of-line collision scan."""
+    return NO_OBJECT
+
+
+@wp.func
+def colliding_wall(ground: LevelGround, b: Box, y_ref: float) -> int:  # noqa: F811 (a Warp overload)
     """SPEC §13: a culvert's tunnel walls are obstacles (§12) for a vehicle whose level
     ``y_ref`` [m] is below the culvert's roof (not for one with ``y_ref`` off or above it, on
     the road): the first wall the footprint (shrunk by ``tol`` into box ``b``) collides with,
     as its ``object`` number (after the scene's objects: ``Terrain.walls_first``), or -1.
     Culverts whose walls overlap in plan: only the first wall met is weighed."""
+    terrain = ground.terrain
     if terrain.walls == wp.uint64(0) or wp.isnan(y_ref):
         return NO_OBJECT
     w = collision_at(terrain.walls, b, 0.0)
@@ -360,7 +368,7 @@ def legality_extensions(ground: Any, fp: Footprint, st: TableState, v: Vehicle):
     box = shrunk_box(fp, ground.options.tol)
     obj = colliding_object(ground.terrain, box, v.override_diameter)
     if obj < 0:  # §13: a culvert's walls, below its roof
-        obj = colliding_wall(ground.terrain, box, v.y_ref)
+        obj = colliding_wall(ground, box, v.y_ref)
     if obj >= 0 and out.status != STATUS_NO_GROUND:
         out.status = STATUS_COLLISION
     out = headroom_step(ground, fp, out)  # §13 (a vehicle on a level only)
