@@ -88,7 +88,7 @@ def rate(ctx, objects, **sizes) -> None:
     heading = arr(rng.uniform(-180, 180, v))
     length, width, override = arr(np.full(v, 7.0)), arr(np.full(v, 3.5)), arr(np.zeros(v))
     out = wp.zeros(v, dtype=int, device=ctx.device)
-    inputs = [objects, cx, cz, heading, length, width, override, 0.05, out]
+    inputs = [objects, cx, cz, heading, length, width, override, 0.05, 1, out]
     seconds = bench.timed(
         lambda: wp.launch(collisions_kernel, v, inputs=inputs, device=ctx.device),
         ctx.device,

@@ -9,7 +9,7 @@ import warp as wp
 
 from .evaluate import vehicle_corners
 from .interact import pose, poses_overlap
-from .objects import Objects, first_collision
+from .objects import Objects, first_collision_in_box, shrunk_box
 
 wp.set_module_options({"enable_backward": False})
 
@@ -26,12 +26,13 @@ def collisions_kernel(
     width: wp.array(dtype=float),
     override: wp.array(dtype=float),
     tol: float,
-    # Out: (V,) int32 first colliding object (scene index), -1 for none
+    first: int,  # 1: the first colliding object (SPEC §12); 0: any (TableOptions.first_object)
+    # Out: (V,) int32 first (or any) colliding object (scene index), -1 for none
     out: wp.array(dtype=int),
 ):
     i = wp.tid()
     fp = vehicle_corners(wp.vec2(cx[i], cz[i]), heading_deg[i], length[i], width[i], 0.0)
-    out[i] = first_collision(objects, fp, override[i], tol)
+    out[i] = first_collision_in_box(objects, shrunk_box(fp, tol), override[i], first)
 
 
 @wp.kernel

@@ -302,12 +302,13 @@ def normal_table(fp: Footprint) -> TableState:
 
 
 @wp.func
-def colliding_object(terrain: Terrain, b: Box, override_diameter: float) -> int:
+def colliding_object(ground: Any, b: Box, override_diameter: float) -> int:
     """SPEC §12: the first object (scene order) the footprint, shrunk by ``tol`` into box
-    ``b``, collides with, or -1 (also for a scene without objects: one comparison)."""
-    if terrain.objects == wp.uint64(0):
+    ``b``, collides with, or -1 (also for a scene without objects: one comparison); any
+    colliding one where the launch wants only the status (``TableOptions.first_object`` 0)."""
+    if ground.terrain.objects == wp.uint64(0):
         return NO_OBJECT
-    return collision_at(terrain.objects, b, override_diameter)
+    return collision_at(ground.terrain.objects, b, override_diameter, ground.options.first_object)
 
 
 @wp.func
@@ -327,7 +328,7 @@ def colliding_wall(ground: LevelGround, b: Box, y_ref: float) -> int:  # noqa: F
     terrain = ground.terrain
     if terrain.walls == wp.uint64(0) or wp.isnan(y_ref):
         return NO_OBJECT
-    w = collision_at(terrain.walls, b, 0.0)
+    w = collision_at(terrain.walls, b, 0.0, 1)  # the first wall: its roof decides
     if w < 0:
         return NO_OBJECT
     roof = wp.array(ptr=terrain.wall_roofs, shape=(w + 1,), dtype=float)[w]
@@ -366,7 +367,7 @@ def legality_extensions(ground: Any, fp: Footprint, st: TableState, v: Vehicle):
     """
     out = st
     box = shrunk_box(fp, ground.options.tol)
-    obj = colliding_object(ground.terrain, box, v.override_diameter)
+    obj = colliding_object(ground, box, v.override_diameter)
     if obj < 0:  # §13: a culvert's walls, below its roof
         obj = colliding_wall(ground, box, v.y_ref)
     if obj >= 0 and out.status != STATUS_NO_GROUND:

@@ -74,11 +74,15 @@ class TableOptions:
         tol: height tolerance [m] of every comparison (SPEC §2, default 1e-4).
         samples: K, obstruction samples per corner pair (SPEC §3, default 16).
         hull_grid: SPEC §9 hull check lattice size (0: off).
+        first_object: 1: the collision test finds the first colliding object in scene order
+            (SPEC §12's ``object``); 0: any one, its scan ending at the first hit (a sweep
+            counts only the status). Host: ``options.TableOptions.first_object``.
     """
 
     tol: float
     samples: int
     hull_grid: int
+    first_object: int
 
 
 @wp.struct

@@ -196,7 +196,7 @@ NO_BEST = wp.constant(2147483647)
 
 
 @wp.func(inline=False)
-def collision_at(objects_ptr: wp.uint64, b: Box, override_diameter: float) -> int:
+def collision_at(objects_ptr: wp.uint64, b: Box, override_diameter: float, first: int) -> int:
     """:func:`first_collision_in_box` of the one :class:`Objects` at device pointer
     ``objects_ptr`` (``Terrain.objects`` or ``Terrain.walls``; 0: none, -1). Kept out of line
     (CUDA ``__noinline__``) with a pointer and the box as arguments: the evaluate kernels call
@@ -206,7 +206,7 @@ def collision_at(objects_ptr: wp.uint64, b: Box, override_diameter: float) -> in
     if objects_ptr == wp.uint64(0):
         return NO_OBJECT
     objects = wp.array(ptr=objects_ptr, shape=(1,), dtype=Objects)[0]
-    return first_collision_in_box(objects, b, override_diameter)
+    return first_collision_in_box(objects, b, override_diameter, first)
 
 
 @wp.func
@@ -220,12 +220,14 @@ def first_collision(objects: Objects, fp: Footprint, override_diameter: float, t
     skipped, the others go through their circle (a tree's exact test, a piece's reject) and a
     piece that passes through the separating axes. The lowest colliding object wins.
     """
-    return first_collision_in_box(objects, shrunk_box(fp, tol), override_diameter)
+    return first_collision_in_box(objects, shrunk_box(fp, tol), override_diameter, 1)
 
 
 @wp.func
-def first_collision_in_box(objects: Objects, b: Box, override_diameter: float) -> int:
-    """:func:`first_collision` of the footprint already shrunk by ``tol`` into box ``b``."""
+def first_collision_in_box(objects: Objects, b: Box, override_diameter: float, first: int) -> int:
+    """:func:`first_collision` of the footprint already shrunk by ``tol`` into box ``b``;
+    ``first`` 0: any colliding object instead of the first, the scan ending at the first hit
+    (for a caller that needs only the status: ``TableOptions.first_object``)."""
     g = objects.grid
     if objects.shape_object.shape[0] == 0:
         return NO_OBJECT
@@ -254,10 +256,14 @@ def first_collision_in_box(objects: Objects, b: Box, override_diameter: float) -
             j += 1
             if it.object < best:
                 if disc_meets(wp.vec3(it.x, it.z, wp.abs(it.r)), b):
+                    hit = bool(False)
                     if it.r > 0.0:  # a tree: its disc met, unless pushed over
-                        if not (2.0 * it.r <= override_diameter):
-                            best = it.object
-                    elif piece_meets(objects, objects.item_piece[j - 1], b):
+                        hit = not (2.0 * it.r <= override_diameter)
+                    else:
+                        hit = piece_meets(objects, objects.item_piece[j - 1], b)
+                    if hit:
+                        if first == 0:
+                            return it.object
                         best = it.object
     if best == NO_BEST:
         return NO_OBJECT

@@ -28,8 +28,9 @@ BAND = 2e-3  # oracle cases this close to touching (after the tol shrink) are se
 
 
 def collide(objects, cx, cz, heading=0.0, length=4.0, width=2.0, override=0.0, tol=TOL,
-            device="cpu", cell=None) -> np.ndarray:  # fmt: skip
-    """first_collision of each vehicle, through collisions_kernel on ``device``."""
+            device="cpu", cell=None, first=True) -> np.ndarray:  # fmt: skip
+    """first_collision of each vehicle, through collisions_kernel on ``device`` (``first``
+    False: any colliding object, the sweeps' scan)."""
     host = objects if isinstance(objects, ObjectsHost) else ObjectsHost.from_objects(objects)
     cx = np.atleast_1d(np.asarray(cx, np.float32))
     n = len(cx)
@@ -39,7 +40,7 @@ def collide(objects, cx, cz, heading=0.0, length=4.0, width=2.0, override=0.0, t
 
     out = wp.zeros(n, dtype=int, device=device)
     inputs = [pack(host, device, cell=cell), arr(cx), arr(cz), arr(heading), arr(length)]
-    inputs += [arr(width), arr(override), float(tol), out]
+    inputs += [arr(width), arr(override), float(tol), int(first), out]
     wp.launch(collisions_kernel, n, inputs=inputs, device=device)
     return out.numpy()
 
@@ -290,6 +291,16 @@ def test_first_collision_agrees_with_shapely(seed, device):
     assert clear.mean() > 0.97
     assert 0.2 < np.mean(expect[clear] >= 0) < 0.8  # both outcomes well represented
     np.testing.assert_array_equal(got[clear], expect[clear])
+    # the sweeps' scan (first=0, ending at any hit): the same vehicles collide, each with an
+    # object the oracle says it meets (not always the first)
+    anyhit = collide(objs, cx, cz, heading, length, width, override, TOL, device=device,
+                     first=False)  # fmt: skip
+    np.testing.assert_array_equal(anyhit >= 0, got >= 0)
+    hit = np.flatnonzero(clear & (got >= 0))
+    assert (anyhit[hit] >= got[hit]).all() and (anyhit[hit] != got[hit]).any()
+    for i in hit[anyhit[hit] != got[hit]][:50]:
+        alone = oracle([objs[anyhit[i]]], [rects[i]], override)[0]
+        assert alone in (0, -2), (i, anyhit[i])  # met (or within BAND of touching)
 
 
 @wp.kernel
@@ -452,5 +463,5 @@ def test_pack_moves_world_objects_into_the_local_frame():
     args = [wp.array(np.asarray(v, np.float32), device="cpu") for v in
             ([4.0 + 2.4, 1_000_004.0], [0.0, -2_000_000.0], [0.0] * n, [4.0] * n, [2.0] * n, [0.0] * n)]  # fmt: skip
     out = wp.zeros(n, dtype=int, device="cpu")
-    wp.launch(collisions_kernel, n, inputs=[objects, *args, TOL, out], device="cpu")
+    wp.launch(collisions_kernel, n, inputs=[objects, *args, TOL, 1, out], device="cpu")
     assert out.numpy().tolist() == [0, -1]

@@ -116,6 +116,17 @@ def test_routes_without_levels_run_the_kernel_without_the_level_path(scene, rout
     assert_same(beside, alone, rows=slice(0, n - 1))
 
 
+def test_a_sweep_scans_for_any_object_an_evaluation_for_the_first():
+    """SPEC §12's ``object`` (the first in scene order) is an evaluation's output; a sweep
+    counts only the status, so its kernels' scan ends at any hit (``first_object`` 0; the
+    scan itself: tests/test_objects.py against shapely; results bit for bit: notes)."""
+    from warp_terrain.options import EvaluateOptions, SweepOptions, TableOptions
+
+    assert SweepOptions(steps=1, dt=1.0).kernel_struct().first_object == 0
+    assert EvaluateOptions().kernel_struct().first_object == 1
+    assert TableOptions().kernel_struct().first_object == 1  # maps and Evaluator
+
+
 def test_shards_per_worker_keeps_shards_large():
     from warp_terrain.sweep.local import (
         MIN_SHARD_ROUTE_STEPS,

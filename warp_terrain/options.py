@@ -275,6 +275,13 @@ class TableOptions:
         """The kernels' ``hull_grid``: the lattice side, 0 with the hull check off."""
         return self.hull_grid if self.hull_check else 0
 
+    @property
+    def first_object(self) -> bool:
+        """Does the collision test name the first colliding object in scene order (SPEC §12's
+        ``object``)? Evaluations and maps report it; a sweep (:class:`SweepOptions`) counts
+        only the status, so its scan ends at any hit (the same statuses)."""
+        return True
+
     def table_dict(self, as_kernels: bool = False) -> dict[str, Any]:
         """The table options by name, in field order (provenance, checkpoint parameters);
         ``as_kernels``: ``hull_grid`` as the kernels read it (0 with the hull check off)."""
@@ -289,13 +296,14 @@ class TableOptions:
 
     def kernel_struct(self):
         """The kernels' ``TableOptions`` struct (``kernels/ground.py``): each of its fields
-        from the field of the same name here (``hull_grid``: :attr:`kernel_hull_grid`)."""
+        from the field of the same name here (``hull_grid``: :attr:`kernel_hull_grid`;
+        ``first_object``: the property of that name)."""
         from .kernels.ground import TableOptions as KernelTableOptions
 
         struct = KernelTableOptions()
         for name in KernelTableOptions.vars:
             value = self.kernel_hull_grid if name == "hull_grid" else getattr(self, name)
-            setattr(struct, name, value)
+            setattr(struct, name, int(value) if isinstance(value, bool) else value)
         return struct
 
 
@@ -391,6 +399,11 @@ class SweepOptions(TableOptions):
         help="routes see each other: every route's vehicle is an object to every other "
         "(SPEC §12; one device, never sharded)",
     )
+
+    @property
+    def first_object(self) -> bool:
+        """A sweep reports no ``object``: any colliding object blocks a step alike."""
+        return False
 
     def __post_init__(self) -> None:
         steps = int_field(self, "steps")
