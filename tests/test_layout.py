@@ -48,7 +48,10 @@ def test_kernel_struct_is_filled_by_name():
     struct = TableOptions(samples=5, tol=0.25, hull_check=True, hull_grid=3).kernel_struct()
     assert (struct.samples, struct.tol, struct.hull_grid) == (5, 0.25, 3)
     assert TableOptions(hull_grid=3).kernel_struct().hull_grid == 0  # hull check off
-    assert set(KernelTableOptions.vars) <= {f.name for f in dataclasses.fields(TableOptions)}
+    # every kernel field is an option of that name, or the property first_object (per class)
+    names = {f.name for f in dataclasses.fields(TableOptions)} | {"first_object"}
+    assert set(KernelTableOptions.vars) <= names
+    assert isinstance(TableOptions.first_object, property)
 
 
 def test_options_are_frozen_and_checked_once():
