@@ -19,6 +19,7 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from .suite import Skip
 
@@ -59,7 +60,8 @@ def run(ctx) -> None:
             with tempfile.TemporaryDirectory() as out:
                 files = wp.compile_aot_module(module, arch=arch, module_dir=out, use_ptx=True)
                 for ptx in (Path(f) for f in files if str(f).endswith(".ptx")):
-                    for kernel, regs, stack in ptxas_report(ptx, arch, ptxas):
+                    labels = kernel_labels(name)
+                    for kernel, regs, stack in ptxas_report(ptx, arch, ptxas, labels):
                         label = f"{short}: {kernel}"
                         ctx.record(label, regs, "registers", method="ptxas")
                         ctx.record(label, stack, "stack bytes", method="ptxas")
@@ -72,6 +74,7 @@ def driver_kernel_resources(module_name: str, device) -> list[dict]:
 
     cu = ctypes.CDLL("libcuda.so.1")
     cu.cuCtxSetCurrent(ctypes.c_void_p(device.context))
+    labels = kernel_labels(module_name)
     module = wp.get_module(module_name)
     ident = module.get_module_identifier() if hasattr(module, "get_module_identifier") else None
     folder = ident if ident else f"wp_{module_name}_*"
@@ -89,8 +92,8 @@ def driver_kernel_resources(module_name: str, device) -> list[dict]:
             fn = ctypes.c_void_p()
             if cu.cuModuleGetFunction(ctypes.byref(fn), mod, name) != 0:
                 continue
-            kernel = re.sub(r"_[0-9a-f]+_cuda_kernel_forward$", "", name.decode())
-            row = {"kernel": kernel}
+            mangled = name.decode().removesuffix("_cuda_kernel_forward")
+            row = {"kernel": labels.get(mangled, re.sub(r"_[0-9a-f]+$", "", mangled))}
             for attr, key in ((4, "registers"), (3, "local_bytes"), (0, "max_threads_per_block")):
                 v = ctypes.c_int()
                 cu.cuFuncGetAttribute(ctypes.byref(v), attr, fn)
@@ -99,8 +102,28 @@ def driver_kernel_resources(module_name: str, device) -> list[dict]:
     return rows
 
 
-def ptxas_report(ptx: Path, arch: int, ptxas: str) -> list[tuple[str, int, int]]:
-    """(kernel, registers, stack bytes) for every forward kernel in ``ptx``."""
+def kernel_labels(module_name: str) -> dict[str, str]:
+    """Each overload of a generic kernel of the (hashed) module: its mangled name -> the
+    kernel's name with its generic arguments' types (``sweep_kernel[levels=NoLevels]``), so
+    two compiled variants of one kernel are told apart."""
+    import warp as wp
+
+    labels = {}
+    for kernel in wp.get_module(module_name).kernels.values():
+        generic = [a.label for a in kernel.adj.args if kernel.is_generic and a.type is Any]
+        for overload in getattr(kernel, "overloads", {}).values():
+            types = {a.label: getattr(a.type, "key", a.type) for a in overload.adj.args}
+            given = ", ".join(f"{g}={types[g]}" for g in generic)
+            labels[overload.get_mangled_name()] = f"{kernel.key}[{given}]"
+    return labels
+
+
+def ptxas_report(
+    ptx: Path, arch: int, ptxas: str, labels: dict[str, str] | None = None
+) -> list[tuple[str, int, int]]:
+    """(kernel, registers, stack bytes) for every forward kernel in ``ptx`` (named by
+    ``labels``, :func:`kernel_labels`, where it holds the kernel's mangled name)."""
+    labels = labels or {}
     text = ptx.read_bytes().replace(b"\0", b"").decode()
     version = subprocess.run([ptxas, "--version"], capture_output=True, text=True).stdout
     major = re.search(r"release (\d+)\.", version)
@@ -116,9 +139,11 @@ def ptxas_report(ptx: Path, arch: int, ptxas: str) -> list[tuple[str, int, int]]
         ).stderr
     rows, name = [], None
     for line in log.splitlines():
-        entry = re.search(r"Compiling entry function '(\w+?)_[0-9a-f]+_cuda_kernel_forward'", line)
+        entry = re.search(
+            r"Compiling entry function '((\w+?)_[0-9a-f]+)_cuda_kernel_forward'", line
+        )
         if entry:
-            name = entry.group(1)
+            name = labels.get(entry.group(1), entry.group(2))
         used = re.search(r"Used (\d+) registers.*?(\d+) bytes cumulative stack", line)
         if not used:
             used = re.search(r"Used (\d+) registers()", line)

@@ -191,3 +191,20 @@ def test_the_revision_named_in_the_environment_wins_over_git(monkeypatch):
     assert from_git != "unknown"
     monkeypatch.setenv("WARP_TERRAIN_REV", "abc123def456")
     assert git_revision(REPO_ROOT) == "abc123def456"
+
+
+def test_registers_tells_a_kernels_compiled_variants_apart():
+    """``registers`` names each overload of a generic kernel by its generic arguments' types
+    (the sweep kernel's two levels variants), not twice by one name."""
+    import warp as wp
+    import warp_terrain.kernels.sweep as sweep_module
+
+    from benchmarks.registers import kernel_labels
+
+    wp.load_module(sweep_module, device="cpu")  # hashed: the overloads' mangled names exist
+    labels = kernel_labels("warp_terrain.kernels.sweep")
+    assert sorted(labels.values()) == [
+        "sweep_kernel[levels=AnyLevels]",
+        "sweep_kernel[levels=NoLevels]",
+    ]
+    assert all(name.startswith("sweep_kernel_") for name in labels)
