@@ -19,7 +19,6 @@ embankment's ridge fields and ``roof_height``) and no feature for one below it.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
@@ -27,14 +26,7 @@ import numpy as np
 from ..checks import shown
 from ..enums import FeatureKind
 from .fields import check_finite, check_positive
-from .footprint import (
-    check_y_base,
-    frustum_to_local,
-    pack_frustum,
-    rect_aabb,
-    rect_corners,
-    resolve_y_base,
-)
+from .footprint import FrustumKind, pack_frustum, rect_aabb, rect_corners
 
 #: Plan thickness [m] of each tunnel-wall footprint of :func:`culvert_walls`: a thin strip on
 #: the embankment's side of the wall plane (a vehicle crossing the plane overlaps it).
@@ -244,7 +236,7 @@ def tunnel_outline(c: Culvert) -> np.ndarray:
     return rect_corners(c.cx, c.cz, c.yaw_deg, c.tunnel_width / 2, c.half_extents()[1])
 
 
-class CulvertKind:
+class CulvertKind(FrustumKind):
     """The culvert kind's entry in :data:`warp_terrain.scene.kinds.FEATURE_KINDS`."""
 
     name = "culvert"
@@ -256,22 +248,6 @@ class CulvertKind:
     height_fields = ("height",)
     #: Vertices of its mesh share (:func:`culvert_mesh`), for the size checks.
     solid_vertices = 16
-
-    @staticmethod
-    def to_local(f: Culvert, origin: tuple[float, float, float]) -> Culvert:
-        """``f`` with its centre and ``y_base`` in the local frame of world ``origin``."""
-        return frustum_to_local(f, origin)
-
-    @staticmethod
-    def resolve(f: Culvert, ground: Callable) -> Culvert:
-        """``f`` with ``y_base=None`` replaced by ``ground(cx, cz)`` (the base's height)."""
-        return resolve_y_base(f, ground, "culvert")
-
-    @staticmethod
-    def check_heights(where: str, f: Culvert, extent: float, ground: tuple[float, float]) -> None:
-        """ValueError when an explicit ``y_base`` puts the embankment outside the ground's
-        heights ``ground`` widened by the scene's ``extent`` [m]."""
-        check_y_base(where, "culvert", f.y_base, f.height, extent, ground)
 
     @staticmethod
     def solid(f: Culvert) -> tuple[np.ndarray, np.ndarray] | None:

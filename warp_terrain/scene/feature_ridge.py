@@ -8,21 +8,13 @@ A ridge is an earth frustum laid on the ground: its share of the mesh is a close
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
 from ..enums import FeatureKind
 from .fields import check_finite, check_not_negative, check_positive
-from .footprint import (
-    check_y_base,
-    frustum_to_local,
-    pack_frustum,
-    rect_aabb,
-    rect_corners,
-    resolve_y_base,
-)
+from .footprint import FrustumKind, pack_frustum, rect_aabb, rect_corners
 
 
 @dataclass(frozen=True)
@@ -150,7 +142,7 @@ def ridge_outlines(ridge: Ridge) -> tuple[np.ndarray, np.ndarray]:
     return foot, top
 
 
-class RidgeKind:
+class RidgeKind(FrustumKind):
     """The ridge kind's entry in :data:`warp_terrain.scene.kinds.FEATURE_KINDS`."""
 
     name = "ridge"
@@ -162,22 +154,6 @@ class RidgeKind:
     height_fields = ("height",)
     #: Vertices of its closed solid (:meth:`solid`), for the size checks.
     solid_vertices = 8
-
-    @staticmethod
-    def to_local(f: Ridge, origin: tuple[float, float, float]) -> Ridge:
-        """``f`` with its centre and ``y_base`` in the local frame of world ``origin``."""
-        return frustum_to_local(f, origin)
-
-    @staticmethod
-    def resolve(f: Ridge, ground: Callable) -> Ridge:
-        """``f`` with ``y_base=None`` replaced by ``ground(cx, cz)`` (the base's height)."""
-        return resolve_y_base(f, ground, "ridge")
-
-    @staticmethod
-    def check_heights(where: str, f: Ridge, extent: float, ground: tuple[float, float]) -> None:
-        """ValueError when an explicit ``y_base`` puts the frustum outside the ground's
-        heights ``ground`` widened by the scene's ``extent`` [m]."""
-        check_y_base(where, "ridge", f.y_base, f.height, extent, ground)
 
     @staticmethod
     def solid(f: Ridge) -> tuple[np.ndarray, np.ndarray] | None:

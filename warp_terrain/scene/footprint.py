@@ -82,3 +82,28 @@ def resolve_y_base(f, ground: Callable, kind: str):
     if not math.isfinite(y):
         raise ValueError(f"{kind} at ({f.cx:g}, {f.cz:g}): no base terrain at its centre")
     return dataclasses.replace(f, y_base=y)
+
+
+class FrustumKind:
+    """The kind-entry methods a frustum kind (a ridge, a culvert's embankment) shares; a
+    subclass (``feature_ridge.RidgeKind``, ``feature_culvert.CulvertKind``) sets ``name``,
+    ``record``, ``code``, ``levels``, ``height_fields``, ``solid_vertices`` and ``solid``."""
+
+    #: The kind's name (errors name it).
+    name: str
+
+    @staticmethod
+    def to_local(f, origin: tuple[float, float, float]):
+        """``f`` with its centre and ``y_base`` in the local frame of world ``origin``."""
+        return frustum_to_local(f, origin)
+
+    @classmethod
+    def resolve(cls, f, ground: Callable):
+        """``f`` with ``y_base=None`` replaced by ``ground(cx, cz)`` (the base's height)."""
+        return resolve_y_base(f, ground, cls.name)
+
+    @classmethod
+    def check_heights(cls, where: str, f, extent: float, ground: tuple[float, float]) -> None:
+        """ValueError when an explicit ``y_base`` puts the frustum outside the ground's
+        heights ``ground`` widened by the scene's ``extent`` [m]."""
+        check_y_base(where, cls.name, f.y_base, f.height, extent, ground)
