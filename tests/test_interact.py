@@ -207,13 +207,19 @@ def test_routes_that_never_meet_equal_the_non_interacting_sweep():
     scene = wt.Scene.load("proving_ground")
     g = np.arange(-700.0, 701.0, 100.0)
     cx, cz = (a.ravel() for a in np.meshgrid(g, g))
+    # per-route waypoints within 20 m of each start (their rows move into storage order too)
+    near = np.stack([cx, cz], 1)[:, None, :] + np.random.default_rng(4).uniform(
+        -20, 20, (len(cx), 3, 2)
+    )
     routes = wt.Routes(cx=cx, cz=cz, heading_deg=np.arange(len(cx)) * 37.0, speed=5.0,
                        max_pitch_deg=4.0, max_roll_deg=4.0, heading_noise_deg=15.0,
-                       block_turn_deg=90.0)  # fmt: skip
+                       block_turn_deg=90.0, waypoints=near, waypoint_count=np.arange(len(cx)) % 4,
+                       waypoint_radius=2.0)  # fmt: skip
     kw = dict(steps=30, dt=0.25, device="cpu", seed=9, record_every=2)
     inter = wt.sweep(scene, routes, interact=True, **kw)
     plain = wt.sweep(scene, routes, **kw)
     assert inter.blocked_collision.sum() == 0 and plain.blocked_steps.sum() > 50
+    assert 0 < inter.reached_goal.sum() < len(cx)  # some waypoint lists done, some not
     assert (plain.final_pose_heading_deg != plain.final_heading_deg).any()  # turned, blocked
     assert_same(inter, plain)
 
