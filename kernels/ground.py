@@ -94,10 +94,10 @@ class Ground:
         options: the table options (:class:`TableOptions`).
         governing: the feature that governs the vehicle (SPEC §7), or -1; every other
             crater is filled back (SPEC §6).
-        sample_heights: (S, 4 K) ground heights at the obstruction samples, cast ahead by
-            ``kernels/pipeline.py`` (row layout: ``tables.pair_sample_point``); unused when
-            ``sample_row < 0``.
-        sample_row: this vehicle's row of ``sample_heights``, or -1: cast the samples here.
+        samples: device pointer to this vehicle's 4 K obstruction-sample heights (float32
+            [m], cast ahead by ``kernels/pipeline.py``; layout ``tables.pair_sample_point``),
+            or 0: cast the samples here. A pointer, not the (S, 4 K) array and a row: every
+            out-of-line call copies this struct (docs/notes.md "Registers").
         y_from: SPEC §13 where the vehicle's rays start, ``y_ref + reach`` [m, local]; NaN:
             ``y_ref`` off, every ray from ``terrain.top`` (SPEC §2).
         hull_height: SPEC §13 H [m]; NaN: no headroom test.
@@ -106,8 +106,7 @@ class Ground:
     terrain: Terrain
     options: TableOptions
     governing: int
-    sample_heights: wp.array2d(dtype=float)
-    sample_row: int
+    samples: wp.uint64
     y_from: float
     hull_height: float
 
@@ -124,8 +123,7 @@ class LevelGround:
     terrain: Terrain
     options: TableOptions
     governing: int
-    sample_heights: wp.array2d(dtype=float)
-    sample_row: int
+    samples: wp.uint64
     y_from: float
     hull_height: float
 
@@ -144,8 +142,7 @@ def level_ground(ground: Ground) -> LevelGround:
     g.terrain = ground.terrain
     g.options = ground.options
     g.governing = ground.governing
-    g.sample_heights = ground.sample_heights
-    g.sample_row = ground.sample_row
+    g.samples = ground.samples
     g.y_from = ground.y_from
     g.hull_height = ground.hull_height
     return g
@@ -161,18 +158,18 @@ def vehicle_ground(
     g.terrain = terrain
     g.options = options
     g.governing = governing
-    g.sample_row = -1
+    g.samples = wp.uint64(0)
     g.y_from = y_from
     g.hull_height = hull_height
     return g
 
 
 @wp.func
-def with_sample_heights(ground: Any, sample_heights: wp.array2d(dtype=float), row: int):
-    """``ground`` reading this vehicle's obstruction samples from row ``row`` (-1: cast them)."""
+def with_samples(ground: Any, samples: wp.uint64):
+    """``ground`` reading this vehicle's obstruction samples at ``samples`` (a device pointer
+    to its 4 K float32 heights, :attr:`Ground.samples`; 0: cast them)."""
     g = ground
-    g.sample_heights = sample_heights
-    g.sample_row = row
+    g.samples = samples
     return g
 
 

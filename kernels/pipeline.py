@@ -53,7 +53,7 @@ from .ground import (
     ground_height,
     level_ground,
     on_a_level,
-    with_sample_heights,
+    with_samples,
 )
 from .kinds import governing_at, special_table
 from .tables import BRANCH_NORMAL, Footprint, TableState, pair_sample_point
@@ -215,6 +215,13 @@ def listed_rows_end(rows: wp.array(dtype=int), n: int, row_end: int) -> int:
     return wp.min(row_end, rows[n - 1])
 
 
+@wp.func
+def sample_row(sample_heights: wp.uint64, r: int, samples: int) -> wp.uint64:
+    """Device pointer to row r of pass 3's (>= S, 4 K) float32 array (C order) at
+    ``sample_heights``: :attr:`~.ground.Ground.samples` of listed vehicle r."""
+    return sample_heights + wp.uint64(r) * wp.uint64(4 * samples * 4)  # 4 K floats, 4 B each
+
+
 @wp.kernel
 def sample_rays_kernel(
     terrain: Terrain,
@@ -265,7 +272,7 @@ def special_kernel(
     row_begin: int,  # this launch's rows: [row_begin, min(row_end, S))
     row_end: int,
     threads: int,  # the launch's size (threads stride over the rows)
-    sample_heights: wp.array2d(dtype=float),  # (>= S, 4 K) from pass 3
+    sample_heights: wp.uint64,  # pass 3's (>= S, 4 K) float32 array, C order: its .ptr
     # Out:
     out: Outputs,
 ):
@@ -276,8 +283,9 @@ def special_kernel(
         v = vehicle_at(fleet, i)
         fp = corners_of(v)
         fp.g = corner_heights[i]
-        ground = with_sample_heights(
-            ground_of(terrain, options, governing[i], v), sample_heights, r
+        ground = with_samples(
+            ground_of(terrain, options, governing[i], v),
+            sample_row(sample_heights, r, options.samples),
         )
         if on_a_level(ground.y_from, ground.hull_height):
             special_on_level(level_ground(ground), fp, v, i, previous, out)

@@ -129,8 +129,9 @@ def sample_height(ground: Any, fp: Footprint, a: int, b: int, k: int) -> float:
     if a > b:
         j = ground.options.samples + 1 - k
     pair = pair_index(a, b)
-    if ground.sample_row >= 0:  # cast ahead (kernels/pipeline.py)
-        return ground.sample_heights[ground.sample_row, pair * ground.options.samples + j - 1]
+    if ground.samples != wp.uint64(0):  # cast ahead (kernels/pipeline.py)
+        row = wp.array(ptr=ground.samples, shape=(4 * ground.options.samples,), dtype=float)
+        return row[pair * ground.options.samples + j - 1]
     p = pair_sample_point(fp, pair, j, ground.options.samples)
     return ground_height(ground, p[0], p[1])
 

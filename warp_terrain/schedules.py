@@ -458,7 +458,7 @@ class MultiPass(Schedule):
                 dim=threads,
                 inputs=[kernels.terrain, kernels.table, batch.vehicles, batch.previous,
                         corner_heights, per_vehicle.governing, special.vehicles, rows, n,
-                        begin, end, threads, special.sample_heights],
+                        begin, end, threads, special.sample_heights.ptr],
                 outputs=[batch.outputs],
                 device=kernels.device,
                 block_dim=block_dim("special", kernels.device),
