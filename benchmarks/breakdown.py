@@ -54,7 +54,7 @@ def run(ctx) -> None:
 
     import warp_terrain as wt
     from warp_terrain import bench
-    from warp_terrain.device_scene import build_feature_grid, device_scene
+    from warp_terrain.device_scene import build_feature_grid, device_scene, features_on_device
     from warp_terrain.options import TableOptions
     from warp_terrain.ordering import morton_order
     from warp_terrain.result import DeviceResult
@@ -80,8 +80,10 @@ def run(ctx) -> None:
     t = ds.terrain
     bare.kind, bare.mesh, bare.top, bare.depth = t.kind, t.mesh, t.top, t.depth
     bare.heightfield = t.heightfield
-    bare.features = wp.empty(0, dtype=FeatureParams, device=dev)
-    bare.feature_grid = build_feature_grid(np.zeros((0, 4)), dev)
+    no_features = wp.empty(0, dtype=FeatureParams, device=dev)
+    bare.features, _keep = features_on_device(
+        no_features, build_feature_grid(np.zeros((0, 4)), dev), dev
+    )
 
     def kernel(terrain, block_dim=256):
         wp.launch(

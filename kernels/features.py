@@ -118,6 +118,20 @@ class FeatureGrid:
     nz: int
 
 
+@wp.struct
+class Features:
+    """The scene's ridges and craters with their grid: one device record, which
+    ``ground.Terrain.features`` points at (host: ``device_scene.features_on_device``).
+
+    Attributes:
+        params: (F,) the features in governing order (SPEC §7).
+        grid: the grid over their footprints (SPEC §7 lookup).
+    """
+
+    params: wp.array(dtype=FeatureParams)
+    grid: FeatureGrid
+
+
 @wp.func
 def grid_cell(x0: float, z0: float, inv_cell: float, nx: int, nz: int, x: float, z: float) -> int:
     """Row-major cell of (x, z) in the nx x nz grid of square cells (1 / ``inv_cell`` [m]) from

@@ -12,7 +12,7 @@ from typing import Any
 
 import warp as wp
 
-from .features import KIND_CRATER, FeatureGrid, FeatureParams, feature_cell
+from .features import KIND_CRATER, Features, feature_cell
 from .heightfield import Heightfield, heightfield_height
 from .levels import headroom_hit, level_height
 
@@ -37,8 +37,10 @@ class Terrain:
         heightfield: device pointer to the one :class:`~.heightfield.Heightfield` of a
             ``TERRAIN_HEIGHTFIELD`` terrain (0 otherwise): a pointer, so this struct, which
             every table function copies, stays a few words.
-        features: (F,) the ridges and craters in governing order (SPEC §7).
-        feature_grid: the grid over their footprints (SPEC §7 lookup).
+        features: device pointer to the scene's one :class:`~.features.Features` (its
+            ridges and craters in governing order and their grid, SPEC §7; read with
+            :func:`terrain_features`): a pointer, as ``heightfield`` is, not their three
+            array headers (~170 B that every out-of-line call copied).
         objects: device pointer to the scene's one ``kernels.objects.Objects`` (SPEC §12;
             host: ``device_scene``), 0 for a scene without objects: a pointer, as
             ``heightfield`` is, so this struct stays a few words and a scene without objects
@@ -57,8 +59,7 @@ class Terrain:
     top: float
     depth: float
     heightfield: wp.uint64
-    features: wp.array(dtype=FeatureParams)
-    feature_grid: FeatureGrid
+    features: wp.uint64
     objects: wp.uint64
     roofs: int
     walls: wp.uint64
@@ -174,11 +175,18 @@ def with_samples(ground: Any, samples: wp.uint64):
 
 
 @wp.func
+def terrain_features(terrain: Terrain) -> Features:
+    """The scene's features and their grid (:attr:`Terrain.features`)."""
+    return wp.array(ptr=terrain.features, shape=(1,), dtype=Features)[0]
+
+
+@wp.func
 def terrain_height(terrain: Terrain, x: float, z: float) -> float:
     """SPEC §2 ``ray(p)``: height [m] of the highest surface under (x, z); NaN on a miss."""
     if terrain.kind == TERRAIN_HEIGHTFIELD:
         hf = wp.array(ptr=terrain.heightfield, shape=(1,), dtype=Heightfield)[0]
-        return heightfield_height(hf, terrain.features, terrain.feature_grid, x, z)
+        features = terrain_features(terrain)
+        return heightfield_height(hf, features.params, features.grid, x, z)
     q = wp.mesh_query_ray(
         terrain.mesh, wp.vec3(x, terrain.top, z), wp.vec3(0.0, -1.0, 0.0), terrain.depth
     )
@@ -245,14 +253,15 @@ def crater_fill(terrain: Terrain, governing: int, x: float, z: float) -> float:
     Only the features listed in the point's feature-grid cell are tested.
     """
     fill = float(0.0)
-    cell = feature_cell(terrain.feature_grid, x, z)
+    features = terrain_features(terrain)
+    grid = features.grid
+    cell = feature_cell(grid, x, z)
     if cell < 0:
         return fill
-    grid = terrain.feature_grid
     for j in range(grid.offsets[cell], grid.offsets[cell + 1]):
         k = grid.items[j]
         if k != governing:
-            f = terrain.features[k]
+            f = features.params[k]
             if f.kind == KIND_CRATER:
                 dx = x - f.cx
                 dz = z - f.cz

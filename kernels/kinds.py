@@ -25,7 +25,7 @@ from .features import (
     feature_cell,
     ridge_region,
 )
-from .ground import Terrain
+from .ground import Terrain, terrain_features
 from .ridge import ridge_table
 from .tables import Footprint, start_state
 
@@ -69,7 +69,8 @@ def governing_feature(
 def governing_at(terrain: Terrain, c: wp.vec2, y_ref: float) -> int:
     """SPEC §7: the feature that governs a vehicle centred at ``c`` at level ``y_ref`` [m]
     (NaN: off), or -1."""
-    return governing_feature(terrain.features, terrain.feature_grid, c[0], c[1], y_ref)
+    features = terrain_features(terrain)
+    return governing_feature(features.params, features.grid, c[0], c[1], y_ref)
 
 
 @wp.func
@@ -78,7 +79,7 @@ def special_table(ground: Any, fp: Footprint, heading: float):
     dispatch of the tables on the feature's kind code, to its kind's kernel module
     (kernels/ridge.py, kernels/crater.py; a culvert governs as a ridge, SPEC §13). Returns
     (state, branch)."""
-    f = ground.terrain.features[ground.governing]
+    f = terrain_features(ground.terrain).params[ground.governing]
     if f.kind == KIND_RIDGE or f.kind == KIND_CULVERT:
         return ridge_table(ground, fp, start_state(), f, heading)
     return crater_table(ground, fp, start_state(), f)

@@ -23,7 +23,7 @@ from warp_terrain.kernels.ground import (
 from warp_terrain.kernels.levels import headroom_hit, level_height, level_nudge
 
 from tests import oracle_levels as oracle
-from warp_terrain.device_scene import build_feature_grid
+from warp_terrain.device_scene import build_feature_grid, features_on_device
 from warp_terrain.scene.bundled import flat_heights, noise_heights
 from warp_terrain.scene.feature_culvert import Culvert, culvert_mesh
 from warp_terrain.scene.feature_ridge import Ridge, frustum_mesh
@@ -422,8 +422,10 @@ def test_terrain_wrappers(device):
     t.kind, t.mesh, t.heightfield, t.roofs = TERRAIN_MESH, m.id, 0, 1
     t.top = float(v[:, 1].max() + 1.0)
     t.depth = t.top - float(v[:, 1].min()) + 1.0
-    t.features = wp.empty(0, dtype=FeatureParams, device=device)
-    t.feature_grid = build_feature_grid(np.zeros((0, 4)), device)
+    no_features = wp.empty(0, dtype=FeatureParams, device=device)
+    t.features, _keep = features_on_device(
+        no_features, build_feature_grid(np.zeros((0, 4)), device), device
+    )
     rng = np.random.default_rng(11)
     x, z = rng.uniform(20, 80, 500), rng.uniform(20, 80, 500)
     keep = ~oracle.near_edges(v, f, x, z, 1e-3)

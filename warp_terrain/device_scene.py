@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .kernels.features import FeatureGrid, FeatureParams
+from .kernels.features import FeatureGrid, FeatureParams, Features
 from .kernels.ground import Terrain
 from .objects.records import ObjectsHost
 from .scene import Scene, kinds
@@ -58,11 +58,13 @@ class DeviceScene:
     build_seconds: float
     objects: object = None  # the device arrays terrain.objects points at (kept alive)
     walls: object = None  # the culverts' walls and roofs terrain.walls points at (kept alive)
+    feature_record: object = None  # the Features terrain.features points at (kept alive)
 
     @property
     def features(self) -> wp.array:
-        """``wp.array(dtype=FeatureParams)`` of length F (possibly 0): ``terrain.features``."""
-        return self.terrain.features
+        """``wp.array(dtype=FeatureParams)`` of length F (possibly 0), what
+        ``terrain.features`` points at."""
+        return self.feature_record[0].params
 
 
 def resolve_device(device: str | wp.context.Device | None) -> wp.context.Device:
@@ -109,7 +111,7 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     feature_grid = build_feature_grid(boxes, dev)
     terrain = Terrain()
     terrain.top, terrain.depth = top, depth
-    terrain.features, terrain.feature_grid = features, feature_grid
+    terrain.features, feature_record = features_on_device(features, feature_grid, dev)
     terrain.kind, terrain.mesh = kind, mesh.id if mesh is not None else 0
     terrain.heightfield = pointer
     # the objects' one host -> device step, moved into the local frame
@@ -128,7 +130,18 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
         build_seconds=time.perf_counter() - start,
         objects=objects,
         walls=(wall_objects, wall_roofs),
+        feature_record=feature_record,
     )
+
+
+def features_on_device(params: wp.array, grid, device) -> tuple[int, tuple]:
+    """``Terrain.features``: the device pointer to one ``kernels.features.Features`` record of
+    ``params`` (F,) ``FeatureParams`` and their ``grid`` (:func:`build_feature_grid`), and what
+    must stay alive while it is used (the record and its arrays)."""
+    record = Features()
+    record.params, record.grid = params, grid
+    one = wp.array([record], dtype=Features, device=device)
+    return one.ptr, (record, one)
 
 
 def culvert_wall_objects(scene: Scene) -> tuple[ObjectsHost, np.ndarray]:
