@@ -27,7 +27,7 @@ from .ground import (
     vehicle_ground,
 )
 from .kinds import governing_at, special_table
-from .objects import NO_OBJECT, Box, collision_at, shrunk_box
+from .objects import NO_OBJECT, Box, Walls, collision_at, shrunk_box
 from .tables import (
     BRANCH_NORMAL,
     STATUS_BELLY_STRIKE,
@@ -323,17 +323,17 @@ def colliding_wall(ground: LevelGround, b: Box, y_ref: float) -> int:  # noqa: F
     """SPEC §13: a culvert's tunnel walls are obstacles (§12) for a vehicle whose level
     ``y_ref`` [m] is below the culvert's roof (not for one with ``y_ref`` off or above it, on
     the road): the first wall the footprint (shrunk by ``tol`` into box ``b``) collides with,
-    as its ``object`` number (after the scene's objects: ``Terrain.walls_first``), or -1.
+    as its ``object`` number (after the scene's objects: ``Walls.first``), or -1.
     Culverts whose walls overlap in plan: only the first wall met is weighed."""
-    terrain = ground.terrain
-    if terrain.walls == wp.uint64(0) or wp.isnan(y_ref):
+    if ground.terrain.walls == wp.uint64(0) or wp.isnan(y_ref):
         return NO_OBJECT
-    w = collision_at(terrain.walls, b, 0.0, 1)  # the first wall: its roof decides
+    walls = wp.array(ptr=ground.terrain.walls, shape=(1,), dtype=Walls)[0]
+    w = collision_at(walls.objects, b, 0.0, 1)  # the first wall: its roof decides
     if w < 0:
         return NO_OBJECT
-    roof = wp.array(ptr=terrain.wall_roofs, shape=(w + 1,), dtype=float)[w]
+    roof = wp.array(ptr=walls.roofs, shape=(w + 1,), dtype=float)[w]
     if y_ref < roof:
-        return terrain.walls_first + w
+        return walls.first + w
     return NO_OBJECT
 
 

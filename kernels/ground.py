@@ -47,24 +47,22 @@ class Terrain:
             pays one comparison per vehicle.
         roofs: 1 when a surface may lie over the ground (SPEC §13: ``Scene.has_levels``, a
             culvert or a mesh with overhangs), else 0: the headroom test is skipped.
-        walls: device pointer to one ``kernels.objects.Objects`` of the culverts' tunnel walls
-            (SPEC §13: obstacles, §12, for a vehicle below the roof), 0 for none.
-        wall_roofs: device pointer to each wall's roof height (float32, local [m]).
-        walls_first: the ``object`` number of wall 0 (the scene's object count: walls are
-            numbered after the scene's objects).
+        walls: device pointer to the one ``kernels.objects.Walls`` of the culverts' tunnel
+            walls (SPEC §13: obstacles, §12, for a vehicle below the roof), 0 for none.
+
+    The 4-byte fields come first, then the 8-byte pointers: 56 B without padding;
+    :class:`Ground`, which every out-of-line call copies, likewise (96 B).
     """
 
     kind: int
-    mesh: wp.uint64
+    roofs: int
     top: float
     depth: float
+    mesh: wp.uint64
     heightfield: wp.uint64
     features: wp.uint64
     objects: wp.uint64
-    roofs: int
     walls: wp.uint64
-    wall_roofs: wp.uint64
-    walls_first: int
 
 
 @wp.struct
@@ -92,22 +90,22 @@ class Ground:
 
     Attributes:
         terrain: the scene (:class:`Terrain`).
-        options: the table options (:class:`TableOptions`).
-        governing: the feature that governs the vehicle (SPEC §7), or -1; every other
-            crater is filled back (SPEC §6).
         samples: device pointer to this vehicle's 4 K obstruction-sample heights (float32
             [m], cast ahead by ``kernels/pipeline.py``; layout ``tables.pair_sample_point``),
             or 0: cast the samples here. A pointer, not the (S, 4 K) array and a row: every
             out-of-line call copies this struct (docs/notes.md "Registers").
+        options: the table options (:class:`TableOptions`).
+        governing: the feature that governs the vehicle (SPEC §7), or -1; every other
+            crater is filled back (SPEC §6).
         y_from: SPEC §13 where the vehicle's rays start, ``y_ref + reach`` [m, local]; NaN:
             ``y_ref`` off, every ray from ``terrain.top`` (SPEC §2).
         hull_height: SPEC §13 H [m]; NaN: no headroom test.
     """
 
     terrain: Terrain
+    samples: wp.uint64
     options: TableOptions
     governing: int
-    samples: wp.uint64
     y_from: float
     hull_height: float
 
@@ -122,9 +120,9 @@ class LevelGround:
     "Registers")."""
 
     terrain: Terrain
+    samples: wp.uint64
     options: TableOptions
     governing: int
-    samples: wp.uint64
     y_from: float
     hull_height: float
 

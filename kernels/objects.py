@@ -67,6 +67,24 @@ class Objects:
 
 
 @wp.struct
+class Walls:
+    """A scene's culverts' tunnel walls (SPEC §13: obstacles, §12, for a vehicle below the
+    roof): one device record, which ``ground.Terrain.walls`` points at (host:
+    ``device_scene``).
+
+    Attributes:
+        objects: device pointer to the walls' one :class:`Objects`.
+        roofs: device pointer to each wall's roof height (float32, local [m]).
+        first: the ``object`` number of wall 0 (the scene's object count: walls are
+            numbered after the scene's objects).
+    """
+
+    objects: wp.uint64
+    roofs: wp.uint64
+    first: int
+
+
+@wp.struct
 class Box:
     """A vehicle's footprint rectangle shrunk by ``tol``: centre ``c`` [m], unit axes ``u``
     (forward) and ``v`` (right), half-extents ``hl`` along u and ``hw`` along v [m], >= 0."""

@@ -18,6 +18,7 @@ import warp as wp
 
 from .kernels.features import FeatureGrid, FeatureParams, Features
 from .kernels.ground import Terrain
+from .kernels.objects import Walls
 from .objects.records import ObjectsHost
 from .scene import Scene, kinds
 from .scene import objects as scene_objects
@@ -57,7 +58,7 @@ class DeviceScene:
     heightfield_arrays: dict  # the device arrays terrain.heightfield points at (kept alive)
     build_seconds: float
     objects: object = None  # the device arrays terrain.objects points at (kept alive)
-    walls: object = None  # the culverts' walls and roofs terrain.walls points at (kept alive)
+    walls: object = None  # the Walls record terrain.walls points at and its arrays (kept alive)
     feature_record: object = None  # the Features terrain.features points at (kept alive)
 
     @property
@@ -118,9 +119,7 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     terrain.objects, objects = scene_objects.to_device(scene.objects, scene.frame.plan_origin, dev)
     terrain.roofs = int(scene.has_levels)  # SPEC §13: the headroom test runs only then
     walls, roofs = culvert_wall_objects(scene)  # SPEC §13: the tunnels' walls, obstacles
-    terrain.walls, wall_objects = scene_objects.to_device(walls, scene.frame.plan_origin, dev)
-    wall_roofs = wp.array(roofs, dtype=float, device=dev)
-    terrain.wall_roofs, terrain.walls_first = wall_roofs.ptr or 0, len(scene.objects)
+    terrain.walls, wall_record = walls_on_device(walls, roofs, len(scene.objects), scene, dev)
     wp.synchronize_device(dev)
     return DeviceScene(
         device=dev,
@@ -129,7 +128,7 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
         heightfield_arrays=arrays,
         build_seconds=time.perf_counter() - start,
         objects=objects,
-        walls=(wall_objects, wall_roofs),
+        walls=wall_record,
         feature_record=feature_record,
     )
 
@@ -142,6 +141,21 @@ def features_on_device(params: wp.array, grid, device) -> tuple[int, tuple]:
     record.params, record.grid = params, grid
     one = wp.array([record], dtype=Features, device=device)
     return one.ptr, (record, one)
+
+
+def walls_on_device(walls: ObjectsHost, roofs: np.ndarray, first: int, scene: Scene, device):
+    """``Terrain.walls``: the device pointer to one ``kernels.objects.Walls`` record of the
+    culverts' tunnel walls (:func:`culvert_wall_objects`; 0 for none), numbered from
+    object ``first``, and what must stay alive while it is used."""
+    objects, keep = scene_objects.to_device(walls, scene.frame.plan_origin, device)
+    if objects == 0:
+        return 0, None
+    record = Walls()
+    record.objects, record.first = objects, first
+    roof_heights = wp.array(roofs, dtype=float, device=device)
+    record.roofs = roof_heights.ptr
+    one = wp.array([record], dtype=Walls, device=device)
+    return one.ptr, (keep, roof_heights, one)
 
 
 def culvert_wall_objects(scene: Scene) -> tuple[ObjectsHost, np.ndarray]:
