@@ -50,8 +50,8 @@ class Terrain:
         walls: device pointer to the one ``kernels.objects.Walls`` of the culverts' tunnel
             walls (SPEC §13: obstacles, §12, for a vehicle below the roof), 0 for none.
 
-    The 4-byte fields come first, then the 8-byte pointers: 56 B without padding;
-    :class:`Ground`, which every out-of-line call copies, likewise (96 B).
+    The 4-byte fields come first, then the 8-byte pointers: 56 B without padding (and
+    :class:`Ground`, which every out-of-line call copies, 96 B).
     """
 
     kind: int
