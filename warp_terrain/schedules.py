@@ -453,6 +453,7 @@ class MultiPass(Schedule):
             )  # fmt: skip  # pass 3
         threads = end - begin if exact else min(end - begin, STRIDING_THREADS)
         if threads > 0:
+            # pass 4 reads row r of the samples at .ptr + r * 4 K floats (grow_samples: C order)
             wp.launch(
                 pipeline.special_kernel,
                 dim=threads,
