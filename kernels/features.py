@@ -133,6 +133,13 @@ class Features:
 
 
 @wp.func
+def features_at(features: wp.uint64) -> Features:
+    """The one :class:`Features` record at device pointer ``features`` (``Terrain.features``).
+    Read where the fields are used: loaded early, they stay live in registers."""
+    return wp.array(ptr=features, shape=(1,), dtype=Features)[0]
+
+
+@wp.func
 def grid_cell(x0: float, z0: float, inv_cell: float, nx: int, nz: int, x: float, z: float) -> int:
     """Row-major cell of (x, z) in the nx x nz grid of square cells (1 / ``inv_cell`` [m]) from
     (x0, z0), or -1 off the grid (or NaN)."""

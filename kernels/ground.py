@@ -12,7 +12,7 @@ from typing import Any
 
 import warp as wp
 
-from .features import KIND_CRATER, Features, feature_cell
+from .features import KIND_CRATER, Features, feature_cell, features_at
 from .heightfield import Heightfield, heightfield_height
 from .levels import headroom_hit, level_height
 
@@ -175,7 +175,7 @@ def with_samples(ground: Any, samples: wp.uint64):
 @wp.func
 def terrain_features(terrain: Terrain) -> Features:
     """The scene's features and their grid (:attr:`Terrain.features`)."""
-    return wp.array(ptr=terrain.features, shape=(1,), dtype=Features)[0]
+    return features_at(terrain.features)
 
 
 @wp.func
@@ -183,8 +183,7 @@ def terrain_height(terrain: Terrain, x: float, z: float) -> float:
     """SPEC §2 ``ray(p)``: height [m] of the highest surface under (x, z); NaN on a miss."""
     if terrain.kind == TERRAIN_HEIGHTFIELD:
         hf = wp.array(ptr=terrain.heightfield, shape=(1,), dtype=Heightfield)[0]
-        features = terrain_features(terrain)
-        return heightfield_height(hf, features.params, features.grid, x, z)
+        return heightfield_height(hf, terrain.features, x, z)
     q = wp.mesh_query_ray(
         terrain.mesh, wp.vec3(x, terrain.top, z), wp.vec3(0.0, -1.0, 0.0), terrain.depth
     )

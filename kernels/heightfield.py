@@ -21,9 +21,9 @@ from .features import (
     KIND_RIDGE,
     REGION_OUTSIDE,
     REGION_TOP,
-    FeatureGrid,
     FeatureParams,
     feature_cell,
+    features_at,
     grid_cell,
     ridge_region,
 )
@@ -259,13 +259,13 @@ def coarse_height(hf: Heightfield, ix: int, iz: int, x: float, z: float) -> floa
 @wp.func
 def heightfield_height(
     hf: Heightfield,
-    features: wp.array(dtype=FeatureParams),
-    feature_grid: FeatureGrid,
+    features_ptr: wp.uint64,
     x: float,
     z: float,
 ) -> float:
     """SPEC §2 ``ray(p)`` on a heightfield terrain: the highest surface under (x, z) [m],
-    NaN on a miss (outside the grid, or a nodata cell)."""
+    NaN on a miss (outside the grid, or a nodata cell). ``features_ptr``: the scene's
+    :class:`~.features.Features` (``Terrain.features``), read only for the ridge frusta."""
     nz = hf.nz
     nx = hf.nx
     c = axis_coords(hf)
@@ -302,11 +302,12 @@ def heightfield_height(
                     if not wp.isnan(g):
                         h = g
     # ridge frusta (SPEC §5): the ray meets the higher of the ground and the ridge's faces
-    fcell = feature_cell(feature_grid, x, z)
+    features = features_at(features_ptr)
+    fcell = feature_cell(features.grid, x, z)
     if fcell >= 0 and not wp.isnan(h):
-        for j in range(feature_grid.offsets[fcell], feature_grid.offsets[fcell + 1]):
-            k = feature_grid.items[j]
-            f = features[k]
+        for j in range(features.grid.offsets[fcell], features.grid.offsets[fcell + 1]):
+            k = features.grid.items[j]
+            f = features.params[k]
             if f.kind == KIND_RIDGE:
                 h = wp.max(h, frustum_height(hf, f, k, x, z))
     return h
