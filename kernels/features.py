@@ -118,27 +118,6 @@ class FeatureGrid:
     nz: int
 
 
-@wp.struct
-class Features:
-    """The scene's ridges and craters with their grid: one device record, which
-    ``ground.Terrain.features`` points at (host: ``device_scene.features_on_device``).
-
-    Attributes:
-        params: (F,) the features in governing order (SPEC §7).
-        grid: the grid over their footprints (SPEC §7 lookup).
-    """
-
-    params: wp.array(dtype=FeatureParams)
-    grid: FeatureGrid
-
-
-@wp.func
-def features_at(features: wp.uint64) -> Features:
-    """The one :class:`Features` record at device pointer ``features`` (``Terrain.features``).
-    Read where the fields are used: loaded early, they stay live in registers."""
-    return wp.array(ptr=features, shape=(1,), dtype=Features)[0]
-
-
 @wp.func
 def grid_cell(x0: float, z0: float, inv_cell: float, nx: int, nz: int, x: float, z: float) -> int:
     """Row-major cell of (x, z) in the nx x nz grid of square cells (1 / ``inv_cell`` [m]) from
@@ -154,3 +133,66 @@ def grid_cell(x0: float, z0: float, inv_cell: float, nx: int, nz: int, x: float,
 def feature_cell(grid: FeatureGrid, x: float, z: float) -> int:
     """The grid cell of (x, z), or -1 outside every feature's footprint box (or NaN)."""
     return grid_cell(grid.x0, grid.z0, grid.inv_cell, grid.nx, grid.nz, x, z)
+
+
+@wp.struct
+class Features:
+    """The scene's ridges and craters with their :class:`FeatureGrid`: one device record,
+    which ``ground.Terrain.features`` points at (host: ``device_scene.features_on_device``).
+
+    Its arrays travel as device pointers with their sizes (the host keeps the arrays), read
+    through :func:`feature_at`, :func:`features_cell`, :func:`cell_first` and
+    :func:`cell_feature`, as ``heightfield.Heightfield`` does: array headers loaded from a
+    record cost registers (the heightfield ray kernel: 71 with them, 64 without).
+
+    Attributes:
+        params_ptr: (count,) :class:`FeatureParams` in governing order (SPEC §7).
+        count: F.
+        grid_nx, grid_nz, grid_x0, grid_z0, grid_inv_cell: the grid's ``nx, nz, x0, z0,
+            inv_cell`` (SPEC §7 lookup).
+        grid_offsets_ptr: its int32 (nx * nz + 1,) CSR row starts; grid_items_ptr: its int32
+            feature indices (grid_item_count).
+    """
+
+    count: int
+    grid_nx: int
+    grid_nz: int
+    grid_item_count: int
+    grid_x0: float
+    grid_z0: float
+    grid_inv_cell: float
+    params_ptr: wp.uint64
+    grid_offsets_ptr: wp.uint64
+    grid_items_ptr: wp.uint64
+
+
+@wp.func
+def features_at(features: wp.uint64) -> Features:
+    """The one :class:`Features` record at device pointer ``features`` (``Terrain.features``).
+    Read where the fields are used: loaded early, they stay live in registers."""
+    return wp.array(ptr=features, shape=(1,), dtype=Features)[0]
+
+
+@wp.func
+def feature_at(fs: Features, k: int) -> FeatureParams:
+    """Feature k (0 <= k < ``fs.count``)."""
+    return wp.array(ptr=fs.params_ptr, shape=(fs.count,), dtype=FeatureParams)[k]
+
+
+@wp.func
+def features_cell(fs: Features, x: float, z: float) -> int:
+    """The feature-grid cell of (x, z), or -1 outside every feature's footprint box (or NaN)."""
+    return grid_cell(fs.grid_x0, fs.grid_z0, fs.grid_inv_cell, fs.grid_nx, fs.grid_nz, x, z)
+
+
+@wp.func
+def cell_first(fs: Features, cell: int) -> int:
+    """Where ``cell``'s list starts in the grid's items (``cell_first(cell + 1)``: its end)."""
+    n = fs.grid_nx * fs.grid_nz + 1
+    return wp.array(ptr=fs.grid_offsets_ptr, shape=(n,), dtype=int)[cell]
+
+
+@wp.func
+def cell_feature(fs: Features, j: int) -> int:
+    """Item j of the grid's cell lists: a feature index (ascending within a cell)."""
+    return wp.array(ptr=fs.grid_items_ptr, shape=(fs.grid_item_count,), dtype=int)[j]

@@ -12,7 +12,15 @@ from typing import Any
 
 import warp as wp
 
-from .features import KIND_CRATER, Features, feature_cell, features_at
+from .features import (
+    KIND_CRATER,
+    Features,
+    cell_feature,
+    cell_first,
+    feature_at,
+    features_at,
+    features_cell,
+)
 from .heightfield import Heightfield, heightfield_height
 from .levels import headroom_hit, level_height
 
@@ -250,15 +258,14 @@ def crater_fill(terrain: Terrain, governing: int, x: float, z: float) -> float:
     Only the features listed in the point's feature-grid cell are tested.
     """
     fill = float(0.0)
-    features = terrain_features(terrain)
-    grid = features.grid
-    cell = feature_cell(grid, x, z)
+    fs = terrain_features(terrain)
+    cell = features_cell(fs, x, z)
     if cell < 0:
         return fill
-    for j in range(grid.offsets[cell], grid.offsets[cell + 1]):
-        k = grid.items[j]
+    for j in range(cell_first(fs, cell), cell_first(fs, cell + 1)):
+        k = cell_feature(fs, j)
         if k != governing:
-            f = features.params[k]
+            f = feature_at(fs, k)
             if f.kind == KIND_CRATER:
                 dx = x - f.cx
                 dz = z - f.cz

@@ -22,8 +22,11 @@ from .features import (
     REGION_OUTSIDE,
     REGION_TOP,
     FeatureParams,
-    feature_cell,
+    cell_feature,
+    cell_first,
+    feature_at,
     features_at,
+    features_cell,
     grid_cell,
     ridge_region,
 )
@@ -302,12 +305,12 @@ def heightfield_height(
                     if not wp.isnan(g):
                         h = g
     # ridge frusta (SPEC §5): the ray meets the higher of the ground and the ridge's faces
-    features = features_at(features_ptr)
-    fcell = feature_cell(features.grid, x, z)
+    fs = features_at(features_ptr)
+    fcell = features_cell(fs, x, z)
     if fcell >= 0 and not wp.isnan(h):
-        for j in range(features.grid.offsets[fcell], features.grid.offsets[fcell + 1]):
-            k = features.grid.items[j]
-            f = features.params[k]
+        for j in range(cell_first(fs, fcell), cell_first(fs, fcell + 1)):
+            k = cell_feature(fs, j)
+            f = feature_at(fs, k)
             if f.kind == KIND_RIDGE:
                 h = wp.max(h, frustum_height(hf, f, k, x, z))
     return h

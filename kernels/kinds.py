@@ -19,10 +19,13 @@ from .features import (
     KIND_CULVERT,
     KIND_RIDGE,
     REGION_OUTSIDE,
-    FeatureGrid,
     FeatureParams,
+    Features,
+    cell_feature,
+    cell_first,
     crater_inside,
-    feature_cell,
+    feature_at,
+    features_cell,
     ridge_region,
 )
 from .ground import Terrain, terrain_features
@@ -44,23 +47,21 @@ def feature_contains(f: FeatureParams, x: float, z: float, y_ref: float) -> bool
 
 
 @wp.func
-def governing_feature(
-    features: wp.array(dtype=FeatureParams), grid: FeatureGrid, x: float, z: float, y_ref: float
-) -> int:
+def governing_feature(fs: Features, x: float, z: float, y_ref: float) -> int:
     """SPEC §7: index of the first feature (scene order) whose footprint holds (x, z) for a
     vehicle at level ``y_ref`` [m] (NaN: off; only a culvert reads it), or -1.
 
     Only the features listed in (x, z)'s grid cell are tested, so the cost does not grow with
     the number of features in the scene.
     """
-    if features.shape[0] == 0:
+    if fs.count == 0:
         return -1
-    cell = feature_cell(grid, x, z)
+    cell = features_cell(fs, x, z)
     if cell < 0:
         return -1
-    for j in range(grid.offsets[cell], grid.offsets[cell + 1]):
-        k = grid.items[j]
-        if feature_contains(features[k], x, z, y_ref):
+    for j in range(cell_first(fs, cell), cell_first(fs, cell + 1)):
+        k = cell_feature(fs, j)
+        if feature_contains(feature_at(fs, k), x, z, y_ref):
             return k  # items are ascending: the first hit governs
     return -1
 
@@ -69,8 +70,7 @@ def governing_feature(
 def governing_at(terrain: Terrain, c: wp.vec2, y_ref: float) -> int:
     """SPEC §7: the feature that governs a vehicle centred at ``c`` at level ``y_ref`` [m]
     (NaN: off), or -1."""
-    features = terrain_features(terrain)
-    return governing_feature(features.params, features.grid, c[0], c[1], y_ref)
+    return governing_feature(terrain_features(terrain), c[0], c[1], y_ref)
 
 
 @wp.func
@@ -79,7 +79,7 @@ def special_table(ground: Any, fp: Footprint, heading: float):
     dispatch of the tables on the feature's kind code, to its kind's kernel module
     (kernels/ridge.py, kernels/crater.py; a culvert governs as a ridge, SPEC §13). Returns
     (state, branch)."""
-    f = terrain_features(ground.terrain).params[ground.governing]
+    f = feature_at(terrain_features(ground.terrain), ground.governing)
     if f.kind == KIND_RIDGE or f.kind == KIND_CULVERT:
         return ridge_table(ground, fp, start_state(), f, heading)
     return crater_table(ground, fp, start_state(), f)

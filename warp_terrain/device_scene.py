@@ -65,7 +65,7 @@ class DeviceScene:
     def features(self) -> wp.array:
         """``wp.array(dtype=FeatureParams)`` of length F (possibly 0), what
         ``terrain.features`` points at."""
-        return self.feature_record[0].params
+        return self.feature_record[0]
 
 
 def resolve_device(device: str | wp.context.Device | None) -> wp.context.Device:
@@ -138,9 +138,13 @@ def features_on_device(params: wp.array, grid, device) -> tuple[int, tuple]:
     ``params`` (F,) ``FeatureParams`` and their ``grid`` (:func:`build_feature_grid`), and what
     must stay alive while it is used (the record and its arrays)."""
     record = Features()
-    record.params, record.grid = params, grid
+    record.count, record.params_ptr = params.shape[0], params.ptr or 0
+    record.grid_nx, record.grid_nz = grid.nx, grid.nz
+    record.grid_x0, record.grid_z0, record.grid_inv_cell = grid.x0, grid.z0, grid.inv_cell
+    record.grid_offsets_ptr, record.grid_items_ptr = grid.offsets.ptr, grid.items.ptr or 0
+    record.grid_item_count = grid.items.shape[0]
     one = wp.array([record], dtype=Features, device=device)
-    return one.ptr, (record, one)
+    return one.ptr, (params, grid, one)
 
 
 def walls_on_device(walls: ObjectsHost, roofs: np.ndarray, first: int, scene: Scene, device):
