@@ -136,7 +136,7 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
 def features_on_device(params: wp.array, grid, device) -> tuple[int, tuple]:
     """``Terrain.features``: the device pointer to one ``kernels.features.Features`` record of
     ``params`` (F,) ``FeatureParams`` and their ``grid`` (:func:`build_feature_grid`), and what
-    must stay alive while it is used (the record and its arrays)."""
+    must stay alive while it is used (the arrays the record points at, and the record)."""
     record = Features()
     record.count, record.params_ptr = params.shape[0], params.ptr or 0
     record.grid_nx, record.grid_nz = grid.nx, grid.nz
