@@ -12,7 +12,15 @@ from typing import Any
 
 import warp as wp
 
-from .features import KIND_CRATER, FeatureGrid, FeatureParams, feature_cell
+from .features import (
+    KIND_CRATER,
+    Features,
+    cell_feature,
+    cell_first,
+    feature_at,
+    features_at,
+    features_cell,
+)
 from .heightfield import Heightfield, heightfield_height
 from .levels import headroom_hit, level_height
 
@@ -37,33 +45,32 @@ class Terrain:
         heightfield: device pointer to the one :class:`~.heightfield.Heightfield` of a
             ``TERRAIN_HEIGHTFIELD`` terrain (0 otherwise): a pointer, so this struct, which
             every table function copies, stays a few words.
-        features: (F,) the ridges and craters in governing order (SPEC §7).
-        feature_grid: the grid over their footprints (SPEC §7 lookup).
+        features: device pointer to the scene's one :class:`~.features.Features` (its
+            ridges and craters in governing order and their grid, SPEC §7; read with
+            :func:`terrain_features`): a pointer, as ``heightfield`` is, not their three
+            array headers (~170 B that every out-of-line call copied).
         objects: device pointer to the scene's one ``kernels.objects.Objects`` (SPEC §12;
             host: ``device_scene``), 0 for a scene without objects: a pointer, as
             ``heightfield`` is, so this struct stays a few words and a scene without objects
             pays one comparison per vehicle.
         roofs: 1 when a surface may lie over the ground (SPEC §13: ``Scene.has_levels``, a
             culvert or a mesh with overhangs), else 0: the headroom test is skipped.
-        walls: device pointer to one ``kernels.objects.Objects`` of the culverts' tunnel walls
-            (SPEC §13: obstacles, §12, for a vehicle below the roof), 0 for none.
-        wall_roofs: device pointer to each wall's roof height (float32, local [m]).
-        walls_first: the ``object`` number of wall 0 (the scene's object count: walls are
-            numbered after the scene's objects).
+        walls: device pointer to the one ``kernels.objects.Walls`` of the culverts' tunnel
+            walls (SPEC §13: obstacles, §12, for a vehicle below the roof), 0 for none.
+
+    The 4-byte fields come first, then the 8-byte pointers: 56 B without padding (and
+    :class:`Ground`, which every out-of-line call copies, 96 B).
     """
 
     kind: int
-    mesh: wp.uint64
+    roofs: int
     top: float
     depth: float
+    mesh: wp.uint64
     heightfield: wp.uint64
-    features: wp.array(dtype=FeatureParams)
-    feature_grid: FeatureGrid
+    features: wp.uint64
     objects: wp.uint64
-    roofs: int
     walls: wp.uint64
-    wall_roofs: wp.uint64
-    walls_first: int
 
 
 @wp.struct
@@ -91,23 +98,22 @@ class Ground:
 
     Attributes:
         terrain: the scene (:class:`Terrain`).
+        samples: device pointer to this vehicle's 4 K obstruction-sample heights (float32
+            [m], cast ahead by ``kernels/pipeline.py``; layout ``tables.pair_sample_point``),
+            or 0: cast the samples here. A pointer, not the (S, 4 K) array and a row: every
+            out-of-line call copies this struct (docs/notes.md "Registers").
         options: the table options (:class:`TableOptions`).
         governing: the feature that governs the vehicle (SPEC §7), or -1; every other
             crater is filled back (SPEC §6).
-        sample_heights: (S, 4 K) ground heights at the obstruction samples, cast ahead by
-            ``kernels/pipeline.py`` (row layout: ``tables.pair_sample_point``); unused when
-            ``sample_row < 0``.
-        sample_row: this vehicle's row of ``sample_heights``, or -1: cast the samples here.
         y_from: SPEC §13 where the vehicle's rays start, ``y_ref + reach`` [m, local]; NaN:
             ``y_ref`` off, every ray from ``terrain.top`` (SPEC §2).
         hull_height: SPEC §13 H [m]; NaN: no headroom test.
     """
 
     terrain: Terrain
+    samples: wp.uint64
     options: TableOptions
     governing: int
-    sample_heights: wp.array2d(dtype=float)
-    sample_row: int
     y_from: float
     hull_height: float
 
@@ -122,10 +128,9 @@ class LevelGround:
     "Registers")."""
 
     terrain: Terrain
+    samples: wp.uint64
     options: TableOptions
     governing: int
-    sample_heights: wp.array2d(dtype=float)
-    sample_row: int
     y_from: float
     hull_height: float
 
@@ -144,8 +149,7 @@ def level_ground(ground: Ground) -> LevelGround:
     g.terrain = ground.terrain
     g.options = ground.options
     g.governing = ground.governing
-    g.sample_heights = ground.sample_heights
-    g.sample_row = ground.sample_row
+    g.samples = ground.samples
     g.y_from = ground.y_from
     g.hull_height = ground.hull_height
     return g
@@ -161,19 +165,25 @@ def vehicle_ground(
     g.terrain = terrain
     g.options = options
     g.governing = governing
-    g.sample_row = -1
+    g.samples = wp.uint64(0)
     g.y_from = y_from
     g.hull_height = hull_height
     return g
 
 
 @wp.func
-def with_sample_heights(ground: Any, sample_heights: wp.array2d(dtype=float), row: int):
-    """``ground`` reading this vehicle's obstruction samples from row ``row`` (-1: cast them)."""
+def with_samples(ground: Any, samples: wp.uint64):
+    """``ground`` reading this vehicle's obstruction samples at ``samples`` (a device pointer
+    to its 4 K float32 heights, :attr:`Ground.samples`; 0: cast them)."""
     g = ground
-    g.sample_heights = sample_heights
-    g.sample_row = row
+    g.samples = samples
     return g
+
+
+@wp.func
+def terrain_features(terrain: Terrain) -> Features:
+    """The scene's features and their grid (:attr:`Terrain.features`)."""
+    return features_at(terrain.features)
 
 
 @wp.func
@@ -181,7 +191,7 @@ def terrain_height(terrain: Terrain, x: float, z: float) -> float:
     """SPEC §2 ``ray(p)``: height [m] of the highest surface under (x, z); NaN on a miss."""
     if terrain.kind == TERRAIN_HEIGHTFIELD:
         hf = wp.array(ptr=terrain.heightfield, shape=(1,), dtype=Heightfield)[0]
-        return heightfield_height(hf, terrain.features, terrain.feature_grid, x, z)
+        return heightfield_height(hf, terrain.features, x, z)
     q = wp.mesh_query_ray(
         terrain.mesh, wp.vec3(x, terrain.top, z), wp.vec3(0.0, -1.0, 0.0), terrain.depth
     )
@@ -248,14 +258,14 @@ def crater_fill(terrain: Terrain, governing: int, x: float, z: float) -> float:
     Only the features listed in the point's feature-grid cell are tested.
     """
     fill = float(0.0)
-    cell = feature_cell(terrain.feature_grid, x, z)
+    fs = terrain_features(terrain)
+    cell = features_cell(fs, x, z)
     if cell < 0:
         return fill
-    grid = terrain.feature_grid
-    for j in range(grid.offsets[cell], grid.offsets[cell + 1]):
-        k = grid.items[j]
+    for j in range(cell_first(fs, cell), cell_first(fs, cell + 1)):
+        k = cell_feature(fs, j)
         if k != governing:
-            f = terrain.features[k]
+            f = feature_at(fs, k)
             if f.kind == KIND_CRATER:
                 dx = x - f.cx
                 dz = z - f.cz

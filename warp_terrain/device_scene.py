@@ -16,8 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .kernels.features import FeatureGrid, FeatureParams
+from .kernels.features import FeatureGrid, FeatureParams, Features
 from .kernels.ground import Terrain
+from .kernels.objects import Walls
 from .objects.records import ObjectsHost
 from .scene import Scene, kinds
 from .scene import objects as scene_objects
@@ -57,12 +58,14 @@ class DeviceScene:
     heightfield_arrays: dict  # the device arrays terrain.heightfield points at (kept alive)
     build_seconds: float
     objects: object = None  # the device arrays terrain.objects points at (kept alive)
-    walls: object = None  # the culverts' walls and roofs terrain.walls points at (kept alive)
+    walls: object = None  # the Walls record terrain.walls points at and its arrays (kept alive)
+    feature_record: object = None  # the Features terrain.features points at (kept alive)
 
     @property
     def features(self) -> wp.array:
-        """``wp.array(dtype=FeatureParams)`` of length F (possibly 0): ``terrain.features``."""
-        return self.terrain.features
+        """``wp.array(dtype=FeatureParams)`` of length F (possibly 0), what
+        ``terrain.features`` points at."""
+        return self.feature_record[0]
 
 
 def resolve_device(device: str | wp.context.Device | None) -> wp.context.Device:
@@ -109,16 +112,14 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
     feature_grid = build_feature_grid(boxes, dev)
     terrain = Terrain()
     terrain.top, terrain.depth = top, depth
-    terrain.features, terrain.feature_grid = features, feature_grid
+    terrain.features, feature_record = features_on_device(features, feature_grid, dev)
     terrain.kind, terrain.mesh = kind, mesh.id if mesh is not None else 0
     terrain.heightfield = pointer
     # the objects' one host -> device step, moved into the local frame
     terrain.objects, objects = scene_objects.to_device(scene.objects, scene.frame.plan_origin, dev)
     terrain.roofs = int(scene.has_levels)  # SPEC §13: the headroom test runs only then
     walls, roofs = culvert_wall_objects(scene)  # SPEC §13: the tunnels' walls, obstacles
-    terrain.walls, wall_objects = scene_objects.to_device(walls, scene.frame.plan_origin, dev)
-    wall_roofs = wp.array(roofs, dtype=float, device=dev)
-    terrain.wall_roofs, terrain.walls_first = wall_roofs.ptr or 0, len(scene.objects)
+    terrain.walls, wall_record = walls_on_device(walls, roofs, len(scene.objects), scene, dev)
     wp.synchronize_device(dev)
     return DeviceScene(
         device=dev,
@@ -127,8 +128,38 @@ def _build(scene: Scene, dev: wp.context.Device, bvh: str) -> DeviceScene:
         heightfield_arrays=arrays,
         build_seconds=time.perf_counter() - start,
         objects=objects,
-        walls=(wall_objects, wall_roofs),
+        walls=wall_record,
+        feature_record=feature_record,
     )
+
+
+def features_on_device(params: wp.array, grid, device) -> tuple[int, tuple]:
+    """``Terrain.features``: the device pointer to one ``kernels.features.Features`` record of
+    ``params`` (F,) ``FeatureParams`` and their ``grid`` (:func:`build_feature_grid`), and what
+    must stay alive while it is used (the arrays the record points at, and the record)."""
+    record = Features()
+    record.count, record.params_ptr = params.shape[0], params.ptr or 0
+    record.grid_nx, record.grid_nz = grid.nx, grid.nz
+    record.grid_x0, record.grid_z0, record.grid_inv_cell = grid.x0, grid.z0, grid.inv_cell
+    record.grid_offsets_ptr, record.grid_items_ptr = grid.offsets.ptr, grid.items.ptr or 0
+    record.grid_item_count = grid.items.shape[0]
+    one = wp.array([record], dtype=Features, device=device)
+    return one.ptr, (params, grid, one)
+
+
+def walls_on_device(walls: ObjectsHost, roofs: np.ndarray, first: int, scene: Scene, device):
+    """``Terrain.walls``: the device pointer to one ``kernels.objects.Walls`` record of the
+    culverts' tunnel walls (:func:`culvert_wall_objects`; 0 for none), numbered from
+    object ``first``, and what must stay alive while it is used."""
+    objects, keep = scene_objects.to_device(walls, scene.frame.plan_origin, device)
+    if objects == 0:
+        return 0, None
+    record = Walls()
+    record.objects, record.first = objects, first
+    roof_heights = wp.array(roofs, dtype=float, device=device)
+    record.roofs = roof_heights.ptr
+    one = wp.array([record], dtype=Walls, device=device)
+    return one.ptr, (keep, roof_heights, one)
 
 
 def culvert_wall_objects(scene: Scene) -> tuple[ObjectsHost, np.ndarray]:

@@ -453,12 +453,13 @@ class MultiPass(Schedule):
             )  # fmt: skip  # pass 3
         threads = end - begin if exact else min(end - begin, STRIDING_THREADS)
         if threads > 0:
+            # pass 4 reads row r of the samples at .ptr + r * 4 K floats (grow_samples: C order)
             wp.launch(
                 pipeline.special_kernel,
                 dim=threads,
                 inputs=[kernels.terrain, kernels.table, batch.vehicles, batch.previous,
                         corner_heights, per_vehicle.governing, special.vehicles, rows, n,
-                        begin, end, threads, special.sample_heights],
+                        begin, end, threads, special.sample_heights.ptr],
                 outputs=[batch.outputs],
                 device=kernels.device,
                 block_dim=block_dim("special", kernels.device),
