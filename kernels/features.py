@@ -129,12 +129,6 @@ def grid_cell(x0: float, z0: float, inv_cell: float, nx: int, nz: int, x: float,
     return int(fz) * nx + int(fx)
 
 
-@wp.func
-def feature_cell(grid: FeatureGrid, x: float, z: float) -> int:
-    """The grid cell of (x, z), or -1 outside every feature's footprint box (or NaN)."""
-    return grid_cell(grid.x0, grid.z0, grid.inv_cell, grid.nx, grid.nz, x, z)
-
-
 @wp.struct
 class Features:
     """The scene's ridges and craters with their :class:`FeatureGrid`: one device record,

@@ -216,7 +216,7 @@ NO_BEST = wp.constant(2147483647)
 @wp.func(inline=False)
 def collision_at(objects_ptr: wp.uint64, b: Box, override_diameter: float, first: int) -> int:
     """:func:`first_collision_in_box` of the one :class:`Objects` at device pointer
-    ``objects_ptr`` (``Terrain.objects`` or ``Terrain.walls``; 0: none, -1). Kept out of line
+    ``objects_ptr`` (``Terrain.objects`` or ``Walls.objects``; 0: none, -1). Kept out of line
     (CUDA ``__noinline__``) with a pointer and the box as arguments: the evaluate kernels call
     it for the objects and for the tunnel walls, and each inlined copy, with its ``Objects``
     header loaded into the caller, cost ptxas registers and stack (sm_90; docs/notes.md

@@ -72,6 +72,7 @@ def run_local(
         n_rec=options.n_records,
         chunk_steps=chunk_steps,
         table=options.kernel_struct(),
+        levels=sweep_levels(host.params),
     )
     device_scene(scene, dev)  # build the scene's BVHs before threads or capture
     for kernel in (init_kernel, sweep_kernel, advance_kernel):
@@ -131,6 +132,7 @@ class _Plan:
     n_rec: int
     chunk_steps: int
     table: Any  # the kernels' TableOptions struct
+    levels: Any = None  # the sweep kernel's tag (sweep_levels), once a call; interact: unused
 
 
 class _HostRoutes:
@@ -284,7 +286,6 @@ class _Runner:
             self.waypoints = wp.array(host.waypoints, dtype=wp.vec2, device=dev)
         self.graphs: dict[tuple[int, int | None], Any] = {}
         self.ds = device_scene(plan.scene, dev)
-        self.levels = sweep_levels(host.params)  # one tag for every shard of the call
 
     def run_shard(self, start: int, stop: int, report: Callable[[int], None]) -> None:
         plan, host, dev, m = self.plan, self.host, self.plan.device, stop - start
@@ -309,7 +310,7 @@ class _Runner:
         traj, traj_blocked = self.traj, self.traj_blocked  # empty without recording
         if plan.n_rec:
             traj, traj_blocked = self.traj[:m], self.traj_blocked[:m]
-        sweep_inputs = [*terrain, self.levels, plan.seed, plan.steps, plan.chunk_steps, plan.dt,
+        sweep_inputs = [*terrain, plan.levels, plan.seed, plan.steps, plan.chunk_steps, plan.dt,
                         self.step_begin, plan.record_every, params, wps, state]  # fmt: skip
         sweep_block = block_dim("sweep", dev)
 
