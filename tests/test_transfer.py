@@ -12,8 +12,9 @@ import warp as wp
 import warp_terrain as wt
 from warp_terrain import executor, schedules, transfer
 from warp_terrain.bench import device_fleet, random_fleet
+from warp_terrain.conversions import KERNEL_INPUTS
 from warp_terrain.fleet import Fleet
-from warp_terrain.result import OUTPUT_FIELDS, Result
+from warp_terrain.result import OUTPUT_FIELDS, OUTPUTS, Result
 from warp_terrain.scene import Scene
 from warp_terrain.scene.bundled import noise_heights
 
@@ -243,8 +244,14 @@ def test_cuda_pipeline_is_kept_and_grown():
     small = random_fleet(scene, 2000, seed=1)
     ev.evaluate(small)
     first = ev._pipeline
-    assert first.capacity == 2000 and ev.last_transfer["bytes_out"] == 2000 * 48
-    assert ev.last_transfer["bytes_in"] == 2000 * 24 + 2 * 4  # two shared limits
+    # out: 4 corner heights, y, pitch, roll (float32) and 6 int32 codes a vehicle (OUTPUTS)
+    per_vehicle_out = sum(np.dtype(o.dtype).itemsize * int(np.prod(o.shape)) for o in OUTPUTS)
+    assert per_vehicle_out == 7 * 4 + 6 * 4
+    assert first.capacity == 2000 and ev.last_transfer["bytes_out"] == 2000 * per_vehicle_out
+    # in: six float32 columns a vehicle; each shared field (length 1) once
+    shared = [f for f in KERNEL_INPUTS.values() if len(small[f]) == 1]
+    assert len(shared) == len(KERNEL_INPUTS) - 6
+    assert ev.last_transfer["bytes_in"] == 2000 * 6 * 4 + len(shared) * 4
     ev.evaluate(small, chunk_size=500)  # fits: the same slots
     assert ev._pipeline is first
     big = random_fleet(scene, 300_000, seed=1)
