@@ -38,6 +38,7 @@ import warp as wp
 
 from .evaluate import AnyLevels, NoLevels, Vehicle, match_vehicle, match_vehicle_in
 from .ground import TableOptions, Terrain
+from .morton import MORTON_BITS, morton_code
 from .tables import (
     STATUS_BELLY_STRIKE,
     STATUS_COLLISION,
@@ -372,12 +373,16 @@ def sweep_kernel(
     waypoints: wp.array2d(dtype=wp.vec2),  # (n or 1, W)
     # State in/out (length n):
     state: wp.array(dtype=RouteState),
+    order: wp.array(dtype=int),  # (n,) routes in processing order (route_keys_kernel), or empty
     # Out:
     traj_out: wp.array3d(dtype=float),  # (n, steps // record_every, TRAJ_VALUES), or empty
     traj_blocked_out: wp.array2d(dtype=wp.uint8),  # (n, steps // record_every), or empty
 ):
-    """Routes that never see each other: each thread runs a chunk of steps of its route."""
+    """Routes that never see each other: each thread runs a chunk of steps of its route
+    (thread t route ``order[t]``: neighbours on the ground in neighbouring threads)."""
     i = wp.tid()
+    if order.shape[0] > 0:
+        i = order[i]
     p = params[i]
     s = state[i]
     wp_row = i % waypoints.shape[0]
@@ -400,6 +405,32 @@ def sweep_kernel(
 
 for _tag in (NoLevels, AnyLevels):  # both variants in the module from the start: no reload
     wp.overload(sweep_kernel, {"levels": _tag})
+
+
+#: :func:`route_keys_kernel`'s key of a finished route: past every Morton code, so finished
+#: routes gather in the last threads (whole warps with nothing to do).
+DONE_KEY = wp.constant(1 << (2 * MORTON_BITS))
+
+
+@wp.kernel
+def route_keys_kernel(
+    state: wp.array(dtype=RouteState),
+    x0: float,
+    z0: float,
+    inv_cell: float,
+    # Out (length >= 2 * n for radix_sort_pairs):
+    keys_out: wp.array(dtype=int),
+    order_out: wp.array(dtype=int),
+):
+    """Route ``i``'s sort key before a chunk of steps: the Morton code of its centre (grid
+    cell ``1/inv_cell`` m from ``(x0, z0)``), :data:`DONE_KEY` once done; identity order."""
+    i = wp.tid()
+    s = state[i]
+    key = morton_code(s.cx, s.cz, x0, z0, inv_cell)
+    if s.done != 0:
+        key = DONE_KEY
+    keys_out[i] = key
+    order_out[i] = i
 
 
 @wp.kernel

@@ -324,3 +324,43 @@ def test_cuda_graph_path_matches_cpu_structure():
     a = wt.sweep(scene, r, steps=40, dt=0.3, device="cuda:0", chunk_steps=40)
     b = wt.sweep(scene, r, steps=40, dt=0.3, device="cuda:0", chunk_steps=3, chunk_routes=128)
     assert_same(a, b)
+
+
+def test_routes_stepped_in_morton_order_give_the_same_bits(scene, device, monkeypatch):
+    """Each chunk of steps may visit the routes in the Morton order of their centres
+    (``ordering.routes_sort_pays``, on CUDA; finished routes last): thread t then steps route
+    ``order[t]``, and every route's result is that of input order, bit for bit."""
+    from warp_terrain.kernels.sweep import DONE_KEY
+
+    from warp_terrain.sweep import local
+
+    base_routes = mixed_routes(scene)
+    n = len(base_routes)
+    start = np.stack([base_routes.field("cx"), base_routes.field("cz")], -1)
+    r = wt.Routes(  # a waypoint 4 m ahead-ish for every other route: those finish
+        cx=start[:, 0], cz=start[:, 1], heading_deg=base_routes.field("heading_deg"),
+        speed=3.0, heading_noise_deg=4.0, waypoints=(start + 4.0)[:, None, :],
+        waypoint_count=np.arange(n) % 2, waypoint_radius=3.0,
+    )  # fmt: skip
+    seen = []
+    sort_routes = local._Runner.sort_routes
+
+    def spy(self, state):
+        sort_routes(self, state)
+        m = state.shape[0]
+        seen.append((self.keys.numpy()[:m].copy(), self.order.numpy()[:m].copy(),
+                     state.numpy()["done"].copy()))  # fmt: skip
+
+    monkeypatch.setattr(local, "routes_sort_pays", lambda dev: False)
+    base = run(scene, r, device, chunk_steps=10)
+    monkeypatch.setattr(local, "routes_sort_pays", lambda dev: True)
+    monkeypatch.setattr(local._Runner, "sort_routes", spy)
+    assert_same(run(scene, r, device, chunk_steps=10), base)
+    assert_same(run(scene, r, device, chunk_steps=10, chunk_routes=len(r), workers=1), base)
+    seen = seen[-STEPS // 10 :]  # the one shard's chunks
+    assert all(len(order) == len(r) for _, order, _ in seen)
+    for keys, order, done in seen:
+        assert sorted(order) == list(range(len(r)))  # a permutation of the routes
+        assert np.all(np.diff(keys) >= 0) and not np.array_equal(order, np.arange(len(r)))
+        assert np.array_equal(keys == DONE_KEY, done[order] != 0)  # finished routes last
+    assert seen[-1][2].any()  # some route finished: the last case is exercised

@@ -36,6 +36,13 @@ def sort_pays(
     return not heightfield or (one_kernel and device.is_cuda) or (objects and not device.is_cuda)
 
 
+def routes_sort_pays(device) -> bool:
+    """Step a sweep's routes in the Morton order of their centres, re-sorted before each
+    chunk of steps (``sweep.local``)? On CUDA: threads of a warp then read the same
+    heightfield cells and object grid entries and take the same branches."""
+    return device.is_cuda
+
+
 def morton_scale(bounds: tuple[tuple[float, float], tuple[float, float]]) -> tuple[float, ...]:
     """``(x0, z0, inv_cell)`` of ``morton_code``: the grid origin [m] and cells per metre that
     spread ``bounds`` ``((xmin, zmin), (xmax, zmax))`` over the codes' 15 bits per axis."""

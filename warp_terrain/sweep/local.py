@@ -27,9 +27,11 @@ from ..kernels.sweep import (
     RouteState,
     advance_kernel,
     init_kernel,
+    route_keys_kernel,
     sweep_kernel,
 )
 from ..options import SweepOptions, check_workers
+from ..ordering import morton_scale, routes_sort_pays
 from ..progress import reporting
 from ..scene import Scene
 from ..vehicle import HEIGHT_FIELDS, kernel_columns
@@ -73,9 +75,10 @@ def run_local(
         chunk_steps=chunk_steps,
         table=options.kernel_struct(),
         levels=sweep_levels(host.params),
+        sort_routes=routes_sort_pays(dev),
     )
     device_scene(scene, dev)  # build the scene's BVHs before threads or capture
-    for kernel in (init_kernel, sweep_kernel, advance_kernel):
+    for kernel in (init_kernel, sweep_kernel, advance_kernel, route_keys_kernel):
         wp.load_module(kernel.module, device=dev)
 
     bounds = shard_bounds(n, chunk, n_workers * _shards_per_worker(n * steps, n_workers))
@@ -133,6 +136,7 @@ class _Plan:
     chunk_steps: int
     table: Any  # the kernels' TableOptions struct
     levels: Any = None  # the sweep kernel's tag (sweep_levels), once a call; interact: unused
+    sort_routes: bool = False  # each chunk in the Morton order of the routes' centres
 
 
 class _HostRoutes:
@@ -286,6 +290,20 @@ class _Runner:
             self.waypoints = wp.array(host.waypoints, dtype=wp.vec2, device=dev)
         self.graphs: dict[tuple[int, int | None], Any] = {}
         self.ds = device_scene(plan.scene, dev)
+        # the Morton sort's keys and order (radix_sort_pairs: twice the length); empty: none
+        sort_cap = 2 * cap if plan.sort_routes else 0
+        self.keys = wp.empty(sort_cap, dtype=int, device=dev)
+        self.order = wp.empty(sort_cap, dtype=int, device=dev)
+        self.morton = morton_scale(plan.scene.local_bounds)
+
+    def sort_routes(self, state: wp.array) -> None:
+        """Put the ``state``'s routes in the Morton order of their centres (finished ones
+        last) in ``self.order[:m]``: a chunk's threads then step neighbours on the ground
+        together (coherent grid and object reads, similar branches)."""
+        m = state.shape[0]
+        wp.launch(route_keys_kernel, dim=m, inputs=[state, *self.morton],
+                  outputs=[self.keys, self.order], device=state.device)  # fmt: skip
+        wp.utils.radix_sort_pairs(self.keys, self.order, m)
 
     def run_shard(self, start: int, stop: int, report: Callable[[int], None]) -> None:
         plan, host, dev, m = self.plan, self.host, self.plan.device, stop - start
@@ -310,8 +328,9 @@ class _Runner:
         traj, traj_blocked = self.traj, self.traj_blocked  # empty without recording
         if plan.n_rec:
             traj, traj_blocked = self.traj[:m], self.traj_blocked[:m]
+        order = self.order[:m] if plan.sort_routes else self.order
         sweep_inputs = [*terrain, plan.levels, plan.seed, plan.steps, plan.chunk_steps, plan.dt,
-                        self.step_begin, plan.record_every, params, wps, state]  # fmt: skip
+                        self.step_begin, plan.record_every, params, wps, state, order]  # fmt: skip
         sweep_block = block_dim("sweep", dev)
 
         def launch_sweep() -> None:
@@ -338,6 +357,8 @@ class _Runner:
         else:  # on the CPU the first step lives in host memory: set there, no advance launch
             step_begin = self.step_begin.numpy()
         for k0 in range(0, plan.steps, plan.chunk_steps):
+            if plan.sort_routes:
+                self.sort_routes(state)
             if graph is not None:
                 wp.capture_launch(graph)
                 wp.synchronize_device(dev)
