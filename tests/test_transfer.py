@@ -249,7 +249,8 @@ def test_cuda_pipeline_is_kept_and_grown():
     assert per_vehicle_out == 7 * 4 + 6 * 4
     assert first.capacity == 2000 and ev.last_transfer["bytes_out"] == 2000 * per_vehicle_out
     # in: six float32 columns a vehicle; each shared field (length 1) once
-    shared = [f for f in KERNEL_INPUTS.values() if len(small[f]) == 1]
+    columns = Fleet.from_any(small)
+    shared = [f for f in KERNEL_INPUTS.values() if len(getattr(columns, f)) == 1]
     assert len(shared) == len(KERNEL_INPUTS) - 6
     assert ev.last_transfer["bytes_in"] == 2000 * 6 * 4 + len(shared) * 4
     ev.evaluate(small, chunk_size=500)  # fits: the same slots
