@@ -35,25 +35,3 @@ def take_rows_2d_kernel(
     """``dst[i, j] = src[rows[i], j]``."""
     i, j = wp.tid()
     dst[i, j] = src[rows[i], j]
-
-
-@wp.kernel
-def put_rows_kernel(
-    src: wp.array(dtype=Any),  # (n,) any dtype, structs included
-    rows: wp.array(dtype=int),  # (n,) distinct indices into dst
-    # Out:
-    dst: wp.array(dtype=Any),  # (m,) src's dtype
-):
-    """``dst[rows[i]] = src[i]`` (the inverse of :func:`take_rows_kernel`)."""
-    i = wp.tid()
-    dst[rows[i]] = src[i]
-
-
-#: The dtypes of the evaluator's columns (fleet float32, outputs int32 and float32, heights
-#: vec4): their variants are in the module from its first load, so CPU tile threads launching
-#: them concurrently never create one (``Evaluator._warm_up`` loads the module first).
-COLUMN_DTYPES = (float, int, wp.vec4)
-for _dtype in COLUMN_DTYPES:
-    _column = wp.array(dtype=_dtype)
-    wp.overload(take_rows_kernel, {"src": _column, "rows": wp.array(dtype=int), "dst": _column})
-    wp.overload(put_rows_kernel, {"src": _column, "rows": wp.array(dtype=int), "dst": _column})

@@ -300,8 +300,7 @@ def test_storage_order_helpers_equal_their_numpy_definitions():
     take_rows is ``a[rows]`` for structured and multi-dimensional arrays (kernels/rows.py)."""
     from warp_terrain.kernels.sweep import RouteState
 
-    from warp_terrain.rows import take_rows
-    from warp_terrain.sweep.interact import spatial_order, spread_bits
+    from warp_terrain.sweep.interact import spatial_order, spread_bits, take_rows
 
     rng = np.random.default_rng(3)
     x = np.round(rng.uniform(0, 50, 5000), 0)  # many ties

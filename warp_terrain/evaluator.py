@@ -20,12 +20,10 @@ from .device_scene import DeviceScene, device_scene, resolve_device
 from .executor import Executor, shard_bounds, span
 from .fleet import Fleet
 from .kernels import morton
-from .kernels import rows as row_kernels
 from .options import EvaluateOptions, check_chunk_size, check_scene, check_workers, resolve_options
 from .ordering import SORT_MIN_COUNT, morton_order, sort_pays
 from .progress import reporting
-from .result import OUTPUT_FIELDS, DeviceResult, Result, provenance
-from .rows import put_rows, take_rows
+from .result import DeviceResult, Result, provenance
 from .scene import MAX_LOCAL_COORDINATE, Scene
 from .schedules import (
     KERNEL_FLEET_FIELDS,
@@ -387,10 +385,12 @@ class Evaluator:
         self, fleet: Fleet, prev, result: Result, chunk: int, n_workers: int, report
     ) -> None:
         """CPU threads on spatial tiles of each chunk: ``TILES_PER_WORKER`` tiles a worker of
-        halving sizes, taken as threads come free (load balance), each launched over copies of
-        its vehicles' columns in the tile's order (:meth:`_launch_tile`). The cut never
-        changes a result. The multi-pass schedule runs all its passes over a tile on the
-        tile's thread."""
+        halving sizes, taken as threads come free (load balance), each launched over the whole
+        chunk's zero-copy arrays with the tile's order. The cut never changes a result.
+
+        The multi-pass schedule runs all its passes over a tile on the tile's thread: the
+        per-vehicle arrays are the chunk's, shared (tiles are disjoint); each tile lists its
+        own special vehicles."""
         dev = self.device
         n = len(fleet)
         self._warm_up()
@@ -405,35 +405,19 @@ class Evaluator:
                 weights=guided_weights(n_workers, TILES_PER_WORKER), runs=n_workers,
                 parallel_map=Executor(n_workers, what="sorted run").map,
             )  # fmt: skip
+            shared = self.schedule.shared_scratch(stop - start, dev)
 
-            def run(tile: Tile, batch=batch) -> None:
+            def run(tile: Tile, batch=batch, shared=shared) -> None:
                 if len(tile):
-                    self._launch_tile(batch, tile.order(dev))
+                    scratch = None if shared is None else shared.for_tile()
+                    self.schedule.launch(self.kernels, len(tile), batch, tile.order(dev), True,
+                                         scratch)  # fmt: skip
 
             executor.run(run, cut, size=len, report=report)
 
-    def _launch_tile(self, batch: Batch, rows: wp.array) -> None:
-        """The tables for the batch's vehicles ``rows`` (chunk indices, in processing order)
-        over contiguous copies of their columns; the outputs put back in place. A kernel
-        reading and writing ~16 columns at permuted indices spent more on those misses than
-        the rest of a vehicle (docs/notes.md "Objects speed")."""
-        dev, m, v = self.device, rows.shape[0], batch.vehicles
-        fleet = {}
-        for k in KERNEL_FLEET_FIELDS:
-            column = getattr(v, k)
-            fleet[k] = column if column.shape[0] == 1 else take_rows(column, rows)
-        prev = None if batch.previous.shape[0] == 0 else take_rows(batch.previous, rows)
-        out = DeviceResult.allocate(m, dev)
-        shared = self.schedule.shared_scratch(m, dev)
-        scratch = None if shared is None else shared.for_tile()
-        empty = self.kernels.empty_int
-        self.schedule.launch(self.kernels, m, self._batch(fleet, out, prev), empty, False, scratch)
-        for k in OUTPUT_FIELDS:
-            put_rows(getattr(out, k), rows, getattr(batch.outputs, k))
-
     def _warm_up(self) -> None:
         """Load the kernel modules once before threads launch them concurrently."""
-        for module in (*self.schedule.modules(), morton, row_kernels):
+        for module in (*self.schedule.modules(), morton):
             wp.load_module(module, device=self.device)
 
 

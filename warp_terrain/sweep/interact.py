@@ -16,6 +16,7 @@ set: a launch's argument packing cost more host time than its GPU time.
 from __future__ import annotations
 
 import functools
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -31,10 +32,10 @@ from ..kernels.interact import (
     start_overlap_kernel,
     start_points_kernel,
 )
+from ..kernels.rows import take_rows_2d_kernel, take_rows_kernel
 from ..kernels.sweep import TRAJ_VALUES, Proposal, RouteState, init_kernel
 from ..options import SweepOptions, check_workers
 from ..progress import reporting
-from ..rows import take_rows
 from ..scene import Scene
 from .local import _HostRoutes, _Plan
 from .result import SweepResult
@@ -78,6 +79,27 @@ def spatial_order(x: np.ndarray, z: np.ndarray) -> np.ndarray:
     key = spread_bits(ix) | (spread_bits(iz) << np.uint64(1))
     ranks = np.sort((key << np.uint64(32)) | np.arange(len(x), dtype=np.uint64))
     return (ranks & np.uint64(0xFFFFFFFF)).astype(np.int64)
+
+
+def take_rows(src: wp.array, rows: wp.array, dst: wp.array | None = None) -> wp.array:
+    """``src[rows]`` along the first axis on ``rows``' device (``src`` copied there first when
+    it lives elsewhere), into ``dst`` when given (same dtype and row shape, ``rows``' length,
+    on that device); 1-D arrays of any dtype and 2-D or 3-D arrays (their trailing axes as
+    one)."""
+    dev = rows.device
+    if src.device != dev:
+        src = wp.clone(src, device=dev)
+    n = rows.shape[0]
+    if dst is None:
+        dst = wp.empty((n, *src.shape[1:]), dtype=src.dtype, device=dev)
+    if src.ndim == 1:
+        wp.launch(take_rows_kernel, dim=n, inputs=[src, rows], outputs=[dst], device=dev)
+    else:
+        cols = math.prod(src.shape[1:])
+        flat = (src.reshape((src.shape[0], cols)), rows)
+        wp.launch(take_rows_2d_kernel, dim=(n, cols), inputs=flat,
+                  outputs=[dst.reshape((n, cols))], device=dev)  # fmt: skip
+    return dst
 
 
 def priority(route_id: np.ndarray) -> np.ndarray:
