@@ -11,6 +11,7 @@ import warp as wp
 
 import warp_terrain as wt
 from warp_terrain.ordering import morton_scale
+from warp_terrain.outputs import OUTPUT_FIELDS
 from warp_terrain.tiles import guided_weights, spatial_tiles
 
 evaluator_module = importlib.import_module("warp_terrain.evaluator")
@@ -106,7 +107,7 @@ def test_tiled_threads_match_one_thread_bit_for_bit():
     base = ev.evaluate(fleet, previous=previous, workers=1)
     for kw in (dict(workers=3), dict(workers=2, chunk_size=17_000)):
         other = ev.evaluate(fleet, previous=previous, **kw)
-        for field in ("heights", "y", "pitch", "roll", "status", "branch", "flags", "feature"):
+        for field in OUTPUT_FIELDS:
             np.testing.assert_array_equal(getattr(other, field), getattr(base, field), str(kw))
     assert (base.status == wt.Status.TOO_STEEP).any() and (base.status == wt.Status.NO_GROUND).any()
     # the multi-pass launch over a tile visits just the tile's vehicles

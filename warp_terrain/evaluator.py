@@ -20,6 +20,7 @@ from .device_scene import DeviceScene, device_scene, resolve_device
 from .executor import Executor, shard_bounds, span
 from .fleet import Fleet
 from .kernels import morton
+from .kernels import rows as row_kernels
 from .options import EvaluateOptions, check_chunk_size, check_scene, check_workers, resolve_options
 from .ordering import SORT_MIN_COUNT, morton_order, sort_pays
 from .progress import reporting
@@ -34,6 +35,7 @@ from .schedules import (
     default_schedule,
     fleet_arrays,
 )
+from .tile_copies import TileCopies
 from .tiles import Tile, guided_weights, spatial_tiles
 from .transfer import HostPipeline, piece_bounds
 
@@ -385,12 +387,11 @@ class Evaluator:
         self, fleet: Fleet, prev, result: Result, chunk: int, n_workers: int, report
     ) -> None:
         """CPU threads on spatial tiles of each chunk: ``TILES_PER_WORKER`` tiles a worker of
-        halving sizes, taken as threads come free (load balance), each launched over the whole
-        chunk's zero-copy arrays with the tile's order. The cut never changes a result.
-
-        The multi-pass schedule runs all its passes over a tile on the tile's thread: the
-        per-vehicle arrays are the chunk's, shared (tiles are disjoint); each tile lists its
-        own special vehicles."""
+        halving sizes, taken as threads come free (load balance). A thread copies a tile's
+        vehicles into its own contiguous buffers (:class:`~warp_terrain.tile_copies.TileCopies`,
+        made once a thread), runs the tables over them in input order and puts the outputs
+        back. The cut never changes a result. The multi-pass schedule runs all its passes
+        over a tile on the tile's thread."""
         dev = self.device
         n = len(fleet)
         self._warm_up()
@@ -405,19 +406,30 @@ class Evaluator:
                 weights=guided_weights(n_workers, TILES_PER_WORKER), runs=n_workers,
                 parallel_map=Executor(n_workers, what="sorted run").map,
             )  # fmt: skip
-            shared = self.schedule.shared_scratch(stop - start, dev)
+            capacity = max(len(t) for t in cut)
 
-            def run(tile: Tile, batch=batch, shared=shared) -> None:
+            def copies(arrays=arrays, batch=batch, capacity=capacity, start=start, stop=stop):
+                """A thread's buffers and the kernels' arguments over them, made once."""
+                c = TileCopies(arrays, DeviceResult.wrap(result, start, stop, dev),
+                               None if prev is None else batch.previous, capacity, dev)  # fmt: skip
+                shared = self.schedule.shared_scratch(capacity, dev)
+                scratch = None if shared is None else shared.for_tile()
+                return c, self._batch(c.fleet, c.out, c.previous), scratch
+
+            def run(state: tuple, tile: Tile) -> None:
+                c, batch, scratch = state
                 if len(tile):
-                    scratch = None if shared is None else shared.for_tile()
-                    self.schedule.launch(self.kernels, len(tile), batch, tile.order(dev), True,
-                                         scratch)  # fmt: skip
+                    rows = tile.order(dev)
+                    c.take(rows)
+                    self.schedule.launch(self.kernels, len(tile), batch, self.kernels.empty_int,
+                                         False, scratch)  # fmt: skip
+                    c.put(rows)
 
-            executor.run(run, cut, size=len, report=report)
+            executor.run(run, cut, state=copies, size=len, report=report)
 
     def _warm_up(self) -> None:
         """Load the kernel modules once before threads launch them concurrently."""
-        for module in (*self.schedule.modules(), morton):
+        for module in (*self.schedule.modules(), morton, row_kernels):
             wp.load_module(module, device=self.device)
 
 
