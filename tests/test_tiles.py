@@ -172,3 +172,50 @@ def test_sort_pays_where_the_sort_buys_coherence():
     assert not sort_pays(big, None, cuda, heightfield=True, objects=True)  # not measured there
     assert not sort_pays(small, None, cpu, heightfield=True, objects=True)
     assert not sort_pays(big, False, cpu, heightfield=True, objects=True)
+
+
+def test_tile_copies_move_every_column_bit_for_bit():
+    """``tile_copies.TileCopies``: a tile's rows of every gathered column (float32 with NaN
+    payloads, vec4 previous heights) land in rows 0.. of the copies in the tile's order, shared
+    (length-1) columns stay the chunk's own, and ``put`` writes each output row back to its
+    vehicle's row and no other."""
+    from warp_terrain.result import DeviceResult
+    from warp_terrain.schedules import KERNEL_FLEET_FIELDS
+    from warp_terrain.tile_copies import Columns, TileCopies
+
+    rng = np.random.default_rng(3)
+    n, m = 1000, 300
+    bits = rng.integers(0x7F800001, 0x7FFFFFFF, n, dtype=np.uint32)  # NaNs with payloads
+    fleet = {}
+    for i, k in enumerate(KERNEL_FLEET_FIELDS):
+        if i % 3 == 2:
+            fleet[k] = wp.array(np.float32([1.5]), dtype=float, device="cpu")  # shared
+        else:
+            column = rng.normal(size=n).astype(np.float32)
+            column[::7] = bits[::7].view(np.float32)
+            fleet[k] = wp.array(column, dtype=float, device="cpu")
+    previous = wp.array(rng.normal(size=(n, 4)).astype(np.float32), dtype=wp.vec4, device="cpu")
+    out = DeviceResult.allocate(n, "cpu")
+    for k in OUTPUT_FIELDS:
+        getattr(out, k).zero_()
+    copies = TileCopies(fleet, out, previous, m, "cpu")
+    rows = rng.permutation(n)[:m].astype(np.int32)
+    copies.take(wp.array(rows, dtype=int, device="cpu"))
+    for k in KERNEL_FLEET_FIELDS:
+        if fleet[k].shape[0] == 1:
+            assert copies.fleet[k] is fleet[k]
+        else:
+            got = copies.fleet[k].numpy()[:m].view(np.uint32)
+            np.testing.assert_array_equal(got, fleet[k].numpy()[rows].view(np.uint32), k)
+    np.testing.assert_array_equal(copies.previous.numpy()[:m], previous.numpy()[rows])
+    for k in OUTPUT_FIELDS:  # outputs: distinct values, put back by row
+        a = getattr(copies.out, k).numpy()
+        a[...] = (np.arange(1, a.size + 1).reshape(a.shape)).astype(a.dtype)
+    copies.put(wp.array(rows, dtype=int, device="cpu"))
+    untouched = np.setdiff1d(np.arange(n), rows)
+    for k in OUTPUT_FIELDS:
+        back, mine = getattr(out, k).numpy(), getattr(copies.out, k).numpy()
+        np.testing.assert_array_equal(back[rows], mine[:m], k)
+        assert not back[untouched].any(), k
+    with pytest.raises(TypeError, match="vec4 or 4-byte"):
+        Columns([wp.zeros(3, dtype=wp.float64, device="cpu")], "cpu")
