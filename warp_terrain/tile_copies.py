@@ -5,7 +5,7 @@ input columns and write ~10 outputs a vehicle; at permuted indices those reads a
 missed the cache more than the rest of a vehicle cost (docs/notes.md "Objects speed"). So a
 thread copies the tile's rows into its own contiguous buffers, runs the tables over them in
 input order and puts the outputs back: two launches, each over all columns at once
-(``kernels/rows.py`` ``take_columns_kernel`` / ``put_columns_kernel``), into buffers made once a
+(``kernels/rows.py`` ``copy_columns_kernel``), into buffers made once a
 thread. On the CPU every launch and allocation is a ctypes call that lets go of the GIL, and
 with many threads each hand-off costs more than a small copy (tiles.py's module doc).
 """
@@ -17,14 +17,14 @@ from collections.abc import Sequence
 import numpy as np
 import warp as wp
 
-from .kernels.rows import put_columns_kernel, take_columns_kernel
+from .kernels.rows import copy_columns_kernel
 from .outputs import OUTPUT_FIELDS
 from .result import DeviceResult
 from .schedules import KERNEL_FLEET_FIELDS
 
 
 class Columns:
-    """Arrays as ``take_columns_kernel`` reads them: their data pointers, vec4 ones first
+    """Arrays as ``copy_columns_kernel`` reads them: their data pointers, vec4 ones first
     (``wide`` of them; the others 4-byte scalars), and the rows every one holds (the
     shortest)."""
 
@@ -76,14 +76,15 @@ class TileCopies:
     def take(self, rows: wp.array) -> None:
         """Copy the chunk's rows ``rows`` (int32, processing order) into rows 0.. of the copies."""
         if self._take is not None:
-            self._launch(take_columns_kernel, self._take, rows)
+            self._launch(self._take, rows, gather=1)
 
     def put(self, rows: wp.array) -> None:
         """Put the copies' outputs 0.. back into the chunk's rows ``rows``."""
-        self._launch(put_columns_kernel, self._put, rows)
+        self._launch(self._put, rows, gather=0)
 
-    def _launch(self, kernel, columns: tuple[Columns, Columns], rows: wp.array) -> None:
+    def _launch(self, columns: tuple[Columns, Columns], rows: wp.array, gather: int) -> None:
         src, dst = columns
         assert src.wide == dst.wide  # the same dtypes, in the same order
-        wp.launch(kernel, dim=len(src), inputs=[src.ptrs, src.rows, src.wide, rows],
+        wp.launch(copy_columns_kernel, dim=len(src),
+                  inputs=[src.ptrs, src.rows, src.wide, rows, gather],
                   outputs=[dst.ptrs, dst.rows], device=self.device)  # fmt: skip
