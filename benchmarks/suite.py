@@ -85,6 +85,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "evaluate and sweep on proving_ground with 10 k buildings + 100 k trees vs none (#24)",
     ),
     Benchmark(
+        "sweep-order",
+        "sweep_order",
+        "sweep(sort=) routes in Morton order vs input order, bare and among objects [x]",
+    ),
+    Benchmark(
         "interact",
         "interact",
         "sweep(interact=True) of 100 k routes against the same not interacting: rates, ratio (#24)",

@@ -208,3 +208,16 @@ def test_registers_tells_a_kernels_compiled_variants_apart():
         "sweep_kernel[levels=NoLevels]",
     ]
     assert all(name.startswith("sweep_kernel_") for name in labels)
+
+
+def test_the_sweep_order_benchmark_times_both_orders(tmp_path):
+    """``sweep-order`` records each order's rate and their ratio, bare and among objects."""
+    out = tmp_path / "order.jsonl"
+    argv = ["sweep-order", "--device", "cpu", "-p", "scene=ridge_and_crater", "-p", "routes=20",
+            "-p", "steps=3", "-p", "rounds=1", "-p", "repeats=1", "-p", "buildings=5",
+            "-p", "trees=50", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    metrics = [r["metric"] for r in records(out)]
+    for scene in ("no objects", "objects"):
+        assert f"sweep(sort=False), {scene}" in metrics and f"sweep(sort=True), {scene}" in metrics
+        assert f"sweep() in Morton order / input order, {scene}" in metrics

@@ -328,8 +328,9 @@ def test_cuda_graph_path_matches_cpu_structure():
 
 def test_routes_stepped_in_morton_order_give_the_same_bits(scene, device, monkeypatch):
     """Each chunk of steps may visit the routes in the Morton order of their centres
-    (``ordering.routes_sort_pays``, on CUDA; finished routes last): thread t then steps route
-    ``order[t]``, and every route's result is that of input order, bit for bit."""
+    (``sort``; by default on CUDA, ``ordering.routes_sort_pays``; finished routes last):
+    thread t then steps route ``order[t]``, and every route's result is that of input order,
+    bit for bit."""
     from warp_terrain.kernels.sweep import DONE_KEY
 
     from warp_terrain.sweep import local
@@ -351,12 +352,15 @@ def test_routes_stepped_in_morton_order_give_the_same_bits(scene, device, monkey
         seen.append((self.keys.numpy()[:m].copy(), self.order.numpy()[:m].copy(),
                      state.numpy()["done"].copy()))  # fmt: skip
 
-    monkeypatch.setattr(local, "routes_sort_pays", lambda dev: False)
-    base = run(scene, r, device, chunk_steps=10)
-    monkeypatch.setattr(local, "routes_sort_pays", lambda dev: True)
+    from warp_terrain.ordering import routes_sort_pays
+
+    assert routes_sort_pays(wp.get_device(device)) == wp.get_device(device).is_cuda
+    base = run(scene, r, device, chunk_steps=10, sort=False)
     monkeypatch.setattr(local._Runner, "sort_routes", spy)
-    assert_same(run(scene, r, device, chunk_steps=10), base)
-    assert_same(run(scene, r, device, chunk_steps=10, chunk_routes=len(r), workers=1), base)
+    assert not seen
+    assert_same(run(scene, r, device, chunk_steps=10, sort=True), base)
+    one_shard = dict(chunk_steps=10, chunk_routes=len(r), workers=1)
+    assert_same(run(scene, r, device, sort=True, **one_shard), base)
     seen = seen[-STEPS // 10 :]  # the one shard's chunks
     assert all(len(order) == len(r) for _, order, _ in seen)
     for keys, order, done in seen:

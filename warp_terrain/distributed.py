@@ -19,7 +19,8 @@ Checkpoint layout (format 2), in ``checkpoint_dir/chunks/``:
   the routes' SHA-256 and each route field (its value when shared by all routes, else its
   SHA-256), steps, dt, seed, record_every, samples, tol, hull_check, hull_grid, the device kind,
   chunk_routes and the warp_terrain and Warp versions. ``sweep_id`` is the SHA-256 of
-  ``params``. (``chunk_steps``, ``workers`` and ``max_record_bytes`` never change a result.)
+  ``params``. (``chunk_steps``, ``workers``, ``max_record_bytes`` and ``sort`` never change a
+  result.)
 * ``chunk_NNNNN.npz`` (NumPy, no pickles): the chunk's ``SweepResult`` columns and trajectory
   arrays, plus an ``identity`` JSON string: format, sweep_id, chunk index, route range
   [start, stop), the result's steps/dt/seed/device and the SHA-256 of every array in it.
@@ -115,6 +116,7 @@ def sweep_ray(
     hull_grid: int = 4,
     max_record_bytes: int = DEFAULT_MAX_RECORD_BYTES,
     interact: bool = False,
+    sort: bool | None = None,
     progress: bool | Callable[[int], Any] = False,
     address: str | None = None,
     checkpoint_dir: str | Path | None = None,
@@ -164,7 +166,8 @@ def sweep_ray(
     opts = sweep_options(options, steps=steps, dt=dt, seed=seed, record_every=record_every,
                          workers=workers, chunk_steps=chunk_steps, chunk_routes=chunk_routes,
                          samples=samples, tol=tol, hull_check=hull_check, hull_grid=hull_grid,
-                         max_record_bytes=max_record_bytes, interact=interact)  # fmt: skip
+                         max_record_bytes=max_record_bytes, interact=interact,
+                         sort=sort)  # fmt: skip
     opts.check_unsharded("on the Ray engine")
     ray = import_ray()
     opts.check_record_memory(len(routes))

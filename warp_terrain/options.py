@@ -361,6 +361,10 @@ class SweepOptions(TableOptions):
         max_record_bytes: trajectory memory limit [bytes], >= 0 (:meth:`check_record_memory`).
         interact: routes among routes (SPEC §12): every route's vehicle is an object to every
             other; one device and the local engine only (:meth:`check_unsharded`).
+        sort: step the routes in the Morton order of their centres, re-sorted before each
+            chunk of steps (``None``: where it pays, ``ordering.routes_sort_pays``: on CUDA).
+            Results never depend on it. The interacting engine keeps its routes in the Morton
+            order of their starts whatever it says.
     """
 
     steps: int = option(help="steps per route", minimum=0, maximum=MAX_STEPS)
@@ -399,6 +403,11 @@ class SweepOptions(TableOptions):
         help="routes see each other: every route's vehicle is an object to every other "
         "(SPEC §12; one device, never sharded)",
     )
+    sort: bool | None = option(
+        None,
+        help="step the routes in the Morton order of their centres, re-sorted every chunk of "
+        "steps (default: where it pays, on CUDA); results never depend on it",
+    )
 
     @property
     def first_object(self) -> bool:
@@ -425,6 +434,7 @@ class SweepOptions(TableOptions):
         int_field(self, "chunk_steps")
         int_field(self, "max_record_bytes")
         _set(self, "interact", bool_option("interact", self.interact))
+        _set(self, "sort", bool_option("sort", self.sort, none_ok=True))
 
     @property
     def n_records(self) -> int:

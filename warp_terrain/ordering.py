@@ -36,10 +36,14 @@ def sort_pays(
     return not heightfield or (one_kernel and device.is_cuda) or (objects and not device.is_cuda)
 
 
-def routes_sort_pays(device) -> bool:
+def routes_sort_pays(device, sort: bool | None = None) -> bool:
     """Step a sweep's routes in the Morton order of their centres, re-sorted before each
-    chunk of steps (``sweep.local``)? On CUDA: threads of a warp then read the same
-    heightfield cells and object grid entries and take the same branches."""
+    chunk of steps (``sweep.local``)? ``sort`` if given; else on CUDA: threads of a warp then
+    read the same heightfield cells and object grid entries and take the same branches (H100,
+    proving_ground, 1 M routes: bare 314 -> 398 M route-steps/s, among 10 k buildings + 100 k
+    trees 223 -> 313 M). On a 2-core CPU it gained nothing (4,000 routes stay in cache)."""
+    if sort is not None:
+        return bool(sort)
     return device.is_cuda
 
 

@@ -41,6 +41,7 @@ def sweep(
     hull_grid: int = 4,
     max_record_bytes: int = DEFAULT_MAX_RECORD_BYTES,
     interact: bool = False,
+    sort: bool | None = None,
     progress: bool | Callable[[int], Any] = False,
     engine: str = "local",
     address: str | None = None,
@@ -79,6 +80,10 @@ def sweep(
             (``kernels/interact.py``). All routes then run on one device (not on several,
             nor on the Ray engine: ValueError) and must start apart (ValueError naming two
             that overlap). Off: routes never see each other.
+        sort: step the routes in the Morton order of their centres, re-sorted before each
+            chunk of steps, so neighbouring threads read neighbouring terrain (``None``:
+            where it pays, on CUDA: 1.4x on an H100; on the CPU it gained nothing). Results
+            never depend on it.
         progress: ``True`` for a tqdm bar, or a callable given the route-steps done so far
             after every launch.
         engine: ``"local"`` (this process) or ``"ray"``: chunks of ``chunk_routes`` routes run
@@ -89,7 +94,7 @@ def sweep(
             to, the folder finished chunks are saved to, load those and run only the missing
             ones, task retries after a worker died.
         options: ``steps, dt, seed, record_every, workers, chunk_steps, chunk_routes,
-            samples, tol, hull_check, hull_grid, max_record_bytes, interact`` as one
+            samples, tol, hull_check, hull_grid, max_record_bytes, interact, sort`` as one
             :class:`~warp_terrain.options.SweepOptions` (then leave those keywords unset).
 
     Returns:
@@ -104,7 +109,8 @@ def sweep(
     options = sweep_options(options, steps=steps, dt=dt, seed=seed, record_every=record_every,
                             workers=workers, chunk_steps=chunk_steps, chunk_routes=chunk_routes,
                             samples=samples, tol=tol, hull_check=hull_check, hull_grid=hull_grid,
-                            max_record_bytes=max_record_bytes, interact=interact)  # fmt: skip
+                            max_record_bytes=max_record_bytes, interact=interact,
+                            sort=sort)  # fmt: skip
     options.check_record_memory(len(routes))
     if engine == "ray":
         result = sweep_ray(

@@ -75,7 +75,7 @@ def run_local(
         chunk_steps=chunk_steps,
         table=options.kernel_struct(),
         levels=sweep_levels(host.params),
-        sort_routes=routes_sort_pays(dev),
+        sort_routes=routes_sort_pays(dev, options.sort),
     )
     device_scene(scene, dev)  # build the scene's BVHs before threads or capture
     for kernel in (init_kernel, sweep_kernel, advance_kernel, route_keys_kernel):
