@@ -82,7 +82,8 @@ def sweep(
             that overlap). Off: routes never see each other.
         sort: step the routes in the Morton order of their centres, re-sorted before each
             chunk of steps, so neighbouring threads read neighbouring terrain (``None``:
-            where it pays, on CUDA: 1.4x on an H100; on the CPU it gained nothing). Results
+            where it pays, on CUDA: 1.19-1.27x on an H100, 1.30-1.40x among objects; on the CPU it
+            gained nothing). Results
             never depend on it.
         progress: ``True`` for a tqdm bar, or a callable given the route-steps done so far
             after every launch.
