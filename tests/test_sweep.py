@@ -355,9 +355,9 @@ def test_routes_stepped_in_morton_order_give_the_same_bits(scene, device, monkey
     from warp_terrain.ordering import routes_sort_pays
 
     assert routes_sort_pays(wp.get_device(device)) == wp.get_device(device).is_cuda
-    base = run(scene, r, device, chunk_steps=10, sort=False)
     monkeypatch.setattr(local._Runner, "sort_routes", spy)
-    assert not seen
+    base = run(scene, r, device, chunk_steps=10, sort=False)
+    assert not seen  # sort=False: input order, never sorted
     assert_same(run(scene, r, device, chunk_steps=10, sort=True), base)
     one_shard = dict(chunk_steps=10, chunk_routes=len(r), workers=1)
     assert_same(run(scene, r, device, sort=True, **one_shard), base)
