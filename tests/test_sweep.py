@@ -333,6 +333,7 @@ def test_routes_stepped_in_morton_order_give_the_same_bits(scene, device, monkey
     bit for bit."""
     from warp_terrain.kernels.sweep import DONE_KEY
 
+    from warp_terrain.ordering import routes_sort_pays
     from warp_terrain.sweep import local
 
     base_routes = mixed_routes(scene)
@@ -351,8 +352,6 @@ def test_routes_stepped_in_morton_order_give_the_same_bits(scene, device, monkey
         m = state.shape[0]
         seen.append((self.keys.numpy()[:m].copy(), self.order.numpy()[:m].copy(),
                      state.numpy()["done"].copy()))  # fmt: skip
-
-    from warp_terrain.ordering import routes_sort_pays
 
     assert routes_sort_pays(wp.get_device(device)) == wp.get_device(device).is_cuda
     monkeypatch.setattr(local._Runner, "sort_routes", spy)
