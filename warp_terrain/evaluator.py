@@ -399,8 +399,8 @@ class Evaluator:
         for start in range(0, n, chunk):
             stop = min(start + chunk, n)
             arrays = self._fleet_arrays(fleet, start, stop, dev)
-            batch = self._batch(arrays, DeviceResult.wrap(result, start, stop, dev),
-                                self._previous(prev, start, stop, dev))  # fmt: skip
+            out = DeviceResult.wrap(result, start, stop, dev)
+            previous = self._previous(prev, start, stop, dev)
             cut = spatial_tiles(
                 arrays["cx"], arrays["cz"], self.scene.local_bounds,
                 weights=guided_weights(n_workers, TILES_PER_WORKER), runs=n_workers,
@@ -408,10 +408,9 @@ class Evaluator:
             )  # fmt: skip
             capacity = max(len(t) for t in cut)
 
-            def copies(arrays=arrays, batch=batch, capacity=capacity, start=start, stop=stop):
+            def copies(arrays=arrays, out=out, previous=previous, capacity=capacity):
                 """A thread's buffers and the kernels' arguments over them, made once."""
-                c = TileCopies(arrays, DeviceResult.wrap(result, start, stop, dev),
-                               None if prev is None else batch.previous, capacity, dev)  # fmt: skip
+                c = TileCopies(arrays, out, previous, capacity, dev)
                 shared = self.schedule.shared_scratch(capacity, dev)
                 scratch = None if shared is None else shared.for_tile()
                 return c, self._batch(c.fleet, c.out, c.previous), scratch
